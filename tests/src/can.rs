@@ -1,0 +1,32 @@
+//! Opening a SocketCAN interface for a test: never a silent skip.
+
+use socketcan::{CanSocket, Socket};
+
+/// Whether this run is CI (`CI=true`), where a missing CAN stack is a failure, not a skip.
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
+}
+
+/// Open `iface` for a test.
+///
+/// Returns `None` only outside CI, after printing one line that says what is missing and how to get
+/// it. In CI a missing interface fails the test.
+///
+/// # Panics
+/// In CI (`CI=true`) when the interface cannot be opened.
+pub fn open_or_skip(iface: &str) -> Option<CanSocket> {
+    match CanSocket::open(iface) {
+        Ok(s) => Some(s),
+        Err(e) => {
+            let why = format!(
+                "cannot open SocketCAN interface {iface}: {e}; run the CAN tests through tests/vm/can-run \
+                 (scripts/test does), which gives a real SocketCAN stack natively or in a QEMU VM"
+            );
+            if in_ci() {
+                panic!("{why}");
+            }
+            eprintln!("SKIPPED (not in CI): {why}");
+            None
+        }
+    }
+}

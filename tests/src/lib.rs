@@ -1,0 +1,11 @@
+//! End-to-end and hardware-in-the-loop tests of smart5, and the helpers they share.
+//!
+//! Place in the data flow: this crate sits outside it and watches it — it starts the controller and the
+//! simulated drive as separate processes, on the in-process bus or on a real SocketCAN interface, and
+//! judges the run from the recorded bus trace.
+//!
+//! Tests that need SocketCAN are behind the `vcan` feature and are run through `tests/vm/can-run`
+//! (the cargo runner `scripts/test` sets), which runs them natively where the kernel has vcan and in a
+//! QEMU VM with Debian's kernel where it has none.
+
+pub mod can;
