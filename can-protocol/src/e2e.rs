@@ -1,0 +1,257 @@
+//! End-to-end protection in the style of AUTOSAR E2E profiles 1 and 11.
+//!
+//! Byte 0 of every frame is a CRC-8 SAE J1850 (polynomial 0x1D, init 0xFF, final XOR 0xFF; check value
+//! 0x4B for `"123456789"`) computed over the 16-bit data ID (low byte, then high byte) followed by
+//! payload bytes 1..len. The data ID is the frame's CAN identifier, so a frame that arrives under the
+//! wrong identifier (masquerade, wrong address) fails its CRC. Byte 1 bits 0-3 hold a 4-bit alive
+//! counter that runs 0..=14 and wraps (15 is invalid, as in AUTOSAR).
+//!
+//! [`Checker`] is the receiver's side for one data ID: it classifies each frame as OK, repeated, lost
+//! (how many), wrong sequence or wrong CRC, and — given a clock in microseconds — late or no new data.
+
+/// The counter modulus: counters run 0..=14.
+pub const COUNTER_MODULUS: u8 = 15;
+
+const fn crc8_table() -> [u8; 256] {
+    let mut t = [0u8; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u8;
+        let mut b = 0;
+        while b < 8 {
+            c = if c & 0x80 != 0 {
+                (c << 1) ^ 0x1D
+            } else {
+                c << 1
+            };
+            b += 1;
+        }
+        t[i] = c;
+        i += 1;
+    }
+    t
+}
+static CRC8_TABLE: [u8; 256] = crc8_table();
+
+/// CRC-8 SAE J1850 over `bytes`, continuing from a previous (un-finalised) value `start` (0xFF to begin).
+pub fn crc8_update(start: u8, bytes: &[u8]) -> u8 {
+    bytes
+        .iter()
+        .fold(start, |c, &b| CRC8_TABLE[usize::from(c ^ b)])
+}
+
+/// CRC-8 SAE J1850 of `bytes` (init 0xFF, final XOR 0xFF).
+pub fn crc8(bytes: &[u8]) -> u8 {
+    crc8_update(0xFF, bytes) ^ 0xFF
+}
+
+/// The E2E CRC of a frame: data ID (little-endian) then payload bytes 1.. (byte 0 is the CRC itself).
+pub fn frame_crc(data_id: u16, payload: &[u8]) -> u8 {
+    let c = crc8_update(0xFF, &data_id.to_le_bytes());
+    crc8_update(c, payload.get(1..).unwrap_or(&[])) ^ 0xFF
+}
+
+/// Write counter and CRC into `payload` (len >= 2). The counter is reduced modulo 15.
+pub fn protect(data_id: u16, counter: u8, payload: &mut [u8]) {
+    if payload.len() < 2 {
+        return;
+    }
+    payload[1] = (payload[1] & 0xF0) | (counter % COUNTER_MODULUS);
+    payload[0] = frame_crc(data_id, payload);
+}
+
+/// Whether `payload`'s CRC is right for `data_id`.
+pub fn crc_ok(data_id: u16, payload: &[u8]) -> bool {
+    payload
+        .first()
+        .is_some_and(|&c| c == frame_crc(data_id, payload))
+}
+
+/// The alive counter of a protected payload.
+pub fn counter_of(payload: &[u8]) -> Option<u8> {
+    payload.get(1).map(|b| b & 0x0F)
+}
+
+/// How one received frame (or, from [`Checker::poll`], the silence) was classified.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum E2eStatus {
+    /// The first valid frame since start or reset.
+    Initial,
+    /// The next counter value, on time.
+    Ok,
+    /// Valid and in sequence, but `n` frames were lost before it.
+    Lost(u8),
+    /// The same counter as the previous frame: a repetition.
+    Repeated,
+    /// A counter jump larger than the tolerated loss: wrong sequence (or a long gap).
+    WrongSequence,
+    /// The CRC does not match (corruption, or a frame under the wrong identifier).
+    WrongCrc,
+    /// In sequence, but it arrived later than the deadline after the previous one.
+    Late,
+    /// Nothing valid arrived within the deadline (reported by [`Checker::poll`]).
+    NoNewData,
+}
+
+impl E2eStatus {
+    /// Whether the frame may be used (its data is valid and new).
+    pub const fn usable(self) -> bool {
+        matches!(
+            self,
+            E2eStatus::Initial | E2eStatus::Ok | E2eStatus::Lost(_) | E2eStatus::Late
+        )
+    }
+}
+
+/// Receiver-side state for one data ID.
+#[derive(Clone, Copy, Debug)]
+pub struct Checker {
+    last_counter: Option<u8>,
+    last_rx_us: Option<u64>,
+    /// The largest counter step still accepted as "lost frames" (AUTOSAR MaxDeltaCounter); 1..=14.
+    pub max_delta: u8,
+    /// Deadline between two valid frames, in microseconds; `None`: no timing supervision.
+    pub deadline_us: Option<u64>,
+    silent_reported: bool,
+}
+
+impl Checker {
+    /// A checker that accepts up to `max_delta - 1` lost frames between two valid ones.
+    pub const fn new(max_delta: u8, deadline_us: Option<u64>) -> Self {
+        let max_delta = if max_delta == 0 {
+            1
+        } else if max_delta > 14 {
+            14
+        } else {
+            max_delta
+        };
+        Self {
+            last_counter: None,
+            last_rx_us: None,
+            max_delta,
+            deadline_us,
+            silent_reported: false,
+        }
+    }
+
+    /// Forget the sequence (after a restart of the peer, say).
+    pub fn reset(&mut self) {
+        self.last_counter = None;
+        self.last_rx_us = None;
+        self.silent_reported = false;
+    }
+
+    /// Classify a received frame for `data_id`. `now_us` is the receiver's clock, if it has one.
+    pub fn check(&mut self, data_id: u16, payload: &[u8], now_us: Option<u64>) -> E2eStatus {
+        if !crc_ok(data_id, payload) {
+            return E2eStatus::WrongCrc;
+        }
+        let Some(counter) = counter_of(payload) else {
+            return E2eStatus::WrongCrc;
+        };
+        if counter >= COUNTER_MODULUS {
+            return E2eStatus::WrongSequence;
+        }
+        let late = match (now_us, self.last_rx_us, self.deadline_us) {
+            (Some(now), Some(last), Some(dl)) => now.saturating_sub(last) > dl,
+            _ => false,
+        };
+        let status = match self.last_counter {
+            None => E2eStatus::Initial,
+            Some(last) => {
+                let delta = (counter + COUNTER_MODULUS - last) % COUNTER_MODULUS;
+                match delta {
+                    0 => return E2eStatus::Repeated,
+                    1 if late => E2eStatus::Late,
+                    1 => E2eStatus::Ok,
+                    d if d <= self.max_delta => E2eStatus::Lost(d - 1),
+                    _ => E2eStatus::WrongSequence,
+                }
+            }
+        };
+        // A wrong sequence resynchronises on this frame, as AUTOSAR's state machine does.
+        self.last_counter = Some(counter);
+        if now_us.is_some() {
+            self.last_rx_us = now_us;
+        }
+        self.silent_reported = false;
+        status
+    }
+
+    /// With a clock: `Some(NoNewData)` once when the deadline passes with no valid frame.
+    pub fn poll(&mut self, now_us: u64) -> Option<E2eStatus> {
+        let (Some(last), Some(dl)) = (self.last_rx_us, self.deadline_us) else {
+            return None;
+        };
+        if !self.silent_reported && now_us.saturating_sub(last) > dl {
+            self.silent_reported = true;
+            return Some(E2eStatus::NoNewData);
+        }
+        None
+    }
+
+    /// Time of the last valid frame, if any.
+    pub fn last_rx_us(&self) -> Option<u64> {
+        self.last_rx_us
+    }
+}
+
+/// The alive counter a sender keeps for one data ID.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct AliveCounter(u8);
+
+impl AliveCounter {
+    /// The value for the next frame; advances the counter.
+    pub fn advance(&mut self) -> u8 {
+        let c = self.0;
+        self.0 = (self.0 + 1) % COUNTER_MODULUS;
+        c
+    }
+    /// The value the next frame will carry.
+    pub const fn peek(&self) -> u8 {
+        self.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn when_crc8_of_check_string_expect_0x4b() {
+        assert_eq!(crc8(b"123456789"), 0x4B);
+    }
+
+    #[test]
+    fn when_counter_steps_expect_ok_lost_repeated_wrong_sequence() {
+        let mut c = Checker::new(3, None);
+        let mut frame = |ctr: u8| {
+            let mut p = [0u8, 0, 1, 2, 3, 4, 5, 6];
+            protect(0x182, ctr, &mut p);
+            p
+        };
+        assert_eq!(c.check(0x182, &frame(0), None), E2eStatus::Initial);
+        assert_eq!(c.check(0x182, &frame(1), None), E2eStatus::Ok);
+        assert_eq!(c.check(0x182, &frame(1), None), E2eStatus::Repeated);
+        assert_eq!(c.check(0x182, &frame(3), None), E2eStatus::Lost(1));
+        assert_eq!(c.check(0x182, &frame(9), None), E2eStatus::WrongSequence);
+        // wrap: 14 -> 0 is a step of one
+        assert_eq!(c.check(0x182, &frame(14), None), E2eStatus::WrongSequence);
+        assert_eq!(c.check(0x182, &frame(0), None), E2eStatus::Ok);
+        // the same bytes under another identifier: masquerade
+        assert_eq!(c.check(0x183, &frame(1), None), E2eStatus::WrongCrc);
+    }
+
+    #[test]
+    fn when_deadline_passes_expect_no_new_data_once_then_late() {
+        let mut c = Checker::new(2, Some(1500));
+        let mut p = [0u8; 8];
+        protect(7, 0, &mut p);
+        assert_eq!(c.check(7, &p, Some(0)), E2eStatus::Initial);
+        assert_eq!(c.poll(1000), None);
+        assert_eq!(c.poll(2000), Some(E2eStatus::NoNewData));
+        assert_eq!(c.poll(3000), None);
+        protect(7, 1, &mut p);
+        assert_eq!(c.check(7, &p, Some(4000)), E2eStatus::Late);
+    }
+}

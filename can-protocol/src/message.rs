@@ -1,0 +1,478 @@
+//! Typed messages and their fixed-layout encodings.
+
+use crate::e2e;
+use crate::frame::{Function, NodeIds, RawFrame};
+
+/// Number of robot axes the protocol carries.
+pub const AXES: usize = 6;
+
+/// A joint position on the wire: signed 24-bit, 10 µrad per unit (±83.886 rad, ±4806°).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Position(i32);
+
+impl Position {
+    /// Radians per unit.
+    pub const RAD_PER_UNIT: f64 = 1e-5;
+    /// Largest raw value.
+    pub const MAX_RAW: i32 = (1 << 23) - 1;
+    /// Smallest raw value.
+    pub const MIN_RAW: i32 = -(1 << 23);
+
+    /// From raw units; `None` outside the 24-bit range.
+    pub const fn from_raw(raw: i32) -> Option<Self> {
+        if raw < Self::MIN_RAW || raw > Self::MAX_RAW {
+            None
+        } else {
+            Some(Self(raw))
+        }
+    }
+    /// Raw units.
+    pub const fn raw(self) -> i32 {
+        self.0
+    }
+    /// From radians, rounded to the nearest unit; `None` if not finite or out of range.
+    pub fn from_rad(rad: f64) -> Option<Self> {
+        if !rad.is_finite() {
+            return None;
+        }
+        let units = rad / Self::RAD_PER_UNIT;
+        // round half away from zero, without std
+        let r = if units >= 0.0 {
+            units + 0.5
+        } else {
+            units - 0.5
+        };
+        if r >= f64::from(Self::MAX_RAW) + 1.0 || r <= f64::from(Self::MIN_RAW) - 1.0 {
+            return None;
+        }
+        Self::from_raw(r as i32)
+    }
+    /// In radians.
+    pub fn rad(self) -> f64 {
+        f64::from(self.0) * Self::RAD_PER_UNIT
+    }
+}
+
+/// A joint velocity on the wire: signed 16-bit, 1 mrad/s per unit (±32.767 rad/s).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Velocity(pub i16);
+
+impl Velocity {
+    /// rad/s per unit.
+    pub const RAD_S_PER_UNIT: f64 = 1e-3;
+    /// From rad/s, rounded and saturated to the 16-bit range; NaN gives 0.
+    pub fn from_rad_s(v: f64) -> Self {
+        let u = v / Self::RAD_S_PER_UNIT;
+        let u = if u >= 0.0 { u + 0.5 } else { u - 0.5 };
+        // `as` saturates and maps NaN to 0
+        Self(u as i16)
+    }
+    /// In rad/s.
+    pub fn rad_s(self) -> f64 {
+        f64::from(self.0) * Self::RAD_S_PER_UNIT
+    }
+}
+
+macro_rules! code_enum {
+    ($(#[$m:meta])* $name:ident { $($(#[$vm:meta])* $v:ident = $c:expr),+ $(,)? }) => {
+        $(#[$m])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+        #[repr(u8)]
+        pub enum $name { $($(#[$vm])* $v = $c),+ }
+        impl $name {
+            /// Every value.
+            pub const ALL: &'static [$name] = &[$($name::$v),+];
+            /// From its code on the wire.
+            pub fn from_code(c: u8) -> Option<Self> {
+                match c { $($c => Some($name::$v),)+ _ => None }
+            }
+        }
+    };
+}
+
+code_enum! {
+    /// CiA 402 device-control commands (what the controlword would say).
+    Command {
+        /// Shutdown: to Ready to switch on.
+        Shutdown = 1,
+        /// Switch on: to Switched on.
+        SwitchOn = 2,
+        /// Enable operation: to Operation enabled (setpoints followed).
+        EnableOperation = 3,
+        /// Disable voltage: to Switch on disabled.
+        DisableVoltage = 4,
+        /// Quick stop: brake at the acceleration limit, then Switch on disabled.
+        QuickStop = 5,
+        /// Disable operation: back to Switched on.
+        DisableOperation = 6,
+        /// Fault reset: from Fault to Switch on disabled.
+        FaultReset = 7,
+    }
+}
+
+code_enum! {
+    /// CiA 402 drive states (what the statusword would say).
+    DriveState {
+        /// Not ready to switch on (initialising).
+        NotReadyToSwitchOn = 0,
+        /// Switch on disabled.
+        SwitchOnDisabled = 1,
+        /// Ready to switch on.
+        ReadyToSwitchOn = 2,
+        /// Switched on (power stage ready, holding).
+        SwitchedOn = 3,
+        /// Operation enabled: setpoints are followed.
+        OperationEnabled = 4,
+        /// Quick stop active: braking.
+        QuickStopActive = 5,
+        /// Fault reaction active: braking after a fault.
+        FaultReactionActive = 6,
+        /// Fault.
+        Fault = 7,
+    }
+}
+
+code_enum! {
+    /// Node states, as in CANopen heartbeats.
+    NmtState {
+        /// Just booted.
+        BootUp = 0x00,
+        /// Stopped.
+        Stopped = 0x04,
+        /// Operational.
+        Operational = 0x05,
+        /// Pre-operational.
+        PreOperational = 0x7F,
+    }
+}
+
+/// CiA 301/402 emergency codes the drive reports.
+pub mod fault_code {
+    /// No fault.
+    pub const NONE: u16 = 0x0000;
+    /// Following error too large (CiA 402: 0x8611).
+    pub const FOLLOWING_ERROR: u16 = 0x8611;
+    /// Position setpoint outside the software position limit (CiA 402: 0x8612, position limit).
+    pub const POSITION_LIMIT: u16 = 0x8612;
+    /// Setpoint step implies a speed above the maximum (CiA 402: 0x8400, velocity speed control).
+    pub const SPEED_LIMIT: u16 = 0x8400;
+    /// E2E failures beyond the tolerance: protocol error (CiA 301: 0x8200).
+    pub const PROTOCOL: u16 = 0x8200;
+    /// Setpoints missing past the deadline: RPDO timeout / life guard (CiA 301: 0x8250, 0x8130).
+    pub const SETPOINT_TIMEOUT: u16 = 0x8250;
+    /// Heartbeat of the controller lost (CiA 301: 0x8130).
+    pub const HEARTBEAT: u16 = 0x8130;
+    /// Quick stop requested by the controller (generic, 0x1000 = generic error is not used).
+    pub const QUICK_STOP: u16 = 0x5441;
+}
+
+/// The drive's status frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Status {
+    /// CiA 402 state.
+    pub state: DriveState,
+    /// Bit `a` set: the drive's supervision limited axis `a+1` (bits 0-5).
+    pub active_limits: u8,
+    /// Warning bits (bit 0: E2E errors seen; bit 1: following error above half the window; bit 2: late setpoints).
+    pub warnings: u8,
+    /// Emergency code of the active or last fault ([`fault_code`]).
+    pub fault_code: u16,
+    /// Axis of the fault, 1..=6; 0: not axis-specific.
+    pub fault_axis: u8,
+}
+
+/// Every message of the protocol.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Message {
+    /// Controller → drive command.
+    Command(Command),
+    /// Drive → controller status.
+    Status(Status),
+    /// Controller → drive target positions of axes `2g+1`, `2g+2` (`group` g = 0, 1, 2).
+    Setpoint {
+        /// 0: axes 1-2, 1: axes 3-4, 2: axes 5-6.
+        group: u8,
+        /// Target positions.
+        q: [Position; 2],
+    },
+    /// Drive → controller actual positions of axes `2g+1`, `2g+2`, and the drive state.
+    Feedback {
+        /// 0: axes 1-2, 1: axes 3-4, 2: axes 5-6.
+        group: u8,
+        /// Actual positions.
+        q: [Position; 2],
+        /// Drive state when the positions were sampled.
+        state: DriveState,
+    },
+    /// Drive → controller actual velocities of axes `3g+1..=3g+3`.
+    Velocity {
+        /// 0: axes 1-3, 1: axes 4-6.
+        group: u8,
+        /// Actual velocities.
+        v: [Velocity; 3],
+    },
+    /// Heartbeat of the controller (`controller: true`) or the drive.
+    Heartbeat {
+        /// Whose heartbeat.
+        controller: bool,
+        /// Node state.
+        state: NmtState,
+    },
+}
+
+/// Why a frame was not accepted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DecodeError {
+    /// An identifier that is not part of this protocol on this bus.
+    UnknownId(u16),
+    /// An extended (29-bit) identifier.
+    ExtendedId(u32),
+    /// A remote frame.
+    RemoteFrame(u16),
+    /// Wrong data length.
+    Length {
+        /// Identifier.
+        id: u16,
+        /// Length received.
+        len: u8,
+        /// Length the protocol defines.
+        expected: u8,
+    },
+    /// The E2E CRC does not match.
+    Crc {
+        /// Identifier.
+        id: u16,
+    },
+    /// Alive counter 15 (invalid).
+    Counter {
+        /// Identifier.
+        id: u16,
+    },
+    /// Reserved bits not zero.
+    Reserved {
+        /// Identifier.
+        id: u16,
+    },
+    /// A field holds a value the protocol does not define.
+    Value {
+        /// Identifier.
+        id: u16,
+        /// Which field.
+        field: &'static str,
+        /// The raw value.
+        raw: u32,
+    },
+}
+
+impl core::fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            DecodeError::UnknownId(id) => write!(f, "unknown identifier 0x{id:03X}"),
+            DecodeError::ExtendedId(id) => write!(
+                f,
+                "extended identifier 0x{id:08X} is not part of the protocol"
+            ),
+            DecodeError::RemoteFrame(id) => write!(f, "remote frame 0x{id:03X}"),
+            DecodeError::Length { id, len, expected } => {
+                write!(f, "frame 0x{id:03X}: length {len}, expected {expected}")
+            }
+            DecodeError::Crc { id } => write!(f, "frame 0x{id:03X}: E2E CRC mismatch"),
+            DecodeError::Counter { id } => write!(f, "frame 0x{id:03X}: invalid alive counter 15"),
+            DecodeError::Reserved { id } => write!(f, "frame 0x{id:03X}: reserved bits set"),
+            DecodeError::Value { id, field, raw } => {
+                write!(
+                    f,
+                    "frame 0x{id:03X}: {field} = {raw} is not a defined value"
+                )
+            }
+        }
+    }
+}
+
+impl core::error::Error for DecodeError {}
+
+fn put_i24(b: &mut [u8], v: i32) {
+    let le = v.to_le_bytes();
+    b[..3].copy_from_slice(&le[..3]);
+}
+fn get_i24(b: &[u8]) -> i32 {
+    // sign-extend from bit 23
+    (i32::from_le_bytes([b[0], b[1], b[2], 0]) << 8) >> 8
+}
+
+impl Message {
+    /// The frame kind.
+    pub fn function(&self) -> Function {
+        match *self {
+            Message::Command(_) => Function::Command,
+            Message::Status(_) => Function::Status,
+            Message::Setpoint { group, .. } => [
+                Function::SetpointA,
+                Function::SetpointB,
+                Function::SetpointC,
+            ][usize::from(group.min(2))],
+            Message::Feedback { group, .. } => [
+                Function::FeedbackA,
+                Function::FeedbackB,
+                Function::FeedbackC,
+            ][usize::from(group.min(2))],
+            Message::Velocity { group, .. } => {
+                [Function::VelocityA, Function::VelocityB][usize::from(group.min(1))]
+            }
+            Message::Heartbeat { .. } => Function::Heartbeat,
+        }
+    }
+
+    /// The identifier of this message on a bus with `ids`.
+    pub fn id(&self, ids: &NodeIds) -> u16 {
+        ids.id(
+            self.function(),
+            matches!(
+                self,
+                Message::Heartbeat {
+                    controller: true,
+                    ..
+                }
+            ),
+        )
+    }
+
+    /// Encode, with E2E protection: `counter` is the sender's alive counter for this identifier.
+    /// Out-of-range groups are clamped to the last group (the typed constructors never make one).
+    pub fn encode(&self, ids: &NodeIds, counter: u8) -> RawFrame {
+        let f = self.function();
+        let mut d = [0u8; 8];
+        match *self {
+            Message::Command(c) => d[2] = c as u8,
+            Message::Status(s) => {
+                d[2] = s.state as u8;
+                d[3] = s.active_limits & 0x3F;
+                d[4] = s.warnings;
+                d[5..7].copy_from_slice(&s.fault_code.to_le_bytes());
+                d[7] = s.fault_axis.min(6);
+            }
+            Message::Setpoint { q, .. } => {
+                put_i24(&mut d[2..], q[0].raw());
+                put_i24(&mut d[5..], q[1].raw());
+            }
+            Message::Feedback { q, state, .. } => {
+                d[1] = (state as u8) << 4;
+                put_i24(&mut d[2..], q[0].raw());
+                put_i24(&mut d[5..], q[1].raw());
+            }
+            Message::Velocity { v, .. } => {
+                for (i, vi) in v.iter().enumerate() {
+                    d[2 + 2 * i..4 + 2 * i].copy_from_slice(&vi.0.to_le_bytes());
+                }
+            }
+            Message::Heartbeat { state, .. } => d[2] = state as u8,
+        }
+        let len = usize::from(f.dlc());
+        let id = self.id(ids);
+        e2e::protect(id, counter, &mut d[..len]);
+        RawFrame {
+            id,
+            len: f.dlc(),
+            data: d,
+        }
+    }
+
+    /// Decode a frame completely: identifier, length, CRC, counter, reserved bits and values.
+    /// Returns the message and its alive counter. Sequence checking is [`e2e::Checker`]'s job.
+    pub fn decode(ids: &NodeIds, frame: &RawFrame) -> Result<(Message, u8), DecodeError> {
+        let id = frame.id;
+        let (f, controller) = ids.classify(id).ok_or(DecodeError::UnknownId(id))?;
+        if frame.len != f.dlc() {
+            return Err(DecodeError::Length {
+                id,
+                len: frame.len,
+                expected: f.dlc(),
+            });
+        }
+        let d = frame.payload();
+        if !e2e::crc_ok(id, d) {
+            return Err(DecodeError::Crc { id });
+        }
+        let counter = d[1] & 0x0F;
+        if counter >= e2e::COUNTER_MODULUS {
+            return Err(DecodeError::Counter { id });
+        }
+        let hi_nibble = d[1] >> 4;
+        let value = |field, raw: u8| DecodeError::Value {
+            id,
+            field,
+            raw: u32::from(raw),
+        };
+        let group_of = |f: Function, base: Function| f as u8 - base as u8;
+        if hi_nibble != 0
+            && !matches!(
+                f,
+                Function::FeedbackA | Function::FeedbackB | Function::FeedbackC
+            )
+        {
+            return Err(DecodeError::Reserved { id });
+        }
+        let msg = match f {
+            Function::Command => {
+                if d[3] != 0 {
+                    return Err(DecodeError::Reserved { id });
+                }
+                Message::Command(Command::from_code(d[2]).ok_or(value("command", d[2]))?)
+            }
+            Function::Status => {
+                if d[3] & 0xC0 != 0 {
+                    return Err(DecodeError::Reserved { id });
+                }
+                if d[7] > 6 {
+                    return Err(value("fault_axis", d[7]));
+                }
+                Message::Status(Status {
+                    state: DriveState::from_code(d[2]).ok_or(value("state", d[2]))?,
+                    active_limits: d[3],
+                    warnings: d[4],
+                    fault_code: u16::from_le_bytes([d[5], d[6]]),
+                    fault_axis: d[7],
+                })
+            }
+            Function::SetpointA | Function::SetpointB | Function::SetpointC => Message::Setpoint {
+                group: group_of(f, Function::SetpointA),
+                q: [Position(get_i24(&d[2..])), Position(get_i24(&d[5..]))],
+            },
+            Function::FeedbackA | Function::FeedbackB | Function::FeedbackC => Message::Feedback {
+                group: group_of(f, Function::FeedbackA),
+                q: [Position(get_i24(&d[2..])), Position(get_i24(&d[5..]))],
+                state: DriveState::from_code(hi_nibble).ok_or(value("state", hi_nibble))?,
+            },
+            Function::VelocityA | Function::VelocityB => Message::Velocity {
+                group: group_of(f, Function::VelocityA),
+                v: [
+                    Velocity(i16::from_le_bytes([d[2], d[3]])),
+                    Velocity(i16::from_le_bytes([d[4], d[5]])),
+                    Velocity(i16::from_le_bytes([d[6], d[7]])),
+                ],
+            },
+            Function::Heartbeat => Message::Heartbeat {
+                controller,
+                state: NmtState::from_code(d[2]).ok_or(value("nmt_state", d[2]))?,
+            },
+        };
+        Ok((msg, counter))
+    }
+
+    /// The three setpoint messages of one cycle.
+    pub fn setpoints(q: &[Position; AXES]) -> [Message; 3] {
+        core::array::from_fn(|g| Message::Setpoint {
+            group: g as u8,
+            q: [q[2 * g], q[2 * g + 1]],
+        })
+    }
+
+    /// The three feedback messages of one cycle.
+    pub fn feedback(q: &[Position; AXES], state: DriveState) -> [Message; 3] {
+        core::array::from_fn(|g| Message::Feedback {
+            group: g as u8,
+            q: [q[2 * g], q[2 * g + 1]],
+            state,
+        })
+    }
+}

@@ -1,0 +1,255 @@
+//! Round trips, single-bit flips, the DBC description, and arbitrary frames.
+
+use can_dbc::{ByteOrder, Dbc, ValueType};
+use can_protocol::message::{Command, DriveState, NmtState, Position, Status, Velocity};
+use can_protocol::{DecodeError, Message, NodeIds, RawFrame};
+use proptest::prelude::*;
+
+fn position() -> impl Strategy<Value = Position> {
+    (Position::MIN_RAW..=Position::MAX_RAW).prop_map(|r| Position::from_raw(r).expect("in range"))
+}
+fn pick<T: Copy + core::fmt::Debug + 'static>(all: &'static [T]) -> impl Strategy<Value = T> {
+    (0..all.len()).prop_map(move |i| all[i])
+}
+
+fn message() -> impl Strategy<Value = Message> {
+    prop_oneof![
+        pick(Command::ALL).prop_map(Message::Command),
+        (
+            pick(DriveState::ALL),
+            0u8..64,
+            any::<u8>(),
+            any::<u16>(),
+            0u8..=6
+        )
+            .prop_map(|(state, active_limits, warnings, fault_code, fault_axis)| {
+                Message::Status(Status {
+                    state,
+                    active_limits,
+                    warnings,
+                    fault_code,
+                    fault_axis,
+                })
+            }),
+        (0u8..3, position(), position())
+            .prop_map(|(group, a, b)| Message::Setpoint { group, q: [a, b] }),
+        (0u8..3, position(), position(), pick(DriveState::ALL)).prop_map(|(group, a, b, state)| {
+            Message::Feedback {
+                group,
+                q: [a, b],
+                state,
+            }
+        }),
+        (0u8..2, any::<[i16; 3]>()).prop_map(|(group, v)| Message::Velocity {
+            group,
+            v: v.map(Velocity)
+        }),
+        (any::<bool>(), pick(NmtState::ALL))
+            .prop_map(|(controller, state)| Message::Heartbeat { controller, state }),
+    ]
+}
+
+fn ids() -> impl Strategy<Value = NodeIds> {
+    (1u8..=127, 1u8..=127).prop_filter_map("distinct", |(c, d)| NodeIds::new(c, d))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(10_000))]
+
+    #[test]
+    fn decode_of_encode_is_identity(m in message(), ids in ids(), counter in 0u8..15) {
+        let f = m.encode(&ids, counter);
+        prop_assert_eq!(Message::decode(&ids, &f), Ok((m, counter)));
+    }
+
+    #[test]
+    fn every_single_bit_flip_is_rejected(m in message(), counter in 0u8..15) {
+        let ids = NodeIds::default();
+        let f = m.encode(&ids, counter);
+        for bit in 0..usize::from(f.len) * 8 {
+            let mut g = f;
+            g.data[bit / 8] ^= 1 << (bit % 8);
+            prop_assert!(Message::decode(&ids, &g).is_err(), "flip of bit {} accepted", bit);
+        }
+        // and every single-bit flip of the identifier: unknown, or fails the CRC (data ID folded in)
+        for bit in 0..11 {
+            let mut g = f;
+            g.id ^= 1 << bit;
+            prop_assert!(Message::decode(&ids, &g).is_err(), "flip of id bit {} accepted", bit);
+        }
+    }
+
+    #[test]
+    fn arbitrary_frames_never_panic(id in 0u16..0x800, len in 0u8..=8, data in any::<[u8; 8]>()) {
+        let f = RawFrame::new(id, &data[..usize::from(len)]).expect("valid raw frame");
+        let _ = Message::decode(&NodeIds::default(), &f);
+        let _ = can_protocol::budget::classic_exact_bits(&f);
+    }
+}
+
+/// A raw signal value, extracted as the DBC describes it (Intel byte order only: that is all we use).
+fn dbc_raw(sig: &can_dbc::Signal, data: &[u8; 8]) -> i64 {
+    assert_eq!(sig.byte_order, ByteOrder::LittleEndian, "{}", sig.name);
+    let word = u64::from_le_bytes(*data);
+    let raw = (word >> sig.start_bit) & ((1u64 << sig.size) - 1);
+    match sig.value_type {
+        ValueType::Unsigned => raw as i64,
+        ValueType::Signed => ((raw << (64 - sig.size)) as i64) >> (64 - sig.size),
+    }
+}
+
+/// What the Rust message says each DBC signal should decode to (physical value).
+fn expected_signals(m: &Message) -> Vec<(String, f64)> {
+    let mut v = Vec::new();
+    let mut axis = |name: &str, a: usize, x: f64| v.push((format!("Axis{a}{name}"), x));
+    match *m {
+        Message::Command(c) => return vec![("Command".into(), f64::from(c as u8))],
+        Message::Status(s) => {
+            return vec![
+                ("State".into(), f64::from(s.state as u8)),
+                ("ActiveLimits".into(), f64::from(s.active_limits)),
+                ("Warnings".into(), f64::from(s.warnings)),
+                ("FaultCode".into(), f64::from(s.fault_code)),
+                ("FaultAxis".into(), f64::from(s.fault_axis)),
+            ];
+        }
+        Message::Setpoint { group, q } => {
+            for (i, p) in q.iter().enumerate() {
+                axis("Target", 2 * usize::from(group) + i + 1, p.rad());
+            }
+        }
+        Message::Feedback { group, q, state } => {
+            for (i, p) in q.iter().enumerate() {
+                axis("Actual", 2 * usize::from(group) + i + 1, p.rad());
+            }
+            v.push(("State".into(), f64::from(state as u8)));
+        }
+        Message::Velocity { group, v: vel } => {
+            for (i, x) in vel.iter().enumerate() {
+                axis("Velocity", 3 * usize::from(group) + i + 1, x.rad_s());
+            }
+        }
+        Message::Heartbeat { state, .. } => {
+            return vec![("NmtState".into(), f64::from(state as u8))];
+        }
+    }
+    v
+}
+
+#[test]
+fn dbc_describes_every_frame_exactly() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/smart5.dbc"))
+        .expect("read dbc");
+    let dbc = Dbc::try_from(text.as_str()).expect("parse smart5.dbc");
+    let ids = NodeIds::default();
+    let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig::with_cases(10_000));
+    let seen = std::cell::RefCell::new(std::collections::BTreeSet::new());
+    runner
+        .run(&(message(), 0u8..15), |(m, counter)| {
+            let f = m.encode(&ids, counter);
+            let msg = dbc
+                .messages
+                .iter()
+                .find(|d| d.id.raw() == u32::from(f.id))
+                .unwrap_or_else(|| panic!("no DBC message for 0x{:03X}", f.id));
+            prop_assert_eq!(msg.size, u64::from(f.len), "{} length", &msg.name);
+            seen.borrow_mut().insert(msg.name.clone());
+            let by_name = |n: &str| {
+                msg.signals
+                    .iter()
+                    .find(|s| s.name == n)
+                    .expect("signal in DBC")
+            };
+            prop_assert_eq!(dbc_raw(by_name("CRC"), &f.data), i64::from(f.data[0]));
+            prop_assert_eq!(dbc_raw(by_name("Counter"), &f.data), i64::from(counter));
+            let expected = expected_signals(&m);
+            // every DBC signal is accounted for, and decodes to the Rust value
+            prop_assert_eq!(
+                msg.signals.len(),
+                expected.len() + 2,
+                "{} signal count",
+                &msg.name
+            );
+            for (name, want) in expected {
+                let s = by_name(&name);
+                let got = dbc_raw(s, &f.data) as f64 * s.factor + s.offset;
+                prop_assert!(
+                    (got - want).abs() <= 1e-9 * want.abs().max(1.0),
+                    "{}.{}: {} vs {}",
+                    msg.name,
+                    name,
+                    got,
+                    want
+                );
+            }
+            Ok(())
+        })
+        .expect("DBC and Rust encodings agree");
+    let seen = seen.into_inner();
+    assert_eq!(
+        seen.len(),
+        dbc.messages.len(),
+        "every DBC message exercised: {seen:?}"
+    );
+}
+
+#[test]
+fn when_frame_is_wrong_expect_the_specific_error() {
+    let ids = NodeIds::default();
+    let good = Message::Command(Command::EnableOperation).encode(&ids, 3);
+    let mut long = good;
+    long.len = 8;
+    assert!(matches!(
+        Message::decode(&ids, &long),
+        Err(DecodeError::Length { expected: 4, .. })
+    ));
+    let foreign = RawFrame::new(0x123, &[0; 8]).expect("frame");
+    assert_eq!(
+        Message::decode(&ids, &foreign),
+        Err(DecodeError::UnknownId(0x123))
+    );
+    // a well-protected frame with a command code the protocol does not define
+    let mut bad = good;
+    bad.data[2] = 99;
+    can_protocol::e2e::protect(bad.id, 3, &mut bad.data[..4]);
+    assert!(matches!(
+        Message::decode(&ids, &bad),
+        Err(DecodeError::Value {
+            field: "command",
+            raw: 99,
+            ..
+        })
+    ));
+    // reserved bits set, CRC recomputed
+    let mut res = Message::Setpoint {
+        group: 0,
+        q: [Position::default(); 2],
+    }
+    .encode(&ids, 0);
+    res.data[1] |= 0x80;
+    can_protocol::e2e::protect(res.id, 0, &mut res.data);
+    assert_eq!(
+        Message::decode(&ids, &res),
+        Err(DecodeError::Reserved { id: res.id })
+    );
+    // counter 15
+    let mut c15 = good;
+    c15.data[1] = (c15.data[1] & 0xF0) | 0x0F;
+    c15.data[0] = can_protocol::e2e::frame_crc(c15.id, c15.payload());
+    assert_eq!(
+        Message::decode(&ids, &c15),
+        Err(DecodeError::Counter { id: good.id })
+    );
+}
+
+#[test]
+fn when_position_in_radians_expect_10_urad_rounding_and_2700_deg_range() {
+    let r = 2700f64.to_radians();
+    assert!(Position::from_rad(r).is_some() && Position::from_rad(-r).is_some());
+    assert_eq!(
+        Position::from_rad(1.234_564_9).map(Position::raw),
+        Some(123_456)
+    );
+    assert_eq!(Position::from_rad(f64::NAN), None);
+    assert_eq!(Position::from_rad(100.0), None);
+}
