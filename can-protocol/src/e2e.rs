@@ -225,7 +225,7 @@ mod tests {
     #[test]
     fn when_counter_steps_expect_ok_lost_repeated_wrong_sequence() {
         let mut c = Checker::new(3, None);
-        let mut frame = |ctr: u8| {
+        let frame = |ctr: u8| {
             let mut p = [0u8, 0, 1, 2, 3, 4, 5, 6];
             protect(0x182, ctr, &mut p);
             p
