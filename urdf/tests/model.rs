@@ -1,0 +1,237 @@
+//! The Smart5 URDF against Comau's published figures, and the loader against bad files.
+
+use smart5_urdf::{RobotModel, UrdfError, model::generate_urdf};
+
+fn deg(q: [f64; 6]) -> [f64; 6] {
+    q.map(f64::to_radians)
+}
+
+#[test]
+fn committed_urdf_is_what_the_generator_writes() {
+    assert_eq!(
+        smart5_urdf::SMART5_URDF,
+        generate_urdf(),
+        "urdf/comau_smart5_six.urdf is stale: run `cargo run -p smart5-urdf --example generate`"
+    );
+}
+
+#[test]
+fn when_comau_work_envelope_rows_expect_wrist_centre_within_0_1_mm() {
+    // (X, Z, A2, A3) from Comau's work-envelope table, mm and degrees
+    let rows = [
+        (345.85, 308.45, 30.0, -170.0),
+        (-192.03, -377.77, 155.0, -100.0),
+        (678.27, -682.88, 155.0, -11.36),
+        (-1095.24, 558.94, -85.0, -11.36),
+        (-1093.69, 428.31, -85.0, 0.0),
+    ];
+    let robot = RobotModel::smart5();
+    for (x, z, a2, a3) in rows {
+        let w = robot
+            .wrist_centre(&deg([0.0, a2, a3, 0.0, 0.0, 0.0]))
+            .expect("fk")
+            * 1000.0;
+        assert!(
+            (w.x - x).abs() < 0.1 && (w.z - z).abs() < 0.1 && w.y.abs() < 1e-9,
+            "A2={a2} A3={a3}: {w:?} vs ({x}, {z})"
+        );
+    }
+}
+
+#[test]
+fn when_zero_pose_expect_flange_at_20_0_1782_07_mm() {
+    let f = RobotModel::smart5()
+        .flange(&[0.0; 6])
+        .expect("fk")
+        .translation
+        .vector
+        * 1000.0;
+    assert!(
+        (f.x - 20.0).abs() < 0.01 && f.y.abs() < 0.01 && (f.z - 1782.07).abs() < 0.01,
+        "{f:?}"
+    );
+}
+
+#[test]
+fn when_calibration_pose_expect_wrist_and_flange_and_tool_down() {
+    let robot = RobotModel::smart5();
+    let q = deg([0.0, 0.0, -90.0, 0.0, 90.0, 0.0]);
+    let w = robot.wrist_centre(&q).expect("fk") * 1000.0;
+    assert!(
+        (w.x - 797.07).abs() < 0.01 && (w.z - 1170.0).abs() < 0.01,
+        "{w:?}"
+    );
+    let f = robot.flange(&q).expect("fk");
+    let p = f.translation.vector * 1000.0;
+    assert!(
+        (p.x - 797.07).abs() < 0.01 && (p.z - 1075.0).abs() < 0.01,
+        "{p:?}"
+    );
+    let tool_z = f.rotation * nalgebra::Vector3::z();
+    assert!((tool_z.z + 1.0).abs() < 1e-9, "tool points {tool_z:?}");
+}
+
+#[test]
+fn when_full_stretch_expect_1400_mm_horizontal_reach() {
+    let robot = RobotModel::smart5();
+    let stretch = -(130.0f64 / 647.07).atan().to_degrees(); // -11.36 deg
+    let w = robot
+        .wrist_centre(&deg([0.0, 90.0, stretch, 0.0, 0.0, 0.0]))
+        .expect("fk")
+        * 1000.0;
+    assert!((w.x - 1400.0).abs() < 0.1, "{w:?}");
+    // axis 1 positive is clockwise seen from above: +90 deg turns the arm toward -y
+    let w = robot
+        .wrist_centre(&deg([90.0, 90.0, stretch, 0.0, 0.0, 0.0]))
+        .expect("fk")
+        * 1000.0;
+    assert!((w.y + 1400.0).abs() < 0.1, "{w:?}");
+}
+
+#[test]
+fn when_joint_table_read_expect_table_i() {
+    let robot = RobotModel::smart5();
+    let lim = robot.limits();
+    let table = [
+        (-170., 170., 140.),
+        (-85., 155., 160.),
+        (-170., 0., 170.),
+        (-210., 210., 450.),
+        (-130., 130., 375.),
+        (-2700., 2700., 550.),
+    ];
+    assert_eq!(lim.len(), 6);
+    for ((name, l), (lo, hi, v)) in lim.iter().zip(table) {
+        assert!(
+            (l.lower.to_degrees() - lo).abs() < 1e-6 && (l.upper.to_degrees() - hi).abs() < 1e-6,
+            "{name}"
+        );
+        assert!((l.velocity.to_degrees() - v).abs() < 1e-6, "{name}");
+    }
+}
+
+#[test]
+fn print_mass_estimate_against_comau() {
+    let total: f64 = smart5_urdf::mass::estimate()
+        .iter()
+        .map(|(_, i)| i.mass)
+        .sum();
+    println!(
+        "parallelepiped estimate: {total:.1} kg against Comau's 160 kg ({:+.0}%)",
+        (total / 160.0 - 1.0) * 100.0
+    );
+    print!("{}", smart5_urdf::mass::table_markdown());
+    assert!(total > 50.0 && total < 400.0);
+}
+
+fn err(urdf: &str) -> String {
+    match RobotModel::from_urdf_str(urdf) {
+        Ok(_) => panic!("accepted: {urdf}"),
+        Err(e) => e.to_string(),
+    }
+}
+
+const LINKS: &str = r#"<link name="a"/><link name="b"/><link name="c"/>"#;
+
+#[test]
+fn when_urdf_is_bad_expect_error_naming_element_and_problem() {
+    let j = |name: &str, kind: &str, p: &str, c: &str, extra: &str| {
+        format!(
+            r#"<joint name="{name}" type="{kind}"><parent link="{p}"/><child link="{c}"/>{extra}</joint>"#
+        )
+    };
+    let lim = r#"<limit lower="-1" upper="1" velocity="1" effort="1"/>"#;
+    let wrap = |body: String| format!(r#"<robot name="r">{LINKS}{body}</robot>"#);
+
+    let e = err(&wrap(
+        j("j1", "revolute", "a", "b", "") + &j("j2", "fixed", "b", "c", ""),
+    ));
+    assert!(
+        e.contains("joint j1") && e.contains("missing <limit>"),
+        "{e}"
+    );
+
+    let e = err(&wrap(
+        j("j1", "revolute", "a", "zz", lim) + &j("j2", "fixed", "b", "c", ""),
+    ));
+    assert!(
+        e.contains("joint j1") && e.contains("child link zz does not exist"),
+        "{e}"
+    );
+
+    let e = err(&wrap(
+        j("j1", "revolute", "a", "b", r#"<origin xyz="0 nan 0"/>"#)
+            + &j("j2", "fixed", "b", "c", ""),
+    ));
+    assert!(
+        e.contains("joint j1") && e.contains("not a finite number"),
+        "{e}"
+    );
+
+    let e = err(&wrap(
+        j("j1", "fixed", "a", "b", "") + &j("j2", "fixed", "c", "b", ""),
+    ));
+    assert!(
+        e.contains("link b is the child of both joint j1 and joint j2"),
+        "{e}"
+    );
+
+    let e = err(&wrap(j("j1", "fixed", "a", "b", "")));
+    assert!(e.contains("2 roots (a, c)"), "{e}");
+
+    let e = err(&wrap(
+        j("j1", "fixed", "a", "b", "")
+            + &j("j2", "fixed", "b", "c", "")
+            + &j("j3", "fixed", "c", "a", ""),
+    ));
+    assert!(e.contains("loop"), "{e}");
+
+    let e = err(&wrap(
+        j("j1", "screw", "a", "b", "") + &j("j2", "fixed", "b", "c", ""),
+    ));
+    assert!(e.contains("screw") || e.contains("j1"), "{e}");
+
+    let e = err(&wrap(
+        j(
+            "j1",
+            "revolute",
+            "a",
+            "b",
+            r#"<limit lower="1" upper="-1" velocity="1"/>"#,
+        ) + &j("j2", "fixed", "b", "c", ""),
+    ));
+    assert!(
+        e.contains("joint j1") && e.contains("not below upper"),
+        "{e}"
+    );
+
+    assert!(matches!(
+        RobotModel::from_file("/nonexistent.urdf"),
+        Err(UrdfError::Io { .. })
+    ));
+}
+
+#[test]
+fn committed_urdf_passes_check_urdf_when_available() {
+    // check_urdf (liburdfdom-tools) is the ROS parser's own opinion; scripts/test installs it and CI runs it.
+    let out = std::process::Command::new("check_urdf")
+        .arg(smart5_urdf::SMART5_URDF_PATH)
+        .output();
+    match out {
+        Ok(o) => {
+            let text = String::from_utf8_lossy(&o.stdout);
+            println!("{text}");
+            assert!(
+                o.status.success() && text.contains("Successfully Parsed"),
+                "check_urdf failed: {text} {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        Err(e) if std::env::var("CI").is_ok_and(|v| v == "true") => {
+            panic!("check_urdf not runnable in CI: {e}")
+        }
+        Err(e) => eprintln!(
+            "SKIPPED (not in CI): check_urdf not found ({e}); apt-get install liburdfdom-tools"
+        ),
+    }
+}
