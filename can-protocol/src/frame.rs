@@ -170,3 +170,34 @@ impl NodeIds {
         }
     }
 }
+
+impl embedded_can::Frame for RawFrame {
+    fn new(id: impl Into<embedded_can::Id>, data: &[u8]) -> Option<Self> {
+        match id.into() {
+            embedded_can::Id::Standard(s) => RawFrame::new(s.as_raw(), data),
+            embedded_can::Id::Extended(_) => None,
+        }
+    }
+    fn new_remote(_id: impl Into<embedded_can::Id>, _dlc: usize) -> Option<Self> {
+        None
+    }
+    fn is_extended(&self) -> bool {
+        false
+    }
+    fn is_remote_frame(&self) -> bool {
+        false
+    }
+    fn id(&self) -> embedded_can::Id {
+        // RawFrame::new guarantees an 11-bit id; fall back to 0 rather than panic on a hand-built one
+        embedded_can::StandardId::new(self.id & 0x7FF).map_or(
+            embedded_can::Id::Standard(embedded_can::StandardId::ZERO),
+            embedded_can::Id::Standard,
+        )
+    }
+    fn dlc(&self) -> usize {
+        usize::from(self.len.min(8))
+    }
+    fn data(&self) -> &[u8] {
+        self.payload()
+    }
+}

@@ -1,0 +1,442 @@
+//! The control cycle: model input -> GMR -> axes -> limiter -> setpoint frames, plus drive bring-up
+//! and supervision (drive faults, missing feedback, drive restarts, the e-stop input).
+
+use crate::gmr::Gmr;
+use crate::limits::{Active, AxisLimits, Limiter, TABLE_I};
+use can_protocol::e2e::{AliveCounter, Checker, E2eStatus};
+use can_protocol::message::{AXES, Command, DriveState, NmtState, Position};
+use can_protocol::{DecodeError, Function, Message, NodeIds, RawFrame};
+use embedded_hal::digital::InputPin;
+use nalgebra::SVector;
+
+/// Most frames read from the bus in one cycle (keeps the cycle's time bounded).
+pub const MAX_RX_PER_CYCLE: usize = 32;
+
+/// Controller settings.
+#[derive(Clone, Copy, Debug)]
+pub struct Config<const O: usize> {
+    /// Node IDs on the bus.
+    pub ids: NodeIds,
+    /// Control period, s.
+    pub dt: f32,
+    /// Execution duration, s: the model's time span is scaled to it.
+    pub duration: f32,
+    /// Model output `o` drives axis `axes[o]` (0-based).
+    pub axes: [u8; O],
+    /// Positions the axes the model does not drive are brought to and held at, rad.
+    pub hold: [f32; AXES],
+    /// Limits (Table I, with acceleration limits).
+    pub limits: [AxisLimits; AXES],
+    /// Stop after this many cycles without a complete feedback set.
+    pub feedback_timeout_cycles: u32,
+    /// The e-stop input is active when low (the usual normally-closed wiring).
+    pub estop_active_low: bool,
+    /// Send a heartbeat every this many cycles (0: never).
+    pub heartbeat_every: u32,
+    /// Accepted alive-counter step (AUTOSAR MaxDeltaCounter) for feedback frames.
+    pub max_delta_counter: u8,
+}
+
+impl<const O: usize> Config<O> {
+    /// Defaults: 1 kHz, model outputs on axes 1..=O, the rest held at 0 (axis 3 at -90° and 5 at
+    /// +90°, the calibration pose, if not driven), Table I limits, stop after 3 cycles without feedback.
+    pub fn new(duration: f32) -> Self {
+        let mut axes = [0u8; O];
+        for (o, a) in axes.iter_mut().enumerate() {
+            *a = o as u8;
+        }
+        let mut hold = [0.0; AXES];
+        hold[2] = -core::f32::consts::FRAC_PI_2;
+        hold[4] = core::f32::consts::FRAC_PI_2;
+        Self {
+            ids: NodeIds::default(),
+            dt: 0.001,
+            duration,
+            axes,
+            hold,
+            limits: TABLE_I,
+            feedback_timeout_cycles: 3,
+            estop_active_low: true,
+            heartbeat_every: 100,
+            max_delta_counter: 2,
+        }
+    }
+}
+
+/// Why the controller stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopReason {
+    /// The drive reported a fault (its emergency code and axis).
+    DriveFault {
+        /// CiA emergency code.
+        code: u16,
+        /// Axis 1..=6, 0 if none.
+        axis: u8,
+    },
+    /// No complete, valid feedback for too many cycles.
+    FeedbackLost,
+    /// The drive sent a boot-up heartbeat or left Operation enabled by itself: it restarted.
+    DriveRestarted,
+    /// The e-stop input is active.
+    EStop,
+    /// The drive's actual position at start is outside the range (or the configuration is invalid).
+    BadStart,
+}
+
+/// Where the controller is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Bringing the drive to Operation enabled.
+    Startup,
+    /// Following the model.
+    Running,
+    /// Past the end of the trajectory, holding its last setpoint.
+    Finished,
+    /// Stopped; a quick stop has been commanded.
+    Stopped(StopReason),
+}
+
+/// Counts of what was received, for supervision and traces.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RxStats {
+    /// Usable frames.
+    pub ok: u32,
+    /// Frames lost (from counter gaps).
+    pub lost: u32,
+    /// Repeated frames.
+    pub repeated: u32,
+    /// Wrong sequence.
+    pub wrong_sequence: u32,
+    /// CRC mismatches.
+    pub crc: u32,
+    /// Other malformed frames (length, reserved bits, values).
+    pub malformed: u32,
+    /// Frames with identifiers foreign to the protocol (never acted on).
+    pub foreign: u32,
+    /// Frames that could not be sent (bus busy).
+    pub tx_dropped: u32,
+}
+
+/// What one cycle did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepReport {
+    /// Cycle number since start.
+    pub cycle: u32,
+    /// Phase after this cycle.
+    pub phase: Phase,
+    /// Setpoints sent this cycle (raw wire units), if any.
+    pub setpoint: Option<[Position; AXES]>,
+    /// Which limits shaped each axis's setpoint.
+    pub active: [Active; AXES],
+    /// The model query was out of distribution.
+    pub out_of_distribution: bool,
+}
+
+/// The controller core, generic over the model size (`K` components, 1 input: time, `O` outputs).
+pub struct Controller<const K: usize, const O: usize> {
+    cfg: Config<O>,
+    gmr: Gmr<K, 1, O>,
+    phase: Phase,
+    limiter: Option<Limiter<AXES>>,
+    cycle: u32,
+    run_cycle: u32,
+    counters: [AliveCounter; 16],
+    fb_check: [Checker; 3],
+    fb_q: [Position; AXES],
+    fb_fresh: [bool; 3],
+    cycles_without_feedback: u32,
+    drive_state: Option<DriveState>,
+    last_fault: (u16, u8),
+    last_command_cycle: Option<u32>,
+    stats: RxStats,
+}
+
+fn counter_slot(f: Function) -> usize {
+    f as usize & 0xF
+}
+
+impl<const K: usize, const O: usize> Controller<K, O> {
+    /// A controller for `gmr` with `cfg`.
+    pub fn new(gmr: Gmr<K, 1, O>, cfg: Config<O>) -> Self {
+        let ck = Checker::new(cfg.max_delta_counter, None);
+        Self {
+            cfg,
+            gmr,
+            phase: Phase::Startup,
+            limiter: None,
+            cycle: 0,
+            run_cycle: 0,
+            counters: [AliveCounter::default(); 16],
+            fb_check: [ck; 3],
+            fb_q: [Position::default(); AXES],
+            fb_fresh: [false; 3],
+            cycles_without_feedback: 0,
+            drive_state: None,
+            last_fault: (0, 0),
+            last_command_cycle: None,
+            stats: RxStats::default(),
+        }
+    }
+
+    /// The phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+    /// Receive statistics.
+    pub fn stats(&self) -> RxStats {
+        self.stats
+    }
+    /// The drive state last reported.
+    pub fn drive_state(&self) -> Option<DriveState> {
+        self.drive_state
+    }
+    /// The last complete feedback positions.
+    pub fn feedback(&self) -> [Position; AXES] {
+        self.fb_q
+    }
+
+    fn send<C: embedded_can::nb::Can>(&mut self, can: &mut C, m: &Message) {
+        let slot = counter_slot(m.function());
+        let ctr = self.counters[slot].advance();
+        let raw = m.encode(&self.cfg.ids, ctr);
+        let Some(frame) = raw.to_can::<C::Frame>() else {
+            return;
+        };
+        if can.transmit(&frame).is_err() {
+            self.stats.tx_dropped += 1;
+        }
+    }
+
+    fn on_frame(&mut self, raw: &RawFrame) {
+        match Message::decode(&self.cfg.ids, raw) {
+            Ok((msg, _)) => {
+                let group = match msg {
+                    Message::Feedback { group, .. } => Some(usize::from(group)),
+                    _ => None,
+                };
+                if let Some(g) = group {
+                    match self.fb_check[g.min(2)].check(raw.id, raw.payload(), None) {
+                        E2eStatus::Repeated => {
+                            self.stats.repeated += 1;
+                            return;
+                        }
+                        E2eStatus::WrongSequence => {
+                            self.stats.wrong_sequence += 1;
+                            return;
+                        }
+                        E2eStatus::Lost(n) => self.stats.lost += u32::from(n),
+                        _ => {}
+                    }
+                }
+                self.stats.ok += 1;
+                match msg {
+                    Message::Feedback { group, q, state } => {
+                        let g = usize::from(group.min(2));
+                        self.fb_q[2 * g] = q[0];
+                        self.fb_q[2 * g + 1] = q[1];
+                        self.fb_fresh[g] = true;
+                        self.drive_state = Some(state);
+                    }
+                    Message::Status(s) => {
+                        self.drive_state = Some(s.state);
+                        if matches!(s.state, DriveState::Fault | DriveState::FaultReactionActive) {
+                            self.last_fault = (s.fault_code, s.fault_axis);
+                        }
+                    }
+                    Message::Heartbeat {
+                        controller: false,
+                        state: NmtState::BootUp,
+                    } => {
+                        if matches!(self.phase, Phase::Running | Phase::Finished) {
+                            self.stop(StopReason::DriveRestarted);
+                        }
+                        for c in &mut self.fb_check {
+                            c.reset();
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            Err(
+                DecodeError::UnknownId(_)
+                | DecodeError::ExtendedId(_)
+                | DecodeError::RemoteFrame(_),
+            ) => self.stats.foreign += 1,
+            Err(DecodeError::Crc { .. }) => self.stats.crc += 1,
+            Err(_) => self.stats.malformed += 1,
+        }
+    }
+
+    fn stop(&mut self, why: StopReason) {
+        if !matches!(self.phase, Phase::Stopped(_)) {
+            self.phase = Phase::Stopped(why);
+            self.last_command_cycle = None;
+        }
+    }
+
+    /// One control cycle: read what the bus has, supervise, compute and send this cycle's frames.
+    pub fn step<C, P>(&mut self, can: &mut C, estop: &mut P) -> StepReport
+    where
+        C: embedded_can::nb::Can,
+        P: InputPin,
+    {
+        for _ in 0..MAX_RX_PER_CYCLE {
+            match can.receive() {
+                Ok(f) => match RawFrame::from_can(&f) {
+                    Ok(raw) => self.on_frame(&raw),
+                    Err(_) => self.stats.foreign += 1,
+                },
+                Err(_) => break,
+            }
+        }
+        let complete = self.fb_fresh.iter().all(|f| *f);
+        if complete {
+            self.cycles_without_feedback = 0;
+            self.fb_fresh = [false; 3];
+        } else {
+            self.cycles_without_feedback = self.cycles_without_feedback.saturating_add(1);
+        }
+
+        // supervision, most severe first; a pin that cannot be read counts as pressed
+        let pressed = match self.cfg.estop_active_low {
+            true => estop.is_low(),
+            false => estop.is_high(),
+        };
+        if pressed.unwrap_or(true) {
+            self.stop(StopReason::EStop);
+        }
+        if let Some(DriveState::Fault | DriveState::FaultReactionActive) = self.drive_state
+            && !matches!(self.phase, Phase::Startup)
+        {
+            {
+                self.stop(StopReason::DriveFault {
+                    code: self.last_fault.0,
+                    axis: self.last_fault.1,
+                });
+            }
+        }
+        if matches!(self.phase, Phase::Running | Phase::Finished) {
+            if self.cycles_without_feedback > self.cfg.feedback_timeout_cycles {
+                self.stop(StopReason::FeedbackLost);
+            } else if !matches!(self.drive_state, Some(DriveState::OperationEnabled)) {
+                self.stop(StopReason::DriveRestarted);
+            }
+        }
+
+        let mut report = StepReport {
+            cycle: self.cycle,
+            phase: self.phase,
+            setpoint: None,
+            active: [Active::default(); AXES],
+            out_of_distribution: false,
+        };
+        match self.phase {
+            Phase::Startup => self.startup(can, complete),
+            Phase::Running | Phase::Finished => self.run(can, &mut report),
+            Phase::Stopped(_) => {
+                let due = self
+                    .last_command_cycle
+                    .is_none_or(|c| self.cycle.wrapping_sub(c) >= 10);
+                if due {
+                    self.send(can, &Message::Command(Command::QuickStop));
+                    self.last_command_cycle = Some(self.cycle);
+                }
+            }
+        }
+        if self.cfg.heartbeat_every > 0 && self.cycle.is_multiple_of(self.cfg.heartbeat_every) {
+            let state = if matches!(self.phase, Phase::Stopped(_)) {
+                NmtState::Stopped
+            } else {
+                NmtState::Operational
+            };
+            self.send(
+                can,
+                &Message::Heartbeat {
+                    controller: true,
+                    state,
+                },
+            );
+        }
+        report.phase = self.phase;
+        self.cycle = self.cycle.wrapping_add(1);
+        report
+    }
+
+    fn startup<C: embedded_can::nb::Can>(&mut self, can: &mut C, feedback_complete: bool) {
+        let cmd = match self.drive_state {
+            None | Some(DriveState::NotReadyToSwitchOn) => None,
+            Some(DriveState::Fault) => Some(Command::FaultReset),
+            Some(DriveState::FaultReactionActive) => None,
+            Some(DriveState::SwitchOnDisabled) | Some(DriveState::QuickStopActive) => {
+                Some(Command::Shutdown)
+            }
+            Some(DriveState::ReadyToSwitchOn) => Some(Command::SwitchOn),
+            Some(DriveState::SwitchedOn) => Some(Command::EnableOperation),
+            Some(DriveState::OperationEnabled) => {
+                if feedback_complete {
+                    let q0 = self.fb_q.map(|p| p.rad() as f32);
+                    match Limiter::new(self.cfg.limits, q0) {
+                        Ok(l) => {
+                            self.limiter = Some(l);
+                            self.phase = Phase::Running;
+                            self.run_cycle = 0;
+                        }
+                        Err(_) => self.stop(StopReason::BadStart),
+                    }
+                }
+                None
+            }
+        };
+        if let Some(cmd) = cmd {
+            // one command per state change, repeated every 10 cycles while the drive has not moved on
+            let due = self
+                .last_command_cycle
+                .is_none_or(|c| self.cycle.wrapping_sub(c) >= 10);
+            if due {
+                self.send(can, &Message::Command(cmd));
+                self.last_command_cycle = Some(self.cycle);
+            }
+        } else {
+            self.last_command_cycle = None;
+        }
+    }
+
+    fn run<C: embedded_can::nb::Can>(&mut self, can: &mut C, report: &mut StepReport) {
+        let Some(limiter) = self.limiter.as_mut() else {
+            return;
+        };
+        let (t0, t1) = self.gmr.time_span();
+        let t = self.run_cycle as f32 * self.cfg.dt;
+        let frac = if self.cfg.duration > 0.0 {
+            t / self.cfg.duration
+        } else {
+            1.0
+        };
+        let x = t0 + libm::fminf(frac, 1.0) * (t1 - t0);
+        if frac >= 1.0 {
+            self.phase = Phase::Finished;
+        }
+        let mut desired = self.cfg.hold;
+        if let Ok(out) = self.gmr.eval(&SVector::<f32, 1>::new(x)) {
+            report.out_of_distribution = !out.in_distribution;
+            for (o, &axis) in self.cfg.axes.iter().enumerate() {
+                if let Some(d) = desired.get_mut(usize::from(axis)) {
+                    *d = out.mean[o];
+                }
+            }
+        }
+        let q = match limiter.step(&desired, self.cfg.dt) {
+            Ok((q, active)) => {
+                report.active = active;
+                q
+            }
+            Err(_) => limiter.setpoint(),
+        };
+        let pos = q.map(|v| Position::from_rad(f64::from(v)).unwrap_or_default());
+        for m in Message::setpoints(&pos) {
+            self.send(can, &m);
+        }
+        report.setpoint = Some(pos);
+        self.run_cycle = self.run_cycle.saturating_add(1);
+    }
+}

@@ -1,0 +1,279 @@
+//! Table I limits and the per-cycle limiter that turns a desired position into a safe setpoint.
+//!
+//! The limits come from the project's URDF (`urdf/comau_smart5_six.urdf`), turned into [`TABLE_I`] at
+//! build time; acceleration limits are not published by Comau and default to `2 v_max` ("0 to max
+//! speed in 500 ms"), configurable.
+//!
+//! Each cycle, per axis, from the previous setpoint `q` and velocity `v` (both the limiter's own):
+//!
+//! ```text
+//! v_des   = (q_des - q) / dt
+//! v_brake = a (sqrt(dt^2 + 2 (bound - q) / a) - dt)   fastest speed toward a bound from which a stop
+//!                                                     at deceleration a still ends at the bound:
+//!                                                     v dt + v^2 / (2a) <= bound - q
+//! window  = [max(-v_max, v - a dt, -v_brake_lower), min(v_max, v + a dt, v_brake_upper)]
+//! v'      = clamp(v_des, window);  q' = clamp(q + v' dt, lower, upper)
+//! ```
+//!
+//! Range and speed are hard limits; the acceleration window is dropped only if it and the braking
+//! window do not intersect (it never is when the limiter is the only source of setpoints).
+
+include!(concat!(env!("OUT_DIR"), "/table_i.rs"));
+
+/// Limits of one axis (rad, rad/s, rad/s²).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisLimits {
+    /// Lower position limit.
+    pub lower: f32,
+    /// Upper position limit.
+    pub upper: f32,
+    /// Maximum speed.
+    pub v_max: f32,
+    /// Acceleration (and braking deceleration) limit.
+    pub a_max: f32,
+}
+
+impl AxisLimits {
+    /// Whether the limits are usable: finite, lower < upper, positive speed and acceleration.
+    pub fn valid(&self) -> bool {
+        [self.lower, self.upper, self.v_max, self.a_max]
+            .iter()
+            .all(|v| v.is_finite())
+            && self.lower < self.upper
+            && self.v_max > 0.0
+            && self.a_max > 0.0
+    }
+
+    /// Largest speed toward a bound `dist >= 0` away that still allows stopping there.
+    fn braking_speed(&self, dist: f32, dt: f32) -> f32 {
+        if dist <= 0.0 {
+            return 0.0;
+        }
+        let a = self.a_max;
+        libm::fmaxf(0.0, a * (libm::sqrtf(dt * dt + 2.0 * dist / a) - dt))
+    }
+}
+
+/// Which limit shaped an axis's setpoint this cycle (bit flags).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct Active(pub u8);
+
+impl Active {
+    /// Clamped to the position range.
+    pub const POSITION: u8 = 1;
+    /// Clamped to the maximum speed.
+    pub const VELOCITY: u8 = 2;
+    /// Clamped by the acceleration limit.
+    pub const ACCELERATION: u8 = 4;
+    /// Slowed to be able to stop at a range boundary.
+    pub const BRAKING: u8 = 8;
+    /// Whether any limit was active.
+    pub fn any(self) -> bool {
+        self.0 != 0
+    }
+}
+
+/// Why a cycle's input was refused (the last safe setpoint is held).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LimitError {
+    /// A desired position is NaN or infinite (axis index 0..=5).
+    NonFiniteTarget {
+        /// Axis index.
+        axis: usize,
+    },
+    /// dt is zero, negative or not finite.
+    BadDt,
+    /// A start position outside the range, or limits that are not valid.
+    BadStart {
+        /// Axis index.
+        axis: usize,
+    },
+}
+
+/// The per-cycle limiter for `N` axes.
+#[derive(Clone, Debug)]
+pub struct Limiter<const N: usize> {
+    limits: [AxisLimits; N],
+    q: [f32; N],
+    v: [f32; N],
+}
+
+impl<const N: usize> Limiter<N> {
+    /// Start at rest at `q0`, which must be inside the range.
+    pub fn new(limits: [AxisLimits; N], q0: [f32; N]) -> Result<Self, LimitError> {
+        for (axis, (l, q)) in limits.iter().zip(q0).enumerate() {
+            if !l.valid() || !q.is_finite() || q < l.lower || q > l.upper {
+                return Err(LimitError::BadStart { axis });
+            }
+        }
+        Ok(Self {
+            limits,
+            q: q0,
+            v: [0.0; N],
+        })
+    }
+
+    /// The last safe setpoint.
+    pub fn setpoint(&self) -> [f32; N] {
+        self.q
+    }
+
+    /// The limiter's velocity (of the last setpoint step).
+    pub fn velocity(&self) -> [f32; N] {
+        self.v
+    }
+
+    /// The limits in force.
+    pub fn limits(&self) -> &[AxisLimits; N] {
+        &self.limits
+    }
+
+    /// One cycle: the safe setpoint for `desired`, and which limits were active per axis. On error
+    /// the previous setpoint is kept (velocity set to zero) and returned by [`Limiter::setpoint`].
+    pub fn step(
+        &mut self,
+        desired: &[f32; N],
+        dt: f32,
+    ) -> Result<([f32; N], [Active; N]), LimitError> {
+        if !dt.is_finite() || dt <= 0.0 {
+            self.v = [0.0; N];
+            return Err(LimitError::BadDt);
+        }
+        if let Some(axis) = desired.iter().position(|d| !d.is_finite()) {
+            self.v = [0.0; N];
+            return Err(LimitError::NonFiniteTarget { axis });
+        }
+        let mut active = [Active::default(); N];
+        for j in 0..N {
+            let l = self.limits[j];
+            let (q, v) = (self.q[j], self.v[j]);
+            let mut flags = 0;
+            let target = if desired[j] > l.upper {
+                flags |= Active::POSITION;
+                l.upper
+            } else if desired[j] < l.lower {
+                flags |= Active::POSITION;
+                l.lower
+            } else {
+                desired[j]
+            };
+            let v_des = (target - q) / dt;
+            let up_brake = l.braking_speed(l.upper - q, dt);
+            let down_brake = l.braking_speed(q - l.lower, dt);
+            let (acc_lo, acc_hi) = (v - l.a_max * dt, v + l.a_max * dt);
+            let hard_lo = libm::fmaxf(-l.v_max, -down_brake);
+            let hard_hi = libm::fminf(l.v_max, up_brake);
+            let (mut lo, mut hi) = (libm::fmaxf(hard_lo, acc_lo), libm::fminf(hard_hi, acc_hi));
+            if lo > hi {
+                // acceleration window outside the braking window: braking wins
+                lo = hard_lo;
+                hi = hard_hi;
+            }
+            let mut v_new = v_des;
+            if v_new > hi {
+                v_new = hi;
+                flags |= if hi == l.v_max {
+                    Active::VELOCITY
+                } else if hi == up_brake {
+                    Active::BRAKING
+                } else {
+                    Active::ACCELERATION
+                };
+            } else if v_new < lo {
+                v_new = lo;
+                flags |= if lo == -l.v_max {
+                    Active::VELOCITY
+                } else if lo == -down_brake {
+                    Active::BRAKING
+                } else {
+                    Active::ACCELERATION
+                };
+            }
+            let mut q_new = q + v_new * dt;
+            // guard the hard limits against rounding: range, and the step of at most v_max dt
+            let max_step = l.v_max * dt;
+            if q_new - q > max_step {
+                q_new = q + max_step;
+            } else if q - q_new > max_step {
+                q_new = q - max_step;
+            }
+            q_new = libm::fminf(l.upper, libm::fmaxf(l.lower, q_new));
+            self.v[j] = (q_new - q) / dt;
+            self.q[j] = q_new;
+            active[j] = Active(flags);
+        }
+        Ok((self.q, active))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const AX: AxisLimits = AxisLimits {
+        lower: -1.0,
+        upper: 1.0,
+        v_max: 2.0,
+        a_max: 10.0,
+    };
+
+    #[test]
+    fn table_i_matches_the_data_sheet() {
+        let deg = |d: f32| d.to_radians();
+        assert!((TABLE_I[0].upper - deg(170.0)).abs() < 1e-6);
+        assert!((TABLE_I[2].lower - deg(-170.0)).abs() < 1e-6 && TABLE_I[2].upper == 0.0);
+        assert!((TABLE_I[5].v_max - deg(550.0)).abs() < 1e-5);
+        assert!((TABLE_I[1].a_max - 2.0 * deg(160.0)).abs() < 1e-5);
+    }
+
+    #[test]
+    fn when_target_far_expect_speed_ramps_by_a_dt_then_caps_at_v_max() {
+        let mut l = Limiter::new([AX], [0.0]).expect("start");
+        let dt = 0.01;
+        let (q, a) = l.step(&[0.9], dt).expect("step");
+        assert!((q[0] - 10.0 * dt * dt).abs() < 1e-7); // v = a dt after one cycle
+        assert_eq!(a[0], Active(Active::ACCELERATION));
+        for _ in 0..30 {
+            l.step(&[0.9], dt).expect("step");
+        }
+        assert!(l.velocity()[0] <= 2.0 + 1e-5);
+    }
+
+    #[test]
+    fn when_nan_or_bad_dt_expect_error_and_setpoint_held() {
+        let mut l = Limiter::new([AX], [0.5]).expect("start");
+        l.step(&[0.6], 0.01).expect("step");
+        let held = l.setpoint();
+        assert_eq!(
+            l.step(&[f32::NAN], 0.01),
+            Err(LimitError::NonFiniteTarget { axis: 0 })
+        );
+        assert_eq!(l.step(&[0.7], 0.0), Err(LimitError::BadDt));
+        assert_eq!(l.step(&[0.7], f32::INFINITY), Err(LimitError::BadDt));
+        assert_eq!(l.setpoint(), held);
+    }
+
+    #[test]
+    fn when_target_beyond_range_expect_stop_at_bound_without_overshoot() {
+        let mut l = Limiter::new([AX], [0.0]).expect("start");
+        let dt = 0.001;
+        let mut last = 0.0;
+        for _ in 0..5000 {
+            let (q, _) = l.step(&[5.0], dt).expect("step");
+            assert!(q[0] <= 1.0);
+            // stopping distance never exceeds the distance left: v^2 / (2a) <= upper - q (+ rounding)
+            let v = l.velocity()[0];
+            assert!(v * v / 20.0 <= 1.0 - q[0] + 1e-4, "v={v} q={}", q[0]);
+            last = q[0];
+        }
+        assert!((last - 1.0).abs() < 1e-3 && l.velocity()[0].abs() < 1e-2);
+    }
+
+    #[test]
+    fn when_start_outside_range_expect_error() {
+        assert_eq!(
+            Limiter::new([AX], [1.5]).err(),
+            Some(LimitError::BadStart { axis: 0 })
+        );
+    }
+}

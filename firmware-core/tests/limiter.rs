@@ -1,0 +1,98 @@
+//! Property tests of the limiter: whatever the desired trajectory, finite or not, the setpoints stay
+//! in the range, step at most v_max dt, contain no NaN, and braking never overshoots a boundary.
+
+use firmware_core::limits::{AxisLimits, Limiter, TABLE_I};
+use proptest::prelude::*;
+
+fn desired_value() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        8 => -60.0f32..60.0,
+        1 => Just(f32::NAN),
+        1 => Just(f32::INFINITY),
+        1 => Just(f32::NEG_INFINITY),
+        1 => any::<f32>(),
+    ]
+}
+
+fn start() -> impl Strategy<Value = [f32; 6]> {
+    proptest::array::uniform6(0.0f32..=1.0).prop_map(|u| {
+        core::array::from_fn(|j| TABLE_I[j].lower + u[j] * (TABLE_I[j].upper - TABLE_I[j].lower))
+    })
+}
+
+/// One ulp-scale allowance for f32 rounding at the positions involved (|q| <= 47.2 rad).
+fn tol(q: f32) -> f32 {
+    4.0 * f32::EPSILON * q.abs().max(1.0)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(10_000))]
+
+    #[test]
+    fn setpoints_stay_in_range_within_speed_and_never_nan(
+        q0 in start(),
+        traj in proptest::collection::vec(proptest::array::uniform6(desired_value()), 1..60),
+        dt in prop_oneof![9 => 0.0005f32..0.02, 1 => Just(0.0f32), 1 => Just(f32::NAN), 1 => Just(-0.001f32)],
+    ) {
+        let mut l = Limiter::new(TABLE_I, q0).expect("start inside");
+        let mut prev = q0;
+        for d in &traj {
+            let _ = l.step(d, dt);
+            let q = l.setpoint();
+            for j in 0..6 {
+                let lim = TABLE_I[j];
+                prop_assert!(q[j].is_finite());
+                prop_assert!(q[j] >= lim.lower && q[j] <= lim.upper, "axis {} at {}", j, q[j]);
+                if dt.is_finite() && dt > 0.0 {
+                    prop_assert!((q[j] - prev[j]).abs() <= lim.v_max * dt + tol(q[j]), "axis {} step {}", j, q[j] - prev[j]);
+                } else {
+                    prop_assert_eq!(q[j], prev[j]); // refused: held
+                }
+            }
+            prev = q;
+        }
+    }
+
+    #[test]
+    fn braking_never_overshoots(
+        u0 in 0.05f32..0.95,
+        toward_upper in any::<bool>(),
+        axis in 0usize..6,
+        dt in 0.0005f32..0.01,
+        a_scale in 0.2f32..5.0,
+    ) {
+        // a desired position far beyond a boundary, held: the setpoint must decelerate and stop at it
+        let mut lim = TABLE_I;
+        lim[axis].a_max *= a_scale;
+        let l0 = lim[axis];
+        let mut q0: [f32; 6] = core::array::from_fn(|j| 0.5 * (lim[j].lower + lim[j].upper));
+        q0[axis] = l0.lower + u0 * (l0.upper - l0.lower);
+        let mut l = Limiter::new(lim, q0).expect("start");
+        let mut d = q0;
+        d[axis] = if toward_upper { l0.upper + 10.0 } else { l0.lower - 10.0 };
+        let cycles = ((l0.upper - l0.lower) / (l0.v_max * dt) + 2.0 * l0.v_max / (l0.a_max * dt)) as usize + 10;
+        for _ in 0..cycles.min(200_000) {
+            let _ = l.step(&d, dt);
+            let q = l.setpoint()[axis];
+            let v = l.velocity()[axis];
+            let room = if toward_upper { l0.upper - q } else { q - l0.lower };
+            prop_assert!(room >= 0.0);
+            // the stopping distance at deceleration a never exceeds the room left; f32 positions near
+            // 47 rad resolve 3.8 urad, so a step's velocity is known to tol(q)/dt: allow for that
+            let dv = tol(q) / dt;
+            prop_assert!(v * v / (2.0 * l0.a_max) <= room + v.abs() * dv / l0.a_max + tol(q), "v={} room={}", v, room);
+        }
+    }
+}
+
+#[test]
+fn when_limits_invalid_expect_bad_start() {
+    let mut lim = TABLE_I;
+    lim[0] = AxisLimits {
+        lower: 1.0,
+        upper: -1.0,
+        v_max: 1.0,
+        a_max: 1.0,
+    };
+    assert!(Limiter::new(lim, [0.0; 6]).is_err());
+}
