@@ -17,9 +17,6 @@
 //! from every component that every `log p_k` underflows still gets a defined, finite answer — the
 //! output mean of the nearest component — with `log_density = -inf` and `in_distribution = false`.
 
-// Index loops over several per-component arrays at once read more plainly than zipped iterators.
-#![allow(clippy::needless_range_loop)]
-
 use crate::model::{self, ModelError};
 use nalgebra::{SMatrix, SVector};
 
