@@ -17,6 +17,7 @@ pub mod gmr;
 pub mod limits;
 pub mod loopback;
 pub mod model;
+pub mod selftest;
 
 pub use controller::{Config, Controller, Phase, StepReport, StopReason};
 pub use gmr::{Gmr, GmrCovariance, GmrOutput};

@@ -1,0 +1,164 @@
+//! The controller core on an emulated Cortex-M4 (QEMU `mps2-an386`), and the same program on the host.
+//!
+//! Both builds run `firmware_core::selftest` — the controller with a fixed model against a loopback
+//! bus — and print one line per cycle with the six setpoints in raw wire units, so the two streams can
+//! be compared bit for bit (`tests/m4_matches_host.rs`). The M4 build also prints, not asserts, the
+//! instructions per control step and per GMR evaluation (K = 4, 8, 12) counted with SysTick under
+//! `-icount shift=0` (one tick per 40 instructions), and the static RAM of the image.
+#![cfg_attr(target_os = "none", no_std, no_main)]
+
+/// Cycles the self-test runs.
+const CYCLES: u32 = 3200;
+
+fn line(r: &firmware_core::StepReport, mut out: impl FnMut(core::fmt::Arguments<'_>)) {
+    if let Some(q) = r.setpoint {
+        out(format_args!(
+            "{} {} {} {} {} {} {} {:02x}{:02x}{:02x}\n",
+            r.cycle,
+            q[0].raw(),
+            q[1].raw(),
+            q[2].raw(),
+            q[3].raw(),
+            q[4].raw(),
+            q[5].raw(),
+            r.active[0].0,
+            r.active[1].0,
+            r.active[2].0
+        ));
+    }
+}
+
+#[cfg(not(target_os = "none"))]
+fn main() {
+    use std::io::Write;
+    let mut s = std::io::stdout().lock();
+    let ok = firmware_core::selftest::run(CYCLES, |r| line(r, |a| drop(s.write_fmt(a))));
+    drop(writeln!(s, "END {}", if ok { "ok" } else { "model-error" }));
+}
+
+#[cfg(target_os = "none")]
+#[allow(unsafe_code)] // cortex-m-rt's entry point, and taking the addresses of linker symbols
+mod m4 {
+    use cortex_m::peripheral::{SYST, syst::SystClkSource};
+    use cortex_m_rt::entry;
+    use cortex_m_semihosting::{debug, hprint, hprintln};
+    use firmware_core::gmr::Gmr;
+    use nalgebra_free::probe_model;
+
+    /// Models for the GMR cost figures, built like the self-test's with K components.
+    mod nalgebra_free {
+        use firmware_core::model::{self, Header};
+        pub fn probe_model<const K: usize>(buf: &mut [u8]) -> usize {
+            let h = Header {
+                magic: model::MAGIC,
+                version: model::VERSION,
+                k: K as u8,
+                i: 1,
+                o: 3,
+                t0: 0.0,
+                t1: 1.0,
+            };
+            let p = 1.0 / K as f32;
+            let vals = (0..K).map(move |_| p).chain((0..K).flat_map(move |k| {
+                let mean = [k as f32 / K as f32, 0.1, 0.2, 0.3];
+                let cov = [
+                    0.02, 0.001, 0.0, 0.0, 0.001, 0.01, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0,
+                    0.0, 0.01,
+                ];
+                mean.into_iter().chain(cov)
+            }));
+            model::encode(&h, vals, buf).unwrap_or(0)
+        }
+    }
+
+    const RELOAD: u32 = 0x00FF_FFFF;
+
+    fn ticks(_syst: &SYST, start: u32) -> u32 {
+        start.wrapping_sub(SYST::get_current()) & RELOAD
+    }
+
+    fn gmr_cost<const K: usize>(syst: &SYST) {
+        let mut buf = [0u8; 2048];
+        let n = probe_model::<K>(&mut buf);
+        let Ok(g) = Gmr::<K, 1, 3>::from_bytes(&buf[..n]) else {
+            hprintln!("GMR K={} model error", K);
+            return;
+        };
+        let reps = 200u32;
+        let start = SYST::get_current();
+        let mut acc = 0.0f32;
+        for i in 0..reps {
+            if let Ok(o) = g.eval(&nalgebra::SVector::<f32, 1>::new(i as f32 / reps as f32)) {
+                acc += o.mean[0];
+            }
+        }
+        let t = ticks(syst, start);
+        hprintln!(
+            "COST gmr_eval K={} I=1 O=3: {} instructions per evaluation (checksum {})",
+            K,
+            t as u64 * 40 / reps as u64,
+            acc
+        );
+    }
+
+    #[entry]
+    fn main() -> ! {
+        let Some(mut p) = cortex_m::Peripherals::take() else {
+            debug::exit(debug::EXIT_FAILURE);
+            loop {}
+        };
+        p.SYST.set_clock_source(SystClkSource::Core);
+        p.SYST.set_reload(RELOAD);
+        p.SYST.clear_current();
+        p.SYST.enable_counter();
+
+        let mut total = 0u64;
+        let mut last = SYST::get_current();
+        let mut steps = 0u64;
+        let ok = firmware_core::selftest::run(super::CYCLES, |r| {
+            // time the step itself, not the printing
+            total += u64::from(ticks(&p.SYST, last));
+            steps += 1;
+            super::line(r, |a| hprint!("{}", a));
+            last = SYST::get_current();
+        });
+        hprintln!("END {}", if ok { "ok" } else { "model-error" });
+        hprintln!(
+            "COST controller_step: {} instructions per step (mean of {} steps, K=4, O=3, loopback bus)",
+            total * 40 / steps.max(1),
+            steps
+        );
+        gmr_cost::<4>(&p.SYST);
+        gmr_cost::<8>(&p.SYST);
+        gmr_cost::<12>(&p.SYST);
+        unsafe extern "C" {
+            static __sdata: u8;
+            static __ebss: u8;
+            static __sidata: u8;
+        }
+        // only addresses are taken
+        let (sdata, ebss, sidata) = (
+            &raw const __sdata as usize,
+            &raw const __ebss as usize,
+            &raw const __sidata as usize,
+        );
+        hprintln!(
+            "MEM static RAM (.data + .bss): {} bytes; flash (.vector_table + .text + .rodata): {} bytes",
+            ebss - sdata,
+            sidata
+        );
+        hprintln!(
+            "MEM controller state: {} bytes",
+            core::mem::size_of::<firmware_core::Controller<4, 3>>()
+        );
+        debug::exit(debug::EXIT_SUCCESS);
+        loop {}
+    }
+
+    #[panic_handler]
+    fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
+        hprintln!("PANIC {}", info);
+        debug::exit(debug::EXIT_FAILURE);
+        loop {}
+    }
+}
