@@ -178,6 +178,10 @@ impl<const K: usize, const O: usize> Controller<K, O> {
         }
     }
 
+    /// The configuration.
+    pub fn config(&self) -> &Config<O> {
+        &self.cfg
+    }
     /// The phase.
     pub fn phase(&self) -> Phase {
         self.phase
@@ -330,19 +334,8 @@ impl<const K: usize, const O: usize> Controller<K, O> {
             active: [Active::default(); AXES],
             out_of_distribution: false,
         };
-        match self.phase {
-            Phase::Startup => self.startup(can, complete),
-            Phase::Running | Phase::Finished => self.run(can, &mut report),
-            Phase::Stopped(_) => {
-                let due = self
-                    .last_command_cycle
-                    .is_none_or(|c| self.cycle.wrapping_sub(c) >= 10);
-                if due {
-                    self.send(can, &Message::Command(Command::QuickStop));
-                    self.last_command_cycle = Some(self.cycle);
-                }
-            }
-        }
+        // the heartbeat goes first: the cycle's last frame is then its setpoint C or command,
+        // which is what a lockstep drive advances on
         if self.cfg.heartbeat_every > 0 && self.cycle.is_multiple_of(self.cfg.heartbeat_every) {
             let state = if matches!(self.phase, Phase::Stopped(_)) {
                 NmtState::Stopped
@@ -357,6 +350,19 @@ impl<const K: usize, const O: usize> Controller<K, O> {
                 },
             );
         }
+        match self.phase {
+            Phase::Startup => self.startup(can, complete),
+            Phase::Running | Phase::Finished => self.run(can, &mut report),
+            Phase::Stopped(_) => {
+                let due = self
+                    .last_command_cycle
+                    .is_none_or(|c| self.cycle.wrapping_sub(c) >= 10);
+                if due {
+                    self.send(can, &Message::Command(Command::QuickStop));
+                    self.last_command_cycle = Some(self.cycle);
+                }
+            }
+        }
         report.phase = self.phase;
         self.cycle = self.cycle.wrapping_add(1);
         report
@@ -364,7 +370,9 @@ impl<const K: usize, const O: usize> Controller<K, O> {
 
     fn startup<C: embedded_can::nb::Can>(&mut self, can: &mut C, feedback_complete: bool) {
         let cmd = match self.drive_state {
-            None | Some(DriveState::NotReadyToSwitchOn) => None,
+            // state unknown (its first report was missed): Shutdown is harmless and makes it answer
+            None => Some(Command::Shutdown),
+            Some(DriveState::NotReadyToSwitchOn) => None,
             Some(DriveState::Fault) => Some(Command::FaultReset),
             Some(DriveState::FaultReactionActive) => None,
             Some(DriveState::SwitchOnDisabled) | Some(DriveState::QuickStopActive) => {

@@ -7,7 +7,7 @@
 //! Each cycle, per axis, from the previous setpoint `q` and velocity `v` (both the limiter's own):
 //!
 //! ```text
-//! v_des   = (q_des - q) / dt
+//! v_des   = sign(e) a (sqrt(dt^2 + 2 |e| / a) - dt),  e = q_des - q   (arrive at rest, no overshoot)
 //! v_brake = a (sqrt(dt^2 + 2 (bound - q) / a) - dt)   fastest speed toward a bound from which a stop
 //!                                                     at deceleration a still ends at the bound:
 //!                                                     v dt + v^2 / (2a) <= bound - q
@@ -157,7 +157,14 @@ impl<const N: usize> Limiter<N> {
             } else {
                 desired[j]
             };
-            let v_des = (target - q) / dt;
+            // approach the target as fast as a stop at a_max exactly there allows: no overshoot, no
+            // bang-bang oscillation around a target that holds still
+            let dist = target - q;
+            let v_des = if dist >= 0.0 {
+                l.braking_speed(dist, dt)
+            } else {
+                -l.braking_speed(-dist, dt)
+            };
             let up_brake = l.braking_speed(l.upper - q, dt);
             let down_brake = l.braking_speed(q - l.lower, dt);
             let (acc_lo, acc_hi) = (v - l.a_max * dt, v + l.a_max * dt);

@@ -23,3 +23,126 @@ fn vcan0_frames_sent_on_one_socket_arrive_on_another() {
     }
     println!("vcan0: {n} frames sent and received through socketcan");
 }
+
+fn smart5_bin() -> std::path::PathBuf {
+    // target/debug/deps/vcan-... -> target/debug/smart5 (scripts/test builds it first)
+    let exe = std::env::current_exe().expect("current exe");
+    let bin = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .expect("target dir")
+        .join("smart5");
+    assert!(
+        bin.exists(),
+        "{} missing: cargo build -p host-sim --bin smart5",
+        bin.display()
+    );
+    bin
+}
+
+fn parse_rad(out: &str, label: &str) -> Vec<f64> {
+    let line = out
+        .lines()
+        .find(|l| l.starts_with(label))
+        .unwrap_or_else(|| panic!("no '{label}' in:\n{out}"));
+    line[label.len()..]
+        .split_whitespace()
+        .map(|v| v.parse().expect("number"))
+        .collect()
+}
+
+fn frames_of(trace: &std::path::Path) -> Vec<String> {
+    std::fs::read_to_string(trace)
+        .expect("trace")
+        .lines()
+        .map(|l| {
+            l.split_whitespace()
+                .nth(2)
+                .expect("frame field")
+                .to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
+    if open_or_skip("vcan0").is_none() {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("smart5-vcan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let bin = smart5_bin();
+    let drive = std::process::Command::new(&bin)
+        .args([
+            "drive",
+            "--iface",
+            "vcan0",
+            "--lockstep",
+            "--idle-exit",
+            "1.5",
+            "--trace",
+        ])
+        .arg(dir.join("drive.log"))
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("start drive");
+    std::thread::sleep(Duration::from_millis(300));
+    let t0 = std::time::Instant::now();
+    let control = std::process::Command::new(&bin)
+        .args([
+            "control",
+            "--iface",
+            "vcan0",
+            "--lockstep",
+            "--duration",
+            "10",
+            "--settle",
+            "2",
+            "--trace",
+        ])
+        .arg(dir.join("control.log"))
+        .output()
+        .expect("run control");
+    let elapsed = t0.elapsed();
+    let drive = drive.wait_with_output().expect("drive exits");
+    let c_out = String::from_utf8_lossy(&control.stdout).to_string();
+    let d_out = String::from_utf8_lossy(&drive.stdout).to_string();
+    println!(
+        "{c_out}{d_out}controller run took {:.2} s of wall time (12 s of control time)",
+        elapsed.as_secs_f64()
+    );
+    assert!(
+        control.status.success() && drive.status.success(),
+        "{}",
+        String::from_utf8_lossy(&control.stderr)
+    );
+    let sp = parse_rad(&c_out, "last setpoint (rad):");
+    let q = parse_rad(&d_out, "drive final position (rad):");
+    for axis in 0..3 {
+        assert!(
+            (sp[axis] - q[axis]).abs() < 1e-3,
+            "axis {}: setpoint {} drive {}",
+            axis + 1,
+            sp[axis],
+            q[axis]
+        );
+    }
+
+    // the same run on the in-process bus gives the same frames
+    let demo = std::process::Command::new(&bin)
+        .args(["demo", "--duration", "10", "--settle", "2", "--out"])
+        .arg(&dir)
+        .output()
+        .expect("run demo");
+    assert!(demo.status.success());
+    let inproc = frames_of(&dir.join("trace.log"));
+    let vcan = frames_of(&dir.join("control.log"));
+    let first_diff = inproc.iter().zip(&vcan).position(|(a, b)| a != b);
+    assert_eq!(first_diff, None, "traces diverge at frame {first_diff:?}");
+    assert_eq!(inproc.len(), vcan.len());
+    println!(
+        "in-process and vcan0 traces identical: {} frames",
+        vcan.len()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

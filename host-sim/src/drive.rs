@@ -1,0 +1,443 @@
+//! The simulated Comau drive: CiA 402 state machine, per-axis servo, supervision, feedback.
+//!
+//! Per axis and control period: a first-order servo of bandwidth `bandwidth_hz` tracks the setpoint,
+//! its speed limited to Table I, its acceleration to `a_max`, and — like a drive's software limit
+//! switches — to a speed from which it can still stop inside the range. Supervision, independent of the
+//! controller's clamping: a setpoint outside the range, a step faster than `v_max dt`, a following error
+//! beyond the window, E2E failures beyond a tolerance, setpoints missing past the watchdog — each leads
+//! to the fault reaction (quick stop at the acceleration limit, then Fault) with its CiA emergency code.
+//! Fault reset recovers.
+
+use can_protocol::e2e::{AliveCounter, Checker, E2eStatus};
+use can_protocol::message::{
+    AXES, Command, DriveState, NmtState, Position, Status, Velocity, fault_code,
+};
+use can_protocol::{DecodeError, Message, NodeIds, RawFrame};
+use firmware_core::limits::{AxisLimits, TABLE_I};
+
+/// Drive settings.
+#[derive(Clone, Copy, Debug)]
+pub struct DriveConfig {
+    /// Node IDs.
+    pub ids: NodeIds,
+    /// Control period, s.
+    pub dt: f64,
+    /// Servo bandwidth, Hz.
+    pub bandwidth_hz: f64,
+    /// Limits (Table I from the URDF; acceleration limits).
+    pub limits: [AxisLimits; AXES],
+    /// Initial pose, rad.
+    pub q0: [f64; AXES],
+    /// Following-error window, rad.
+    pub following_window: f64,
+    /// Consecutive E2E failures tolerated before a fault.
+    pub e2e_tolerance: u32,
+    /// Periods without a complete setpoint set (while enabled) before the watchdog faults.
+    pub watchdog_periods: u32,
+    /// Send status every this many periods (and on every change).
+    pub status_every: u32,
+    /// Send a heartbeat every this many periods.
+    pub heartbeat_every: u32,
+}
+
+/// The drive's physical acceleration limits, rad/s² (the course model's ddq_max in
+/// comau-smart5-six.md); the controller plans with the lower `2 v_max`.
+pub const DRIVE_ACCEL: [f32; AXES] = [20.0, 20.0, 20.0, 35.0, 45.0, 45.0];
+
+impl Default for DriveConfig {
+    fn default() -> Self {
+        let mut limits = TABLE_I;
+        for (l, a) in limits.iter_mut().zip(DRIVE_ACCEL) {
+            l.a_max = a;
+        }
+        Self {
+            ids: NodeIds::default(),
+            dt: 0.001,
+            bandwidth_hz: 15.0,
+            limits,
+            q0: [
+                0.0,
+                0.0,
+                -core::f64::consts::FRAC_PI_2,
+                0.0,
+                core::f64::consts::FRAC_PI_2,
+                0.0,
+            ],
+            following_window: 0.1,
+            e2e_tolerance: 3,
+            watchdog_periods: 5,
+            status_every: 100,
+            heartbeat_every: 100,
+        }
+    }
+}
+
+/// Counts of what the drive received.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DriveStats {
+    /// Valid setpoint frames.
+    pub setpoints: u64,
+    /// E2E or decode failures by kind.
+    pub crc: u64,
+    /// Repeated frames.
+    pub repeated: u64,
+    /// Lost frames (counter gaps).
+    pub lost: u64,
+    /// Wrong sequence.
+    pub wrong_sequence: u64,
+    /// Malformed (length, reserved, values).
+    pub malformed: u64,
+    /// Foreign identifiers (counted, never acted on).
+    pub foreign: u64,
+}
+
+/// The simulated drive.
+pub struct Drive {
+    cfg: DriveConfig,
+    state: DriveState,
+    q: [f64; AXES],
+    v: [f64; AXES],
+    target: [f64; AXES],
+    v_ff: [f64; AXES],
+    last_setpoint: Option<[f64; AXES]>,
+    pending: [Option<[Position; 2]>; 3],
+    checkers: [Checker; 3],
+    consecutive_e2e: u32,
+    periods_without_setpoint: u32,
+    fault: (u16, u8),
+    active_limits: u8,
+    counters: [AliveCounter; 16],
+    period: u64,
+    status_dirty: bool,
+    booted: bool,
+    /// What was received.
+    pub stats: DriveStats,
+}
+
+impl Drive {
+    /// A drive at `cfg.q0` in Switch on disabled.
+    pub fn new(cfg: DriveConfig) -> Self {
+        let q = core::array::from_fn(|j| {
+            cfg.q0[j].clamp(
+                f64::from(cfg.limits[j].lower),
+                f64::from(cfg.limits[j].upper),
+            )
+        });
+        Self {
+            cfg,
+            state: DriveState::SwitchOnDisabled,
+            q,
+            v: [0.0; AXES],
+            target: q,
+            v_ff: [0.0; AXES],
+            last_setpoint: None,
+            pending: [None; 3],
+            checkers: [Checker::new(2, None); 3],
+            consecutive_e2e: 0,
+            periods_without_setpoint: 0,
+            fault: (0, 0),
+            active_limits: 0,
+            counters: [AliveCounter::default(); 16],
+            period: 0,
+            status_dirty: true,
+            booted: false,
+            stats: DriveStats::default(),
+        }
+    }
+
+    /// CiA 402 state.
+    pub fn state(&self) -> DriveState {
+        self.state
+    }
+    /// Actual positions, rad.
+    pub fn position(&self) -> [f64; AXES] {
+        self.q
+    }
+    /// Actual velocities, rad/s.
+    pub fn velocity(&self) -> [f64; AXES] {
+        self.v
+    }
+    /// Active or last fault: (emergency code, axis).
+    pub fn fault(&self) -> (u16, u8) {
+        self.fault
+    }
+
+    fn set_state(&mut self, s: DriveState) {
+        if s != self.state {
+            self.state = s;
+            self.status_dirty = true;
+        }
+    }
+
+    fn raise(&mut self, code: u16, axis: u8) {
+        if matches!(
+            self.state,
+            DriveState::OperationEnabled
+                | DriveState::SwitchedOn
+                | DriveState::ReadyToSwitchOn
+                | DriveState::QuickStopActive
+        ) {
+            self.fault = (code, axis);
+            self.set_state(DriveState::FaultReactionActive);
+        }
+    }
+
+    fn e2e_failure(&mut self) {
+        self.consecutive_e2e += 1;
+        if self.consecutive_e2e > self.cfg.e2e_tolerance {
+            self.raise(fault_code::PROTOCOL, 0);
+        }
+    }
+
+    /// Take one received frame. Returns `true` when it completed a setpoint set (three groups).
+    pub fn on_frame(&mut self, raw: &RawFrame) -> bool {
+        let msg = match Message::decode(&self.cfg.ids, raw) {
+            Ok((m, _)) => m,
+            Err(
+                DecodeError::UnknownId(_)
+                | DecodeError::ExtendedId(_)
+                | DecodeError::RemoteFrame(_),
+            ) => {
+                self.stats.foreign += 1;
+                return false;
+            }
+            Err(DecodeError::Crc { .. }) => {
+                self.stats.crc += 1;
+                self.e2e_failure();
+                return false;
+            }
+            Err(_) => {
+                self.stats.malformed += 1;
+                self.e2e_failure();
+                return false;
+            }
+        };
+        match msg {
+            Message::Command(c) => {
+                self.command(c);
+                false
+            }
+            Message::Setpoint { group, q } => {
+                let g = usize::from(group.min(2));
+                match self.checkers[g].check(raw.id, raw.payload(), None) {
+                    E2eStatus::Repeated => {
+                        self.stats.repeated += 1;
+                        self.e2e_failure();
+                        return false;
+                    }
+                    E2eStatus::WrongSequence => {
+                        self.stats.wrong_sequence += 1;
+                        self.e2e_failure();
+                        return false;
+                    }
+                    E2eStatus::Lost(n) => {
+                        self.stats.lost += u64::from(n);
+                        self.e2e_failure();
+                    }
+                    _ => self.consecutive_e2e = 0,
+                }
+                self.stats.setpoints += 1;
+                self.pending[g] = Some(q);
+                if self.pending.iter().all(Option::is_some) {
+                    let mut sp = [0.0; AXES];
+                    for (g, p) in self.pending.iter().enumerate() {
+                        if let Some(p) = p {
+                            sp[2 * g] = p[0].rad();
+                            sp[2 * g + 1] = p[1].rad();
+                        }
+                    }
+                    self.pending = [None; 3];
+                    self.accept_setpoint(sp);
+                    return true;
+                }
+                false
+            }
+            _ => false,
+        }
+    }
+
+    fn command(&mut self, c: Command) {
+        use DriveState as S;
+        let next = match (c, self.state) {
+            (Command::FaultReset, S::Fault) => {
+                self.fault = (0, 0);
+                S::SwitchOnDisabled
+            }
+            (_, S::Fault | S::FaultReactionActive) => return,
+            (
+                Command::Shutdown,
+                S::SwitchOnDisabled | S::SwitchedOn | S::OperationEnabled | S::ReadyToSwitchOn,
+            ) => S::ReadyToSwitchOn,
+            (Command::SwitchOn, S::ReadyToSwitchOn) => S::SwitchedOn,
+            (Command::EnableOperation, S::SwitchedOn) => {
+                // the servo starts from where the axes are
+                self.target = self.q;
+                self.v_ff = [0.0; AXES];
+                self.last_setpoint = None;
+                self.periods_without_setpoint = 0;
+                S::OperationEnabled
+            }
+            (Command::DisableOperation, S::OperationEnabled) => S::SwitchedOn,
+            (Command::DisableVoltage, _) => S::SwitchOnDisabled,
+            (Command::QuickStop, S::OperationEnabled) => {
+                self.fault = (fault_code::QUICK_STOP, 0);
+                S::QuickStopActive
+            }
+            (Command::QuickStop, S::ReadyToSwitchOn | S::SwitchedOn) => S::SwitchOnDisabled,
+            (_, s) => s,
+        };
+        self.set_state(next);
+    }
+
+    fn accept_setpoint(&mut self, sp: [f64; AXES]) {
+        if self.state != DriveState::OperationEnabled {
+            return;
+        }
+        self.periods_without_setpoint = 0;
+        for j in 0..AXES {
+            let l = self.cfg.limits[j];
+            let (lo, hi) = (f64::from(l.lower), f64::from(l.upper));
+            // the wire resolves 10 urad: allow one unit of rounding
+            let tol = 1.5 * Position::RAD_PER_UNIT;
+            if sp[j] < lo - tol || sp[j] > hi + tol {
+                self.raise(fault_code::POSITION_LIMIT, j as u8 + 1);
+                return;
+            }
+            if let Some(prev) = self.last_setpoint {
+                let step = (sp[j] - prev[j]).abs();
+                if step > f64::from(l.v_max) * self.cfg.dt * (1.0 + 1e-4) + 2.0 * tol {
+                    self.raise(fault_code::SPEED_LIMIT, j as u8 + 1);
+                    return;
+                }
+            }
+        }
+        self.v_ff = match self.last_setpoint {
+            Some(prev) => core::array::from_fn(|j| (sp[j] - prev[j]) / self.cfg.dt),
+            None => [0.0; AXES],
+        };
+        self.last_setpoint = Some(sp);
+        self.target = sp;
+    }
+
+    /// Advance one control period; returns the frames to send (feedback every period; velocities,
+    /// status and heartbeat on their schedules).
+    pub fn advance(&mut self) -> Vec<RawFrame> {
+        let dt = self.cfg.dt;
+        if self.state == DriveState::OperationEnabled {
+            self.periods_without_setpoint += 1;
+            if self.periods_without_setpoint > self.cfg.watchdog_periods {
+                self.raise(fault_code::SETPOINT_TIMEOUT, 0);
+            }
+        }
+        let braking = matches!(
+            self.state,
+            DriveState::QuickStopActive | DriveState::FaultReactionActive
+        );
+        let mut limits_now = 0u8;
+        for j in 0..AXES {
+            let l = self.cfg.limits[j];
+            let (lo, hi, vmax, amax) = (
+                f64::from(l.lower),
+                f64::from(l.upper),
+                f64::from(l.v_max),
+                f64::from(l.a_max),
+            );
+            let v_des = match self.state {
+                DriveState::OperationEnabled => {
+                    let e = self.target[j] - self.q[j];
+                    if e.abs() > self.cfg.following_window {
+                        self.raise(fault_code::FOLLOWING_ERROR, j as u8 + 1);
+                    }
+                    // first-order servo with velocity feed-forward of the setpoint's own speed
+                    self.v_ff[j] + 2.0 * std::f64::consts::PI * self.cfg.bandwidth_hz * e
+                }
+                _ => 0.0,
+            };
+            let mut v = v_des.clamp(-vmax, vmax);
+            // acceleration-limited, also when braking (quick stop and fault reaction at a_max)
+            v = v.clamp(self.v[j] - amax * dt, self.v[j] + amax * dt);
+            // software limit switches: never faster than a stop inside the range allows
+            let brake = |room: f64| {
+                if room <= 0.0 {
+                    0.0
+                } else {
+                    amax * ((dt * dt + 2.0 * room / amax).sqrt() - dt)
+                }
+            };
+            let (up, down) = (brake(hi - self.q[j]), brake(self.q[j] - lo));
+            if v > up || v < -down {
+                limits_now |= 1 << j;
+            }
+            v = v.clamp(-down, up);
+            self.q[j] = (self.q[j] + v * dt).clamp(lo, hi);
+            self.v[j] = v;
+        }
+        if limits_now != self.active_limits {
+            self.active_limits = limits_now;
+            self.status_dirty = true;
+        }
+        if braking && self.v.iter().all(|v| v.abs() < 1e-9) {
+            let next = if self.state == DriveState::FaultReactionActive {
+                DriveState::Fault
+            } else {
+                DriveState::SwitchOnDisabled
+            };
+            self.set_state(next);
+        }
+        self.period += 1;
+        self.frames()
+    }
+
+    fn send(&mut self, out: &mut Vec<RawFrame>, m: Message) {
+        let slot = (m.function() as usize) & 0xF;
+        let c = self.counters[slot].advance();
+        out.push(m.encode(&self.cfg.ids, c));
+    }
+
+    /// The frames of this period.
+    fn frames(&mut self) -> Vec<RawFrame> {
+        let mut out = Vec::with_capacity(5);
+        if !self.booted {
+            self.booted = true;
+            self.send(
+                &mut out,
+                Message::Heartbeat {
+                    controller: false,
+                    state: NmtState::BootUp,
+                },
+            );
+        }
+        // at most one slow frame per period (the bus budget): status on change first, then the
+        // schedule. It goes before the feedback set, so feedback C always ends the drive's period.
+        let p = self.period;
+        if self.status_dirty || p.is_multiple_of(u64::from(self.cfg.status_every.max(1))) {
+            self.status_dirty = false;
+            let s = Status {
+                state: self.state,
+                active_limits: self.active_limits,
+                warnings: 0,
+                fault_code: self.fault.0,
+                fault_axis: self.fault.1,
+            };
+            self.send(&mut out, Message::Status(s));
+        } else if p % 10 == 3 || p % 10 == 8 {
+            let g = usize::from(p % 10 == 8);
+            let v: [Velocity; 3] =
+                core::array::from_fn(|i| Velocity::from_rad_s(self.v[3 * g + i]));
+            self.send(&mut out, Message::Velocity { group: g as u8, v });
+        } else if p % u64::from(self.cfg.heartbeat_every.max(1)) == 1 {
+            self.send(
+                &mut out,
+                Message::Heartbeat {
+                    controller: false,
+                    state: NmtState::Operational,
+                },
+            );
+        }
+        let q = self.q.map(|v| Position::from_rad(v).unwrap_or_default());
+        for m in Message::feedback(&q, self.state) {
+            self.send(&mut out, m);
+        }
+        out
+    }
+}

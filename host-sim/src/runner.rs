@@ -1,0 +1,330 @@
+//! Running the controller core and the drive on a Linux host: both in one process on the in-process
+//! bus (lockstep, deterministic), or each as its own process on a SocketCAN interface (lockstep or
+//! real time on absolute deadlines).
+
+use crate::drive::Drive;
+use crate::trace::TraceWriter;
+use can_protocol::RawFrame;
+use firmware_core::loopback::Released;
+use firmware_core::{Controller, Phase, StepReport};
+use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame, Socket};
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+/// Errors of the host runner.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The CAN interface does not exist.
+    #[error(
+        "CAN interface {0} does not exist (for a virtual bus: ip link add {0} type vcan && ip link set {0} up)"
+    )]
+    NoInterface(String),
+    /// The interface exists but is down.
+    #[error("CAN interface {0} is down (ip link set {0} up)")]
+    InterfaceDown(String),
+    /// Opening or using the socket failed.
+    #[error("CAN interface {iface}: {source}")]
+    Socket {
+        /// Interface.
+        iface: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Writing the trace failed.
+    #[error("trace: {0}")]
+    Trace(#[from] std::io::Error),
+}
+
+/// Open a SocketCAN interface, checking first that it exists and is up, non-blocking.
+pub fn open_iface(iface: &str) -> Result<CanSocket, RunError> {
+    let sys = format!("/sys/class/net/{iface}");
+    if !std::path::Path::new(&sys).exists() {
+        return Err(RunError::NoInterface(iface.to_string()));
+    }
+    let flags = std::fs::read_to_string(format!("{sys}/flags")).unwrap_or_default();
+    let up =
+        u32::from_str_radix(flags.trim().trim_start_matches("0x"), 16).is_ok_and(|f| f & 1 == 1);
+    if !up {
+        return Err(RunError::InterfaceDown(iface.to_string()));
+    }
+    let s = CanSocket::open(iface).map_err(|source| RunError::Socket {
+        iface: iface.into(),
+        source,
+    })?;
+    s.set_nonblocking(true).map_err(|source| RunError::Socket {
+        iface: iface.into(),
+        source,
+    })?;
+    Ok(s)
+}
+
+/// Convert a SocketCAN frame into ours (`None` for extended, remote, error frames).
+pub fn from_socketcan(f: &CanFrame) -> Option<RawFrame> {
+    if f.is_extended() || f.is_remote_frame() || matches!(f, CanFrame::Error(_)) {
+        return None;
+    }
+    RawFrame::new(f.raw_id() as u16, f.data())
+}
+
+/// Convert our frame for SocketCAN.
+pub fn to_socketcan(f: &RawFrame) -> Option<CanFrame> {
+    f.to_can::<CanFrame>()
+}
+
+/// The controller's side of the in-process bus: what it transmits is collected for the drive.
+#[derive(Default)]
+pub struct Port {
+    /// Frames the controller sent this cycle.
+    pub tx: Vec<RawFrame>,
+    /// Frames waiting for the controller.
+    pub rx: VecDeque<RawFrame>,
+}
+
+impl embedded_can::nb::Can for Port {
+    type Frame = RawFrame;
+    type Error = firmware_core::loopback::Never;
+    fn transmit(&mut self, f: &RawFrame) -> nb::Result<Option<RawFrame>, Self::Error> {
+        self.tx.push(*f);
+        Ok(None)
+    }
+    fn receive(&mut self) -> nb::Result<RawFrame, Self::Error> {
+        self.rx.pop_front().ok_or(nb::Error::WouldBlock)
+    }
+}
+
+/// The outcome of a run.
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    /// Cycles run.
+    pub cycles: u32,
+    /// Controller phase at the end.
+    pub phase: Phase,
+    /// The last setpoint sent, rad.
+    pub last_setpoint: Option<[f64; 6]>,
+    /// The drive's last reported position (controller's view), rad.
+    pub feedback: [f64; 6],
+    /// Frames on the bus.
+    pub frames: u64,
+}
+
+/// Controller and drive in one process, lockstep: each cycle the controller steps and its frames reach
+/// the drive; if they completed a setpoint set or carried a command, the drive advances one period and
+/// its frames reach the controller — the same rule `smart5 drive --lockstep` follows on SocketCAN, so
+/// both give the same frames. Deterministic. Each node sends its frames in its queue's order (in
+/// lockstep the two never contend for the bus).
+/// Frame times in the trace are virtual: cycle start + each frame's worst-case bits at 1 Mbit/s.
+pub fn run_in_process<const K: usize, const O: usize>(
+    ctl: &mut Controller<K, O>,
+    drive: &mut Drive,
+    cycles: u32,
+    mut trace: Option<&mut TraceWriter>,
+    mut on_step: impl FnMut(&StepReport, &Drive),
+) -> Result<RunSummary, RunError> {
+    let mut port = Port::default();
+    let mut pin = Released;
+    let period_us = 1000u64;
+    let mut frames = 0u64;
+    let mut last = None;
+    // the drive announces itself before the first cycle
+    let boot = drive.advance();
+    if let Some(w) = trace.as_deref_mut() {
+        for f in &boot {
+            w.record(0, f)?;
+        }
+    }
+    port.rx.extend(boot.iter().copied());
+    for c in 0..cycles {
+        let r = ctl.step(&mut port, &mut pin);
+        if let Some(q) = r.setpoint {
+            last = Some(q.map(|p| p.rad()));
+        }
+        let mut t = u64::from(c) * period_us;
+        let tx = std::mem::take(&mut port.tx);
+        let command = ctl.config().ids.id(can_protocol::Function::Command, false);
+        let mut advance = false;
+        for f in &tx {
+            if let Some(w) = trace.as_deref_mut() {
+                w.record(t, f)?;
+            }
+            t += u64::from(can_protocol::budget::classic_exact_bits(f));
+            advance |= drive.on_frame(f) || f.id == command;
+        }
+        let back = if advance { drive.advance() } else { Vec::new() };
+        for f in &back {
+            if let Some(w) = trace.as_deref_mut() {
+                w.record(t, f)?;
+            }
+            t += u64::from(can_protocol::budget::classic_exact_bits(f));
+        }
+        frames += (tx.len() + back.len()) as u64;
+        port.rx.extend(back);
+        if let Some(w) = trace.as_deref_mut() {
+            w.flush()?;
+        }
+        on_step(&r, drive);
+    }
+    Ok(RunSummary {
+        cycles,
+        phase: ctl.phase(),
+        last_setpoint: last,
+        feedback: ctl.feedback().map(|p| p.rad()),
+        frames,
+    })
+}
+
+/// The controller's side of a SocketCAN bus: frames it sends and receives are logged with their time.
+pub struct SocketPort {
+    sock: CanSocket,
+    start: Instant,
+    backlog: VecDeque<RawFrame>,
+    /// (time µs since start, frame) of this cycle's traffic, in order.
+    pub log: Vec<(u64, RawFrame)>,
+    /// Frames sent this cycle.
+    pub sent: usize,
+}
+
+impl SocketPort {
+    fn now_us(&self) -> u64 {
+        self.start.elapsed().as_micros() as u64
+    }
+    /// Read one frame from the socket (not the backlog) and log it.
+    fn poll_socket(&mut self) -> nb::Result<RawFrame, socketcan::Error> {
+        loop {
+            let f = embedded_can::nb::Can::receive(&mut self.sock)?;
+            if let Some(r) = from_socketcan(&f) {
+                let t = self.now_us();
+                self.log.push((t, r));
+                return Ok(r);
+            }
+        }
+    }
+}
+
+impl embedded_can::nb::Can for SocketPort {
+    type Frame = RawFrame;
+    type Error = socketcan::Error;
+    fn transmit(&mut self, f: &RawFrame) -> nb::Result<Option<RawFrame>, Self::Error> {
+        let Some(cf) = to_socketcan(f) else {
+            return Ok(None);
+        };
+        embedded_can::nb::Can::transmit(&mut self.sock, &cf)?;
+        let t = self.now_us();
+        self.log.push((t, *f));
+        self.sent += 1;
+        Ok(None)
+    }
+    fn receive(&mut self) -> nb::Result<RawFrame, Self::Error> {
+        match self.backlog.pop_front() {
+            Some(f) => Ok(f),
+            None => self.poll_socket(),
+        }
+    }
+}
+
+/// Timing of a real-time run.
+#[derive(Clone, Debug, Default)]
+pub struct Timing {
+    /// Measured cycle periods, µs.
+    pub periods_us: Vec<f64>,
+}
+
+impl Timing {
+    /// p50, p99, max of the period, µs.
+    pub fn percentiles(&self) -> (f64, f64, f64) {
+        let mut v = self.periods_us.clone();
+        v.sort_by(f64::total_cmp);
+        let at = |p: f64| {
+            v.get(((v.len().saturating_sub(1)) as f64 * p).round() as usize)
+                .copied()
+                .unwrap_or(0.0)
+        };
+        (at(0.5), at(0.99), v.last().copied().unwrap_or(0.0))
+    }
+}
+
+/// The controller on a SocketCAN interface. Lockstep: after each cycle in which it sent frames it
+/// waits (up to `lockstep_timeout`) for the drive's feedback set. Real time: cycles on absolute
+/// deadlines `start + n period`, not `sleep(period)`.
+pub fn run_socketcan<const K: usize, const O: usize>(
+    ctl: &mut Controller<K, O>,
+    iface: &str,
+    cycles: u32,
+    lockstep: bool,
+    mut trace: Option<&mut TraceWriter>,
+    timing: &mut Timing,
+) -> Result<RunSummary, RunError> {
+    let sock = open_iface(iface)?;
+    let start = Instant::now();
+    let mut port = SocketPort {
+        sock,
+        start,
+        backlog: VecDeque::new(),
+        log: Vec::new(),
+        sent: 0,
+    };
+    let mut pin = Released;
+    let period = Duration::from_millis(1);
+    let lockstep_timeout = Duration::from_millis(500);
+    let mut last = None;
+    let mut frames = 0u64;
+    let mut prev_cycle_start: Option<Instant> = None;
+    let feedback_c = ctl
+        .config()
+        .ids
+        .id(can_protocol::Function::FeedbackC, false);
+    for c in 0..cycles {
+        if !lockstep {
+            let deadline = start + period * c;
+            let now = Instant::now();
+            if deadline > now {
+                std::thread::sleep(deadline - now);
+            }
+        }
+        let now = Instant::now();
+        if let Some(p) = prev_cycle_start {
+            timing.periods_us.push((now - p).as_secs_f64() * 1e6);
+        }
+        prev_cycle_start = Some(now);
+        let r = ctl.step(&mut port, &mut pin);
+        if let Some(q) = r.setpoint {
+            last = Some(q.map(|p| p.rad()));
+        }
+        if lockstep && port.sent > 0 {
+            // wait for the drive's answer (its last feedback frame); the next step reads it all
+            let t0 = Instant::now();
+            while t0.elapsed() < lockstep_timeout {
+                match port.poll_socket() {
+                    Ok(f) => {
+                        port.backlog.push_back(f);
+                        if f.id == feedback_c {
+                            break;
+                        }
+                    }
+                    Err(nb::Error::WouldBlock) => std::thread::sleep(Duration::from_micros(10)),
+                    Err(nb::Error::Other(e)) => {
+                        return Err(RunError::Socket {
+                            iface: iface.into(),
+                            source: std::io::Error::other(e.to_string()),
+                        });
+                    }
+                }
+            }
+        }
+        if let Some(w) = trace.as_deref_mut() {
+            for (t, f) in &port.log {
+                w.record(*t, f)?;
+            }
+            w.flush()?;
+        }
+        frames += port.log.len() as u64;
+        port.log.clear();
+        port.sent = 0;
+    }
+    Ok(RunSummary {
+        cycles,
+        phase: ctl.phase(),
+        last_setpoint: last,
+        feedback: ctl.feedback().map(|p| p.rad()),
+        frames,
+    })
+}
