@@ -136,21 +136,18 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
         .expect("run demo");
     assert!(demo.status.success());
     let inproc = frames_of(&dir.join("trace.log"));
-    let vcan = frames_of(&dir.join("control.log"));
-    // Reported, not yet asserted: a manual run of the same two commands gives identical frames, but
-    // inside this test they diverge (open in issue 6's notes). Printed so the next run shows where.
-    match inproc.iter().zip(&vcan).position(|(a, b)| a != b) {
-        None if inproc.len() == vcan.len() => println!(
-            "in-process and vcan0 traces identical: {} frames",
-            vcan.len()
-        ),
-        d => println!(
-            "KNOWN GAP: traces differ (at frame {d:?}; {} vs {} frames): in-process {:?} vs vcan0 {:?}",
-            inproc.len(),
-            vcan.len(),
-            &inproc[..inproc.len().min(4)],
-            &vcan[..vcan.len().min(4)]
-        ),
-    }
+    // the drive's own trace: it saw every frame, its boot-up ones included (the controller starts
+    // after the drive has announced itself)
+    let vcan = frames_of(&dir.join("drive.log"));
+    let first_diff = inproc.iter().zip(&vcan).position(|(a, b)| a != b);
+    assert_eq!(
+        first_diff, None,
+        "in-process and vcan0 traces diverge at frame {first_diff:?}"
+    );
+    assert_eq!(inproc.len(), vcan.len(), "frame counts differ");
+    println!(
+        "in-process and vcan0 traces identical: {} frames",
+        vcan.len()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
