@@ -107,6 +107,23 @@ pub struct RunSummary {
     pub frames: u64,
 }
 
+impl RunSummary {
+    fn of<const K: usize, const O: usize>(
+        ctl: &Controller<K, O>,
+        cycles: u32,
+        last_setpoint: Option<[f64; 6]>,
+        frames: u64,
+    ) -> Self {
+        Self {
+            cycles,
+            phase: ctl.phase(),
+            last_setpoint,
+            feedback: ctl.feedback().map(|p| p.rad()),
+            frames,
+        }
+    }
+}
+
 /// Controller and drive in one process, lockstep: each cycle the controller steps and its frames reach
 /// the drive; if they completed a setpoint set or carried a command, the drive advances one period and
 /// its frames reach the controller — the same rule `smart5 drive --lockstep` follows on SocketCAN, so
@@ -163,13 +180,7 @@ pub fn run_in_process<const K: usize, const O: usize>(
         }
         on_step(&r, drive);
     }
-    Ok(RunSummary {
-        cycles,
-        phase: ctl.phase(),
-        last_setpoint: last,
-        feedback: ctl.feedback().map(|p| p.rad()),
-        frames,
-    })
+    Ok(RunSummary::of(ctl, cycles, last, frames))
 }
 
 /// The controller's side of a SocketCAN bus: frames it sends and receives are logged with their time.
@@ -320,11 +331,5 @@ pub fn run_socketcan<const K: usize, const O: usize>(
         port.log.clear();
         port.sent = 0;
     }
-    Ok(RunSummary {
-        cycles,
-        phase: ctl.phase(),
-        last_setpoint: last,
-        feedback: ctl.feedback().map(|p| p.rad()),
-        frames,
-    })
+    Ok(RunSummary::of(ctl, cycles, last, frames))
 }
