@@ -32,7 +32,7 @@ pub struct DriveConfig {
     pub following_window: f64,
     /// Consecutive E2E failures tolerated before a fault.
     pub e2e_tolerance: u32,
-    /// Periods without a complete setpoint set (while enabled) before the watchdog faults.
+    /// Periods without a complete setpoint set before the watchdog faults (armed by the first set after enable).
     pub watchdog_periods: u32,
     /// Send status every this many periods (and on every change).
     pub status_every: u32,
@@ -145,6 +145,10 @@ impl Drive {
         }
     }
 
+    /// The configuration.
+    pub fn config(&self) -> &DriveConfig {
+        &self.cfg
+    }
     /// CiA 402 state.
     pub fn state(&self) -> DriveState {
         self.state
@@ -323,7 +327,8 @@ impl Drive {
     /// status and heartbeat on their schedules).
     pub fn advance(&mut self) -> Vec<RawFrame> {
         let dt = self.cfg.dt;
-        if self.state == DriveState::OperationEnabled {
+        // the watchdog is armed by the first setpoint set after enable, as an RPDO timeout is
+        if self.state == DriveState::OperationEnabled && self.last_setpoint.is_some() {
             self.periods_without_setpoint += 1;
             if self.periods_without_setpoint > self.cfg.watchdog_periods {
                 self.raise(fault_code::SETPOINT_TIMEOUT, 0);

@@ -6,6 +6,7 @@
 //! drive ([`drive`]) supervises them, integrates the motion and reports back; every frame can be
 //! recorded in the candump log format ([`trace`]).
 
+pub mod config;
 pub mod drive;
 pub mod runner;
 pub mod trace;

@@ -105,6 +105,15 @@ pub struct RunSummary {
     pub feedback: [f64; 6],
     /// Frames on the bus.
     pub frames: u64,
+    /// Bits those frames took on the wire, stuff bits counted (exact, not worst case).
+    pub bus_bits: u64,
+}
+
+impl RunSummary {
+    /// Bus load at `bitrate` for the run's duration (1 ms cycles), 0..1.
+    pub fn bus_load(&self, bitrate: u32) -> f64 {
+        self.bus_bits as f64 / (f64::from(bitrate) * f64::from(self.cycles.max(1)) * 1e-3)
+    }
 }
 
 impl RunSummary {
@@ -113,6 +122,7 @@ impl RunSummary {
         cycles: u32,
         last_setpoint: Option<[f64; 6]>,
         frames: u64,
+        bus_bits: u64,
     ) -> Self {
         Self {
             cycles,
@@ -120,6 +130,7 @@ impl RunSummary {
             last_setpoint,
             feedback: ctl.feedback().map(|p| p.rad()),
             frames,
+            bus_bits,
         }
     }
 }
@@ -129,17 +140,22 @@ impl RunSummary {
 /// its frames reach the controller — the same rule `smart5 drive --lockstep` follows on SocketCAN, so
 /// both give the same frames. Deterministic. Each node sends its frames in its queue's order (in
 /// lockstep the two never contend for the bus).
-/// Frame times in the trace are virtual: cycle start + each frame's worst-case bits at 1 Mbit/s.
+/// Frame times in the trace are virtual: the cycle's start plus the time each frame before it took on
+/// the wire at `bitrate` (exact bits, stuff bits counted) — the in-process bus's bit-timing model, so
+/// the bus load is measurable ([`RunSummary::bus_load`]).
 pub fn run_in_process<const K: usize, const O: usize>(
     ctl: &mut Controller<K, O>,
     drive: &mut Drive,
     cycles: u32,
+    bitrate: u32,
     mut trace: Option<&mut TraceWriter>,
     mut on_step: impl FnMut(&StepReport, &Drive),
 ) -> Result<RunSummary, RunError> {
     let mut port = Port::default();
     let mut pin = Released;
     let period_us = 1000u64;
+    let mut bus_bits = 0u64;
+    let wire_us = |bits: u32| u64::from(bits) * 1_000_000 / u64::from(bitrate.max(1));
     let mut frames = 0u64;
     let mut last = None;
     // the drive announces itself before the first cycle
@@ -163,7 +179,9 @@ pub fn run_in_process<const K: usize, const O: usize>(
             if let Some(w) = trace.as_deref_mut() {
                 w.record(t, f)?;
             }
-            t += u64::from(can_protocol::budget::classic_exact_bits(f));
+            let bits = can_protocol::budget::classic_exact_bits(f);
+            bus_bits += u64::from(bits);
+            t += wire_us(bits);
             advance |= drive.on_frame(f) || f.id == command;
         }
         let back = if advance { drive.advance() } else { Vec::new() };
@@ -171,7 +189,9 @@ pub fn run_in_process<const K: usize, const O: usize>(
             if let Some(w) = trace.as_deref_mut() {
                 w.record(t, f)?;
             }
-            t += u64::from(can_protocol::budget::classic_exact_bits(f));
+            let bits = can_protocol::budget::classic_exact_bits(f);
+            bus_bits += u64::from(bits);
+            t += wire_us(bits);
         }
         frames += (tx.len() + back.len()) as u64;
         port.rx.extend(back);
@@ -180,7 +200,7 @@ pub fn run_in_process<const K: usize, const O: usize>(
         }
         on_step(&r, drive);
     }
-    Ok(RunSummary::of(ctl, cycles, last, frames))
+    Ok(RunSummary::of(ctl, cycles, last, frames, bus_bits))
 }
 
 /// The controller's side of a SocketCAN bus: frames it sends and receives are logged with their time.
@@ -237,6 +257,8 @@ impl embedded_can::nb::Can for SocketPort {
 pub struct Timing {
     /// Measured cycle periods, µs.
     pub periods_us: Vec<f64>,
+    /// Deadlines skipped because a cycle ran later than a whole period.
+    pub overruns: u32,
 }
 
 impl Timing {
@@ -255,7 +277,8 @@ impl Timing {
 
 /// The controller on a SocketCAN interface. Lockstep: after each cycle in which it sent frames it
 /// waits (up to `lockstep_timeout`) for the drive's feedback set. Real time: cycles on absolute
-/// deadlines `start + n period`, not `sleep(period)`.
+/// deadlines `start + n period`, not `sleep(period)`; a deadline missed by a whole period is skipped
+/// (and counted in [`Timing::overruns`]) instead of being made up by a burst of cycles.
 pub fn run_socketcan<const K: usize, const O: usize>(
     ctl: &mut Controller<K, O>,
     iface: &str,
@@ -278,18 +301,26 @@ pub fn run_socketcan<const K: usize, const O: usize>(
     let lockstep_timeout = Duration::from_millis(500);
     let mut last = None;
     let mut frames = 0u64;
+    let mut bus_bits = 0u64;
     let mut prev_cycle_start: Option<Instant> = None;
+    let mut next_deadline = 0u32;
     let feedback_c = ctl
         .config()
         .ids
         .id(can_protocol::Function::FeedbackC, false);
-    for c in 0..cycles {
+    for _ in 0..cycles {
         if !lockstep {
-            let deadline = start + period * c;
             let now = Instant::now();
+            let deadline = start + period * next_deadline;
             if deadline > now {
                 std::thread::sleep(deadline - now);
+            } else if now - deadline >= period {
+                // missed: skip to the next deadline ahead rather than burst through the missed ones
+                let behind = ((now - deadline).as_micros() / period.as_micros()) as u32;
+                timing.overruns += behind;
+                next_deadline += behind;
             }
+            next_deadline += 1;
         }
         let now = Instant::now();
         if let Some(p) = prev_cycle_start {
@@ -328,8 +359,130 @@ pub fn run_socketcan<const K: usize, const O: usize>(
             w.flush()?;
         }
         frames += port.log.len() as u64;
+        bus_bits += port
+            .log
+            .iter()
+            .map(|(_, f)| u64::from(can_protocol::budget::classic_exact_bits(f)))
+            .sum::<u64>();
         port.log.clear();
         port.sent = 0;
     }
-    Ok(RunSummary::of(ctl, cycles, last, frames))
+    Ok(RunSummary::of(ctl, cycles, last, frames, bus_bits))
+}
+
+/// How a drive run on SocketCAN ended.
+#[derive(Clone, Copy, Debug)]
+pub struct DriveRun {
+    /// Periods advanced.
+    pub periods: u64,
+    /// Frames received.
+    pub received: u64,
+    /// Frames sent.
+    pub sent: u64,
+}
+
+/// Serve `drive` on a SocketCAN interface until no frame arrived for `idle_exit` (None: forever).
+/// Lockstep: one period per complete setpoint set or command. Real time: one period per millisecond
+/// on absolute deadlines (the watchdog then sees missing setpoints).
+pub fn serve_drive(
+    drive: &mut Drive,
+    iface: &str,
+    lockstep: bool,
+    idle_exit: Option<Duration>,
+    mut trace: Option<&mut TraceWriter>,
+) -> Result<DriveRun, RunError> {
+    let sock = open_iface(iface)?;
+    let start = Instant::now();
+    let now_us = || start.elapsed().as_micros() as u64;
+    let command = drive
+        .config()
+        .ids
+        .id(can_protocol::Function::Command, false);
+    let mut run = DriveRun {
+        periods: 0,
+        received: 0,
+        sent: 0,
+    };
+    let sock_err = |source: std::io::Error| RunError::Socket {
+        iface: iface.to_string(),
+        source,
+    };
+    let send = |frames: Vec<RawFrame>,
+                trace: &mut Option<&mut TraceWriter>,
+                run: &mut DriveRun|
+     -> Result<(), RunError> {
+        for f in frames {
+            let Some(cf) = to_socketcan(&f) else { continue };
+            // the bus may be momentarily full (ENOBUFS): retry briefly, then report
+            let mut tries = 0;
+            while let Err(e) = sock.write_frame(&cf) {
+                tries += 1;
+                if tries > 1000 {
+                    return Err(sock_err(e));
+                }
+                std::thread::sleep(Duration::from_micros(50));
+            }
+            run.sent += 1;
+            if let Some(w) = trace.as_deref_mut() {
+                w.record(now_us(), &f)?;
+            }
+        }
+        if let Some(w) = trace.as_deref_mut() {
+            w.flush()?;
+        }
+        Ok(())
+    };
+    let first = drive.advance();
+    send(first, &mut trace, &mut run)?;
+    let mut last_rx = Instant::now();
+    let period = Duration::from_millis(1);
+    let mut next = Instant::now() + period;
+    loop {
+        let mut advance = false;
+        loop {
+            match sock.read_frame() {
+                Ok(f) => {
+                    last_rx = Instant::now();
+                    run.received += 1;
+                    // extended, remote and error frames are not ours: recorded nowhere, never acted on
+                    let Some(r) = from_socketcan(&f) else {
+                        continue;
+                    };
+                    if let Some(w) = trace.as_deref_mut() {
+                        w.record(now_us(), &r)?;
+                    }
+                    if drive.on_frame(&r) || r.id == command {
+                        advance = true;
+                        if lockstep {
+                            break;
+                        }
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                Err(e) => return Err(sock_err(e)),
+            }
+        }
+        if lockstep {
+            if advance {
+                let out = drive.advance();
+                run.periods += 1;
+                send(out, &mut trace, &mut run)?;
+            } else {
+                std::thread::sleep(Duration::from_micros(20));
+            }
+        } else {
+            let now = Instant::now();
+            if now >= next {
+                let out = drive.advance();
+                run.periods += 1;
+                send(out, &mut trace, &mut run)?;
+                next += period;
+            } else {
+                std::thread::sleep((next - now).min(Duration::from_micros(200)));
+            }
+        }
+        if idle_exit.is_some_and(|d| last_rx.elapsed() > d) {
+            return Ok(run);
+        }
+    }
 }

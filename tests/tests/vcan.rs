@@ -151,3 +151,84 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn real_time_mode_over_vcan0_prints_cycle_period_and_jitter() {
+    if open_or_skip("vcan0").is_none() {
+        return;
+    }
+    let bin = smart5_bin();
+    let drive = std::process::Command::new(&bin)
+        .args([
+            "drive",
+            "--iface",
+            "vcan0",
+            "--realtime",
+            "--idle-exit",
+            "1",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("start drive");
+    std::thread::sleep(Duration::from_millis(300));
+    let control = std::process::Command::new(&bin)
+        .args([
+            "control",
+            "--iface",
+            "vcan0",
+            "--realtime",
+            "--duration",
+            "2",
+            "--settle",
+            "0.5",
+        ])
+        .output()
+        .expect("run control");
+    let drive = drive.wait_with_output().expect("drive exits");
+    let c_out = String::from_utf8_lossy(&control.stdout);
+    println!("{c_out}{}", String::from_utf8_lossy(&drive.stdout));
+    assert!(
+        control.status.success(),
+        "{}",
+        String::from_utf8_lossy(&control.stderr)
+    );
+    // measured, printed, not asserted: this may run under QEMU's TCG emulation
+    let line = c_out
+        .lines()
+        .find(|l| l.starts_with("cycle period (us):"))
+        .expect("timing line");
+    assert!(line.contains("p50") && line.contains("p99") && line.contains("max"));
+}
+
+#[test]
+fn when_interface_is_down_expect_clear_error() {
+    if open_or_skip("vcan1").is_none() {
+        return;
+    }
+    let ip = |state: &str| {
+        std::process::Command::new("ip")
+            .args(["link", "set", "vcan1", state])
+            .status()
+    };
+    match ip("down") {
+        Ok(s) if s.success() => {}
+        other => {
+            let why = format!("cannot set vcan1 down (needs root and iproute2): {other:?}");
+            if smart5_tests::can::in_ci() {
+                panic!("{why}");
+            }
+            eprintln!("SKIPPED (not in CI): {why}");
+            return;
+        }
+    }
+    let out = std::process::Command::new(smart5_bin())
+        .args(["drive", "--iface", "vcan1"])
+        .output()
+        .expect("run");
+    let _ = ip("up");
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && msg.contains("vcan1 is down"),
+        "{msg}"
+    );
+}

@@ -1,0 +1,238 @@
+//! `smart5 demo`, `smart5 drive`, `smart5 control`: controller and drive, together or apart.
+
+use super::model::ModelArgs;
+use super::{BusArgs, fmt6};
+use crate::with_controller;
+use firmware_core::Config;
+use host_sim::config::Settings;
+use host_sim::drive::Drive;
+use host_sim::runner::{self, RunSummary, Timing};
+use host_sim::trace::TraceWriter;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// Trajectory timing.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct TimingArgs {
+    /// Execution duration of the trajectory, s [config control.duration; default 3].
+    #[arg(long)]
+    pub duration: Option<f32>,
+    /// Time after the trajectory, holding its last setpoint, s [config control.settle; default 1].
+    #[arg(long)]
+    pub settle: Option<f32>,
+}
+
+impl TimingArgs {
+    fn apply(&self, s: &mut Settings) -> Result<(), String> {
+        if let Some(d) = self.duration {
+            s.control.duration = d;
+        }
+        if let Some(d) = self.settle {
+            s.control.settle = d;
+        }
+        s.validate("command line").map_err(|e| e.to_string())
+    }
+}
+
+/// `smart5 demo`.
+#[derive(clap::Args)]
+pub struct DemoArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    #[command(flatten)]
+    timing: TimingArgs,
+    /// TOML configuration file.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output folder (trace.log).
+    #[arg(long, default_value = "out/demo")]
+    out: PathBuf,
+    /// Bit rate of the in-process bus's timing model, bit/s.
+    #[arg(long, default_value_t = 1_000_000)]
+    bitrate: u32,
+}
+
+/// `smart5 drive`.
+#[derive(clap::Args)]
+pub struct DriveArgs {
+    #[command(flatten)]
+    bus: BusArgs,
+    /// Exit after this long without a frame, s (0: never).
+    #[arg(long, default_value_t = 2.0)]
+    idle_exit: f64,
+    /// Record every frame the drive sends and receives (candump log format).
+    #[arg(long)]
+    trace: Option<PathBuf>,
+    /// Servo bandwidth, Hz [config drive.bandwidth_hz; default 15].
+    #[arg(long)]
+    bandwidth: Option<f64>,
+}
+
+/// `smart5 control`.
+#[derive(clap::Args)]
+pub struct ControlArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    #[command(flatten)]
+    timing: TimingArgs,
+    #[command(flatten)]
+    bus: BusArgs,
+    /// Record every frame (candump log format).
+    #[arg(long)]
+    trace: Option<PathBuf>,
+}
+
+fn cycles_for(s: &Settings) -> u32 {
+    // start-up takes a few dozen cycles; then the trajectory and the settling time at 1 kHz
+    ((s.control.duration + s.control.settle) * 1000.0) as u32 + 50
+}
+
+fn controller_config(s: &Settings) -> Config<3> {
+    let mut c = Config::<3>::new(s.control.duration);
+    c.ids = s.ids();
+    c.feedback_timeout_cycles = s.control.feedback_timeout_cycles;
+    c
+}
+
+fn open_trace(p: &Option<PathBuf>, iface: &str) -> Result<Option<TraceWriter>, String> {
+    p.as_ref()
+        .map(|p| {
+            TraceWriter::create(p, iface)
+                .map_err(|e| format!("cannot write trace {}: {e}", p.display()))
+        })
+        .transpose()
+}
+
+fn print_summary(s: &RunSummary, bitrate: u32) {
+    println!(
+        "cycles {}  frames {}  bus load {:.1}% at {} kbit/s  final phase {:?}",
+        s.cycles,
+        s.frames,
+        100.0 * s.bus_load(bitrate),
+        bitrate / 1000,
+        s.phase
+    );
+    if let Some(sp) = s.last_setpoint {
+        println!("last setpoint (rad): {}", fmt6(&sp));
+    }
+    println!("feedback      (rad): {}", fmt6(&s.feedback));
+}
+
+/// Run controller and drive together on the in-process bus, lockstep; write the trace into `out`.
+pub fn demo(a: DemoArgs) -> Result<(), String> {
+    let mut s = BusArgs {
+        config: a.config.clone(),
+        ..Default::default()
+    }
+    .settings()?;
+    a.timing.apply(&mut s)?;
+    run_in_process(&a.model, &s, &a.out, a.bitrate).map(|_| ())
+}
+
+/// The in-process run behind `demo` (and the experiments).
+pub fn run_in_process(
+    model: &ModelArgs,
+    s: &Settings,
+    out: &Path,
+    bitrate: u32,
+) -> Result<RunSummary, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let bytes = model.bytes()?;
+    let trace_path = out.join("trace.log");
+    let mut trace = TraceWriter::create(&trace_path, "inproc0")
+        .map_err(|e| format!("{}: {e}", trace_path.display()))?;
+    let mut drive = Drive::new(s.drive_config());
+    let cycles = cycles_for(s);
+    let name = model.name();
+    println!(
+        "controller <-> drive: model {name}, {} s trajectory + {} s settle, in-process bus, lockstep",
+        s.control.duration, s.control.settle
+    );
+    let summary = with_controller!(&bytes, controller_config(s), name, |ctl| {
+        runner::run_in_process(
+            &mut ctl,
+            &mut drive,
+            cycles,
+            bitrate,
+            Some(&mut trace),
+            |_, _| {},
+        )
+        .map_err(|e| e.to_string())?
+    });
+    print_summary(&summary, bitrate);
+    println!(
+        "drive position (rad): {}   state {:?}",
+        fmt6(&drive.position()),
+        drive.state()
+    );
+    println!("trace: {} ({} frames)", trace_path.display(), trace.frames);
+    Ok(summary)
+}
+
+/// Serve the simulated drive on SocketCAN.
+pub fn drive(a: DriveArgs) -> Result<(), String> {
+    let mut s = a.bus.settings()?;
+    if let Some(b) = a.bandwidth {
+        s.drive.bandwidth_hz = b;
+    }
+    s.validate("command line").map_err(|e| e.to_string())?;
+    let mut trace = open_trace(&a.trace, &s.bus.iface)?;
+    let mut d = Drive::new(s.drive_config());
+    eprintln!(
+        "smart5 drive: on {} ({}), state {:?}",
+        s.bus.iface,
+        if s.bus.lockstep {
+            "lockstep"
+        } else {
+            "real time"
+        },
+        d.state()
+    );
+    let idle = (a.idle_exit > 0.0).then(|| Duration::from_secs_f64(a.idle_exit));
+    let run = runner::serve_drive(&mut d, &s.bus.iface, s.bus.lockstep, idle, trace.as_mut())
+        .map_err(|e| e.to_string())?;
+    println!("drive final position (rad): {}", fmt6(&d.position()));
+    println!(
+        "drive final state {:?}, fault 0x{:04X} axis {}; {} periods, {} frames received, {} sent; {:?}",
+        d.state(),
+        d.fault().0,
+        d.fault().1,
+        run.periods,
+        run.received,
+        run.sent,
+        d.stats
+    );
+    Ok(())
+}
+
+/// Run the controller on SocketCAN.
+pub fn control(a: ControlArgs) -> Result<(), String> {
+    let mut s = a.bus.settings()?;
+    a.timing.apply(&mut s)?;
+    let bytes = a.model.bytes()?;
+    let mut trace = open_trace(&a.trace, &s.bus.iface)?;
+    let cycles = cycles_for(&s);
+    let mut timing = Timing::default();
+    let name = a.model.name();
+    let summary = with_controller!(&bytes, controller_config(&s), name, |ctl| {
+        runner::run_socketcan(
+            &mut ctl,
+            &s.bus.iface,
+            cycles,
+            s.bus.lockstep,
+            trace.as_mut(),
+            &mut timing,
+        )
+        .map_err(|e| e.to_string())?
+    });
+    print_summary(&summary, 1_000_000);
+    if !s.bus.lockstep {
+        let (p50, p99, max) = timing.percentiles();
+        println!(
+            "cycle period (us): p50 {p50:.1}  p99 {p99:.1}  max {max:.1}  (target 1000, {} cycles, {} deadlines skipped)",
+            timing.periods_us.len(),
+            timing.overruns
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,272 @@
+//! The TOML configuration file of `smart5 drive` and `smart5 control`. Every option has a default
+//! (below, and `smart5 config` prints them); every option can also be given on the command line,
+//! which wins over the file.
+//!
+//! ```toml
+//! [bus]
+//! iface = "vcan0"            # SocketCAN interface (vcan0, can0, ...)
+//! lockstep = false           # lockstep (deterministic) instead of real time
+//! controller_node = 1        # node IDs, 1..=127
+//! drive_node = 2
+//!
+//! [drive]
+//! bandwidth_hz = 15.0        # servo bandwidth
+//! following_window = 0.1     # rad
+//! e2e_tolerance = 3          # consecutive E2E failures before a fault
+//! watchdog_periods = 5       # periods without setpoints before a fault
+//! initial_pose_deg = [0.0, 0.0, -90.0, 0.0, 90.0, 0.0]
+//! accel_limits = [20.0, 20.0, 20.0, 35.0, 45.0, 45.0]   # rad/s^2
+//!
+//! [control]
+//! duration = 3.0             # s, the model's time span is scaled to it
+//! settle = 1.0               # s held at the end
+//! feedback_timeout_cycles = 3
+//! ```
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Bus settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Bus {
+    /// SocketCAN interface.
+    pub iface: String,
+    /// Lockstep instead of real time.
+    pub lockstep: bool,
+    /// Controller node ID.
+    pub controller_node: u8,
+    /// Drive node ID.
+    pub drive_node: u8,
+}
+
+impl Default for Bus {
+    fn default() -> Self {
+        Self {
+            iface: "vcan0".into(),
+            lockstep: false,
+            controller_node: 1,
+            drive_node: 2,
+        }
+    }
+}
+
+/// Drive settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DriveSection {
+    /// Servo bandwidth, Hz.
+    pub bandwidth_hz: f64,
+    /// Following-error window, rad.
+    pub following_window: f64,
+    /// Consecutive E2E failures tolerated.
+    pub e2e_tolerance: u32,
+    /// Periods without setpoints before the watchdog faults.
+    pub watchdog_periods: u32,
+    /// Initial pose, degrees.
+    pub initial_pose_deg: [f64; 6],
+    /// The drive's acceleration limits, rad/s².
+    pub accel_limits: [f32; 6],
+}
+
+impl Default for DriveSection {
+    fn default() -> Self {
+        let d = crate::drive::DriveConfig::default();
+        Self {
+            bandwidth_hz: d.bandwidth_hz,
+            following_window: d.following_window,
+            e2e_tolerance: d.e2e_tolerance,
+            watchdog_periods: d.watchdog_periods,
+            initial_pose_deg: d.q0.map(f64::to_degrees),
+            accel_limits: crate::drive::DRIVE_ACCEL,
+        }
+    }
+}
+
+/// Controller settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControlSection {
+    /// Execution duration, s.
+    pub duration: f32,
+    /// Time held at the end, s.
+    pub settle: f32,
+    /// Cycles without complete feedback before stopping.
+    pub feedback_timeout_cycles: u32,
+}
+
+impl Default for ControlSection {
+    fn default() -> Self {
+        Self {
+            duration: 3.0,
+            settle: 1.0,
+            feedback_timeout_cycles: 3,
+        }
+    }
+}
+
+/// The whole file.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Settings {
+    /// `[bus]`.
+    pub bus: Bus,
+    /// `[drive]`.
+    pub drive: DriveSection,
+    /// `[control]`.
+    pub control: ControlSection,
+}
+
+/// A configuration file that could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// Not readable.
+    #[error("cannot read configuration {path}: {source}")]
+    Io {
+        /// File.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Not valid TOML, or unknown keys, or wrong types (the message names line and column).
+    #[error("configuration {path}: {message}")]
+    Parse {
+        /// File.
+        path: String,
+        /// What toml says, with the place.
+        message: String,
+    },
+    /// Values out of range.
+    #[error("configuration {path}: {message}")]
+    Value {
+        /// File (or "command line").
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl Settings {
+    /// Read a file; missing keys take their defaults.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        let s: Settings = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            path: p.clone(),
+            message: e.to_string(),
+        })?;
+        s.validate(&p)?;
+        Ok(s)
+    }
+
+    /// Check ranges.
+    pub fn validate(&self, path: &str) -> Result<(), ConfigError> {
+        let bad = |message: String| {
+            Err(ConfigError::Value {
+                path: path.to_string(),
+                message,
+            })
+        };
+        if can_protocol::NodeIds::new(self.bus.controller_node, self.bus.drive_node).is_none() {
+            return bad(format!(
+                "bus.controller_node {} and bus.drive_node {} must be distinct, 1..=127",
+                self.bus.controller_node, self.bus.drive_node
+            ));
+        }
+        if !(self.drive.bandwidth_hz.is_finite() && self.drive.bandwidth_hz > 0.0) {
+            return bad(format!(
+                "drive.bandwidth_hz {} must be positive",
+                self.drive.bandwidth_hz
+            ));
+        }
+        if !(self.drive.following_window.is_finite() && self.drive.following_window > 0.0) {
+            return bad(format!(
+                "drive.following_window {} must be positive",
+                self.drive.following_window
+            ));
+        }
+        if let Some(a) = self
+            .drive
+            .accel_limits
+            .iter()
+            .find(|a| !(a.is_finite() && **a > 0.0))
+        {
+            return bad(format!(
+                "drive.accel_limits: {a} is not a positive acceleration"
+            ));
+        }
+        if !(self.control.duration.is_finite() && self.control.duration > 0.0) {
+            return bad(format!(
+                "control.duration {} must be positive",
+                self.control.duration
+            ));
+        }
+        if !(self.control.settle.is_finite() && self.control.settle >= 0.0) {
+            return bad(format!(
+                "control.settle {} must be >= 0",
+                self.control.settle
+            ));
+        }
+        Ok(())
+    }
+
+    /// Node IDs (validated).
+    pub fn ids(&self) -> can_protocol::NodeIds {
+        can_protocol::NodeIds::new(self.bus.controller_node, self.bus.drive_node)
+            .unwrap_or_default()
+    }
+
+    /// The drive configuration these settings describe.
+    pub fn drive_config(&self) -> crate::drive::DriveConfig {
+        let mut d = crate::drive::DriveConfig {
+            ids: self.ids(),
+            ..Default::default()
+        };
+        d.bandwidth_hz = self.drive.bandwidth_hz;
+        d.following_window = self.drive.following_window;
+        d.e2e_tolerance = self.drive.e2e_tolerance;
+        d.watchdog_periods = self.drive.watchdog_periods;
+        d.q0 = self.drive.initial_pose_deg.map(f64::to_radians);
+        for (l, a) in d.limits.iter_mut().zip(self.drive.accel_limits) {
+            l.a_max = a;
+        }
+        d
+    }
+
+    /// The defaults as TOML.
+    pub fn defaults_toml() -> String {
+        toml::to_string(&Settings::default()).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn when_file_is_partial_expect_defaults_for_the_rest() {
+        let s: Settings = toml::from_str("[drive]\nbandwidth_hz = 30.0\n").expect("parse");
+        assert_eq!(s.drive.bandwidth_hz, 30.0);
+        assert_eq!(s.bus, Bus::default());
+        let back: Settings =
+            toml::from_str(&Settings::defaults_toml()).expect("defaults round trip");
+        assert_eq!(back, Settings::default());
+    }
+
+    #[test]
+    fn when_file_is_malformed_expect_error_with_place() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let p = dir.path().join("bad.toml");
+        std::fs::write(&p, "[drive]\nbandwith_hz = 30.0\n").expect("write");
+        let e = Settings::load(&p).expect_err("unknown key").to_string();
+        assert!(e.contains("bandwith_hz") && e.contains("line 2"), "{e}");
+        std::fs::write(&p, "[bus]\ndrive_node = 1\n").expect("write");
+        let e = Settings::load(&p).expect_err("same node ids").to_string();
+        assert!(e.contains("distinct"), "{e}");
+        std::fs::write(&p, "[control]\nduration = \"long\"\n").expect("write");
+        assert!(matches!(Settings::load(&p), Err(ConfigError::Parse { .. })));
+    }
+}

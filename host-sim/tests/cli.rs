@@ -1,0 +1,116 @@
+//! `smart5`'s answers to bad input: a clear message and a non-zero exit code.
+
+use std::process::Command;
+
+fn smart5(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_smart5"))
+        .args(args)
+        .output()
+        .expect("run smart5");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).to_string() + &String::from_utf8_lossy(&out.stdout),
+    )
+}
+
+fn model_file(dir: &std::path::Path, k: u8, o: u8) -> String {
+    use firmware_core::model::{self, Header};
+    let h = Header {
+        magic: model::MAGIC,
+        version: model::VERSION,
+        k,
+        i: 1,
+        o,
+        t0: 0.0,
+        t1: 1.0,
+    };
+    let d = 1 + usize::from(o);
+    let mut values = vec![1.0 / f32::from(k); usize::from(k)];
+    for _ in 0..k {
+        values.extend(std::iter::repeat_n(0.0, d));
+        for r in 0..d {
+            values.extend((0..d).map(|c| if r == c { 0.1 } else { 0.0 }));
+        }
+    }
+    let mut buf = vec![0u8; model::encoded_len(&h)];
+    let n = model::encode(&h, values, &mut buf).expect("encode");
+    let p = dir.join(format!("k{k}o{o}.s5gm"));
+    std::fs::write(&p, &buf[..n]).expect("write");
+    p.display().to_string()
+}
+
+#[test]
+fn when_interface_unknown_expect_error_naming_it() {
+    let (ok, msg) = smart5(&["drive", "--iface", "nosuch0"]);
+    assert!(!ok && msg.contains("nosuch0 does not exist"), "{msg}");
+    let (ok, msg) = smart5(&["control", "--iface", "nosuch0", "--lockstep"]);
+    assert!(!ok && msg.contains("nosuch0 does not exist"), "{msg}");
+}
+
+#[test]
+fn when_model_has_another_size_or_is_damaged_expect_clear_error() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let six = model_file(dir.path(), 2, 6);
+    let (ok, msg) = smart5(&[
+        "demo",
+        "--model",
+        &six,
+        "--out",
+        &dir.path().display().to_string(),
+    ]);
+    assert!(
+        !ok && msg.contains("6 outputs") && msg.contains("3 outputs"),
+        "{msg}"
+    );
+    let big = model_file(dir.path(), 13, 3);
+    let (ok, msg) = smart5(&[
+        "demo",
+        "--model",
+        &big,
+        "--out",
+        &dir.path().display().to_string(),
+    ]);
+    assert!(!ok && msg.contains("K = 13"), "{msg}");
+    let damaged = dir.path().join("bad.s5gm");
+    std::fs::write(&damaged, b"S5GM not really a model").expect("write");
+    let (ok, msg) = smart5(&["demo", "--model", &damaged.display().to_string()]);
+    assert!(!ok && msg.contains("damaged"), "{msg}");
+    let (ok, msg) = smart5(&["demo", "--model", "/nonexistent.s5gm"]);
+    assert!(!ok && msg.contains("cannot read model file"), "{msg}");
+    // and a good one of a supported size runs
+    let good = model_file(dir.path(), 3, 3);
+    let (ok, msg) = smart5(&[
+        "demo",
+        "--model",
+        &good,
+        "--duration",
+        "0.2",
+        "--settle",
+        "0.1",
+        "--out",
+        &dir.path().display().to_string(),
+    ]);
+    assert!(ok, "{msg}");
+}
+
+#[test]
+fn when_configuration_malformed_expect_error_with_file_and_line() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let p = dir.path().join("smart5.toml");
+    std::fs::write(&p, "[bus]\niface = \"vcan0\"\nlockstep = maybe\n").expect("write");
+    let (ok, msg) = smart5(&["drive", "--config", &p.display().to_string()]);
+    assert!(
+        !ok && msg.contains("smart5.toml") && msg.contains("line 3"),
+        "{msg}"
+    );
+    let (ok, msg) = smart5(&[
+        "drive",
+        "--config",
+        &p.display().to_string(),
+        "--controller-node",
+        "0",
+    ]);
+    assert!(!ok, "{msg}");
+    let (ok, msg) = smart5(&["demo", "--duration=-1"]);
+    assert!(!ok && msg.contains("control.duration"), "{msg}");
+}
