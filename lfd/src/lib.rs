@@ -1,5 +1,11 @@
-//! Learning from demonstration: skeleton demonstrations -> retargeting to axes 1-3 -> spline
-//! resampling -> GMM by EM with K chosen by BIC -> the f64 GMR reference -> the model file that
-//! `firmware-core` loads. Place in the data flow: the first half, upstream of the controller.
-//!
-//! Not implemented yet (issue 8): this crate is an empty placeholder today.
+//! Learning from demonstration, the first half of the smart5 data flow: skeleton demonstrations
+//! ([`skeleton`], or the synthetic demonstrator [`synth`]) -> retargeting onto axes 1-3 ([`retarget`],
+//! the seed paper's Eq. 3-6) -> resampling by cubic spline to T points ([`resample`]) -> a Gaussian
+//! mixture by EM with K chosen by BIC ([`gmm`]) -> the f64 GMR reference and the model file
+//! `firmware-core` loads ([`gmr`]). The tasks' geometry and the robot's inverse kinematics are in
+//! [`task`].
+
+pub mod retarget;
+pub mod skeleton;
+pub mod synth;
+pub mod task;

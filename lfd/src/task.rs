@@ -1,0 +1,147 @@
+//! The seed paper's two tasks as geometry in the robot frame (m; X forward, Y left, Z up, origin on
+//! the mounting plane under axis 1), and the robot's inverse kinematics onto them.
+//!
+//! - Reach: three stacks of three 0.20 m boxes standing on the mounting plane, their front faces at
+//!   X = 0.90 m, at Y = +0.50 (left), 0 (centre), -0.50 (right). Targets: top of the centre stack,
+//!   bottom of the right stack, middle of the left stack. The flange aims at the centre of the target
+//!   box's front face; success = the flange ends within [`REACH_TOLERANCE`] of it.
+//! - Push: a 0.20 m box on a table whose top is at Z = 0.30 m; its back face starts at X = 0.80 m on
+//!   Y = 0. The flange pushes it 0.45 m forward along X at Z = 0.40 m (the box's mid height).
+
+use nalgebra::Vector3;
+use smart5_urdf::RobotModel;
+
+/// Box edge, m.
+pub const BOX: f64 = 0.20;
+/// Front faces of the stacks, m.
+pub const STACK_X: f64 = 0.90;
+/// Stack positions (left, centre, right), m.
+pub const STACK_Y: [f64; 3] = [0.50, 0.0, -0.50];
+/// Success radius around the target face centre, m.
+pub const REACH_TOLERANCE: f64 = 0.08;
+/// Where the wrist joints and axes 4-6 are held during both tasks (rad): tool along the forearm turned
+/// down by axis 5 = +90 deg, as in the calibration pose.
+pub const HELD_AXES: [f64; 3] = [0.0, std::f64::consts::FRAC_PI_2, 0.0];
+
+/// The three reach targets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ReachTarget {
+    /// Top box of the centre stack.
+    CentreTop,
+    /// Bottom box of the right stack.
+    RightBottom,
+    /// Middle box of the left stack.
+    LeftMiddle,
+}
+
+impl ReachTarget {
+    /// All three, in the paper's order.
+    pub const ALL: [ReachTarget; 3] = [
+        ReachTarget::CentreTop,
+        ReachTarget::RightBottom,
+        ReachTarget::LeftMiddle,
+    ];
+    /// (stack index, level 0 = bottom).
+    pub fn slot(self) -> (usize, usize) {
+        match self {
+            ReachTarget::CentreTop => (1, 2),
+            ReachTarget::RightBottom => (2, 0),
+            ReachTarget::LeftMiddle => (0, 1),
+        }
+    }
+    /// Centre of the target box's front face.
+    pub fn point(self) -> Vector3<f64> {
+        let (s, l) = self.slot();
+        Vector3::new(STACK_X, STACK_Y[s], BOX * (l as f64 + 0.5))
+    }
+    /// A short name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ReachTarget::CentreTop => "centre-top",
+            ReachTarget::RightBottom => "right-bottom",
+            ReachTarget::LeftMiddle => "left-middle",
+        }
+    }
+}
+
+/// Push geometry.
+pub mod push {
+    /// Table top height, m.
+    pub const TABLE_Z: f64 = 0.30;
+    /// Height the flange pushes at, m.
+    pub const PUSH_Z: f64 = 0.40;
+    /// The box's back face at the start, m.
+    pub const START_X: f64 = 0.80;
+    /// How far the box is to be pushed, m.
+    pub const DISTANCE: f64 = 0.45;
+    /// The flange touches the box while within this of the push line (Y and Z), m.
+    pub const CONTACT_BAND: f64 = 0.05;
+}
+
+/// Flange position for axes 1-3 with axes 4-6 held at [`HELD_AXES`].
+pub fn flange(robot: &RobotModel, q: [f64; 3]) -> Vector3<f64> {
+    let full = [q[0], q[1], q[2], HELD_AXES[0], HELD_AXES[1], HELD_AXES[2]];
+    robot
+        .flange(&full)
+        .map(|p| p.translation.vector)
+        .unwrap_or_else(|_| Vector3::zeros())
+}
+
+/// Axes 1-3 that put the flange at `target` (damped Gauss-Newton from `start`, within Table I).
+/// `None` if it does not get within 1 mm.
+pub fn inverse_kinematics(
+    robot: &RobotModel,
+    target: &Vector3<f64>,
+    start: [f64; 3],
+) -> Option<[f64; 3]> {
+    let lim: Vec<(f64, f64)> = robot
+        .limits()
+        .iter()
+        .take(3)
+        .map(|(_, l)| (l.lower, l.upper))
+        .collect();
+    let mut q = start;
+    for _ in 0..200 {
+        let e = target - flange(robot, q);
+        if e.norm() < 1e-4 {
+            return Some(q);
+        }
+        let mut j = nalgebra::Matrix3::zeros();
+        for k in 0..3 {
+            let mut dq = q;
+            dq[k] += 1e-6;
+            j.set_column(k, &((flange(robot, dq) - flange(robot, q)) / 1e-6));
+        }
+        let jt = j.transpose();
+        let step = (jt * j + nalgebra::Matrix3::identity() * 1e-4).try_inverse()? * jt * e;
+        for k in 0..3 {
+            q[k] = (q[k] + step[k].clamp(-0.2, 0.2)).clamp(lim[k].0, lim[k].1);
+        }
+    }
+    ((target - flange(robot, q)).norm() < 1e-3).then_some(q)
+}
+
+/// The elbow-up start guess that keeps IK on the natural branch.
+pub const IK_START: [f64; 3] = [0.0, 0.3, -1.6];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_task_point_is_reachable() {
+        let robot = RobotModel::smart5();
+        for t in ReachTarget::ALL {
+            let q = inverse_kinematics(&robot, &t.point(), IK_START)
+                .unwrap_or_else(|| panic!("{t:?} unreachable"));
+            assert!((flange(&robot, q) - t.point()).norm() < 1e-3);
+        }
+        for x in [push::START_X, push::START_X + push::DISTANCE] {
+            let p = Vector3::new(x, 0.0, push::PUSH_Z);
+            assert!(
+                inverse_kinematics(&robot, &p, IK_START).is_some(),
+                "push point {x}"
+            );
+        }
+    }
+}
