@@ -5,7 +5,11 @@
 //! `firmware-core` loads ([`gmr`]). The tasks' geometry and the robot's inverse kinematics are in
 //! [`task`].
 
+pub mod gmm;
+pub mod gmr;
+pub mod resample;
 pub mod retarget;
 pub mod skeleton;
 pub mod synth;
 pub mod task;
+pub mod train;
