@@ -20,7 +20,7 @@
 //!
 //! Every frame starts with the E2E header (see [`e2e`]): byte 0 CRC-8 (SAE J1850, data ID = the CAN
 //! identifier folded in), byte 1 bits 0-3 the alive counter, bits 4-7 frame-specific (must be 0 where
-//! unused). Multi-byte fields are little-endian. Positions are signed 24-bit in units of 10 µrad
+//! unused; setpoints carry there a 2-bit limit code per axis, feedback the drive state). Multi-byte fields are little-endian. Positions are signed 24-bit in units of 10 µrad
 //! (range ±83.88 rad = ±4806°); velocities signed 16-bit in mrad/s (±32.767 rad/s). `smart5.dbc` in
 //! this crate describes every frame; a test keeps the two in sync.
 //!

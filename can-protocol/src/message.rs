@@ -166,6 +166,18 @@ pub mod fault_code {
     pub const QUICK_STOP: u16 = 0x5441;
 }
 
+/// What the 2-bit limit code of a setpoint says (for traces: where the controller clamped).
+pub mod limit_code {
+    /// Not limited.
+    pub const NONE: u8 = 0;
+    /// Clamped to the position range.
+    pub const RANGE: u8 = 1;
+    /// Clamped to the maximum speed or the acceleration limit.
+    pub const SPEED: u8 = 2;
+    /// Slowed to stop at a range boundary.
+    pub const BRAKING: u8 = 3;
+}
+
 /// The drive's status frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Status {
@@ -194,6 +206,8 @@ pub enum Message {
         group: u8,
         /// Target positions.
         q: [Position; 2],
+        /// Which limit of the controller's limiter shaped each target ([`limit_code`]), 0..=3.
+        limited: [u8; 2],
     },
     /// Drive → controller actual positions of axes `2g+1`, `2g+2`, and the drive state.
     Feedback {
@@ -351,7 +365,8 @@ impl Message {
                 d[5..7].copy_from_slice(&s.fault_code.to_le_bytes());
                 d[7] = s.fault_axis.min(6);
             }
-            Message::Setpoint { q, .. } => {
+            Message::Setpoint { q, limited, .. } => {
+                d[1] = ((limited[0] & 3) | ((limited[1] & 3) << 2)) << 4;
                 put_i24(&mut d[2..], q[0].raw());
                 put_i24(&mut d[5..], q[1].raw());
             }
@@ -407,7 +422,12 @@ impl Message {
         if hi_nibble != 0
             && !matches!(
                 f,
-                Function::FeedbackA | Function::FeedbackB | Function::FeedbackC
+                Function::FeedbackA
+                    | Function::FeedbackB
+                    | Function::FeedbackC
+                    | Function::SetpointA
+                    | Function::SetpointB
+                    | Function::SetpointC
             )
         {
             return Err(DecodeError::Reserved { id });
@@ -437,6 +457,7 @@ impl Message {
             Function::SetpointA | Function::SetpointB | Function::SetpointC => Message::Setpoint {
                 group: group_of(f, Function::SetpointA),
                 q: [Position(get_i24(&d[2..])), Position(get_i24(&d[5..]))],
+                limited: [hi_nibble & 3, hi_nibble >> 2],
             },
             Function::FeedbackA | Function::FeedbackB | Function::FeedbackC => Message::Feedback {
                 group: group_of(f, Function::FeedbackA),
@@ -459,11 +480,12 @@ impl Message {
         Ok((msg, counter))
     }
 
-    /// The three setpoint messages of one cycle.
-    pub fn setpoints(q: &[Position; AXES]) -> [Message; 3] {
+    /// The three setpoint messages of one cycle, with each axis's [`limit_code`].
+    pub fn setpoints(q: &[Position; AXES], limited: &[u8; AXES]) -> [Message; 3] {
         core::array::from_fn(|g| Message::Setpoint {
             group: g as u8,
             q: [q[2 * g], q[2 * g + 1]],
+            limited: [limited[2 * g], limited[2 * g + 1]],
         })
     }
 

@@ -31,8 +31,13 @@ fn message() -> impl Strategy<Value = Message> {
                     fault_axis,
                 })
             }),
-        (0u8..3, position(), position())
-            .prop_map(|(group, a, b)| Message::Setpoint { group, q: [a, b] }),
+        (0u8..3, position(), position(), 0u8..4, 0u8..4).prop_map(|(group, a, b, la, lb)| {
+            Message::Setpoint {
+                group,
+                q: [a, b],
+                limited: [la, lb],
+            }
+        }),
         (0u8..3, position(), position(), pick(DriveState::ALL)).prop_map(|(group, a, b, state)| {
             Message::Feedback {
                 group,
@@ -113,9 +118,14 @@ fn expected_signals(m: &Message) -> Vec<(String, f64)> {
                 ("FaultAxis".into(), f64::from(s.fault_axis)),
             ];
         }
-        Message::Setpoint { group, q } => {
+        Message::Setpoint { group, q, limited } => {
             for (i, p) in q.iter().enumerate() {
                 axis("Target", 2 * usize::from(group) + i + 1, p.rad());
+                axis(
+                    "Limit",
+                    2 * usize::from(group) + i + 1,
+                    f64::from(limited[i]),
+                );
             }
         }
         Message::Feedback { group, q, state } => {
@@ -221,13 +231,13 @@ fn when_frame_is_wrong_expect_the_specific_error() {
         })
     ));
     // reserved bits set, CRC recomputed
-    let mut res = Message::Setpoint {
-        group: 0,
-        q: [Position::default(); 2],
+    let mut res = Message::Heartbeat {
+        controller: true,
+        state: NmtState::Operational,
     }
     .encode(&ids, 0);
     res.data[1] |= 0x80;
-    can_protocol::e2e::protect(res.id, 0, &mut res.data);
+    can_protocol::e2e::protect(res.id, 0, &mut res.data[..3]);
     assert_eq!(
         Message::decode(&ids, &res),
         Err(DecodeError::Reserved { id: res.id })

@@ -151,6 +151,21 @@ pub struct Controller<const K: usize, const O: usize> {
     stats: RxStats,
 }
 
+/// The 2-bit code a setpoint frame carries for an axis's active limits (braking wins, then the
+/// range, then speed or acceleration).
+pub fn limit_code_of(a: Active) -> u8 {
+    use can_protocol::message::limit_code;
+    if a.0 & Active::BRAKING != 0 {
+        limit_code::BRAKING
+    } else if a.0 & Active::POSITION != 0 {
+        limit_code::RANGE
+    } else if a.0 & (Active::VELOCITY | Active::ACCELERATION) != 0 {
+        limit_code::SPEED
+    } else {
+        limit_code::NONE
+    }
+}
+
 fn counter_slot(f: Function) -> usize {
     f as usize & 0xF
 }
@@ -441,7 +456,8 @@ impl<const K: usize, const O: usize> Controller<K, O> {
             Err(_) => limiter.setpoint(),
         };
         let pos = q.map(|v| Position::from_rad(f64::from(v)).unwrap_or_default());
-        for m in Message::setpoints(&pos) {
+        let codes = report.active.map(limit_code_of);
+        for m in Message::setpoints(&pos, &codes) {
             self.send(can, &m);
         }
         report.setpoint = Some(pos);

@@ -79,7 +79,7 @@ impl embedded_can::nb::Can for Loopback {
                     };
                     self.feedback();
                 }
-                Message::Setpoint { group, q } => {
+                Message::Setpoint { group, q, .. } => {
                     let g = usize::from(group.min(2));
                     self.q[2 * g] = q[0];
                     self.q[2 * g + 1] = q[1];

@@ -221,7 +221,7 @@ impl Drive {
                 self.command(c);
                 false
             }
-            Message::Setpoint { group, q } => {
+            Message::Setpoint { group, q, .. } => {
                 let g = usize::from(group.min(2));
                 match self.checkers[g].check(raw.id, raw.payload(), None) {
                     E2eStatus::Repeated => {

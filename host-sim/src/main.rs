@@ -24,6 +24,12 @@ enum Cmd {
     Drive(cli::run::DriveArgs),
     /// Run the controller core on a SocketCAN interface against a drive.
     Control(cli::run::ControlArgs),
+    /// Synthesize skeleton demonstrations (SYNTHETIC data: no recordings ship with smart5).
+    Synth(cli::learn::SynthArgs),
+    /// Retarget skeleton demonstrations onto the robot's axes 1-3.
+    Retarget(cli::learn::RetargetArgs),
+    /// Train the GMM (EM, K by BIC) on joint demonstrations and export the controller's model file.
+    Train(cli::learn::TrainArgs),
     /// Print the configuration file's defaults (TOML) for --config.
     Config,
 }
@@ -34,6 +40,9 @@ fn main() -> ExitCode {
         Cmd::Demo(a) => cli::run::demo(a),
         Cmd::Drive(a) => cli::run::drive(a),
         Cmd::Control(a) => cli::run::control(a),
+        Cmd::Synth(a) => cli::learn::synth_cmd(a),
+        Cmd::Retarget(a) => cli::learn::retarget_cmd(a),
+        Cmd::Train(a) => cli::learn::train_cmd(a),
         Cmd::Config => {
             print!("{}", host_sim::config::Settings::defaults_toml());
             Ok(())

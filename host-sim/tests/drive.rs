@@ -42,7 +42,7 @@ impl Raw {
     }
     fn setpoint(&mut self, d: &mut Drive, q: [f64; 6]) {
         let pos = q.map(|v| Position::from_rad(v).expect("representable"));
-        for m in Message::setpoints(&pos) {
+        for m in Message::setpoints(&pos, &[0; 6]) {
             let f = self.frame(m);
             d.on_frame(&f);
         }
@@ -124,7 +124,7 @@ fn when_e2e_failures_exceed_tolerance_expect_protocol_fault() {
         .position()
         .map(|v| Position::from_rad(v).expect("in range"));
     for _ in 0..10 {
-        for m in Message::setpoints(&pos) {
+        for m in Message::setpoints(&pos, &[0; 6]) {
             let mut f = raw.frame(m);
             f.data[4] ^= 0x10; // corrupted on the wire
             d.on_frame(&f);

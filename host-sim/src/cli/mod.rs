@@ -1,5 +1,6 @@
 //! The subcommands of `smart5`.
 
+pub mod learn;
 pub mod model;
 pub mod run;
 

@@ -1,0 +1,328 @@
+//! `smart5 synth`, `smart5 retarget`, `smart5 train`: from (synthetic) demonstrations to a model.
+
+use host_sim::plot::{self, Panel};
+use indicatif::{ProgressBar, ProgressStyle};
+use lfd::gmm::BicRow;
+use lfd::retarget::{JointTrajectory, retarget};
+use lfd::skeleton::{Demonstration, SensorToRobot};
+use lfd::synth::{self, Task};
+use lfd::task::ReachTarget;
+use lfd::train::{TrainConfig, Trained};
+use smart5_urdf::RobotModel;
+use std::path::{Path, PathBuf};
+
+/// A task on the command line.
+pub fn parse_task(s: &str) -> Result<Task, String> {
+    match s {
+        "push" => Ok(Task::Push),
+        "reach:centre-top" => Ok(Task::Reach(ReachTarget::CentreTop)),
+        "reach:right-bottom" => Ok(Task::Reach(ReachTarget::RightBottom)),
+        "reach:left-middle" => Ok(Task::Reach(ReachTarget::LeftMiddle)),
+        other => Err(format!(
+            "unknown task '{other}': push, reach:centre-top, reach:right-bottom or reach:left-middle"
+        )),
+    }
+}
+
+/// `smart5 synth`.
+#[derive(clap::Args)]
+pub struct SynthArgs {
+    /// push, reach:centre-top, reach:right-bottom or reach:left-middle.
+    #[arg(long, default_value = "reach:right-bottom", value_parser = parse_task)]
+    task: Task,
+    /// Demonstrations per demonstrator (there are 3 demonstrators).
+    #[arg(long, default_value_t = 15)]
+    per_demonstrator: usize,
+    /// Seed (the same seed gives the same files).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output folder for the skeleton CSV files.
+    #[arg(long, default_value = "out/demos")]
+    out: PathBuf,
+}
+
+/// `smart5 retarget`.
+#[derive(clap::Args)]
+pub struct RetargetArgs {
+    /// Skeleton CSV files (or folders of them).
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Output folder for the joint CSV files (t,q1,q2,q3).
+    #[arg(long, default_value = "out/joints")]
+    out: PathBuf,
+}
+
+/// `smart5 train`.
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    /// Joint CSV files (t,q1,q2,q3) or folders of them.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Model file to write.
+    #[arg(long, default_value = "out/model.s5gm")]
+    out: PathBuf,
+    /// Points per demonstration after resampling.
+    #[arg(long, default_value_t = lfd::resample::DEFAULT_T)]
+    points: usize,
+    /// Smallest K tried.
+    #[arg(long, default_value_t = 1)]
+    k_min: usize,
+    /// Largest K tried (the controller runs up to 12).
+    #[arg(long, default_value_t = 10)]
+    k_max: usize,
+    /// EM restarts per K.
+    #[arg(long, default_value_t = 2)]
+    n_init: usize,
+    /// EM seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Write the figure (PNG and SVG) with this path stem.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+fn files_in(inputs: &[PathBuf], ext: &str) -> Result<Vec<PathBuf>, String> {
+    let mut out = Vec::new();
+    for p in inputs {
+        if p.is_dir() {
+            let mut v: Vec<PathBuf> = std::fs::read_dir(p)
+                .map_err(|e| format!("{}: {e}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|x| x == ext))
+                .collect();
+            v.sort();
+            out.extend(v);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    if out.is_empty() {
+        return Err(format!("no .{ext} files in {inputs:?}"));
+    }
+    Ok(out)
+}
+
+fn bar(n: usize, what: &str) -> ProgressBar {
+    let b = ProgressBar::new(n as u64);
+    b.set_style(
+        ProgressStyle::with_template("{msg:>12} [{bar:30}] {pos}/{len} {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    b.set_message(what.to_string());
+    b
+}
+
+/// Synthesize demonstrations into `out`; returns the files.
+pub fn synth_to(task: Task, per: usize, seed: u64, out: &Path) -> Result<Vec<PathBuf>, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let robot = RobotModel::smart5();
+    let b = bar(3 * per, "synthesize");
+    let mut files = Vec::new();
+    for (w, who) in synth::DEMONSTRATORS.iter().enumerate() {
+        for i in 0..per {
+            let s = seed
+                .wrapping_mul(1_000_003)
+                .wrapping_add((w * 1000 + i) as u64);
+            let (d, _) = synth::demonstrate(&robot, task, who, &synth::TrackerNoise::default(), s);
+            let f = out.join(format!("demonstrator{w}_{i:02}.csv"));
+            let text = format!(
+                "# SYNTHETIC demonstration (smart5 synth, task {task:?}, demonstrator {w}, seed {s})\n{}",
+                d.to_csv()
+            );
+            std::fs::write(&f, text).map_err(|e| format!("{}: {e}", f.display()))?;
+            files.push(f);
+            b.inc(1);
+        }
+    }
+    b.finish_and_clear();
+    Ok(files)
+}
+
+/// Retarget skeleton files into joint files in `out`.
+pub fn retarget_to(
+    inputs: &[PathBuf],
+    out: &Path,
+) -> Result<Vec<(PathBuf, JointTrajectory)>, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let robot = RobotModel::smart5();
+    let files = files_in(inputs, "csv")?;
+    let b = bar(files.len(), "retarget");
+    let mut res = Vec::new();
+    let mut clamped = 0;
+    for f in files {
+        let d = Demonstration::read(&f).map_err(|e| e.to_string())?;
+        let j = retarget(&d, &SensorToRobot::default(), &robot);
+        clamped += j.clamped;
+        let o = out.join(f.file_name().unwrap_or_default());
+        std::fs::write(&o, j.to_csv()).map_err(|e| format!("{}: {e}", o.display()))?;
+        res.push((o, j));
+        b.inc(1);
+    }
+    b.finish_and_clear();
+    if clamped > 0 {
+        println!("retarget: {clamped} angle samples clamped to Table I");
+    }
+    Ok(res)
+}
+
+/// Read joint files.
+pub fn read_joints(inputs: &[PathBuf]) -> Result<Vec<JointTrajectory>, String> {
+    files_in(inputs, "csv")?
+        .iter()
+        .map(|f| {
+            let text = std::fs::read_to_string(f).map_err(|e| format!("{}: {e}", f.display()))?;
+            JointTrajectory::from_csv(&text, &f.display().to_string())
+        })
+        .collect()
+}
+
+/// Train, print the BIC table, write the model (and figure).
+pub fn train_to(
+    demos: &[JointTrajectory],
+    cfg: &TrainConfig,
+    out: &Path,
+    plot_stem: Option<&Path>,
+) -> Result<Trained, String> {
+    let b = bar(cfg.k_max + 1 - cfg.k_min, "EM + BIC");
+    let trained =
+        lfd::train::train(demos, cfg, |_: &BicRow| b.inc(1)).map_err(|e| e.to_string())?;
+    b.finish_and_clear();
+    println!(
+        "{:>3} {:>12} {:>7} {:>14} {:>5}",
+        "K", "mean loglik", "params", "BIC (Eq. 8)", "iter"
+    );
+    let chosen = trained.fit.gmm.weights.len();
+    for r in &trained.table {
+        println!(
+            "{:>3} {:>12.4} {:>7} {:>14.1} {:>5}{}",
+            r.k,
+            r.mean_ll,
+            r.params,
+            r.bic,
+            r.iterations,
+            if r.k == chosen { "  <- chosen" } else { "" }
+        );
+    }
+    let bytes = lfd::gmr::export(&trained.fit.gmm, trained.span.0, trained.span.1)
+        .map_err(|e| e.to_string())?;
+    if let Some(d) = out.parent() {
+        std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
+    }
+    std::fs::write(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))?;
+    println!(
+        "model: {} (K = {chosen}, {} demonstrations x {} points, {} bytes)",
+        out.display(),
+        demos.len(),
+        cfg.points,
+        bytes.len()
+    );
+    if let Some(stem) = plot_stem {
+        model_figure(&trained, stem)?;
+        println!("figure: {}.png / .svg", stem.display());
+    }
+    Ok(trained)
+}
+
+/// The seed's Figure 8: per axis, demonstrations, GMM components (2-sigma ellipses in (t, q)), GMR mean +- 2 sigma.
+pub fn model_figure(t: &Trained, stem: &Path) -> Result<(), String> {
+    let d = &t.data;
+    let n = d.n();
+    let mut panels = Vec::new();
+    let robot = RobotModel::smart5();
+    let limits = robot.limits();
+    for a in 0..3 {
+        let mut p = Panel::new(format!("axis {}", a + 1), "rad");
+        // demonstrations: split where time restarts
+        let mut cur = Vec::new();
+        for i in 0..n {
+            let (tt, q) = (d.x[i * 4], d.x[i * 4 + 1 + a]);
+            if tt == 0.0 && !cur.is_empty() {
+                p.background.push(std::mem::take(&mut cur));
+            }
+            cur.push((tt, q));
+        }
+        p.background.push(cur);
+        for k in 0..t.fit.gmm.weights.len() {
+            let m = &t.fit.gmm.means[k];
+            let c = &t.fit.gmm.covs[k];
+            p.outlines.push(plot::ellipse(
+                m[0],
+                m[1 + a],
+                c[(0, 0)],
+                c[(0, 1 + a)],
+                c[(1 + a, 1 + a)],
+            ));
+        }
+        let steps = 200;
+        let mut mean = Vec::new();
+        let mut band = Vec::new();
+        for s in 0..=steps {
+            let x = t.span.0 + (t.span.1 - t.span.0) * s as f64 / steps as f64;
+            if let Some(r) = lfd::gmr::regress(&t.fit.gmm, 1, &[x]) {
+                let sd = r.cov[(a, a)].max(0.0).sqrt();
+                mean.push((x, r.mean[a]));
+                band.push((x, r.mean[a] - 2.0 * sd, r.mean[a] + 2.0 * sd));
+            }
+        }
+        p.lines.push((0, "GMR mean".into(), mean));
+        p.band = Some(band);
+        p.limits = limits.get(a).map(|(_, l)| (l.lower, l.upper));
+        panels.push(p);
+    }
+    let demos = panels.first().map_or(0, |p| p.background.len());
+    plot::write(
+        stem,
+        &format!(
+            "{demos} demonstrations, GMM K = {} (BIC), GMR mean +- 2 sigma",
+            t.fit.gmm.weights.len()
+        ),
+        &panels,
+        "t (s)",
+    )
+}
+
+/// `smart5 synth`.
+pub fn synth_cmd(a: SynthArgs) -> Result<(), String> {
+    let files = synth_to(a.task, a.per_demonstrator, a.seed, &a.out)?;
+    println!(
+        "synth: {} SYNTHETIC demonstrations of {:?} in {}",
+        files.len(),
+        a.task,
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// `smart5 retarget`.
+pub fn retarget_cmd(a: RetargetArgs) -> Result<(), String> {
+    let r = retarget_to(&a.inputs, &a.out)?;
+    println!(
+        "retarget: {} demonstrations onto axes 1-3 in {}",
+        r.len(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// `smart5 train`.
+pub fn train_cmd(a: TrainArgs) -> Result<(), String> {
+    if a.k_min == 0 || a.k_min > a.k_max || a.k_max > 12 {
+        return Err(format!(
+            "K range {}..={} must be within 1..=12 (the controller's build)",
+            a.k_min, a.k_max
+        ));
+    }
+    let demos = read_joints(&a.inputs)?;
+    let cfg = TrainConfig {
+        points: a.points,
+        k_min: a.k_min,
+        k_max: a.k_max,
+        em: lfd::gmm::EmConfig {
+            n_init: a.n_init,
+            seed: a.seed,
+            ..Default::default()
+        },
+    };
+    train_to(&demos, &cfg, &a.out, a.plot.as_deref()).map(|_| ())
+}
