@@ -27,6 +27,9 @@ pub fn ensure_font() -> Result<(), String> {
     .clone()
 }
 
+/// A series: (x, y) points.
+pub type Series = Vec<(f64, f64)>;
+
 /// One panel's content.
 pub struct Panel {
     /// Title.
@@ -34,11 +37,11 @@ pub struct Panel {
     /// Y label.
     pub y_label: String,
     /// Grey lines (e.g. demonstrations).
-    pub background: Vec<Vec<(f64, f64)>>,
+    pub background: Vec<Series>,
     /// Closed outlines (e.g. GMM ellipses).
-    pub outlines: Vec<Vec<(f64, f64)>>,
+    pub outlines: Vec<Series>,
     /// Main lines with a colour index and a legend label.
-    pub lines: Vec<(usize, String, Vec<(f64, f64)>)>,
+    pub lines: Vec<(usize, String, Series)>,
     /// A band (lower, upper) over x.
     pub band: Option<Vec<(f64, f64, f64)>>,
     /// Horizontal shaded ranges outside [lo, hi] (e.g. the Table I range): drawn as limit lines.
