@@ -30,6 +30,11 @@ enum Cmd {
     Retarget(cli::learn::RetargetArgs),
     /// Train the GMM (EM, K by BIC) on joint demonstrations and export the controller's model file.
     Train(cli::learn::TrainArgs),
+    /// Inspect setpoint traces (candump log format): decode, summary, plot, diff.
+    #[command(subcommand)]
+    Trace(cli::trace::TraceCmd),
+    /// Record every frame on a SocketCAN interface (candump log format).
+    Record(cli::trace::RecordArgs),
     /// Print the configuration file's defaults (TOML) for --config.
     Config,
 }
@@ -43,6 +48,8 @@ fn main() -> ExitCode {
         Cmd::Synth(a) => cli::learn::synth_cmd(a),
         Cmd::Retarget(a) => cli::learn::retarget_cmd(a),
         Cmd::Train(a) => cli::learn::train_cmd(a),
+        Cmd::Trace(c) => cli::trace::trace_cmd(c),
+        Cmd::Record(a) => cli::trace::record_cmd(a),
         Cmd::Config => {
             print!("{}", host_sim::config::Settings::defaults_toml());
             Ok(())

@@ -3,6 +3,7 @@
 pub mod learn;
 pub mod model;
 pub mod run;
+pub mod trace;
 
 use host_sim::config::Settings;
 use std::path::PathBuf;

@@ -37,14 +37,28 @@ impl TimingArgs {
 /// `smart5 demo`.
 #[derive(clap::Args)]
 pub struct DemoArgs {
-    #[command(flatten)]
-    model: ModelArgs,
+    /// Run this model file instead of learning one (skips synthesis and training).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Task to learn: push, reach:centre-top, reach:right-bottom, reach:left-middle.
+    #[arg(long, default_value = "reach:right-bottom", value_parser = super::learn::parse_task)]
+    task: lfd::synth::Task,
+    /// Demonstrations per demonstrator (3 demonstrators).
+    #[arg(long, default_value_t = 5)]
+    per_demonstrator: usize,
+    /// Seed of the synthetic demonstrations.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Use SocketCAN (e.g. vcan0) instead of the in-process bus; a drive must be serving it
+    /// (`smart5 drive --iface vcan0 --lockstep` in another shell).
+    #[arg(long)]
+    iface: Option<String>,
     #[command(flatten)]
     timing: TimingArgs,
     /// TOML configuration file.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Output folder (trace.log).
+    /// Output folder.
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
     /// Bit rate of the in-process bus's timing model, bit/s.
@@ -71,6 +85,9 @@ pub struct DriveArgs {
 /// `smart5 control`.
 #[derive(clap::Args)]
 pub struct ControlArgs {
+    /// Settings decided by a caller (not a command-line option).
+    #[arg(skip)]
+    preset: Option<Settings>,
     #[command(flatten)]
     model: ModelArgs,
     #[command(flatten)]
@@ -118,15 +135,90 @@ fn print_summary(s: &RunSummary, bitrate: u32) {
     println!("feedback      (rad): {}", fmt6(&s.feedback));
 }
 
-/// Run controller and drive together on the in-process bus, lockstep; write the trace into `out`.
+/// The main job: synthesize demonstrations, retarget, train with BIC, export the model, run controller
+/// and drive, record the trace, print the summary, write the plots — all into `out`.
 pub fn demo(a: DemoArgs) -> Result<(), String> {
+    use super::learn;
+    let start = std::time::Instant::now();
     let mut s = BusArgs {
         config: a.config.clone(),
         ..Default::default()
     }
     .settings()?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| format!("cannot create {}: {e}", a.out.display()))?;
+    let model = match &a.model {
+        Some(m) => ModelArgs {
+            model: Some(m.clone()),
+        },
+        None => {
+            println!(
+                "[1/5] synthesize {} demonstrations of {:?} (SYNTHETIC data)",
+                3 * a.per_demonstrator,
+                a.task
+            );
+            let demos = learn::synth_to(a.task, a.per_demonstrator, a.seed, &a.out.join("demos"))?;
+            println!("[2/5] retarget onto axes 1-3 (Eq. 3-6)");
+            let joints: Vec<_> = learn::retarget_to(&demos, &a.out.join("joints"))?
+                .into_iter()
+                .map(|(_, j)| j)
+                .collect();
+            println!(
+                "[3/5] train: resample to {} points, EM for K = 1..10, BIC",
+                lfd::resample::DEFAULT_T
+            );
+            let path = a.out.join("model.s5gm");
+            let trained = learn::train_to(
+                &joints,
+                &lfd::train::TrainConfig::default(),
+                &path,
+                Some(&a.out.join("model")),
+            )?;
+            // execute at the demonstrations' own pace unless told otherwise
+            if a.timing.duration.is_none() {
+                s.control.duration = (trained.span.1 - trained.span.0) as f32;
+            }
+            ModelArgs { model: Some(path) }
+        }
+    };
     a.timing.apply(&mut s)?;
-    run_in_process(&a.model, &s, &a.out, a.bitrate).map(|_| ())
+    println!("[4/5] run controller <-> simulated drive");
+    let trace_path = a.out.join("trace.log");
+    match &a.iface {
+        None => {
+            run_in_process(&model, &s, &a.out, a.bitrate)?;
+        }
+        Some(iface) => {
+            s.bus.iface = iface.clone();
+            s.bus.lockstep = true;
+            let args = ControlArgs {
+                preset: Some(s),
+                model,
+                timing: TimingArgs::default(),
+                bus: BusArgs::default(),
+                trace: Some(trace_path.clone()),
+            };
+            control(args)?;
+        }
+    }
+    println!("[5/5] trace summary and plots");
+    let tr = super::trace::load(&trace_path)?;
+    print!(
+        "{}",
+        host_sim::inspect::summary_table(&host_sim::inspect::summarize(&tr, a.bitrate))
+    );
+    super::trace::figure(
+        &tr,
+        &[1, 2, 3],
+        &a.out.join("trace"),
+        "smart5 demo: setpoints and drive motion",
+    )?;
+    println!(
+        "outputs in {}: model.s5gm, model.png/.svg, trace.log, trace.png/.svg ({:.1} s)",
+        a.out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
 }
 
 /// The in-process run behind `demo` (and the experiments).
@@ -207,7 +299,10 @@ pub fn drive(a: DriveArgs) -> Result<(), String> {
 
 /// Run the controller on SocketCAN.
 pub fn control(a: ControlArgs) -> Result<(), String> {
-    let mut s = a.bus.settings()?;
+    let mut s = match a.preset.clone() {
+        Some(s) => s,
+        None => a.bus.settings()?,
+    };
     a.timing.apply(&mut s)?;
     let bytes = a.model.bytes()?;
     let mut trace = open_trace(&a.trace, &s.bus.iface)?;

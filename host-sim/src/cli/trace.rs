@@ -1,0 +1,322 @@
+//! `smart5 trace decode|summary|plot|diff` and `smart5 record`.
+
+use super::BusArgs;
+use host_sim::inspect::{self, Trace};
+use host_sim::plot::{self, Panel};
+use host_sim::trace::format_line;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// `smart5 trace ...`.
+#[derive(clap::Subcommand)]
+pub enum TraceCmd {
+    /// CSV, one row per cycle: time, per-axis setpoint, actual, velocity, tracking error, limit codes, E2E status, drive state.
+    Decode(One),
+    /// Per axis: max tracking error, peak speed against Table I, time at a limit, clamps; bus load, E2E events, faults, cycle period and jitter.
+    Summary(SummaryArgs),
+    /// PNG and SVG: per axis setpoint against actual with the Table I range shaded, speed against its limit, events marked.
+    Plot(PlotArgs),
+    /// Where two traces diverge, and by how much.
+    Diff(DiffArgs),
+}
+
+/// One trace file.
+#[derive(clap::Args)]
+pub struct One {
+    /// The trace (candump log format).
+    pub file: PathBuf,
+    /// Write here instead of standard output.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// `trace summary`.
+#[derive(clap::Args)]
+pub struct SummaryArgs {
+    /// The trace.
+    pub file: PathBuf,
+    /// JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Bit rate for the bus load, bit/s.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub bitrate: u32,
+}
+
+/// `trace plot`.
+#[derive(clap::Args)]
+pub struct PlotArgs {
+    /// The trace.
+    pub file: PathBuf,
+    /// Output path stem (writes STEM.png and STEM.svg).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Axes to plot, 1-based, comma separated.
+    #[arg(long, default_value = "1,2,3", value_delimiter = ',')]
+    pub axes: Vec<usize>,
+}
+
+/// `trace diff`.
+#[derive(clap::Args)]
+pub struct DiffArgs {
+    /// First trace.
+    pub a: PathBuf,
+    /// Second trace.
+    pub b: PathBuf,
+    /// Differences up to this are equal, rad.
+    #[arg(long, default_value_t = 1e-9)]
+    pub tol: f64,
+}
+
+/// `smart5 record`.
+#[derive(clap::Args)]
+pub struct RecordArgs {
+    #[command(flatten)]
+    bus: BusArgs,
+    /// The trace file to write (candump log format).
+    #[arg(long, default_value = "out/record.log")]
+    out: PathBuf,
+    /// Stop after this many seconds (default: until no frame for --idle-exit, or Ctrl-C).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Stop after this long without a frame, s (0: never).
+    #[arg(long, default_value_t = 0.0)]
+    idle_exit: f64,
+}
+
+/// Read a trace file.
+pub fn load(p: &Path) -> Result<Trace, String> {
+    let text = std::fs::read(p).map_err(|e| format!("cannot read trace {}: {e}", p.display()))?;
+    let tr = inspect::read(
+        &String::from_utf8_lossy(&text),
+        &can_protocol::NodeIds::default(),
+        0.003,
+    );
+    for (line, why) in tr.bad_lines.iter().take(5) {
+        eprintln!("{}:{line}: skipped: {why}", p.display());
+    }
+    if tr.bad_lines.len() > 5 {
+        eprintln!(
+            "{}: {} more malformed lines skipped",
+            p.display(),
+            tr.bad_lines.len() - 5
+        );
+    }
+    if tr.truncated_last_line {
+        eprintln!("{}: the last line is truncated; skipped", p.display());
+    }
+    Ok(tr)
+}
+
+fn emit(out: &Option<PathBuf>, text: &str) -> Result<(), String> {
+    match out {
+        Some(p) => std::fs::write(p, text).map_err(|e| format!("{}: {e}", p.display())),
+        None => match std::io::stdout().write_all(text.as_bytes()) {
+            // a reader that stopped early (`| head`) is not an error
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+            r => r.map_err(|e| e.to_string()),
+        },
+    }
+}
+
+/// The trace figure.
+pub fn figure(tr: &Trace, axes: &[usize], stem: &Path, title: &str) -> Result<(), String> {
+    let mut panels = Vec::new();
+    let t0 = tr.rows.first().map_or(0.0, |r| r.t);
+    let mut events: Vec<(f64, String)> = tr
+        .faults
+        .iter()
+        .map(|f| (f.t - t0, format!("fault 0x{:04X}", f.code)))
+        .collect();
+    for a in axes {
+        let Some(ax) = a.checked_sub(1).filter(|a| *a < 6) else {
+            return Err(format!("axis {a}: axes are 1..=6"));
+        };
+        let lim = firmware_core::TABLE_I[ax];
+        let mut p = Panel::new(format!("axis {a}: setpoint and actual"), "rad");
+        p.lines.push((
+            0,
+            "setpoint".into(),
+            tr.rows.iter().map(|r| (r.t - t0, r.setpoint[ax])).collect(),
+        ));
+        p.lines.push((
+            1,
+            "actual".into(),
+            tr.rows
+                .iter()
+                .filter(|r| r.actual[ax].is_finite())
+                .map(|r| (r.t - t0, r.actual[ax]))
+                .collect(),
+        ));
+        p.limits = Some((f64::from(lim.lower), f64::from(lim.upper)));
+        // mark where the limiter started clamping
+        let mut was = false;
+        let mut marks = events.clone();
+        for r in &tr.rows {
+            let on = r.limited[ax] != 0;
+            if on && !was && marks.len() < 12 {
+                marks.push((
+                    r.t - t0,
+                    ["", "range", "speed", "braking"][usize::from(r.limited[ax].min(3))]
+                        .to_string(),
+                ));
+            }
+            was = on;
+        }
+        p.events = marks;
+        panels.push(p);
+        let mut v = Panel::new(format!("axis {a}: speed"), "rad/s");
+        v.lines.push((
+            2,
+            "drive velocity".into(),
+            tr.rows.iter().map(|r| (r.t - t0, r.velocity[ax])).collect(),
+        ));
+        let sp: Vec<(f64, f64)> = tr
+            .rows
+            .windows(2)
+            .map(|w| {
+                (
+                    w[1].t - t0,
+                    (w[1].setpoint[ax] - w[0].setpoint[ax]) / (w[1].t - w[0].t).max(1e-3),
+                )
+            })
+            .collect();
+        v.lines.push((3, "setpoint speed".into(), sp));
+        v.limits = Some((-f64::from(lim.v_max), f64::from(lim.v_max)));
+        panels.push(v);
+    }
+    events.clear();
+    plot::write(stem, title, &panels, "t (s)")
+}
+
+/// `smart5 trace ...`.
+pub fn trace_cmd(c: TraceCmd) -> Result<(), String> {
+    match c {
+        TraceCmd::Decode(a) => {
+            let tr = load(&a.file)?;
+            emit(&a.out, &inspect::rows_csv(&tr))
+        }
+        TraceCmd::Summary(a) => {
+            let tr = load(&a.file)?;
+            let s = inspect::summarize(&tr, a.bitrate);
+            let text = if a.json {
+                serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n"
+            } else {
+                inspect::summary_table(&s)
+            };
+            emit(&None, &text)
+        }
+        TraceCmd::Plot(a) => {
+            let tr = load(&a.file)?;
+            if tr.rows.is_empty() {
+                return Err(format!("{}: no setpoint cycles to plot", a.file.display()));
+            }
+            let stem = a.out.unwrap_or_else(|| a.file.with_extension(""));
+            figure(&tr, &a.axes, &stem, &format!("trace {}", a.file.display()))?;
+            println!("{}.png / .svg", stem.display());
+            Ok(())
+        }
+        TraceCmd::Diff(a) => {
+            let (ta, tb) = (load(&a.a)?, load(&a.b)?);
+            let d = inspect::diff(&ta, &tb, a.tol);
+            match d.first_cycle {
+                None => println!("identical within {} rad: {} cycles", a.tol, d.cycles.0),
+                Some(c) => println!(
+                    "diverge at cycle {c} (t = {:.6} s in A); cycles {} vs {}",
+                    d.first_time.unwrap_or(f64::NAN),
+                    d.cycles.0,
+                    d.cycles.1
+                ),
+            }
+            println!(
+                "max |setpoint A - B| (rad): {:?}",
+                d.max_setpoint_diff.map(|v| (v * 1e6).round() / 1e6)
+            );
+            println!(
+                "max |actual A - B|   (rad): {:?}",
+                d.max_actual_diff.map(|v| (v * 1e6).round() / 1e6)
+            );
+            if d.first_cycle.is_some() {
+                return Err("traces differ".into());
+            }
+            Ok(())
+        }
+    }
+}
+
+/// `smart5 record`: every frame on the interface, flushed as it comes.
+pub fn record_cmd(a: RecordArgs) -> Result<(), String> {
+    use socketcan::{CanFrame, EmbeddedFrame, Frame, Socket, SocketOptions};
+    let s = a.bus.settings()?;
+    let sock = host_sim::runner::open_iface(&s.bus.iface).map_err(|e| e.to_string())?;
+    let _ = sock.set_error_filter_accept_all();
+    let sock = sock;
+    if let Some(d) = a.out.parent() {
+        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+    }
+    let f = std::fs::File::create(&a.out)
+        .map_err(|e| format!("cannot write {}: {e}", a.out.display()))?;
+    let mut w = std::io::BufWriter::new(f);
+    let start = Instant::now();
+    let epoch = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    let mut last_rx = Instant::now();
+    let mut n = 0u64;
+    eprintln!("smart5 record: {} -> {}", s.bus.iface, a.out.display());
+    loop {
+        match sock.read_frame() {
+            Ok(fr) => {
+                last_rx = Instant::now();
+                let t = (epoch + start.elapsed()).as_micros() as u64;
+                let line = match &fr {
+                    CanFrame::Data(_) | CanFrame::Remote(_)
+                        if !fr.is_extended() && !fr.is_remote_frame() =>
+                    {
+                        match can_protocol::RawFrame::new(fr.raw_id() as u16, fr.data()) {
+                            Some(r) => format_line(t, &s.bus.iface, &r),
+                            None => continue,
+                        }
+                    }
+                    _ => {
+                        // extended, remote and error frames in candump's spelling
+                        let id = if matches!(fr, CanFrame::Error(_)) {
+                            0x2000_0000 | fr.raw_id()
+                        } else {
+                            fr.raw_id()
+                        };
+                        let data: String = fr.data().iter().map(|b| format!("{b:02X}")).collect();
+                        let r = if fr.is_remote_frame() { "R" } else { "" };
+                        format!(
+                            "({}.{:06}) {} {id:08X}#{r}{data}",
+                            t / 1_000_000,
+                            t % 1_000_000,
+                            s.bus.iface
+                        )
+                    }
+                };
+                writeln!(w, "{line}").map_err(|e| e.to_string())?;
+                n += 1;
+                // flushed every 64 frames: a crash or Ctrl-C loses at most that many
+                if n.is_multiple_of(64) {
+                    w.flush().map_err(|e| e.to_string())?;
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                w.flush().map_err(|e| e.to_string())?;
+                std::thread::sleep(Duration::from_micros(100));
+            }
+            Err(e) => return Err(format!("{}: {e}", s.bus.iface)),
+        }
+        if a.duration
+            .is_some_and(|d| start.elapsed().as_secs_f64() > d)
+            || (a.idle_exit > 0.0 && last_rx.elapsed().as_secs_f64() > a.idle_exit)
+        {
+            break;
+        }
+    }
+    w.flush().map_err(|e| e.to_string())?;
+    println!("record: {n} frames in {}", a.out.display());
+    Ok(())
+}
