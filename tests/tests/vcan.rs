@@ -64,6 +64,20 @@ fn frames_of(trace: &std::path::Path) -> Vec<String> {
         .collect()
 }
 
+fn run(bin: &std::path::Path, args: &[&str]) -> String {
+    let out = std::process::Command::new(bin)
+        .args(args)
+        .output()
+        .expect("run smart5");
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "smart5 {args:?} failed:\n{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    text
+}
+
 #[test]
 fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
     if open_or_skip("vcan0").is_none() {
@@ -71,7 +85,44 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
     }
     let dir = std::env::temp_dir().join(format!("smart5-vcan-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("tmp");
+    let p = |name: &str| dir.join(name).display().to_string();
     let bin = smart5_bin();
+
+    // a model learned by the real pipeline (small, to keep emulated CI quick)
+    run(
+        &bin,
+        &["synth", "--per-demonstrator", "2", "--out", &p("demos")],
+    );
+    run(&bin, &["retarget", &p("demos"), "--out", &p("joints")]);
+    run(
+        &bin,
+        &[
+            "train",
+            &p("joints"),
+            "--points",
+            "400",
+            "--k-max",
+            "5",
+            "--out",
+            &p("model.s5gm"),
+        ],
+    );
+
+    // a passive recorder on the same bus, as a user would run one
+    let recorder = std::process::Command::new(&bin)
+        .args([
+            "record",
+            "--iface",
+            "vcan0",
+            "--idle-exit",
+            "2",
+            "--out",
+            &p("record.log"),
+        ])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("start recorder");
+    std::thread::sleep(Duration::from_millis(200));
     let drive = std::process::Command::new(&bin)
         .args([
             "drive",
@@ -81,41 +132,40 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
             "--idle-exit",
             "1.5",
             "--trace",
+            &p("drive.log"),
         ])
-        .arg(dir.join("drive.log"))
         .stdout(std::process::Stdio::piped())
         .spawn()
         .expect("start drive");
     std::thread::sleep(Duration::from_millis(300));
     let t0 = std::time::Instant::now();
-    let control = std::process::Command::new(&bin)
-        .args([
+    let c_out = run(
+        &bin,
+        &[
             "control",
             "--iface",
             "vcan0",
             "--lockstep",
+            "--model",
+            &p("model.s5gm"),
             "--duration",
             "10",
             "--settle",
             "2",
             "--trace",
-        ])
-        .arg(dir.join("control.log"))
-        .output()
-        .expect("run control");
+            &p("control.log"),
+        ],
+    );
     let elapsed = t0.elapsed();
     let drive = drive.wait_with_output().expect("drive exits");
-    let c_out = String::from_utf8_lossy(&control.stdout).to_string();
     let d_out = String::from_utf8_lossy(&drive.stdout).to_string();
     println!(
         "{c_out}{d_out}controller run took {:.2} s of wall time (12 s of control time)",
         elapsed.as_secs_f64()
     );
-    assert!(
-        control.status.success() && drive.status.success(),
-        "{}",
-        String::from_utf8_lossy(&control.stderr)
-    );
+    assert!(drive.status.success());
+
+    // a 10 s trajectory at 1 kHz: every driven axis ends within 1e-3 rad of the last setpoint
     let sp = parse_rad(&c_out, "last setpoint (rad):");
     let q = parse_rad(&d_out, "drive final position (rad):");
     for axis in 0..3 {
@@ -128,16 +178,23 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
         );
     }
 
-    // the same run on the in-process bus gives the same frames
-    let demo = std::process::Command::new(&bin)
-        .args(["demo", "--duration", "10", "--settle", "2", "--out"])
-        .arg(&dir)
-        .output()
-        .expect("run demo");
-    assert!(demo.status.success());
-    let inproc = frames_of(&dir.join("trace.log"));
-    // the drive's own trace: it saw every frame, its boot-up ones included (the controller starts
-    // after the drive has announced itself)
+    // the same run on the in-process bus gives the same frames as the drive saw on vcan0 (the drive's
+    // own trace has every frame, its boot-up ones included: the controller starts after them)
+    run(
+        &bin,
+        &[
+            "demo",
+            "--model",
+            &p("model.s5gm"),
+            "--duration",
+            "10",
+            "--settle",
+            "2",
+            "--out",
+            &p("inproc"),
+        ],
+    );
+    let inproc = frames_of(&dir.join("inproc/trace.log"));
     let vcan = frames_of(&dir.join("drive.log"));
     let first_diff = inproc.iter().zip(&vcan).position(|(a, b)| a != b);
     assert_eq!(
@@ -149,6 +206,13 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
         "in-process and vcan0 traces identical: {} frames",
         vcan.len()
     );
+
+    // the recorder's trace and the drive's own decode to the same rows
+    let rec = recorder.wait_with_output().expect("recorder exits");
+    assert!(rec.status.success(), "record failed");
+    let d = run(&bin, &["trace", "diff", &p("record.log"), &p("drive.log")]);
+    println!("smart5 trace diff record.log drive.log: {d}");
+    assert!(d.contains("identical"), "{d}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
