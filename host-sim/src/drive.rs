@@ -38,6 +38,9 @@ pub struct DriveConfig {
     pub status_every: u32,
     /// Send a heartbeat every this many periods.
     pub heartbeat_every: u32,
+    /// Standard deviation of the position sensor's noise on reported positions, rad (0: exact), and
+    /// the seed of its generator.
+    pub feedback_noise: (f64, u64),
 }
 
 /// The drive's physical acceleration limits, rad/s² (the course model's ddq_max in
@@ -68,6 +71,7 @@ impl Default for DriveConfig {
             watchdog_periods: 5,
             status_every: 100,
             heartbeat_every: 100,
+            feedback_noise: (0.0, 0),
         }
     }
 }
@@ -108,6 +112,7 @@ pub struct Drive {
     active_limits: u8,
     counters: [AliveCounter; 16],
     period: u64,
+    noise_state: u64,
     status_dirty: bool,
     booted: bool,
     /// What was received.
@@ -139,6 +144,7 @@ impl Drive {
             active_limits: 0,
             counters: [AliveCounter::default(); 16],
             period: 0,
+            noise_state: cfg.feedback_noise.1 ^ 0x9E37_79B9_7F4A_7C15,
             status_dirty: true,
             booted: false,
             stats: DriveStats::default(),
@@ -393,6 +399,19 @@ impl Drive {
         self.frames()
     }
 
+    /// A standard normal sample (xorshift64* and Box-Muller: small, deterministic, no dependency).
+    fn gaussian(&mut self) -> f64 {
+        let mut u = || {
+            self.noise_state ^= self.noise_state >> 12;
+            self.noise_state ^= self.noise_state << 25;
+            self.noise_state ^= self.noise_state >> 27;
+            ((self.noise_state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 + 0.5)
+                / (1u64 << 53) as f64
+        };
+        let (a, b) = (u(), u());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    }
+
     fn send(&mut self, out: &mut Vec<RawFrame>, m: Message) {
         let slot = (m.function() as usize) & 0xF;
         let c = self.counters[slot].advance();
@@ -439,7 +458,11 @@ impl Drive {
                 },
             );
         }
-        let q = self.q.map(|v| Position::from_rad(v).unwrap_or_default());
+        let sd = self.cfg.feedback_noise.0;
+        let q = self.q.map(|v| {
+            let n = if sd > 0.0 { sd * self.gaussian() } else { 0.0 };
+            Position::from_rad(v + n).unwrap_or_default()
+        });
         for m in Message::feedback(&q, self.state) {
             self.send(&mut out, m);
         }

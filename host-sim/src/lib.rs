@@ -8,6 +8,7 @@
 
 pub mod config;
 pub mod drive;
+pub mod experiment;
 pub mod inspect;
 pub mod plot;
 pub mod runner;

@@ -30,6 +30,8 @@ enum Cmd {
     Retarget(cli::learn::RetargetArgs),
     /// Train the GMM (EM, K by BIC) on joint demonstrations and export the controller's model file.
     Train(cli::learn::TrainArgs),
+    /// Reproduce the seed paper's experiments in simulation (reach three boxes; push a box 45 cm).
+    Experiment(cli::experiment::ExperimentArgs),
     /// Inspect setpoint traces (candump log format): decode, summary, plot, diff.
     #[command(subcommand)]
     Trace(cli::trace::TraceCmd),
@@ -48,6 +50,7 @@ fn main() -> ExitCode {
         Cmd::Synth(a) => cli::learn::synth_cmd(a),
         Cmd::Retarget(a) => cli::learn::retarget_cmd(a),
         Cmd::Train(a) => cli::learn::train_cmd(a),
+        Cmd::Experiment(a) => cli::experiment::experiment_cmd(a),
         Cmd::Trace(c) => cli::trace::trace_cmd(c),
         Cmd::Record(a) => cli::trace::record_cmd(a),
         Cmd::Config => {

@@ -1,5 +1,6 @@
 //! The subcommands of `smart5`.
 
+pub mod experiment;
 pub mod learn;
 pub mod model;
 pub mod run;
