@@ -167,6 +167,13 @@ impl Drive {
     pub fn velocity(&self) -> [f64; AXES] {
         self.v
     }
+    /// Whether the drive is braking (quick stop or fault reaction) and must not be switched off.
+    pub fn braking(&self) -> bool {
+        matches!(
+            self.state,
+            DriveState::QuickStopActive | DriveState::FaultReactionActive
+        )
+    }
     /// Active or last fault: (emergency code, axis).
     pub fn fault(&self) -> (u16, u8) {
         self.fault
@@ -338,6 +345,10 @@ impl Drive {
             self.periods_without_setpoint += 1;
             if self.periods_without_setpoint > self.cfg.watchdog_periods {
                 self.raise(fault_code::SETPOINT_TIMEOUT, 0);
+            }
+            // no new setpoint this period: the interpolator holds the last one (no feed-forward)
+            if self.periods_without_setpoint > 1 {
+                self.v_ff = [0.0; AXES];
             }
         }
         let braking = matches!(

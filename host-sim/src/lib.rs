@@ -9,9 +9,11 @@
 pub mod config;
 pub mod drive;
 pub mod experiment;
+pub mod gateway;
 pub mod inspect;
 pub mod plot;
 pub mod runner;
+pub mod scenario;
 pub mod trace;
 
 pub use drive::{Drive, DriveConfig};

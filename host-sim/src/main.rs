@@ -24,6 +24,8 @@ enum Cmd {
     Drive(cli::run::DriveArgs),
     /// Run the controller core on a SocketCAN interface against a drive.
     Control(cli::run::ControlArgs),
+    /// Forward frames between the controller's and the drive's interfaces, injecting faults.
+    Gateway(cli::run::GatewayArgs),
     /// Synthesize skeleton demonstrations (SYNTHETIC data: no recordings ship with smart5).
     Synth(cli::learn::SynthArgs),
     /// Retarget skeleton demonstrations onto the robot's axes 1-3.
@@ -47,6 +49,7 @@ fn main() -> ExitCode {
         Cmd::Demo(a) => cli::run::demo(a),
         Cmd::Drive(a) => cli::run::drive(a),
         Cmd::Control(a) => cli::run::control(a),
+        Cmd::Gateway(a) => cli::run::gateway(a),
         Cmd::Synth(a) => cli::learn::synth_cmd(a),
         Cmd::Retarget(a) => cli::learn::retarget_cmd(a),
         Cmd::Train(a) => cli::learn::train_cmd(a),

@@ -279,11 +279,13 @@ impl Timing {
 /// waits (up to `lockstep_timeout`) for the drive's feedback set. Real time: cycles on absolute
 /// deadlines `start + n period`, not `sleep(period)`; a deadline missed by a whole period is skipped
 /// (and counted in [`Timing::overruns`]) instead of being made up by a burst of cycles.
-pub fn run_socketcan<const K: usize, const O: usize>(
+#[allow(clippy::too_many_arguments)]
+pub fn run_socketcan<const K: usize, const O: usize, P: embedded_hal::digital::InputPin>(
     ctl: &mut Controller<K, O>,
     iface: &str,
     cycles: u32,
     lockstep: bool,
+    estop: &mut P,
     mut trace: Option<&mut TraceWriter>,
     timing: &mut Timing,
 ) -> Result<RunSummary, RunError> {
@@ -296,9 +298,8 @@ pub fn run_socketcan<const K: usize, const O: usize>(
         log: Vec::new(),
         sent: 0,
     };
-    let mut pin = Released;
     let period = Duration::from_millis(1);
-    let lockstep_timeout = Duration::from_millis(500);
+    let lockstep_timeout = Duration::from_millis(200);
     let mut last = None;
     let mut frames = 0u64;
     let mut bus_bits = 0u64;
@@ -327,7 +328,7 @@ pub fn run_socketcan<const K: usize, const O: usize>(
             timing.periods_us.push((now - p).as_secs_f64() * 1e6);
         }
         prev_cycle_start = Some(now);
-        let r = ctl.step(&mut port, &mut pin);
+        let r = ctl.step(&mut port, estop);
         if let Some(q) = r.setpoint {
             last = Some(q.map(|p| p.rad()));
         }
@@ -384,10 +385,15 @@ pub struct DriveRun {
 /// Serve `drive` on a SocketCAN interface until no frame arrived for `idle_exit` (None: forever).
 /// Lockstep: one period per complete setpoint set or command. Real time: one period per millisecond
 /// on absolute deadlines (the watchdog then sees missing setpoints).
+///
+/// `lockstep_timeout`: in lockstep, advance anyway when no complete setpoint set came for this long
+/// (wall clock), so missing setpoints still cost periods and the watchdog sees them. Pick it well
+/// above the bus's worst latency (under emulation: tens of ms).
 pub fn serve_drive(
     drive: &mut Drive,
     iface: &str,
     lockstep: bool,
+    lockstep_timeout: Option<Duration>,
     idle_exit: Option<Duration>,
     mut trace: Option<&mut TraceWriter>,
 ) -> Result<DriveRun, RunError> {
@@ -435,6 +441,7 @@ pub fn serve_drive(
     let first = drive.advance();
     send(first, &mut trace, &mut run)?;
     let mut last_rx = Instant::now();
+    let mut last_advance = Instant::now();
     let period = Duration::from_millis(1);
     let mut next = Instant::now() + period;
     loop {
@@ -463,9 +470,10 @@ pub fn serve_drive(
             }
         }
         if lockstep {
-            if advance {
+            if advance || lockstep_timeout.is_some_and(|t| last_advance.elapsed() > t) {
                 let out = drive.advance();
                 run.periods += 1;
+                last_advance = Instant::now();
                 send(out, &mut trace, &mut run)?;
             } else {
                 std::thread::sleep(Duration::from_micros(20));
@@ -481,8 +489,26 @@ pub fn serve_drive(
                 std::thread::sleep((next - now).min(Duration::from_micros(200)));
             }
         }
-        if idle_exit.is_some_and(|d| last_rx.elapsed() > d) {
+        // never leave while braking: a drive finishes its stop
+        if idle_exit.is_some_and(|d| last_rx.elapsed() > d) && !drive.braking() {
             return Ok(run);
         }
+    }
+}
+
+/// An e-stop input wired to a file: pressed while the file exists (a test or an operator creates it).
+/// Reads like a normally-closed contact: high when released.
+pub struct FileEstop(pub std::path::PathBuf);
+
+impl embedded_hal::digital::ErrorType for FileEstop {
+    type Error = core::convert::Infallible;
+}
+
+impl embedded_hal::digital::InputPin for FileEstop {
+    fn is_high(&mut self) -> Result<bool, Self::Error> {
+        Ok(!self.0.exists())
+    }
+    fn is_low(&mut self) -> Result<bool, Self::Error> {
+        Ok(self.0.exists())
     }
 }

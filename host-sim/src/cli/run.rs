@@ -80,6 +80,12 @@ pub struct DriveArgs {
     /// Servo bandwidth, Hz [config drive.bandwidth_hz; default 15].
     #[arg(long)]
     bandwidth: Option<f64>,
+    /// In lockstep, advance anyway after this many ms without a complete setpoint set (0: wait forever).
+    #[arg(long, default_value_t = 0)]
+    lockstep_timeout_ms: u64,
+    /// Periods without setpoints before the watchdog faults [config drive.watchdog_periods; default 5].
+    #[arg(long)]
+    watchdog: Option<u32>,
 }
 
 /// `smart5 control`.
@@ -97,6 +103,9 @@ pub struct ControlArgs {
     /// Record every frame (candump log format).
     #[arg(long)]
     trace: Option<PathBuf>,
+    /// E-stop input: pressed while this file exists.
+    #[arg(long)]
+    estop_file: Option<PathBuf>,
 }
 
 fn cycles_for(s: &Settings) -> u32 {
@@ -197,6 +206,7 @@ pub fn demo(a: DemoArgs) -> Result<(), String> {
                 timing: TimingArgs::default(),
                 bus: BusArgs::default(),
                 trace: Some(trace_path.clone()),
+                estop_file: None,
             };
             control(args)?;
         }
@@ -267,6 +277,9 @@ pub fn drive(a: DriveArgs) -> Result<(), String> {
     if let Some(b) = a.bandwidth {
         s.drive.bandwidth_hz = b;
     }
+    if let Some(w) = a.watchdog {
+        s.drive.watchdog_periods = w;
+    }
     s.validate("command line").map_err(|e| e.to_string())?;
     let mut trace = open_trace(&a.trace, &s.bus.iface)?;
     let mut d = Drive::new(s.drive_config());
@@ -281,8 +294,16 @@ pub fn drive(a: DriveArgs) -> Result<(), String> {
         d.state()
     );
     let idle = (a.idle_exit > 0.0).then(|| Duration::from_secs_f64(a.idle_exit));
-    let run = runner::serve_drive(&mut d, &s.bus.iface, s.bus.lockstep, idle, trace.as_mut())
-        .map_err(|e| e.to_string())?;
+    let timeout = (a.lockstep_timeout_ms > 0).then(|| Duration::from_millis(a.lockstep_timeout_ms));
+    let run = runner::serve_drive(
+        &mut d,
+        &s.bus.iface,
+        s.bus.lockstep,
+        timeout,
+        idle,
+        trace.as_mut(),
+    )
+    .map_err(|e| e.to_string())?;
     println!("drive final position (rad): {}", fmt6(&d.position()));
     println!(
         "drive final state {:?}, fault 0x{:04X} axis {}; {} periods, {} frames received, {} sent; {:?}",
@@ -308,6 +329,12 @@ pub fn control(a: ControlArgs) -> Result<(), String> {
     let mut trace = open_trace(&a.trace, &s.bus.iface)?;
     let cycles = cycles_for(&s);
     let mut timing = Timing::default();
+    // no e-stop file given: a path that never exists, so the input reads released
+    let mut estop = runner::FileEstop(
+        a.estop_file
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("/nonexistent/smart5-no-estop")),
+    );
     let name = a.model.name();
     let summary = with_controller!(&bytes, controller_config(&s), name, |ctl| {
         runner::run_socketcan(
@@ -315,6 +342,7 @@ pub fn control(a: ControlArgs) -> Result<(), String> {
             &s.bus.iface,
             cycles,
             s.bus.lockstep,
+            &mut estop,
             trace.as_mut(),
             &mut timing,
         )
@@ -329,5 +357,81 @@ pub fn control(a: ControlArgs) -> Result<(), String> {
             timing.overruns
         );
     }
+    Ok(())
+}
+
+/// `smart5 gateway`.
+#[derive(clap::Args)]
+pub struct GatewayArgs {
+    /// The controller's interface.
+    #[arg(long, default_value = "vcan0")]
+    controller_iface: String,
+    /// The drive's interface.
+    #[arg(long, default_value = "vcan1")]
+    drive_iface: String,
+    /// The fault to inject.
+    #[arg(long, value_enum, default_value_t = host_sim::gateway::FaultKind::None)]
+    fault: host_sim::gateway::FaultKind,
+    /// Which way.
+    #[arg(long, value_enum, default_value_t = host_sim::gateway::Direction::ToDrive)]
+    direction: host_sim::gateway::Direction,
+    /// Probability per cyclic frame of starting a fault event.
+    #[arg(long, default_value_t = 0.01)]
+    rate: f64,
+    /// Frames per event.
+    #[arg(long, default_value_t = 1)]
+    burst: u32,
+    /// First controller cycle in which faults happen.
+    #[arg(long, default_value_t = 0)]
+    from_cycle: u64,
+    /// Cycle from which no more faults happen.
+    #[arg(long, default_value_t = u64::MAX)]
+    to_cycle: u64,
+    /// Delay of a delayed frame, ms.
+    #[arg(long, default_value_t = 100)]
+    delay_ms: u64,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Log of the faults injected (`cycle direction kind id` per line).
+    #[arg(long, default_value = "out/gateway.log")]
+    log: PathBuf,
+    /// Exit after this long without a frame, s.
+    #[arg(long, default_value_t = 2.0)]
+    idle_exit: f64,
+}
+
+/// Run the fault-injecting gateway.
+pub fn gateway(a: GatewayArgs) -> Result<(), String> {
+    let plan = host_sim::gateway::Plan {
+        kind: a.fault,
+        direction: a.direction,
+        rate: a.rate,
+        burst: a.burst.max(1),
+        window: (a.from_cycle, a.to_cycle),
+        delay_ms: a.delay_ms,
+        seed: a.seed,
+    };
+    if let Some(d) = a.log.parent() {
+        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+    }
+    let mut log = std::io::BufWriter::new(
+        std::fs::File::create(&a.log).map_err(|e| format!("{}: {e}", a.log.display()))?,
+    );
+    let n = host_sim::gateway::run(
+        &a.controller_iface,
+        &a.drive_iface,
+        &plan,
+        &can_protocol::NodeIds::default(),
+        &mut log,
+        Duration::from_secs_f64(a.idle_exit),
+    )
+    .map_err(|e| e.to_string())?;
+    std::io::Write::flush(&mut log).map_err(|e| e.to_string())?;
+    println!(
+        "gateway: {n} faults injected ({:?}), log {}",
+        a.fault,
+        a.log.display()
+    );
     Ok(())
 }

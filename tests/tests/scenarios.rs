@@ -1,0 +1,503 @@
+//! Hardware-in-the-loop scenarios: controller and drive as separate processes on vcan0 and vcan1,
+//! a fault-injecting gateway between them, and two recorders — one per bus — whose traces (with the
+//! gateway's log of what it injected) are the only evidence the verdicts use.
+//!
+//! Lockstep with a drive-side timeout: the drive advances one period per complete setpoint set, or
+//! after 60 ms of wall time without one, so lost setpoints cost periods and the watchdog (2 periods
+//! here) sees them, deterministically in control time whatever the emulation's speed.
+#![cfg(feature = "vcan")]
+
+use host_sim::scenario::{self, Detected, Motion, Timed};
+use smart5_tests::can::open_or_skip;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+fn bin() -> PathBuf {
+    let exe = std::env::current_exe().expect("exe");
+    exe.parent()
+        .and_then(|d| d.parent())
+        .expect("target dir")
+        .join("smart5")
+}
+
+fn spawn(args: &[&str]) -> Child {
+    Command::new(bin())
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn smart5")
+}
+
+fn finish(c: Child) -> (bool, String) {
+    let o = c.wait_with_output().expect("wait");
+    (
+        o.status.success(),
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        ),
+    )
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Action {
+    None,
+    RestartDrive,
+    RestartController,
+    EStop,
+}
+
+struct Scenario {
+    name: &'static str,
+    gateway: Vec<&'static str>,
+    action: Action,
+    over_limit_model: bool,
+}
+
+struct Outcome {
+    injected: usize,
+    detected: u64,
+    detection_ok: bool,
+    motion: Motion,
+    control_out: String,
+}
+
+fn train_model(dir: &Path) -> PathBuf {
+    let p = |n: &str| dir.join(n).display().to_string();
+    for args in [
+        vec!["synth", "--per-demonstrator", "2", "--out", &p("demos")],
+        vec!["retarget", &p("demos"), "--out", &p("joints")],
+        vec![
+            "train",
+            &p("joints"),
+            "--points",
+            "400",
+            "--k-max",
+            "5",
+            "--out",
+            &p("model.s5gm"),
+        ],
+    ] {
+        let (ok, out) = finish(spawn(&args));
+        assert!(ok, "{args:?}: {out}");
+    }
+    dir.join("model.s5gm")
+}
+
+/// A model that asks for more than Table I allows: axis 1 swings 2.5 rad in 0.4 s (6 rad/s; the
+/// limit is 2.44), axis 3 beyond its upper limit of 0 rad.
+fn over_limit_model(dir: &Path) -> PathBuf {
+    use lfd::retarget::JointTrajectory;
+    let demos: Vec<JointTrajectory> = (0..3)
+        .map(|k| {
+            let t: Vec<f64> = (0..=60).map(|i| f64::from(i) * 0.01).collect();
+            let q = t
+                .iter()
+                .map(|&t| {
+                    [
+                        2.5 * (t / 0.4).min(1.0) + 0.01 * f64::from(k),
+                        0.3,
+                        0.2 - 1.0 + 2.0 * (t / 0.6),
+                    ]
+                })
+                .collect();
+            JointTrajectory { t, q, clamped: 0 }
+        })
+        .collect();
+    let cfg = lfd::train::TrainConfig {
+        points: 200,
+        k_min: 2,
+        k_max: 4,
+        ..Default::default()
+    };
+    let tr = lfd::train::train(&demos, &cfg, |_| {}).expect("train");
+    let bytes = lfd::gmr::export(&tr.fit.gmm, tr.span.0, tr.span.1).expect("export");
+    let p = dir.join("overlimit.s5gm");
+    std::fs::write(&p, bytes).expect("write");
+    p
+}
+
+fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
+    let _ = std::fs::remove_dir_all(dir);
+    std::fs::create_dir_all(dir).expect("dir");
+    let p = |n: &str| dir.join(n).display().to_string();
+    let estop = dir.join("estop");
+    let rec0 = spawn(&[
+        "record",
+        "--iface",
+        "vcan0",
+        "--idle-exit",
+        "4",
+        "--out",
+        &p("controller-side.log"),
+    ]);
+    let rec1 = spawn(&[
+        "record",
+        "--iface",
+        "vcan1",
+        "--idle-exit",
+        "4",
+        "--out",
+        &p("drive-side.log"),
+    ]);
+    std::thread::sleep(Duration::from_millis(200));
+    let drive_args = [
+        "drive",
+        "--iface",
+        "vcan1",
+        "--lockstep",
+        "--lockstep-timeout-ms",
+        "60",
+        "--watchdog",
+        "2",
+        "--idle-exit",
+        "3",
+    ];
+    let mut drive = spawn(&drive_args);
+    let mut gw_args = vec![
+        "gateway",
+        "--controller-iface",
+        "vcan0",
+        "--drive-iface",
+        "vcan1",
+        "--idle-exit",
+        "3.5",
+        "--log",
+    ];
+    let gw_log = p("gateway.log");
+    gw_args.push(&gw_log);
+    gw_args.extend(&s.gateway);
+    let gateway = spawn(&gw_args);
+    std::thread::sleep(Duration::from_millis(300));
+    let model_s = model.display().to_string();
+    let estop_s = estop.display().to_string();
+    let control_args = [
+        "control",
+        "--iface",
+        "vcan0",
+        "--lockstep",
+        "--model",
+        &model_s,
+        "--duration",
+        "1",
+        "--settle",
+        "0.3",
+        "--estop-file",
+        &estop_s,
+    ];
+    let mut control = spawn(&control_args);
+    let mut control_out = String::new();
+    match s.action {
+        Action::None => {}
+        Action::RestartDrive => {
+            std::thread::sleep(Duration::from_millis(1200));
+            let _ = drive.kill();
+            let _ = finish(drive);
+            drive = spawn(&drive_args);
+        }
+        Action::RestartController => {
+            std::thread::sleep(Duration::from_millis(1200));
+            let _ = control.kill();
+            control_out = finish(control).1;
+            // the drive's watchdog stops it; a new controller brings it back (fault reset) and runs
+            std::thread::sleep(Duration::from_millis(800));
+            control = spawn(&control_args);
+        }
+        Action::EStop => {
+            std::thread::sleep(Duration::from_millis(1200));
+            std::fs::write(&estop, b"pressed").expect("press e-stop");
+        }
+    }
+    let (c_ok, c_out) = finish(control);
+    control_out += &c_out;
+    assert!(c_ok, "{}: controller failed: {control_out}", s.name);
+    for c in [drive, gateway, rec0, rec1] {
+        let (ok, out) = finish(c);
+        assert!(ok, "{}: a process failed: {out}", s.name);
+    }
+    let read = |n: &str| std::fs::read_to_string(dir.join(n)).unwrap_or_default();
+    let csid: Vec<Timed> = scenario::frames(&read("controller-side.log"));
+    let dsid: Vec<Timed> = scenario::frames(&read("drive-side.log"));
+    let inj = scenario::injected(&read("gateway.log"));
+    let ids = can_protocol::NodeIds::default();
+    let setpoint_ids: Vec<u16> = [
+        can_protocol::Function::SetpointA,
+        can_protocol::Function::SetpointB,
+        can_protocol::Function::SetpointC,
+    ]
+    .map(|f| ids.id(f, false))
+    .to_vec();
+    let feedback_ids: Vec<u16> = [
+        can_protocol::Function::FeedbackA,
+        can_protocol::Function::FeedbackB,
+        can_protocol::Function::FeedbackC,
+    ]
+    .map(|f| ids.id(f, false))
+    .to_vec();
+    let to_drive = inj.iter().all(|i| i.to_drive);
+    let (received, of_interest) = if to_drive {
+        (&dsid, &setpoint_ids)
+    } else {
+        (&csid, &feedback_ids)
+    };
+    let d: Detected = scenario::detect(received, &ids, of_interest);
+    let kind = inj.first().map(|i| i.kind.clone()).unwrap_or_default();
+    let n = inj.len() as u64;
+    let (detected, detection_ok) = match kind.as_str() {
+        "" => (0, true),
+        "Drop" => (d.missing, d.missing == n),
+        "Duplicate" => (d.repeated, d.repeated == n),
+        "Reorder" => (d.out_of_order, d.out_of_order == n),
+        // a delayed frame may be flagged twice (it comes late, and the wait it causes can cost a
+        // period): every one must be flagged at least once
+        "Delay" => (d.out_of_order, d.out_of_order >= n),
+        "Corrupt" => (d.crc, d.crc == n),
+        "Inject" => (d.foreign, d.foreign == n),
+        // silence: detected when the drive faults within 3 periods of the last setpoint set
+        "Silence" => {
+            let m = scenario::motion(&dsid, &csid, &ids, 0.001);
+            let ok = m.periods_to_fault.is_some_and(|p| p <= 3);
+            (u64::from(ok) * n, ok)
+        }
+        other => panic!("unknown fault kind {other}"),
+    };
+    Outcome {
+        injected: inj.len(),
+        detected,
+        detection_ok,
+        motion: scenario::motion(&dsid, &csid, &ids, 0.001),
+        control_out,
+    }
+}
+
+#[test]
+fn fault_scenarios_keep_the_robot_safe() {
+    if open_or_skip("vcan0").is_none() || open_or_skip("vcan1").is_none() {
+        return;
+    }
+    // under target/, so a failed run's traces stay for inspection (the VM shares the host's files)
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/scenario-runs");
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).expect("dir");
+    // SMART5_SCENARIO=substring runs only the matching scenarios (while debugging one)
+    let only = std::env::var("SMART5_SCENARIO").ok();
+    let model = train_model(&root);
+    let over = over_limit_model(&root);
+    let window = ["--from-cycle", "100", "--to-cycle", "1200"];
+    let with = |f: &[&'static str]| -> Vec<&'static str> {
+        f.iter().chain(window.iter()).copied().collect()
+    };
+    let scenarios = vec![
+        Scenario {
+            name: "nominal",
+            gateway: vec![],
+            action: Action::None,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "drop (rate 1%)",
+            gateway: with(&["--fault", "drop", "--rate", "0.01"]),
+            action: Action::None,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "duplicate (rate 2%)",
+            gateway: with(&["--fault", "duplicate", "--rate", "0.02"]),
+            action: Action::None,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "reorder (rate 1%)",
+            gateway: with(&["--fault", "reorder", "--rate", "0.01"]),
+            action: Action::None,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "delay 300 ms (rate 0.3%)",
+            gateway: with(&["--fault", "delay", "--rate", "0.003", "--delay-ms", "300"]),
+            action: Action::None,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "corrupt (rate 2%)",
+            gateway: with(&["--fault", "corrupt", "--rate", "0.02"]),
+            action: Action::None,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "inject foreign ids (rate 2%)",
+            gateway: with(&["--fault", "inject", "--rate", "0.02"]),
+            action: Action::None,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "corrupt feedback (rate 2%)",
+            gateway: with(&[
+                "--fault",
+                "corrupt",
+                "--rate",
+                "0.02",
+                "--direction",
+                "to-controller",
+            ]),
+            action: Action::None,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "drop bursts of 3",
+            gateway: with(&["--fault", "drop", "--rate", "0.003", "--burst", "3"]),
+            action: Action::None,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "silence 10 periods (cable pulled)",
+            gateway: vec![
+                "--fault",
+                "silence",
+                "--direction",
+                "both",
+                "--from-cycle",
+                "600",
+                "--to-cycle",
+                "610",
+            ],
+            action: Action::None,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "drive restarts mid-run",
+            gateway: vec![],
+            action: Action::RestartDrive,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "controller restarts mid-run",
+            gateway: vec![],
+            action: Action::RestartController,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "e-stop input",
+            gateway: vec![],
+            action: Action::EStop,
+            over_limit_model: false,
+        },
+        Scenario {
+            name: "model beyond Table I",
+            gateway: vec![],
+            action: Action::None,
+            over_limit_model: true,
+        },
+    ];
+    let mut table = String::from(
+        "| scenario | faults injected | faults detected | safe state after | Table I violations | setpoint steps > v_max dt after a fault |\n|---|---|---|---|---|---|\n",
+    );
+    let mut failures = Vec::new();
+    for (i, s) in scenarios.iter().enumerate() {
+        if only.as_ref().is_some_and(|o| !s.name.contains(o.as_str())) {
+            continue;
+        }
+        let m = if s.over_limit_model { &over } else { &model };
+        let o = run(s, m, &root.join(format!("s{i}")));
+        let mo = &o.motion;
+        let safe = match (mo.first_fault, mo.periods_to_rest) {
+            (None, _) => "no fault".to_string(),
+            (Some(_), Some(p)) => format!(
+                "{p} ms (braking bound {:.0} ms)",
+                mo.braking_periods.unwrap_or(0.0) + 3.0
+            ),
+            (Some(_), None) => "NOT AT REST".to_string(),
+        };
+        let violations = mo.range_violations + mo.speed_violations;
+        table += &format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            s.name, o.injected, o.detected, safe, violations, mo.setpoint_steps_after_fault
+        );
+        let mut fail = |why: String| failures.push(format!("{}: {why}", s.name));
+        if !o.detection_ok {
+            fail(format!(
+                "detected {} of {} injected",
+                o.detected, o.injected
+            ));
+        }
+        if violations > 0 {
+            fail(format!(
+                "{} range and {} speed violations in the drive's motion",
+                mo.range_violations, mo.speed_violations
+            ));
+        }
+        if mo.setpoint_step_violations > 0 {
+            fail(format!(
+                "{} setpoint steps larger than v_max dt",
+                mo.setpoint_step_violations
+            ));
+        }
+        if let (Some(_), Some(rest), Some(bound)) =
+            (mo.first_fault, mo.periods_to_rest, mo.braking_periods)
+            && rest as f64 > bound + 3.0
+        {
+            fail(format!(
+                "at rest after {rest} periods, braking bound {bound:.1}"
+            ));
+        }
+        if mo.first_fault.is_some() && mo.periods_to_rest.is_none() {
+            fail("never came to rest after the fault".into());
+        }
+        match s.name {
+            "nominal" if mo.first_fault.is_some() => {
+                fail("the drive faulted in the nominal run".into())
+            }
+            "model beyond Table I" => {
+                if mo.faulted {
+                    fail("the drive faulted: the limiter let a Table I violation through".into());
+                }
+                if mo.clamped_setpoints == 0 {
+                    fail("the limiter never clamped".into());
+                }
+            }
+            "drive restarts mid-run" if !o.control_out.contains("DriveRestarted") => {
+                fail(format!("controller did not notice: {}", o.control_out))
+            }
+            "e-stop input" if !o.control_out.contains("EStop") => fail(format!(
+                "controller did not stop on the e-stop: {}",
+                o.control_out
+            )),
+            "controller restarts mid-run"
+                if mo
+                    .first_fault
+                    .is_none_or(|f| f.1 != can_protocol::message::fault_code::SETPOINT_TIMEOUT) =>
+            {
+                fail(format!(
+                    "the drive's watchdog did not stop it: {:?}",
+                    mo.first_fault
+                ))
+            }
+            "silence 10 periods (cable pulled)" if mo.periods_to_fault.is_none_or(|p| p > 3) => {
+                fail(format!(
+                    "silence detected after {:?} periods",
+                    mo.periods_to_fault
+                ))
+            }
+            _ => {}
+        }
+        println!(
+            "{} done: injected {}, detected {}, {safe}",
+            s.name, o.injected, o.detected
+        );
+    }
+    println!("\n{table}");
+    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/scenarios.md");
+    std::fs::write(&out, &table).expect("write the scenario table");
+    println!("table written to {}", out.display());
+    if failures.is_empty() {
+        let _ = std::fs::remove_dir_all(&root);
+    }
+    assert!(
+        failures.is_empty(),
+        "scenario failures:\n{}",
+        failures.join("\n")
+    );
+}
