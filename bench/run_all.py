@@ -1,0 +1,66 @@
+#!/usr/bin/env python3
+"""Run every benchmark and write BENCHMARKS.md (called by scripts/bench)."""
+import glob, json, os, platform, subprocess, sys, time
+
+root = sys.argv[1] if len(sys.argv) > 1 else "."
+os.chdir(root)
+env = dict(os.environ)
+
+def run(cmd, **kw):
+    print("+", " ".join(cmd), file=sys.stderr, flush=True)
+    return subprocess.run(cmd, check=True, capture_output=True, text=True, **kw).stdout
+
+def criterion():
+    run(["cargo", "bench", "-q", "-p", "host-sim", "--bench", "core", "--", "--warm-up-time", "1", "--measurement-time", "2"])
+    res = {}
+    for b in glob.glob("target/criterion/**/new/benchmark.json", recursive=True):
+        meta = json.load(open(b))
+        est = json.load(open(os.path.join(os.path.dirname(b), "estimates.json")))
+        res[meta["full_id"]] = est["mean"]["point_estimate"]
+    return res
+
+def ns(v):
+    return f"{v:.0f} ns" if v < 1e4 else (f"{v / 1e3:.1f} us" if v < 1e7 else f"{v / 1e6:.1f} ms")
+
+out = ["# Benchmarks", "",
+       f"Machine: {platform.machine()}, {os.cpu_count()} cores, {platform.platform()}; generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
+       "Every table below comes from one run of `scripts/bench`; comparisons are ratios measured in that same run.",
+       "Speeds on this shared machine vary from run to run; the instruction counts on the emulated Cortex-M4 do not.", ""]
+
+c = criterion()
+out += ["## GMR evaluation on the host (criterion)", "",
+        "`cargo bench -p host-sim --bench core -- gmr` — one evaluation with both covariances; f32 is firmware-core's",
+        "fixed-size path, f64 is lfd's reference (dynamic matrices).", "",
+        "| K | O=3 f32 | O=3 f64 | f64 / f32 | O=6 f32 | O=6 f64 | f64 / f32 |", "|---|---|---|---|---|---|---|"]
+for k in (1, 2, 4, 8, 12):
+    row = [str(k)]
+    for o in (3, 6):
+        a, b = c.get(f"gmr/f32/O{o}/{k}"), c.get(f"gmr/f64/O{o}/{k}")
+        row += [ns(a), ns(b), f"{b / a:.1f}"] if a and b else ["?", "?", "?"]
+    out.append("| " + " | ".join(row) + " |")
+out += ["", "## Control-cycle pieces on the host (criterion)", "", "`cargo bench -p host-sim --bench core`", "", "| what | time |", "|---|---|"]
+for key in sorted(k for k in c if not k.startswith("gmr/")):
+    out.append(f"| {key} | {ns(c[key])} |")
+
+m4 = subprocess.run(["qemu-system-arm", "-cpu", "cortex-m4", "-machine", "mps2-an386", "-nographic", "-semihosting-config",
+                     "enable=on,target=native", "-icount", "shift=0", "-kernel", "target/thumbv7em-none-eabihf/release/smart5-m4"],
+                    check=True, capture_output=True, text=True).stdout
+out += ["", "## The controller core on an emulated Cortex-M4 (QEMU mps2-an386, -icount shift=0)", "",
+        "`cargo run -p smart5-m4 --release --target thumbv7em-none-eabihf` — SysTick counts instructions (one tick per 40).", "", "```"]
+out += [l for l in m4.splitlines() if l.startswith(("COST", "MEM"))] + ["```"]
+
+bus = run(["cargo", "bench", "-q", "-p", "smart5-tests", "--features", "vcan", "--bench", "bus"],
+          env={**env, "CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER": os.path.abspath("tests/vm/can-run")})
+native = os.path.exists("/sys/class/net/vcan0")
+out += ["", "## Bus latency and throughput", "",
+        "`CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER=tests/vm/can-run cargo bench -p smart5-tests --features vcan --bench bus`",
+        "" if native else "This machine's kernel has no CAN: the vcan0 rows ran inside the QEMU VM under TCG emulation, so they are\n"
+        "emulation figures (tens of times slower than a native kernel); the in-process rows ran in that same VM.", ""]
+out += [l for l in bus.splitlines() if l.startswith("|")]
+
+out += ["", "## EM training against scikit-learn", "", "`python3 bench/em_compare.py` (45 demonstrations x 1750 points x D = 4; K = 1..10; tol 1e-3, max_iter 100, n_init 1)", ""]
+out += run([sys.executable, "bench/em_compare.py"]).strip().splitlines()
+out += ["", "## GMR against the Python gmr package and NumPy", "", "`python3 bench/gmr_compare.py` (1000 queries, 20 repetitions)", ""]
+out += run([sys.executable, "bench/gmr_compare.py"]).strip().splitlines()
+open("BENCHMARKS.md", "w").write("\n".join(out) + "\n")
+print("BENCHMARKS.md written", file=sys.stderr)
