@@ -35,7 +35,7 @@ def main():
     q = np.linspace(X[:, 0].min(), X[:, 0].max(), 1000)
     reps = 20
     print("| K | gmr package ns/query | NumPy ns/query (vectorised) | smart5 f64 ns/query | smart5 f32 ns/query | "
-          "gmr / smart5 f32 | NumPy / smart5 f32 | max |mean diff| f32 vs f64 | max |mean diff| gmr vs f64 |")
+          "gmr / smart5 f32 | NumPy / smart5 f32 | max abs mean diff f32 vs f64 | max abs mean diff gmr vs f64 |")
     print("|---|---|---|---|---|---|---|---|---|")
     for k in (4, 8, 12):
         gm = GaussianMixture(n_components=k, covariance_type="full", random_state=0, reg_covar=1e-6).fit(X)

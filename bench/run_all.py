@@ -53,7 +53,7 @@ bus = run(["cargo", "bench", "-q", "-p", "smart5-tests", "--features", "vcan", "
           env={**env, "CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER": os.path.abspath("tests/vm/can-run")})
 native = os.path.exists("/sys/class/net/vcan0")
 out += ["", "## Bus latency and throughput", "",
-        "`CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER=tests/vm/can-run cargo bench -p smart5-tests --features vcan --bench bus`",
+        "`CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER=tests/vm/can-run cargo bench -p smart5-tests --features vcan --bench bus`", "",
         "" if native else "This machine's kernel has no CAN: the vcan0 rows ran inside the QEMU VM under TCG emulation, so they are\n"
         "emulation figures (tens of times slower than a native kernel); the in-process rows ran in that same VM.", ""]
 out += [l for l in bus.splitlines() if l.startswith("|")]
