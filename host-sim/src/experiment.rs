@@ -18,7 +18,7 @@
 
 use crate::drive::{Drive, DriveConfig};
 use crate::runner;
-use firmware_core::{Config, Controller, Gmr, Phase};
+use firmware_core::{Config, Phase};
 use lfd::retarget::{JointTrajectory, retarget};
 use lfd::skeleton::SensorToRobot;
 use lfd::synth::{self, REST, Task};
@@ -60,36 +60,16 @@ pub fn reproduce(
     }
     let cycles = (duration * 1000.0) as u32 + 800;
     let mut path = Vec::new();
-    let (h, _) = firmware_core::model::parse(model).map_err(|e| e.to_string())?;
     let mut on_step = |r: &firmware_core::StepReport, d: &Drive| {
         if r.cycle.is_multiple_of(10) {
             let q = d.position();
             path.push(task::flange(robot, [q[0], q[1], q[2]]));
         }
     };
-    macro_rules! go {
-        ($k:literal) => {{
-            let g = Gmr::<$k, 1, 3>::from_bytes(model).map_err(|e| e.to_string())?;
-            let mut ctl = Controller::new(g, cfg);
-            runner::run_in_process(&mut ctl, &mut drive, cycles, 1_000_000, None, &mut on_step)
-                .map_err(|e| e.to_string())?
-        }};
-    }
-    let summary = match h.k {
-        1 => go!(1),
-        2 => go!(2),
-        3 => go!(3),
-        4 => go!(4),
-        5 => go!(5),
-        6 => go!(6),
-        7 => go!(7),
-        8 => go!(8),
-        9 => go!(9),
-        10 => go!(10),
-        11 => go!(11),
-        12 => go!(12),
-        k => return Err(format!("K = {k} not supported")),
-    };
+    let summary = crate::with_controller!(model, cfg, "(experiment model)", |ctl| {
+        runner::run_in_process(&mut ctl, &mut drive, cycles, 1_000_000, None, &mut on_step)
+            .map_err(|e| e.to_string())?
+    });
     let q = drive.position();
     Ok(Reproduction {
         flange: task::flange(robot, [q[0], q[1], q[2]]),

@@ -154,12 +154,7 @@ pub fn retarget_unfiltered(
     sensor: &SensorToRobot,
     robot: &RobotModel,
 ) -> JointTrajectory {
-    let lim: Vec<(f64, f64)> = robot
-        .limits()
-        .iter()
-        .take(3)
-        .map(|(_, l)| (l.lower, l.upper))
-        .collect();
+    let lim = crate::task::axis_ranges(robot);
     let mut out = JointTrajectory::default();
     let Some(first) = d.frames.first() else {
         return out;

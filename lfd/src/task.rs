@@ -78,6 +78,17 @@ pub mod push {
     pub const CONTACT_BAND: f64 = 0.05;
 }
 
+/// Table I position ranges of axes 1-3, from the robot model.
+pub fn axis_ranges(robot: &RobotModel) -> [(f64, f64); 3] {
+    let l = robot.limits();
+    core::array::from_fn(|k| {
+        l.get(k)
+            .map_or((f64::NEG_INFINITY, f64::INFINITY), |(_, l)| {
+                (l.lower, l.upper)
+            })
+    })
+}
+
 /// Flange position for axes 1-3 with axes 4-6 held at [`HELD_AXES`].
 pub fn flange(robot: &RobotModel, q: [f64; 3]) -> Vector3<f64> {
     let full = [q[0], q[1], q[2], HELD_AXES[0], HELD_AXES[1], HELD_AXES[2]];
@@ -94,12 +105,7 @@ pub fn inverse_kinematics(
     target: &Vector3<f64>,
     start: [f64; 3],
 ) -> Option<[f64; 3]> {
-    let lim: Vec<(f64, f64)> = robot
-        .limits()
-        .iter()
-        .take(3)
-        .map(|(_, l)| (l.lower, l.upper))
-        .collect();
+    let lim = axis_ranges(robot);
     let mut q = start;
     for _ in 0..200 {
         let e = target - flange(robot, q);

@@ -29,6 +29,23 @@ fn model() -> Gmr<4, 1, 3> {
     Gmr::<4, 1, 3>::from_bytes(&buf[..n]).expect("load")
 }
 
+/// The simulated drive serving vcan0 in lockstep on its own thread, until 500 ms without a frame.
+fn drive_thread() -> std::thread::JoinHandle<()> {
+    let h = std::thread::spawn(|| {
+        let mut d = Drive::new(DriveConfig::default());
+        let _ = runner::serve_drive(
+            &mut d,
+            "vcan0",
+            true,
+            None,
+            Some(Duration::from_millis(500)),
+            None,
+        );
+    });
+    std::thread::sleep(Duration::from_millis(100));
+    h
+}
+
 fn main() {
     let n = 2000;
     let ids = NodeIds::default();
@@ -93,21 +110,7 @@ fn main() {
         ));
 
         // control round trip: setpoints out, the drive's feedback set back
-        let stop = Arc::new(AtomicBool::new(false));
-        let s2 = stop.clone();
-        let drive = std::thread::spawn(move || {
-            let mut d = Drive::new(DriveConfig::default());
-            let _ = runner::serve_drive(
-                &mut d,
-                "vcan0",
-                true,
-                None,
-                Some(Duration::from_millis(500)),
-                None,
-            );
-            drop(s2);
-        });
-        std::thread::sleep(Duration::from_millis(100));
+        let drive = drive_thread();
         let s = CanSocket::open("vcan0").expect("open");
         s.set_read_timeout(Duration::from_secs(1)).expect("timeout");
         let send = |m: Message, c: u8| {
@@ -150,7 +153,6 @@ fn main() {
             wait_fb();
             times.push(t.elapsed().as_secs_f64() * 1e6);
         }
-        stop.store(true, Ordering::Relaxed);
         let (p50, p99) = pct(times);
         rows.push((
             "vcan0 control round trip (3 setpoints -> drive -> 3 feedback), us (p50 / p99)".into(),
@@ -159,18 +161,7 @@ fn main() {
         let _ = drive.join();
 
         // lockstep cycles per second, controller core and drive over vcan0
-        let drive = std::thread::spawn(move || {
-            let mut d = Drive::new(DriveConfig::default());
-            let _ = runner::serve_drive(
-                &mut d,
-                "vcan0",
-                true,
-                None,
-                Some(Duration::from_millis(500)),
-                None,
-            );
-        });
-        std::thread::sleep(Duration::from_millis(100));
+        let drive = drive_thread();
         let mut ctl = Controller::new(model(), Config::<3>::new(2.0));
         let mut pin = firmware_core::loopback::Released;
         let mut timing = runner::Timing::default();

@@ -9,3 +9,4 @@
 //! QEMU VM with Debian's kernel where it has none.
 
 pub mod can;
+pub mod smart5;

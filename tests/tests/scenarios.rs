@@ -9,38 +9,9 @@
 
 use host_sim::scenario::{self, Detected, Motion, Timed};
 use smart5_tests::can::open_or_skip;
+use smart5_tests::smart5::{finish, learn_small_model, spawn};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::time::Duration;
-
-fn bin() -> PathBuf {
-    let exe = std::env::current_exe().expect("exe");
-    exe.parent()
-        .and_then(|d| d.parent())
-        .expect("target dir")
-        .join("smart5")
-}
-
-fn spawn(args: &[&str]) -> Child {
-    Command::new(bin())
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn smart5")
-}
-
-fn finish(c: Child) -> (bool, String) {
-    let o = c.wait_with_output().expect("wait");
-    (
-        o.status.success(),
-        format!(
-            "{}{}",
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        ),
-    )
-}
 
 #[derive(Clone, Copy, PartialEq)]
 enum Action {
@@ -63,28 +34,6 @@ struct Outcome {
     detection_ok: bool,
     motion: Motion,
     control_out: String,
-}
-
-fn train_model(dir: &Path) -> PathBuf {
-    let p = |n: &str| dir.join(n).display().to_string();
-    for args in [
-        vec!["synth", "--per-demonstrator", "2", "--out", &p("demos")],
-        vec!["retarget", &p("demos"), "--out", &p("joints")],
-        vec![
-            "train",
-            &p("joints"),
-            "--points",
-            "400",
-            "--k-max",
-            "5",
-            "--out",
-            &p("model.s5gm"),
-        ],
-    ] {
-        let (ok, out) = finish(spawn(&args));
-        assert!(ok, "{args:?}: {out}");
-    }
-    dir.join("model.s5gm")
 }
 
 /// A model that asks for more than Table I allows: axis 1 swings 2.5 rad in 0.4 s (6 rad/s; the
@@ -284,7 +233,7 @@ fn fault_scenarios_keep_the_robot_safe() {
     std::fs::create_dir_all(&root).expect("dir");
     // SMART5_SCENARIO=substring runs only the matching scenarios (while debugging one)
     let only = std::env::var("SMART5_SCENARIO").ok();
-    let model = train_model(&root);
+    let model = learn_small_model(&root);
     let over = over_limit_model(&root);
     let window = ["--from-cycle", "100", "--to-cycle", "1200"];
     let with = |f: &[&'static str]| -> Vec<&'static str> {

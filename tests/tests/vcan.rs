@@ -2,6 +2,7 @@
 #![cfg(feature = "vcan")]
 
 use smart5_tests::can::open_or_skip;
+use smart5_tests::smart5::{finish, learn_small_model, run, spawn};
 use socketcan::{CanFrame, EmbeddedFrame, Frame, Socket, StandardId};
 use std::time::Duration;
 
@@ -22,22 +23,6 @@ fn vcan0_frames_sent_on_one_socket_arrive_on_another() {
         assert_eq!(got.data(), &i.to_le_bytes());
     }
     println!("vcan0: {n} frames sent and received through socketcan");
-}
-
-fn smart5_bin() -> std::path::PathBuf {
-    // target/debug/deps/vcan-... -> target/debug/smart5 (scripts/test builds it first)
-    let exe = std::env::current_exe().expect("current exe");
-    let bin = exe
-        .parent()
-        .and_then(|d| d.parent())
-        .expect("target dir")
-        .join("smart5");
-    assert!(
-        bin.exists(),
-        "{} missing: cargo build -p host-sim --bin smart5",
-        bin.display()
-    );
-    bin
 }
 
 fn parse_rad(out: &str, label: &str) -> Vec<f64> {
@@ -64,20 +49,6 @@ fn frames_of(trace: &std::path::Path) -> Vec<String> {
         .collect()
 }
 
-fn run(bin: &std::path::Path, args: &[&str]) -> String {
-    let out = std::process::Command::new(bin)
-        .args(args)
-        .output()
-        .expect("run smart5");
-    let text = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(
-        out.status.success(),
-        "smart5 {args:?} failed:\n{text}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    text
-}
-
 #[test]
 fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
     if open_or_skip("vcan0").is_none() {
@@ -86,84 +57,52 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
     let dir = std::env::temp_dir().join(format!("smart5-vcan-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("tmp");
     let p = |name: &str| dir.join(name).display().to_string();
-    let bin = smart5_bin();
-
-    // a model learned by the real pipeline (small, to keep emulated CI quick)
-    run(
-        &bin,
-        &["synth", "--per-demonstrator", "2", "--out", &p("demos")],
-    );
-    run(&bin, &["retarget", &p("demos"), "--out", &p("joints")]);
-    run(
-        &bin,
-        &[
-            "train",
-            &p("joints"),
-            "--points",
-            "400",
-            "--k-max",
-            "5",
-            "--out",
-            &p("model.s5gm"),
-        ],
-    );
+    let model = learn_small_model(&dir).display().to_string();
 
     // a passive recorder on the same bus, as a user would run one
-    let recorder = std::process::Command::new(&bin)
-        .args([
-            "record",
-            "--iface",
-            "vcan0",
-            "--idle-exit",
-            "2",
-            "--out",
-            &p("record.log"),
-        ])
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("start recorder");
+    let recorder = spawn(&[
+        "record",
+        "--iface",
+        "vcan0",
+        "--idle-exit",
+        "2",
+        "--out",
+        &p("record.log"),
+    ]);
     std::thread::sleep(Duration::from_millis(200));
-    let drive = std::process::Command::new(&bin)
-        .args([
-            "drive",
-            "--iface",
-            "vcan0",
-            "--lockstep",
-            "--idle-exit",
-            "1.5",
-            "--trace",
-            &p("drive.log"),
-        ])
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("start drive");
+    let drive = spawn(&[
+        "drive",
+        "--iface",
+        "vcan0",
+        "--lockstep",
+        "--idle-exit",
+        "1.5",
+        "--trace",
+        &p("drive.log"),
+    ]);
     std::thread::sleep(Duration::from_millis(300));
     let t0 = std::time::Instant::now();
-    let c_out = run(
-        &bin,
-        &[
-            "control",
-            "--iface",
-            "vcan0",
-            "--lockstep",
-            "--model",
-            &p("model.s5gm"),
-            "--duration",
-            "10",
-            "--settle",
-            "2",
-            "--trace",
-            &p("control.log"),
-        ],
-    );
+    let c_out = run(&[
+        "control",
+        "--iface",
+        "vcan0",
+        "--lockstep",
+        "--model",
+        &model,
+        "--duration",
+        "10",
+        "--settle",
+        "2",
+        "--trace",
+        &p("control.log"),
+    ]);
     let elapsed = t0.elapsed();
-    let drive = drive.wait_with_output().expect("drive exits");
-    let d_out = String::from_utf8_lossy(&drive.stdout).to_string();
+    let (drive_ok, d_out) = finish(drive);
     println!(
         "{c_out}{d_out}controller run took {:.2} s of wall time (12 s of control time)",
         elapsed.as_secs_f64()
     );
-    assert!(drive.status.success());
+    assert!(drive_ok, "{d_out}");
 
     // a 10 s trajectory at 1 kHz: every driven axis ends within 1e-3 rad of the last setpoint
     let sp = parse_rad(&c_out, "last setpoint (rad):");
@@ -180,20 +119,17 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
 
     // the same run on the in-process bus gives the same frames as the drive saw on vcan0 (the drive's
     // own trace has every frame, its boot-up ones included: the controller starts after them)
-    run(
-        &bin,
-        &[
-            "demo",
-            "--model",
-            &p("model.s5gm"),
-            "--duration",
-            "10",
-            "--settle",
-            "2",
-            "--out",
-            &p("inproc"),
-        ],
-    );
+    run(&[
+        "demo",
+        "--model",
+        &model,
+        "--duration",
+        "10",
+        "--settle",
+        "2",
+        "--out",
+        &p("inproc"),
+    ]);
     let inproc = frames_of(&dir.join("inproc/trace.log"));
     let vcan = frames_of(&dir.join("drive.log"));
     let first_diff = inproc.iter().zip(&vcan).position(|(a, b)| a != b);
@@ -208,9 +144,9 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
     );
 
     // the recorder's trace and the drive's own decode to the same rows
-    let rec = recorder.wait_with_output().expect("recorder exits");
-    assert!(rec.status.success(), "record failed");
-    let d = run(&bin, &["trace", "diff", &p("record.log"), &p("drive.log")]);
+    let (rec_ok, rec_out) = finish(recorder);
+    assert!(rec_ok, "record failed: {rec_out}");
+    let d = run(&["trace", "diff", &p("record.log"), &p("drive.log")]);
     println!("smart5 trace diff record.log drive.log: {d}");
     assert!(d.contains("identical"), "{d}");
     let _ = std::fs::remove_dir_all(&dir);
@@ -221,41 +157,39 @@ fn real_time_mode_over_vcan0_prints_cycle_period_and_jitter() {
     if open_or_skip("vcan0").is_none() {
         return;
     }
-    let bin = smart5_bin();
-    let drive = std::process::Command::new(&bin)
-        .args([
-            "drive",
-            "--iface",
-            "vcan0",
-            "--realtime",
-            "--idle-exit",
-            "1",
-        ])
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("start drive");
+    // under QEMU's TCG emulation a cycle can be several ms late: generous watchdog and feedback timeout
+    let cfg = std::env::temp_dir().join(format!("smart5-rt-{}.toml", std::process::id()));
+    std::fs::write(
+        &cfg,
+        "[drive]\nwatchdog_periods = 50\n[control]\nfeedback_timeout_cycles = 50\n",
+    )
+    .expect("config");
+    let cfg = cfg.display().to_string();
+    let drive = spawn(&[
+        "drive",
+        "--iface",
+        "vcan0",
+        "--realtime",
+        "--idle-exit",
+        "1",
+        "--config",
+        &cfg,
+    ]);
     std::thread::sleep(Duration::from_millis(300));
-    let control = std::process::Command::new(&bin)
-        .args([
-            "control",
-            "--iface",
-            "vcan0",
-            "--realtime",
-            "--duration",
-            "2",
-            "--settle",
-            "0.5",
-        ])
-        .output()
-        .expect("run control");
-    let drive = drive.wait_with_output().expect("drive exits");
-    let c_out = String::from_utf8_lossy(&control.stdout);
-    println!("{c_out}{}", String::from_utf8_lossy(&drive.stdout));
-    assert!(
-        control.status.success(),
-        "{}",
-        String::from_utf8_lossy(&control.stderr)
-    );
+    let c_out = run(&[
+        "control",
+        "--iface",
+        "vcan0",
+        "--realtime",
+        "--duration",
+        "2",
+        "--settle",
+        "0.5",
+        "--config",
+        &cfg,
+    ]);
+    let (_, d_out) = finish(drive);
+    println!("{c_out}{d_out}");
     // measured, printed, not asserted: this may run under QEMU's TCG emulation
     let line = c_out
         .lines()
@@ -285,7 +219,7 @@ fn when_interface_is_down_expect_clear_error() {
             return;
         }
     }
-    let out = std::process::Command::new(smart5_bin())
+    let out = std::process::Command::new(smart5_tests::smart5::bin())
         .args(["drive", "--iface", "vcan1"])
         .output()
         .expect("run");

@@ -35,26 +35,3 @@ impl ModelArgs {
             })
     }
 }
-
-/// Run `$body` with `$ctl` a controller for the model's K (1..=12 components, 3 outputs on axes 1-3).
-#[macro_export]
-macro_rules! with_controller {
-    ($bytes:expr, $cfg:expr, $path:expr, |$ctl:ident| $body:expr) => {{
-        let (h, _) = firmware_core::model::parse($bytes).map_err(|e| format!("model {}: {e}", $path))?;
-        macro_rules! arm {
-            ($k:literal) => {{
-                let g = firmware_core::Gmr::<$k, 1, 3>::from_bytes($bytes).map_err(|e| format!("model {}: {e}", $path))?;
-                let mut $ctl = firmware_core::Controller::new(g, $cfg);
-                $body
-            }};
-        }
-        if h.i != 1 || h.o != 3 {
-            return Err(format!("model {}: {} inputs, {} outputs; this controller runs 1 input (time) and 3 outputs (axes 1-3)", $path, h.i, h.o));
-        }
-        match h.k {
-            1 => arm!(1), 2 => arm!(2), 3 => arm!(3), 4 => arm!(4), 5 => arm!(5), 6 => arm!(6),
-            7 => arm!(7), 8 => arm!(8), 9 => arm!(9), 10 => arm!(10), 11 => arm!(11), 12 => arm!(12),
-            k => return Err(format!("model {}: K = {k} components; this build runs 1 to 12", $path)),
-        }
-    }};
-}

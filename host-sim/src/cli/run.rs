@@ -2,12 +2,12 @@
 
 use super::model::ModelArgs;
 use super::{BusArgs, fmt6};
-use crate::with_controller;
 use firmware_core::Config;
 use host_sim::config::Settings;
 use host_sim::drive::Drive;
 use host_sim::runner::{self, RunSummary, Timing};
 use host_sim::trace::TraceWriter;
+use host_sim::with_controller;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
