@@ -248,16 +248,23 @@ pub fn motion(drive_side: &[Timed], controller_side: &[Timed], ids: &NodeIds, dt
     let mut prev: Option<[f64; AXES]> = None;
     let mut sp = [f64::NAN; AXES];
     let mut stopped = false;
-    let quick_stop = ids.id(Function::Command, false);
+    let command = ids.id(Function::Command, false);
+    // the drive's actual positions as the controller side last saw them
+    let mut actual = [f64::NAN; AXES];
     for (_, f, _) in controller_side {
         let Some(f) = f else { continue };
-        if f.id == quick_stop
-            && matches!(
-                Message::decode(ids, f),
-                Ok((Message::Command(Command::QuickStop), _))
-            )
-        {
-            stopped = true;
+        match Message::decode(ids, f) {
+            Ok((Message::Command(Command::QuickStop), _)) if f.id == command => stopped = true,
+            // a re-enabled drive starts from where it is: the next setpoint is judged against that
+            Ok((Message::Command(Command::EnableOperation), _)) if f.id == command => {
+                prev = actual.iter().all(|v| v.is_finite()).then_some(actual);
+            }
+            Ok((Message::Feedback { group, q, .. }, _)) => {
+                let g = usize::from(group.min(2));
+                actual[2 * g] = q[0].rad();
+                actual[2 * g + 1] = q[1].rad();
+            }
+            _ => {}
         }
         let Ok((Message::Setpoint { group, q, limited }, _)) = Message::decode(ids, f) else {
             continue;

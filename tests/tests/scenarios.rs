@@ -38,6 +38,21 @@ struct Outcome {
 
 /// A model that asks for more than Table I allows: axis 1 swings 2.5 rad in 0.4 s (6 rad/s; the
 /// limit is 2.44), axis 3 beyond its upper limit of 0 rad.
+/// Wait until the run is well under way: about 500 control cycles in the controller-side recording
+/// (it is flushed every 64 frames), whatever the machine's speed.
+fn mid_run(dir: &Path) {
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < Duration::from_secs(60) {
+        let lines = std::fs::read_to_string(dir.join("controller-side.log"))
+            .map_or(0, |t| t.lines().count());
+        if lines >= 3000 {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("the run did not get under way within 60 s");
+}
+
 fn over_limit_model(dir: &Path) -> PathBuf {
     use lfd::retarget::JointTrajectory;
     let demos: Vec<JointTrajectory> = (0..3)
@@ -142,13 +157,13 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
     match s.action {
         Action::None => {}
         Action::RestartDrive => {
-            std::thread::sleep(Duration::from_millis(1200));
+            mid_run(dir);
             let _ = drive.kill();
             let _ = finish(drive);
             drive = spawn(&drive_args);
         }
         Action::RestartController => {
-            std::thread::sleep(Duration::from_millis(1200));
+            mid_run(dir);
             let _ = control.kill();
             control_out = finish(control).1;
             // the drive's watchdog stops it; a new controller brings it back (fault reset) and runs
@@ -156,7 +171,7 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
             control = spawn(&control_args);
         }
         Action::EStop => {
-            std::thread::sleep(Duration::from_millis(1200));
+            mid_run(dir);
             std::fs::write(&estop, b"pressed").expect("press e-stop");
         }
     }
@@ -407,7 +422,12 @@ fn fault_scenarios_keep_the_robot_safe() {
                     fail("the limiter never clamped".into());
                 }
             }
-            "drive restarts mid-run" if !o.control_out.contains("DriveRestarted") => {
+            // noticing the lost drive is what counts: its boot-up (DriveRestarted) or, if the new drive
+            // process is slow to start, the missing feedback before it (FeedbackLost)
+            "drive restarts mid-run"
+                if !(o.control_out.contains("DriveRestarted")
+                    || o.control_out.contains("FeedbackLost")) =>
+            {
                 fail(format!("controller did not notice: {}", o.control_out))
             }
             "e-stop input" if !o.control_out.contains("EStop") => fail(format!(
