@@ -64,13 +64,22 @@ pub struct Detected {
     pub out_of_order: u64,
     /// Frames with identifiers foreign to the protocol.
     pub foreign: u64,
+    /// Frames that arrived more than the deadline after the previous frame of their identifier.
+    pub late: u64,
 }
 
-/// Detection over the frames `received` (one trace) of the identifiers in `ids_of_interest`.
-pub fn detect(received: &[Timed], ids: &NodeIds, ids_of_interest: &[u16]) -> Detected {
+/// Detection over the frames `received` (one trace) of the identifiers in `ids_of_interest`;
+/// `deadline` (s) is the receiver's clock check.
+pub fn detect(
+    received: &[Timed],
+    ids: &NodeIds,
+    ids_of_interest: &[u16],
+    deadline: f64,
+) -> Detected {
     let mut d = Detected::default();
     let mut last: BTreeMap<u16, u8> = BTreeMap::new();
-    for (_, f, _) in received {
+    let mut last_t: BTreeMap<u16, f64> = BTreeMap::new();
+    for (t, f, _) in received {
         let Some(f) = f else {
             d.foreign += 1;
             continue;
@@ -85,6 +94,9 @@ pub fn detect(received: &[Timed], ids: &NodeIds, ids_of_interest: &[u16]) -> Det
         if !crc_ok(f.id, f.payload()) {
             d.crc += 1;
             continue;
+        }
+        if last_t.insert(f.id, *t).is_some_and(|p| t - p > deadline) {
+            d.late += 1;
         }
         let c = f.data[1] & 0x0F;
         if let Some(p) = last.insert(f.id, c) {
@@ -325,7 +337,7 @@ mod tests {
             .iter()
             .map(|x| (0.0, Some(*x), format_line(0, "vcan1", x)))
             .collect();
-        let d = detect(&timed, &ids, &[f(0).id]);
+        let d = detect(&timed, &ids, &[f(0).id], 1.0);
         assert_eq!(
             d,
             Detected {
@@ -333,7 +345,8 @@ mod tests {
                 missing: 2,
                 repeated: 1,
                 out_of_order: 1,
-                foreign: 1
+                foreign: 1,
+                late: 0
             }
         );
     }

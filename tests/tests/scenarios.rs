@@ -207,7 +207,8 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
     } else {
         (&csid, &feedback_ids)
     };
-    let d: Detected = scenario::detect(received, &ids, of_interest);
+    // the receiver's clock check: far beyond any cycle here, well under the 300 ms delay injected
+    let d: Detected = scenario::detect(received, &ids, of_interest, 0.25);
     let kind = inj.first().map(|i| i.kind.clone()).unwrap_or_default();
     let n = inj.len() as u64;
     let (detected, detection_ok) = match kind.as_str() {
@@ -217,7 +218,7 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         "Reorder" => (d.out_of_order, d.out_of_order == n),
         // a delayed frame may be flagged twice (it comes late, and the wait it causes can cost a
         // period): every one must be flagged at least once
-        "Delay" => (d.out_of_order, d.out_of_order >= n),
+        "Delay" => (d.out_of_order + d.late, d.out_of_order + d.late >= n),
         "Corrupt" => (d.crc, d.crc == n),
         "Inject" => (d.foreign, d.foreign == n),
         // silence: detected when the drive faults within 3 periods of the last setpoint set
