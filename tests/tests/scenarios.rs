@@ -216,9 +216,13 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         "Drop" => (d.missing, d.missing == n),
         "Duplicate" => (d.repeated, d.repeated == n),
         "Reorder" => (d.out_of_order, d.out_of_order == n),
-        // a delayed frame may be flagged twice (it comes late, and the wait it causes can cost a
-        // period): every one must be flagged at least once
-        "Delay" => (d.out_of_order + d.late, d.out_of_order + d.late >= n),
+        // a delayed frame is missing at its due time (its successor shows the counter gap) and comes
+        // late or out of order after; a 300 ms delay spans more than the 4-bit counter's 15 cycles,
+        // so its late arrival alone cannot always be told from a frame in sequence
+        "Delay" => {
+            let flagged = d.missing + d.out_of_order + d.late;
+            (flagged, d.missing >= n && flagged >= n)
+        }
         "Corrupt" => (d.crc, d.crc == n),
         "Inject" => (d.foreign, d.foreign == n),
         // silence: detected when the drive faults within 3 periods of the last setpoint set
