@@ -1,8 +1,9 @@
 //! The control cycle: model input -> GMR -> axes -> limiter -> setpoint frames, plus drive bring-up
 //! and supervision (drive faults, missing feedback, drive restarts, the e-stop input).
 
-use crate::gmr::Gmr;
+use crate::ControllerGmr;
 use crate::limits::{Active, AxisLimits, Limiter, TABLE_I};
+use crate::model::ModelError;
 use can_protocol::e2e::{AliveCounter, Checker, E2eStatus};
 use can_protocol::message::{AXES, Command, DriveState, NmtState, Position};
 use can_protocol::{DecodeError, Function, Message, NodeIds, RawFrame};
@@ -62,6 +63,127 @@ impl<const O: usize> Config<O> {
         }
     }
 }
+
+/// A controller configuration that cannot run, naming the field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConfigError {
+    /// The control period is not a finite value in (0, 0.1] s.
+    Dt,
+    /// The execution duration is negative or not finite.
+    Duration,
+    /// Model output `output` names an axis beyond the sixth, or one another output drives too.
+    Axis {
+        /// Model output index.
+        output: usize,
+    },
+    /// An axis's limits are not finite, lower >= upper, speed or acceleration not positive, or the
+    /// range does not fit the wire's position range.
+    Limits {
+        /// Axis index (0-based).
+        axis: usize,
+    },
+    /// A hold position is not finite or outside its axis's range.
+    Hold {
+        /// Axis index (0-based).
+        axis: usize,
+    },
+    /// Node IDs not in 1..=127 or equal.
+    NodeIds,
+    /// `feedback_timeout_cycles` is 0 (feedback arrives one cycle after the setpoints).
+    FeedbackTimeout,
+    /// `max_delta_counter` not in 1..=14.
+    MaxDeltaCounter,
+}
+
+impl core::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            ConfigError::Dt => write!(f, "control period dt must be in (0, 0.1] s"),
+            ConfigError::Duration => write!(f, "duration must be finite and >= 0"),
+            ConfigError::Axis { output } => write!(
+                f,
+                "model output {output} drives no axis 1..=6, or the same axis as another output"
+            ),
+            ConfigError::Limits { axis } => write!(
+                f,
+                "axis {}: limits must be finite, lower < upper within +-83 rad, speed and acceleration > 0",
+                axis + 1
+            ),
+            ConfigError::Hold { axis } => {
+                write!(
+                    f,
+                    "axis {}: hold position not finite or outside its range",
+                    axis + 1
+                )
+            }
+            ConfigError::NodeIds => write!(f, "node IDs must be 1..=127 and different"),
+            ConfigError::FeedbackTimeout => {
+                write!(f, "feedback_timeout_cycles must be at least 1")
+            }
+            ConfigError::MaxDeltaCounter => write!(f, "max_delta_counter must be 1..=14"),
+        }
+    }
+}
+
+impl core::error::Error for ConfigError {}
+
+impl<const O: usize> Config<O> {
+    /// Check every field; [`Controller::new`] refuses a configuration that fails.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 0.1) {
+            return Err(ConfigError::Dt);
+        }
+        if !(self.duration.is_finite() && self.duration >= 0.0) {
+            return Err(ConfigError::Duration);
+        }
+        for (output, &a) in self.axes.iter().enumerate() {
+            let dup = self.axes.iter().take(output).any(|&b| b == a);
+            if usize::from(a) >= AXES || dup {
+                return Err(ConfigError::Axis { output });
+            }
+        }
+        // the wire carries +-83.886 rad; keep a margin so rounding never leaves it
+        let wire = (Position::MAX_RAW as f64 * Position::RAD_PER_UNIT) as f32 * 0.99;
+        for (axis, (l, h)) in self.limits.iter().zip(self.hold).enumerate() {
+            if !l.valid() || l.lower < -wire || l.upper > wire {
+                return Err(ConfigError::Limits { axis });
+            }
+            if !(h.is_finite() && h >= l.lower && h <= l.upper) {
+                return Err(ConfigError::Hold { axis });
+            }
+        }
+        if NodeIds::new(self.ids.controller, self.ids.drive).is_none() {
+            return Err(ConfigError::NodeIds);
+        }
+        if self.feedback_timeout_cycles == 0 {
+            return Err(ConfigError::FeedbackTimeout);
+        }
+        if !(1..crate::E2E_COUNTER_MODULUS).contains(&self.max_delta_counter) {
+            return Err(ConfigError::MaxDeltaCounter);
+        }
+        Ok(())
+    }
+}
+
+/// Why a controller could not be built from a model file and a configuration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LoadError {
+    /// The model file was refused.
+    Model(ModelError),
+    /// The configuration was refused.
+    Config(ConfigError),
+}
+
+impl core::fmt::Display for LoadError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            LoadError::Model(e) => write!(f, "model: {e}"),
+            LoadError::Config(e) => write!(f, "configuration: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for LoadError {}
 
 /// Why the controller stopped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -132,10 +254,10 @@ pub struct StepReport {
     pub out_of_distribution: bool,
 }
 
-/// The controller core, generic over the model size (`K` components, 1 input: time, `O` outputs).
-pub struct Controller<const K: usize, const O: usize> {
+/// The controller core for a model of time in, `O` outputs (any K up to [`crate::MAX_COMPONENTS`]).
+pub struct Controller<const O: usize> {
     cfg: Config<O>,
-    gmr: Gmr<K, 1, O>,
+    gmr: ControllerGmr<O>,
     phase: Phase,
     limiter: Option<Limiter<AXES>>,
     cycle: u32,
@@ -170,11 +292,12 @@ fn counter_slot(f: Function) -> usize {
     f as usize & 0xF
 }
 
-impl<const K: usize, const O: usize> Controller<K, O> {
-    /// A controller for `gmr` with `cfg`.
-    pub fn new(gmr: Gmr<K, 1, O>, cfg: Config<O>) -> Self {
+impl<const O: usize> Controller<O> {
+    /// A controller for `gmr` with `cfg`, which must pass [`Config::validate`].
+    pub fn new(gmr: ControllerGmr<O>, cfg: Config<O>) -> Result<Self, ConfigError> {
+        cfg.validate()?;
         let ck = Checker::new(cfg.max_delta_counter, None);
-        Self {
+        Ok(Self {
             cfg,
             gmr,
             phase: Phase::Startup,
@@ -190,7 +313,13 @@ impl<const K: usize, const O: usize> Controller<K, O> {
             last_fault: (0, 0),
             last_command_cycle: None,
             stats: RxStats::default(),
-        }
+        })
+    }
+
+    /// A controller for the model file `bytes` (any K up to [`crate::MAX_COMPONENTS`]) with `cfg`.
+    pub fn from_model(bytes: &[u8], cfg: Config<O>) -> Result<Self, LoadError> {
+        let gmr = ControllerGmr::<O>::from_bytes(bytes).map_err(LoadError::Model)?;
+        Self::new(gmr, cfg).map_err(LoadError::Config)
     }
 
     /// The configuration.

@@ -1,4 +1,5 @@
-//! Gaussian mixture regression with compile-time sizes: `K` components, `I` inputs, `O` outputs, f32.
+//! Gaussian mixture regression in fixed-size storage: up to `N` components (the capacity; the model's
+//! own `K` is read from its file at run time), `I` inputs, `O` outputs, f32.
 //!
 //! For a query `x`, with `d_k = x - mu_x,k` and `L_k` the Cholesky factor of `Sigma_xx,k`:
 //!
@@ -13,12 +14,14 @@
 //! ```
 //!
 //! Everything that depends only on the model (`L_k`, log normalisers, log priors, `A_k`, `S_k`) is
-//! computed once by [`Gmr::from_bytes`]. Evaluation has no data-dependent loop lengths. A query so far
+//! computed once by [`Gmr::from_bytes`]. Evaluation loops over the model's `K <= N` components only,
+//! so its worst-case time is bounded by the capacity; the storage of unused components is masked
+//! (prior 0, `log pi = -inf`), so they could never contribute even if visited. A query so far
 //! from every component that every `log p_k` underflows still gets a defined, finite answer — the
 //! output mean of the nearest component — with `log_density = -inf` and `in_distribution = false`.
 
-use crate::model::{self, ModelError};
 use nalgebra::{SMatrix, SVector};
+use smart5_model::{self as model, ModelError};
 
 /// `log(2 pi)`.
 const LN_2PI: f32 = 1.837_877_1;
@@ -26,25 +29,26 @@ const LN_2PI: f32 = 1.837_877_1;
 /// Below this marginal log-density a query is flagged out of distribution.
 pub const DEFAULT_OOD_LOG_DENSITY: f32 = -20.0;
 
-/// A loaded GMR model.
+/// A loaded GMR model with room for `N` components.
 #[derive(Clone, Debug)]
-pub struct Gmr<const K: usize, const I: usize, const O: usize> {
-    log_prior: [f32; K],
-    log_norm: [f32; K],
-    mu_x: [SVector<f32, I>; K],
-    mu_y: [SVector<f32, O>; K],
-    l_xx: [SMatrix<f32, I, I>; K],
-    a: [SMatrix<f32, O, I>; K],
-    s: [SMatrix<f32, O, O>; K],
+pub struct Gmr<const N: usize, const I: usize, const O: usize> {
+    k: usize,
+    log_prior: [f32; N],
+    log_norm: [f32; N],
+    mu_x: [SVector<f32, I>; N],
+    mu_y: [SVector<f32, O>; N],
+    l_xx: [SMatrix<f32, I, I>; N],
+    a: [SMatrix<f32, O, I>; N],
+    s: [SMatrix<f32, O, O>; N],
     t0: f32,
     t1: f32,
     /// Threshold for [`GmrOutput::in_distribution`].
     pub ood_log_density: f32,
 }
 
-/// The result of one evaluation.
+/// The result of one evaluation (`N` the capacity: `beta` is 0 past the model's `K`).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct GmrOutput<const K: usize, const O: usize> {
+pub struct GmrOutput<const N: usize, const O: usize> {
     /// Conditional mean (Eq. 10).
     pub mean: SVector<f32, O>,
     /// Marginal log-density of the query, `log sum_k pi_k N(x; mu_x,k, Sigma_xx,k)`; `-inf` if it underflowed.
@@ -52,7 +56,7 @@ pub struct GmrOutput<const K: usize, const O: usize> {
     /// Whether `log_density` is above the model's threshold.
     pub in_distribution: bool,
     /// Responsibilities `beta_k`.
-    pub beta: [f32; K],
+    pub beta: [f32; N],
 }
 
 /// Conditional covariances, on request.
@@ -75,31 +79,35 @@ fn symmetric_tol(a: f32, b: f32, scale: f32) -> bool {
     libm::fabsf(a - b) <= 1e-5 * scale
 }
 
-impl<const K: usize, const I: usize, const O: usize> Gmr<K, I, O> {
-    /// Load and check a model file (see [`crate::model`]), and precompute everything evaluation needs.
+impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
+    /// Load and check a model file (see [`smart5_model`]) of 1 to `N` components, and precompute
+    /// everything evaluation needs.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, ModelError> {
         let (h, values) = model::parse(bytes)?;
-        if (usize::from(h.k), usize::from(h.i), usize::from(h.o)) != (K, I, O) {
+        let k_file = usize::from(h.k);
+        if k_file == 0 || k_file > N || (usize::from(h.i), usize::from(h.o)) != (I, O) {
             return Err(ModelError::Size {
                 found: (h.k, h.i, h.o),
-                expected: (K, I, O),
+                capacity: N,
+                dims: (I, O),
             });
         }
         let d = I + O;
         let mut g = Self {
-            log_prior: [0.0; K],
-            log_norm: [0.0; K],
-            mu_x: [SVector::zeros(); K],
-            mu_y: [SVector::zeros(); K],
-            l_xx: [SMatrix::zeros(); K],
-            a: [SMatrix::zeros(); K],
-            s: [SMatrix::zeros(); K],
+            k: k_file,
+            log_prior: [f32::NEG_INFINITY; N],
+            log_norm: [0.0; N],
+            mu_x: [SVector::zeros(); N],
+            mu_y: [SVector::zeros(); N],
+            l_xx: [SMatrix::identity(); N],
+            a: [SMatrix::zeros(); N],
+            s: [SMatrix::zeros(); N],
             t0: h.t0,
             t1: h.t1,
             ood_log_density: DEFAULT_OOD_LOG_DENSITY,
         };
         let mut sum = 0.0f32;
-        for k in 0..K {
+        for k in 0..k_file {
             let p = model::value(values, k)?;
             if p < 0.0 {
                 return Err(ModelError::NegativePrior { component: k });
@@ -110,8 +118,8 @@ impl<const K: usize, const I: usize, const O: usize> Gmr<K, I, O> {
         if libm::fabsf(sum - 1.0) > 1e-4 {
             return Err(ModelError::PriorSum { sum });
         }
-        for k in 0..K {
-            let base = K + k * (d + d * d);
+        for k in 0..k_file {
+            let base = k_file + k * (d + d * d);
             let mean = |j: usize| model::value(values, base + j);
             let cov = |r: usize, c: usize| model::value(values, base + d + r * d + c);
             for r in 0..d {
@@ -172,6 +180,11 @@ impl<const K: usize, const I: usize, const O: usize> Gmr<K, I, O> {
         Ok(g)
     }
 
+    /// The model's number of components `K` (1..=N).
+    pub fn components(&self) -> usize {
+        self.k
+    }
+
     /// The input span of the demonstrations, `(t0, t1)`.
     pub fn time_span(&self) -> (f32, f32) {
         (self.t0, self.t1)
@@ -181,14 +194,14 @@ impl<const K: usize, const I: usize, const O: usize> Gmr<K, I, O> {
     fn terms(
         &self,
         x: &SVector<f32, I>,
-    ) -> Result<([f32; K], [SVector<f32, I>; K], [f32; K]), GmrError> {
+    ) -> Result<([f32; N], [SVector<f32, I>; N], [f32; N]), GmrError> {
         if x.iter().any(|v| !v.is_finite()) {
             return Err(GmrError::NonFiniteInput);
         }
-        let mut logp = [f32::NEG_INFINITY; K];
-        let mut diff = [SVector::<f32, I>::zeros(); K];
-        let mut dist = [0.0f32; K];
-        for k in 0..K {
+        let mut logp = [f32::NEG_INFINITY; N];
+        let mut diff = [SVector::<f32, I>::zeros(); N];
+        let mut dist = [f32::INFINITY; N];
+        for k in 0..self.k {
             diff[k] = x - self.mu_x[k];
             let z = self.l_xx[k]
                 .solve_lower_triangular(&diff[k])
@@ -201,7 +214,7 @@ impl<const K: usize, const I: usize, const O: usize> Gmr<K, I, O> {
     }
 
     /// Evaluate the conditional mean and responsibilities at `x`.
-    pub fn eval(&self, x: &SVector<f32, I>) -> Result<GmrOutput<K, O>, GmrError> {
+    pub fn eval(&self, x: &SVector<f32, I>) -> Result<GmrOutput<N, O>, GmrError> {
         self.eval_inner(x).map(|(o, _, _)| o)
     }
 
@@ -209,20 +222,24 @@ impl<const K: usize, const I: usize, const O: usize> Gmr<K, I, O> {
     fn eval_inner(
         &self,
         x: &SVector<f32, I>,
-    ) -> Result<(GmrOutput<K, O>, [SVector<f32, O>; K], bool), GmrError> {
+    ) -> Result<(GmrOutput<N, O>, [SVector<f32, O>; N], bool), GmrError> {
         let (logp, diff, dist) = self.terms(x)?;
-        let max = logp.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        let mut beta = [0.0f32; K];
-        let mut m = [SVector::<f32, O>::zeros(); K];
+        let used = self.k.min(N);
+        let max = logp[..used]
+            .iter()
+            .copied()
+            .fold(f32::NEG_INFINITY, f32::max);
+        let mut beta = [0.0f32; N];
+        let mut m = [SVector::<f32, O>::zeros(); N];
         if max.is_finite() {
             let mut sum = 0.0;
-            for k in 0..K {
+            for k in 0..used {
                 beta[k] = libm::expf(logp[k] - max);
                 sum += beta[k];
             }
             // sum >= 1 (the max term is exp(0))
             let mut mean = SVector::<f32, O>::zeros();
-            for k in 0..K {
+            for k in 0..used {
                 beta[k] /= sum;
                 m[k] = self.mu_y[k] + self.a[k] * diff[k];
                 mean += m[k] * beta[k];
@@ -241,7 +258,7 @@ impl<const K: usize, const I: usize, const O: usize> Gmr<K, I, O> {
         // Every log p_k underflowed (or the regression term overflowed): the nearest component's
         // output mean, flagged. The nearest is by largest finite log p, else by infinity-norm distance.
         let mut best = 0;
-        for k in 1..K {
+        for k in 1..used {
             let better = if max.is_finite() {
                 logp[k] > logp[best]
             } else {
@@ -251,11 +268,11 @@ impl<const K: usize, const I: usize, const O: usize> Gmr<K, I, O> {
                 best = k;
             }
         }
-        beta = [0.0; K];
-        if K > 0 {
+        beta = [0.0; N];
+        if N > 0 {
             beta[best] = 1.0;
         }
-        let mean = if K > 0 {
+        let mean = if N > 0 {
             self.mu_y[best]
         } else {
             SVector::zeros()
@@ -277,11 +294,11 @@ impl<const K: usize, const I: usize, const O: usize> Gmr<K, I, O> {
     pub fn eval_with_covariance(
         &self,
         x: &SVector<f32, I>,
-    ) -> Result<(GmrOutput<K, O>, GmrCovariance<O>), GmrError> {
+    ) -> Result<(GmrOutput<N, O>, GmrCovariance<O>), GmrError> {
         let (out, m, _) = self.eval_inner(x)?;
         let mut exact = SMatrix::<f32, O, O>::zeros();
         let mut eq11 = SMatrix::<f32, O, O>::zeros();
-        for k in 0..K {
+        for k in 0..self.k.min(N) {
             let b = out.beta[k];
             let dm = m[k] - out.mean; // centred form: sum b (S + dm dm^T), no cancellation
             exact += (self.s[k] + dm * dm.transpose()) * b;

@@ -16,9 +16,19 @@ pub mod controller;
 pub mod gmr;
 pub mod limits;
 pub mod loopback;
-pub mod model;
+/// The model file format (the `smart5-model` crate, shared with `lfd`).
+pub use smart5_model as model;
 pub mod selftest;
 
-pub use controller::{Config, Controller, Phase, StepReport, StopReason};
+pub use controller::{Config, ConfigError, Controller, LoadError, Phase, StepReport, StopReason};
+
+const E2E_COUNTER_MODULUS: u8 = can_protocol::e2e::COUNTER_MODULUS;
 pub use gmr::{Gmr, GmrCovariance, GmrOutput};
 pub use limits::{Active, AxisLimits, Limiter, TABLE_I};
+
+/// Most GMM components the controller holds: its model's `K` is read at run time, up to this.
+/// Worst-case evaluation time and the controller's memory are those of this capacity.
+pub const MAX_COMPONENTS: usize = 12;
+
+/// The GMR the controller runs: time in, `O` axes out, up to [`MAX_COMPONENTS`] components.
+pub type ControllerGmr<const O: usize> = Gmr<MAX_COMPONENTS, 1, O>;

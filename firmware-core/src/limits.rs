@@ -1,7 +1,7 @@
 //! Table I limits and the per-cycle limiter that turns a desired position into a safe setpoint.
 //!
-//! The limits come from the project's URDF (`urdf/comau_smart5_six.urdf`), turned into [`TABLE_I`] at
-//! build time; acceleration limits are not published by Comau and default to `2 v_max` ("0 to max
+//! The limits are the robot's constants ([`TABLE_I`], from `smart5-robot`, which the URDF is written
+//! from too); acceleration limits are not published by Comau and default to `2 v_max` ("0 to max
 //! speed in 500 ms"), configurable.
 //!
 //! Each cycle, per axis, from the previous setpoint `q` and velocity `v` (both the limiter's own):
@@ -18,40 +18,15 @@
 //! Range and speed are hard limits; the acceleration window is dropped only if it and the braking
 //! window do not intersect (it never is when the limiter is the only source of setpoints).
 
-include!(concat!(env!("OUT_DIR"), "/table_i.rs"));
+pub use smart5_robot::{AxisLimits, TABLE_I};
 
-/// Limits of one axis (rad, rad/s, rad/s²).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AxisLimits {
-    /// Lower position limit.
-    pub lower: f32,
-    /// Upper position limit.
-    pub upper: f32,
-    /// Maximum speed.
-    pub v_max: f32,
-    /// Acceleration (and braking deceleration) limit.
-    pub a_max: f32,
-}
-
-impl AxisLimits {
-    /// Whether the limits are usable: finite, lower < upper, positive speed and acceleration.
-    pub fn valid(&self) -> bool {
-        [self.lower, self.upper, self.v_max, self.a_max]
-            .iter()
-            .all(|v| v.is_finite())
-            && self.lower < self.upper
-            && self.v_max > 0.0
-            && self.a_max > 0.0
+/// Largest speed toward a bound `dist >= 0` away that still allows stopping there at `l.a_max`.
+fn braking_speed(l: &AxisLimits, dist: f32, dt: f32) -> f32 {
+    if dist <= 0.0 {
+        return 0.0;
     }
-
-    /// Largest speed toward a bound `dist >= 0` away that still allows stopping there.
-    fn braking_speed(&self, dist: f32, dt: f32) -> f32 {
-        if dist <= 0.0 {
-            return 0.0;
-        }
-        let a = self.a_max;
-        libm::fmaxf(0.0, a * (libm::sqrtf(dt * dt + 2.0 * dist / a) - dt))
-    }
+    let a = l.a_max;
+    libm::fmaxf(0.0, a * (libm::sqrtf(dt * dt + 2.0 * dist / a) - dt))
 }
 
 /// Which limit shaped an axis's setpoint this cycle (bit flags).
@@ -161,12 +136,12 @@ impl<const N: usize> Limiter<N> {
             // bang-bang oscillation around a target that holds still
             let dist = target - q;
             let v_des = if dist >= 0.0 {
-                l.braking_speed(dist, dt)
+                braking_speed(&l, dist, dt)
             } else {
-                -l.braking_speed(-dist, dt)
+                -braking_speed(&l, -dist, dt)
             };
-            let up_brake = l.braking_speed(l.upper - q, dt);
-            let down_brake = l.braking_speed(q - l.lower, dt);
+            let up_brake = braking_speed(&l, l.upper - q, dt);
+            let down_brake = braking_speed(&l, q - l.lower, dt);
             let (acc_lo, acc_hi) = (v - l.a_max * dt, v + l.a_max * dt);
             let hard_lo = libm::fmaxf(-l.v_max, -down_brake);
             let hard_hi = libm::fminf(l.v_max, up_brake);
@@ -223,15 +198,6 @@ mod tests {
         v_max: 2.0,
         a_max: 10.0,
     };
-
-    #[test]
-    fn table_i_matches_the_data_sheet() {
-        let deg = |d: f32| d.to_radians();
-        assert!((TABLE_I[0].upper - deg(170.0)).abs() < 1e-6);
-        assert!((TABLE_I[2].lower - deg(-170.0)).abs() < 1e-6 && TABLE_I[2].upper == 0.0);
-        assert!((TABLE_I[5].v_max - deg(550.0)).abs() < 1e-5);
-        assert!((TABLE_I[1].a_max - 2.0 * deg(160.0)).abs() < 1e-5);
-    }
 
     #[test]
     fn when_target_far_expect_speed_ramps_by_a_dt_then_caps_at_v_max() {

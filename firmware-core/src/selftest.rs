@@ -2,8 +2,8 @@
 //! binary (`firmware-core/m4`) prints its setpoint stream, and the host build's stream must match it
 //! bit for bit.
 
+use crate::ControllerGmr;
 use crate::controller::{Config, Controller, StepReport};
-use crate::gmr::Gmr;
 use crate::loopback::{Loopback, Released};
 use crate::model::{self, Header};
 use can_protocol::message::Position;
@@ -54,13 +54,13 @@ pub fn fixed_model(buf: &mut [u8; MODEL_LEN]) -> Result<usize, model::ModelError
 }
 
 /// Run the controller for `cycles` cycles on the loopback bus with the fixed model, 3 s execution,
-/// handing each cycle's report to `f`. Returns `false` if the model did not load.
+/// handing each cycle's report to `f`. Returns `false` if the model or configuration did not load.
 pub fn run(cycles: u32, mut f: impl FnMut(&StepReport)) -> bool {
     let mut buf = [0u8; MODEL_LEN];
     let Ok(n) = fixed_model(&mut buf) else {
         return false;
     };
-    let Ok(gmr) = Gmr::<K, 1, O>::from_bytes(&buf[..n]) else {
+    let Ok(gmr) = ControllerGmr::<O>::from_bytes(&buf[..n]) else {
         return false;
     };
     let cfg = Config::<O>::new(3.0);
@@ -68,7 +68,9 @@ pub fn run(cycles: u32, mut f: impl FnMut(&StepReport)) -> bool {
         .hold
         .map(|q| Position::from_rad(f64::from(q)).unwrap_or_default());
     let mut bus = Loopback::new(cfg.ids, q0);
-    let mut ctl = Controller::new(gmr, cfg);
+    let Ok(mut ctl) = Controller::new(gmr, cfg) else {
+        return false;
+    };
     let mut pin = Released;
     for _ in 0..cycles {
         let r = ctl.step(&mut bus, &mut pin);

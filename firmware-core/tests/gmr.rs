@@ -197,14 +197,60 @@ fn when_query_far_from_every_component_expect_defined_result_and_flag() {
 }
 
 #[test]
+fn when_k_component_model_in_larger_capacity_expect_bit_identical_results() {
+    // K is read at run time: the unused storage of a capacity-12 GMR must not change one bit
+    let mut rng = StdRng::seed_from_u64(11);
+    for k in [1usize, 2, 5] {
+        let bytes = blob(&random_params(&mut rng, k, 4), 1, 3);
+        let exact = |x: f32| {
+            macro_rules! at {
+                ($n:literal) => {{
+                    let g = Gmr::<$n, 1, 3>::from_bytes(&bytes).expect("load");
+                    let (o, c) = g
+                        .eval_with_covariance(&SVector::<f32, 1>::new(x))
+                        .expect("eval");
+                    (o.mean, o.log_density, o.beta[..k].to_vec(), c)
+                }};
+            }
+            let small = match k {
+                1 => at!(1),
+                2 => at!(2),
+                _ => at!(5),
+            };
+            (small, at!(12))
+        };
+        let g12 = Gmr::<12, 1, 3>::from_bytes(&bytes).expect("load");
+        assert_eq!(g12.components(), k);
+        for i in -20..=120 {
+            let (small, big) = exact(i as f32 * 0.01);
+            assert_eq!(small, big, "K={k} x={}", i as f32 * 0.01);
+        }
+        let o = g12.eval(&SVector::<f32, 1>::new(0.5)).expect("eval");
+        assert!(
+            o.beta[k..].iter().all(|b| *b == 0.0),
+            "unused components get no weight"
+        );
+    }
+}
+
+#[test]
 fn when_model_bytes_are_wrong_expect_typed_errors() {
     let mut rng = StdRng::seed_from_u64(3);
     let good = blob(&random_params(&mut rng, 2, 4), 1, 3);
     assert!(Gmr::<2, 1, 3>::from_bytes(&good).is_ok());
     assert!(matches!(
-        Gmr::<3, 1, 3>::from_bytes(&good),
+        Gmr::<1, 1, 3>::from_bytes(&good),
         Err(ModelError::Size {
             found: (2, 1, 3),
+            capacity: 1,
+            ..
+        })
+    ));
+    assert!(matches!(
+        Gmr::<12, 1, 2>::from_bytes(&good),
+        Err(ModelError::Size {
+            found: (2, 1, 3),
+            dims: (1, 2),
             ..
         })
     ));

@@ -11,7 +11,7 @@ use can_protocol::{Message, NodeIds};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use firmware_core::limits::{Limiter, TABLE_I};
 use firmware_core::loopback::{Loopback, Released};
-use firmware_core::{Config, Controller, Gmr};
+use firmware_core::{Config, Controller, Gmr, MAX_COMPONENTS};
 use host_sim::drive::{Drive, DriveConfig};
 use lfd::gmm::{Data, EmConfig, Gmm};
 use nalgebra::{DMatrix, DVector, SVector};
@@ -57,7 +57,9 @@ fn gmr(c: &mut Criterion) {
     let mut group = c.benchmark_group("gmr");
     macro_rules! f32_case {
         ($k:literal, $o:literal) => {{
-            let g = Gmr::<$k, 1, $o>::from_bytes(&blob(&model_params($k, $o))).expect("load");
+            // the controller's GMR (capacity MAX_COMPONENTS) holding a K-component model
+            let g = Gmr::<MAX_COMPONENTS, 1, $o>::from_bytes(&blob(&model_params($k, $o)))
+                .expect("load");
             let mut t = 0.0f32;
             group.bench_function(BenchmarkId::new(format!("f32/O{}", $o), $k), |b| {
                 b.iter(|| {
@@ -131,13 +133,13 @@ fn frames(c: &mut Criterion) {
 fn steps(c: &mut Criterion) {
     let mut buf = [0u8; firmware_core::selftest::MODEL_LEN];
     let n = firmware_core::selftest::fixed_model(&mut buf).expect("model");
-    let g = Gmr::<4, 1, 3>::from_bytes(&buf[..n]).expect("load");
+    let g = Gmr::<MAX_COMPONENTS, 1, 3>::from_bytes(&buf[..n]).expect("load");
     let cfg = Config::<3>::new(1e6); // a long trajectory: every measured step is a running one
     let q0 = cfg
         .hold
         .map(|q| Position::from_rad(f64::from(q)).unwrap_or_default());
     let mut bus = Loopback::new(cfg.ids, q0);
-    let mut ctl = Controller::new(g, cfg);
+    let mut ctl = Controller::new(g, cfg).expect("config");
     let mut pin = Released;
     for _ in 0..100 {
         ctl.step(&mut bus, &mut pin);

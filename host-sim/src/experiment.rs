@@ -66,10 +66,11 @@ pub fn reproduce(
             path.push(task::flange(robot, [q[0], q[1], q[2]]));
         }
     };
-    let summary = crate::with_controller!(model, cfg, "(experiment model)", |ctl| {
+    let mut ctl = firmware_core::Controller::<3>::from_model(model, cfg)
+        .map_err(|e| format!("(experiment model): {e}"))?;
+    let summary =
         runner::run_in_process(&mut ctl, &mut drive, cycles, 1_000_000, None, &mut on_step)
-            .map_err(|e| e.to_string())?
-    });
+            .map_err(|e| e.to_string())?;
     let q = drive.position();
     Ok(Reproduction {
         flange: task::flange(robot, [q[0], q[1], q[2]]),

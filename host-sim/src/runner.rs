@@ -117,8 +117,8 @@ impl RunSummary {
 }
 
 impl RunSummary {
-    fn of<const K: usize, const O: usize>(
-        ctl: &Controller<K, O>,
+    fn of<const O: usize>(
+        ctl: &Controller<O>,
         cycles: u32,
         last_setpoint: Option<[f64; 6]>,
         frames: u64,
@@ -143,8 +143,8 @@ impl RunSummary {
 /// Frame times in the trace are virtual: the cycle's start plus the time each frame before it took on
 /// the wire at `bitrate` (exact bits, stuff bits counted) — the in-process bus's bit-timing model, so
 /// the bus load is measurable ([`RunSummary::bus_load`]).
-pub fn run_in_process<const K: usize, const O: usize>(
-    ctl: &mut Controller<K, O>,
+pub fn run_in_process<const O: usize>(
+    ctl: &mut Controller<O>,
     drive: &mut Drive,
     cycles: u32,
     bitrate: u32,
@@ -280,8 +280,8 @@ impl Timing {
 /// deadlines `start + n period`, not `sleep(period)`; a deadline missed by a whole period is skipped
 /// (and counted in [`Timing::overruns`]) instead of being made up by a burst of cycles.
 #[allow(clippy::too_many_arguments)]
-pub fn run_socketcan<const K: usize, const O: usize, P: embedded_hal::digital::InputPin>(
-    ctl: &mut Controller<K, O>,
+pub fn run_socketcan<const O: usize, P: embedded_hal::digital::InputPin>(
+    ctl: &mut Controller<O>,
     iface: &str,
     cycles: u32,
     lockstep: bool,

@@ -58,10 +58,7 @@ fn when_model_has_another_size_or_is_damaged_expect_clear_error() {
         "--out",
         &dir.path().display().to_string(),
     ]);
-    assert!(
-        !ok && msg.contains("6 outputs") && msg.contains("3 outputs"),
-        "{msg}"
-    );
+    assert!(!ok && msg.contains("O=6") && msg.contains("O=3"), "{msg}");
     let big = model_file(dir.path(), 13, 3);
     let (ok, msg) = smart5(&[
         "demo",
@@ -70,7 +67,10 @@ fn when_model_has_another_size_or_is_damaged_expect_clear_error() {
         "--out",
         &dir.path().display().to_string(),
     ]);
-    assert!(!ok && msg.contains("K = 13"), "{msg}");
+    assert!(
+        !ok && msg.contains("K=13") && msg.contains("K=1..=12"),
+        "{msg}"
+    );
     let damaged = dir.path().join("bad.s5gm");
     std::fs::write(&damaged, b"S5GM not really a model").expect("write");
     let (ok, msg) = smart5(&["demo", "--model", &damaged.display().to_string()]);

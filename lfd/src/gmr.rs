@@ -6,8 +6,8 @@
 //! (`sum_k beta_k^2 Sigma_k`).
 
 use crate::gmm::Gmm;
-use firmware_core::model::{self, Header, ModelError};
 use nalgebra::{DMatrix, DVector};
+use smart5_model::{self as model, Header, ModelError};
 
 /// One regression result.
 #[derive(Clone, Debug, PartialEq)]

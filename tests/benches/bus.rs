@@ -9,7 +9,7 @@
 
 use can_protocol::message::Position;
 use can_protocol::{Command, Function, Message, NodeIds};
-use firmware_core::{Config, Controller, Gmr};
+use firmware_core::{Config, Controller};
 use host_sim::drive::{Drive, DriveConfig};
 use host_sim::runner;
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame, Socket, StandardId};
@@ -23,10 +23,10 @@ fn pct(mut v: Vec<f64>) -> (f64, f64) {
     (at(0.5), at(0.99))
 }
 
-fn model() -> Gmr<4, 1, 3> {
+fn controller() -> Controller<3> {
     let mut buf = [0u8; firmware_core::selftest::MODEL_LEN];
     let n = firmware_core::selftest::fixed_model(&mut buf).expect("model");
-    Gmr::<4, 1, 3>::from_bytes(&buf[..n]).expect("load")
+    Controller::from_model(&buf[..n], Config::<3>::new(2.0)).expect("load")
 }
 
 /// The simulated drive serving vcan0 in lockstep on its own thread, until 500 ms without a frame.
@@ -162,7 +162,7 @@ fn main() {
 
         // lockstep cycles per second, controller core and drive over vcan0
         let drive = drive_thread();
-        let mut ctl = Controller::new(model(), Config::<3>::new(2.0));
+        let mut ctl = controller();
         let mut pin = firmware_core::loopback::Released;
         let mut timing = runner::Timing::default();
         let t = Instant::now();
@@ -178,7 +178,7 @@ fn main() {
     }
 
     // the in-process bus, same run
-    let mut ctl = Controller::new(model(), Config::<3>::new(2.0));
+    let mut ctl = controller();
     let mut d = Drive::new(DriveConfig::default());
     let mut times = Vec::new();
     let mut last = Instant::now();

@@ -1,108 +1,12 @@
 //! The Comau Smart5 SiX as data, and the URDF generated from it.
 //!
-//! Figures from `../shared/docs/comau-smart5-six.md`: Table I limits and speeds; d1 = 450 mm (axis-1
-//! frame at 201.4 mm, then 248.6 mm), a1 = 150, a2 = 590, a3 = 130, d4 = 647.07, d6 = 95; joint signs
-//! as in Comau's convention (axis 1 positive clockwise seen from above, axis 2 positive tilts forward,
-//! axis 3 relative to the upper arm). Efforts are the course model's torque limits (marked "likely").
+//! The figures themselves (Table I, Comau's kinematic dimensions, efforts) live in the `no_std`
+//! crate `smart5-robot`, which the controller reads too; `docs/robot.md` gives their sources. This
+//! module only writes them out as URDF, with the inertials of [`mass`].
 
 use crate::mass::{self, LINK_BOXES};
+use smart5_robot::{AXES, FLANGE_OFFSET};
 use std::fmt::Write as _;
-
-/// One actuated joint of the robot, in degrees as the data sheet gives them.
-#[derive(Clone, Copy, Debug)]
-pub struct AxisSpec {
-    /// Joint name.
-    pub name: &'static str,
-    /// Parent and child links.
-    pub parent: &'static str,
-    /// Child link.
-    pub child: &'static str,
-    /// Origin in the parent frame, m.
-    pub xyz: [f64; 3],
-    /// Rotation axis in the joint frame.
-    pub axis: [f64; 3],
-    /// Table I lower limit, degrees.
-    pub lower_deg: f64,
-    /// Table I upper limit, degrees.
-    pub upper_deg: f64,
-    /// Table I maximum speed, degrees per second.
-    pub speed_deg_s: f64,
-    /// Torque limit, N m.
-    pub effort: f64,
-}
-
-/// The six axes.
-pub const AXES: [AxisSpec; 6] = [
-    AxisSpec {
-        name: "joint_1",
-        parent: "base_link",
-        child: "link_1",
-        xyz: [0.0, 0.0, 0.2014],
-        axis: [0.0, 0.0, -1.0],
-        lower_deg: -170.0,
-        upper_deg: 170.0,
-        speed_deg_s: 140.0,
-        effort: 877.9,
-    },
-    AxisSpec {
-        name: "joint_2",
-        parent: "link_1",
-        child: "link_2",
-        xyz: [0.150, 0.0, 0.2486],
-        axis: [0.0, 1.0, 0.0],
-        lower_deg: -85.0,
-        upper_deg: 155.0,
-        speed_deg_s: 160.0,
-        effort: 1462.7,
-    },
-    AxisSpec {
-        name: "joint_3",
-        parent: "link_2",
-        child: "link_3",
-        xyz: [0.0, 0.0, 0.590],
-        axis: [0.0, -1.0, 0.0],
-        lower_deg: -170.0,
-        upper_deg: 0.0,
-        speed_deg_s: 170.0,
-        effort: 558.3,
-    },
-    AxisSpec {
-        name: "joint_4",
-        parent: "link_3",
-        child: "link_4",
-        xyz: [-0.130, 0.0, 0.300],
-        axis: [0.0, 0.0, -1.0],
-        lower_deg: -210.0,
-        upper_deg: 210.0,
-        speed_deg_s: 450.0,
-        effort: 46.36,
-    },
-    AxisSpec {
-        name: "joint_5",
-        parent: "link_4",
-        child: "link_5",
-        xyz: [0.0, 0.0, 0.34707],
-        axis: [0.0, 1.0, 0.0],
-        lower_deg: -130.0,
-        upper_deg: 130.0,
-        speed_deg_s: 375.0,
-        effort: 58.42,
-    },
-    AxisSpec {
-        name: "joint_6",
-        parent: "link_5",
-        child: "link_6",
-        xyz: [0.0, 0.0, 0.080],
-        axis: [0.0, 0.0, -1.0],
-        lower_deg: -2700.0,
-        upper_deg: 2700.0,
-        speed_deg_s: 550.0,
-        effort: 46.88,
-    },
-];
-
-/// The flange face, fixed to link 6 (wrist centre to flange: 95 mm).
-pub const FLANGE_OFFSET: [f64; 3] = [0.0, 0.0, 0.015];
 
 fn v3(v: [f64; 3]) -> String {
     format!("{} {} {}", fmt(v[0]), fmt(v[1]), fmt(v[2]))

@@ -111,6 +111,19 @@ fn when_joint_table_read_expect_table_i() {
 }
 
 #[test]
+fn committed_urdf_limits_are_the_controllers_table_i_to_the_bit() {
+    // the controller reads smart5_robot::TABLE_I directly; the URDF is written from the same figures
+    let robot = RobotModel::smart5();
+    for ((name, l), t) in robot.limits().iter().zip(smart5_robot::TABLE_I) {
+        assert_eq!(
+            (l.lower as f32, l.upper as f32, l.velocity as f32),
+            (t.lower, t.upper, t.v_max),
+            "{name}"
+        );
+    }
+}
+
+#[test]
 fn print_mass_estimate_against_comau() {
     let total: f64 = smart5_urdf::mass::estimate()
         .iter()

@@ -42,7 +42,7 @@ mod m4 {
     use cortex_m::peripheral::{SYST, syst::SystClkSource};
     use cortex_m_rt::entry;
     use cortex_m_semihosting::{debug, hprint, hprintln};
-    use firmware_core::gmr::Gmr;
+    use firmware_core::ControllerGmr;
     use nalgebra_free::probe_model;
 
     /// Models for the GMR cost figures, built like the self-test's with K components.
@@ -80,7 +80,8 @@ mod m4 {
     fn gmr_cost<const K: usize>(syst: &SYST) {
         let mut buf = [0u8; 2048];
         let n = probe_model::<K>(&mut buf);
-        let Ok(g) = Gmr::<K, 1, 3>::from_bytes(&buf[..n]) else {
+        // the controller's own GMR (capacity MAX_COMPONENTS), loaded with a K-component model
+        let Ok(g) = ControllerGmr::<3>::from_bytes(&buf[..n]) else {
             hprintln!("GMR K={} model error", K);
             return;
         };
@@ -148,8 +149,9 @@ mod m4 {
             sidata
         );
         hprintln!(
-            "MEM controller state: {} bytes",
-            core::mem::size_of::<firmware_core::Controller<4, 3>>()
+            "MEM controller state: {} bytes (model capacity K={})",
+            core::mem::size_of::<firmware_core::Controller<3>>(),
+            firmware_core::MAX_COMPONENTS
         );
         debug::exit(debug::EXIT_SUCCESS);
         loop {}

@@ -2,12 +2,11 @@
 
 use super::model::ModelArgs;
 use super::{BusArgs, fmt6};
-use firmware_core::Config;
+use firmware_core::{Config, Controller};
 use host_sim::config::Settings;
 use host_sim::drive::Drive;
 use host_sim::runner::{self, RunSummary, Timing};
 use host_sim::trace::TraceWriter;
-use host_sim::with_controller;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -250,17 +249,17 @@ pub fn run_in_process(
         "controller <-> drive: model {name}, {} s trajectory + {} s settle, in-process bus, lockstep",
         s.control.duration, s.control.settle
     );
-    let summary = with_controller!(&bytes, controller_config(s), name, |ctl| {
-        runner::run_in_process(
-            &mut ctl,
-            &mut drive,
-            cycles,
-            bitrate,
-            Some(&mut trace),
-            |_, _| {},
-        )
-        .map_err(|e| e.to_string())?
-    });
+    let mut ctl = Controller::<3>::from_model(&bytes, controller_config(s))
+        .map_err(|e| format!("{name}: {e}"))?;
+    let summary = runner::run_in_process(
+        &mut ctl,
+        &mut drive,
+        cycles,
+        bitrate,
+        Some(&mut trace),
+        |_, _| {},
+    )
+    .map_err(|e| e.to_string())?;
     print_summary(&summary, bitrate);
     println!(
         "drive position (rad): {}   state {:?}",
@@ -336,18 +335,18 @@ pub fn control(a: ControlArgs) -> Result<(), String> {
             .unwrap_or_else(|| PathBuf::from("/nonexistent/smart5-no-estop")),
     );
     let name = a.model.name();
-    let summary = with_controller!(&bytes, controller_config(&s), name, |ctl| {
-        runner::run_socketcan(
-            &mut ctl,
-            &s.bus.iface,
-            cycles,
-            s.bus.lockstep,
-            &mut estop,
-            trace.as_mut(),
-            &mut timing,
-        )
-        .map_err(|e| e.to_string())?
-    });
+    let mut ctl = Controller::<3>::from_model(&bytes, controller_config(&s))
+        .map_err(|e| format!("{name}: {e}"))?;
+    let summary = runner::run_socketcan(
+        &mut ctl,
+        &s.bus.iface,
+        cycles,
+        s.bus.lockstep,
+        &mut estop,
+        trace.as_mut(),
+        &mut timing,
+    )
+    .map_err(|e| e.to_string())?;
     print_summary(&summary, 1_000_000);
     if !s.bus.lockstep {
         let (p50, p99, max) = timing.percentiles();

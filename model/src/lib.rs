@@ -1,4 +1,9 @@
-//! The model file: a versioned, checksummed postcard blob that `lfd` writes and [`crate::gmr::Gmr`] loads.
+//! The model file: a versioned, checksummed postcard blob that `lfd` writes and the controller core's
+//! GMR (`firmware_core::Gmr`) loads.
+//!
+//! Place in the data flow: the contract between the learning side and the controller. `lfd` trains a
+//! GMM and [`encode`]s it; `firmware-core` [`parse`]s it on the MCU (or the host) and precomputes its
+//! regression. `#![no_std]`, no allocator; no byte string makes it panic.
 //!
 //! # Format, version 1
 //!
@@ -12,9 +17,12 @@
 //! ```
 //!
 //! postcard writes each f32 as its 4 little-endian bytes and the header's integers as varints.
-//! Loading checks, in order: length, checksum, magic, version, sizes against the compile-time
-//! `K`, `I`, `O`, finiteness, priors (each >= 0, sum 1 within 1e-4), symmetry and positive
+//! Loading checks, in order: length, checksum, magic, version, sizes against what the loader can hold
+//! (K at most its capacity, its `I` and `O`), finiteness, priors (each >= 0, sum 1 within 1e-4), symmetry and positive
 //! definiteness of every covariance. No byte string makes it panic.
+
+#![no_std]
+#![forbid(unsafe_code)]
 
 use serde::{Deserialize, Serialize};
 
@@ -74,12 +82,14 @@ pub enum ModelError {
         /// Found.
         found: u16,
     },
-    /// Sizes that do not match this build's compile-time sizes.
+    /// Sizes the loader cannot hold: no components, more than its capacity, or other dimensions.
     Size {
         /// (k, i, o) in the file.
         found: (u8, u8, u8),
-        /// (K, I, O) compiled in.
-        expected: (usize, usize, usize),
+        /// Most components the loader holds.
+        capacity: usize,
+        /// (I, O) the loader is built for.
+        dims: (usize, usize),
     },
     /// The content ends early or has bytes left over.
     Length,
@@ -129,10 +139,14 @@ impl core::fmt::Display for ModelError {
                 f,
                 "model format version {found}; this build reads {VERSION}"
             ),
-            ModelError::Size { found, expected } => write!(
+            ModelError::Size {
+                found,
+                capacity,
+                dims,
+            } => write!(
                 f,
-                "model has K={}, I={}, O={}; this controller is built for K={}, I={}, O={}",
-                found.0, found.1, found.2, expected.0, expected.1, expected.2
+                "model has K={}, I={}, O={}; this controller holds K=1..={capacity}, I={}, O={}",
+                found.0, found.1, found.2, dims.0, dims.1
             ),
             ModelError::Length => write!(f, "model content length does not match its header"),
             ModelError::NonFinite { index } => write!(f, "model value #{index} is not finite"),
@@ -221,8 +235,8 @@ pub fn parse(bytes: &[u8]) -> Result<(Header, &[u8]), ModelError> {
     Ok((h, rest))
 }
 
-/// The `index`-th f32 of the value bytes (callers check the length first).
-pub(crate) fn value(values: &[u8], index: usize) -> Result<f32, ModelError> {
+/// The `index`-th f32 of the value bytes, checked finite (callers check the length first).
+pub fn value(values: &[u8], index: usize) -> Result<f32, ModelError> {
     let b = values
         .get(4 * index..4 * index + 4)
         .ok_or(ModelError::Length)?;

@@ -128,37 +128,24 @@ fn main() {
             }
             let ns64 = t.elapsed().as_secs_f64() * 1e9 / (reps * q.len()) as f64;
             let bytes = lfd::gmr::export(&g, 0.0, 1.0).expect("export");
-            macro_rules! f32_run {
-                ($k:literal) => {{
-                    let fg =
-                        firmware_core::Gmr::<$k, 1, 3>::from_bytes(&bytes).expect("firmware load");
-                    let t = Instant::now();
-                    let mut out = Vec::new();
-                    for _ in 0..reps {
-                        out = q
+            // the controller's own GMR (capacity MAX_COMPONENTS) with this model's K
+            let fg = firmware_core::ControllerGmr::<3>::from_bytes(&bytes).expect("firmware load");
+            let t = Instant::now();
+            let mut out32 = Vec::new();
+            for _ in 0..reps {
+                out32 = q
+                    .iter()
+                    .map(|&x| {
+                        fg.eval(&nalgebra::SVector::<f32, 1>::new(x as f32))
+                            .expect("eval")
+                            .mean
                             .iter()
-                            .map(|&x| {
-                                fg.eval(&nalgebra::SVector::<f32, 1>::new(x as f32))
-                                    .expect("eval")
-                                    .mean
-                                    .iter()
-                                    .map(|v| f64::from(*v))
-                                    .collect::<Vec<_>>()
-                            })
-                            .collect();
-                    }
-                    (
-                        t.elapsed().as_secs_f64() * 1e9 / (reps * q.len()) as f64,
-                        out,
-                    )
-                }};
+                            .map(|v| f64::from(*v))
+                            .collect::<Vec<_>>()
+                    })
+                    .collect();
             }
-            let (ns32, out32) = match g.weights.len() {
-                4 => f32_run!(4),
-                8 => f32_run!(8),
-                12 => f32_run!(12),
-                k => panic!("K = {k}: use 4, 8 or 12"),
-            };
+            let ns32 = t.elapsed().as_secs_f64() * 1e9 / (reps * q.len()) as f64;
             println!(
                 "{}",
                 json!({"f64_ns_per_query": ns64, "f32_ns_per_query": ns32, "f64_means": out64, "f32_means": out32})
