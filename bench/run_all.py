@@ -11,7 +11,7 @@ def run(cmd, **kw):
     return subprocess.run(cmd, check=True, capture_output=True, text=True, **kw).stdout
 
 def criterion():
-    run(["cargo", "bench", "-q", "-p", "host-sim", "--bench", "core", "--", "--warm-up-time", "1", "--measurement-time", "2"])
+    run(["cargo", "bench", "-q", "-p", "smart5-bench", "--bench", "core", "--", "--warm-up-time", "1", "--measurement-time", "2"])
     res = {}
     for b in glob.glob("target/criterion/**/new/benchmark.json", recursive=True):
         meta = json.load(open(b))
@@ -29,7 +29,7 @@ out = ["# Benchmarks", "",
 
 c = criterion()
 out += ["## GMR evaluation on the host (criterion)", "",
-        "`cargo bench -p host-sim --bench core -- gmr` — one evaluation with both covariances; f32 is firmware-core's",
+        "`cargo bench -p smart5-bench --bench core -- gmr` — one evaluation with both covariances; f32 is firmware-core's",
         "fixed-size path, f64 is lfd's reference (dynamic matrices).", "",
         "| K | O=3 f32 | O=3 f64 | f64 / f32 | O=6 f32 | O=6 f64 | f64 / f32 |", "|---|---|---|---|---|---|---|"]
 for k in (1, 2, 4, 8, 12):
@@ -38,7 +38,7 @@ for k in (1, 2, 4, 8, 12):
         a, b = c.get(f"gmr/f32/O{o}/{k}"), c.get(f"gmr/f64/O{o}/{k}")
         row += [ns(a), ns(b), f"{b / a:.1f}"] if a and b else ["?", "?", "?"]
     out.append("| " + " | ".join(row) + " |")
-out += ["", "## Control-cycle pieces on the host (criterion)", "", "`cargo bench -p host-sim --bench core`", "", "| what | time |", "|---|---|"]
+out += ["", "## Control-cycle pieces on the host (criterion)", "", "`cargo bench -p smart5-bench --bench core`", "", "| what | time |", "|---|---|"]
 for key in sorted(k for k in c if not k.startswith("gmr/")):
     out.append(f"| {key} | {ns(c[key])} |")
 

@@ -213,6 +213,24 @@ impl AliveCounter {
     }
 }
 
+/// A sender's alive counters, one per kind of frame it sends (each node sends its own heartbeat, so
+/// the function code identifies the data ID on one node).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct AliveCounters([AliveCounter; 16]);
+
+impl AliveCounters {
+    /// All counters at 0.
+    pub const fn new() -> Self {
+        Self([AliveCounter(0); 16])
+    }
+    /// The counter for the next frame of `f`; advances it.
+    pub fn next(&mut self, f: crate::Function) -> u8 {
+        self.0
+            .get_mut(usize::from(f as u8 & 0xF))
+            .map_or(0, AliveCounter::advance)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

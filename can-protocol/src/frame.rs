@@ -99,6 +99,22 @@ impl Function {
         Function::Heartbeat,
     ];
 
+    /// The cyclic set: the frames sent every control cycle (setpoints and feedback of all six axes),
+    /// the only ones with a deadline and the only ones faults are injected into.
+    pub const CYCLIC: [Function; 6] = [
+        Function::SetpointA,
+        Function::SetpointB,
+        Function::SetpointC,
+        Function::FeedbackA,
+        Function::FeedbackB,
+        Function::FeedbackC,
+    ];
+
+    /// Whether frames of this kind are sent every cycle ([`Function::CYCLIC`]).
+    pub fn is_cyclic(self) -> bool {
+        Self::CYCLIC.contains(&self)
+    }
+
     /// From the function code.
     pub fn from_code(code: u8) -> Option<Self> {
         Self::ALL.into_iter().find(|f| *f as u8 == code)

@@ -45,9 +45,11 @@ pub mod budget;
 pub mod e2e;
 pub mod frame;
 pub mod message;
+pub mod rx;
 
 pub use e2e::{Checker, E2eStatus};
 pub use frame::{Function, NodeIds, RawFrame};
 pub use message::{
-    AXES, Command, DecodeError, DriveState, Message, NmtState, Position, Status, Velocity,
+    AXES, Command, DecodeError, DriveState, Group, Message, NmtState, Position, Status, Velocity,
 };
+pub use rx::{RxKind, RxStats};

@@ -53,6 +53,75 @@ impl Position {
     }
 }
 
+/// A pair of axes carried by one setpoint or feedback frame: A = axes 1-2, B = 3-4, C = 5-6.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[repr(u8)]
+pub enum Group {
+    /// Axes 1-2.
+    A = 0,
+    /// Axes 3-4.
+    B = 1,
+    /// Axes 5-6.
+    C = 2,
+}
+
+impl Group {
+    /// The three groups, in axis order.
+    pub const ALL: [Group; 3] = [Group::A, Group::B, Group::C];
+
+    /// 0, 1 or 2.
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The 0-based indices of its two axes.
+    pub const fn axes(self) -> [usize; 2] {
+        let first = self as usize * 2;
+        [first, first + 1]
+    }
+
+    /// Its two values of a six-axis array.
+    pub fn of<T: Copy>(self, all: &[T; AXES]) -> [T; 2] {
+        let [a, b] = self.axes();
+        [all[a], all[b]]
+    }
+
+    /// Write its two values into a six-axis array.
+    pub fn put<T: Copy>(self, pair: [T; 2], all: &mut [T; AXES]) {
+        let [a, b] = self.axes();
+        all[a] = pair[0];
+        all[b] = pair[1];
+    }
+
+    /// The setpoint frame of this group.
+    pub const fn setpoint(self) -> Function {
+        match self {
+            Group::A => Function::SetpointA,
+            Group::B => Function::SetpointB,
+            Group::C => Function::SetpointC,
+        }
+    }
+
+    /// The feedback frame of this group.
+    pub const fn feedback(self) -> Function {
+        match self {
+            Group::A => Function::FeedbackA,
+            Group::B => Function::FeedbackB,
+            Group::C => Function::FeedbackC,
+        }
+    }
+
+    /// The group a setpoint or feedback frame carries, if it is one.
+    pub const fn of_function(f: Function) -> Option<Group> {
+        match f {
+            Function::SetpointA | Function::FeedbackA => Some(Group::A),
+            Function::SetpointB | Function::FeedbackB => Some(Group::B),
+            Function::SetpointC | Function::FeedbackC => Some(Group::C),
+            _ => None,
+        }
+    }
+}
+
 /// A joint velocity on the wire: signed 16-bit, 1 mrad/s per unit (±32.767 rad/s).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct Velocity(pub i16);
@@ -200,19 +269,19 @@ pub enum Message {
     Command(Command),
     /// Drive → controller status.
     Status(Status),
-    /// Controller → drive target positions of axes `2g+1`, `2g+2` (`group` g = 0, 1, 2).
+    /// Controller → drive target positions of the group's two axes.
     Setpoint {
-        /// 0: axes 1-2, 1: axes 3-4, 2: axes 5-6.
-        group: u8,
+        /// Which axes.
+        group: Group,
         /// Target positions.
         q: [Position; 2],
         /// Which limit of the controller's limiter shaped each target ([`limit_code`]), 0..=3.
         limited: [u8; 2],
     },
-    /// Drive → controller actual positions of axes `2g+1`, `2g+2`, and the drive state.
+    /// Drive → controller actual positions of the group's two axes, and the drive state.
     Feedback {
-        /// 0: axes 1-2, 1: axes 3-4, 2: axes 5-6.
-        group: u8,
+        /// Which axes.
+        group: Group,
         /// Actual positions.
         q: [Position; 2],
         /// Drive state when the positions were sampled.
@@ -320,16 +389,8 @@ impl Message {
         match *self {
             Message::Command(_) => Function::Command,
             Message::Status(_) => Function::Status,
-            Message::Setpoint { group, .. } => [
-                Function::SetpointA,
-                Function::SetpointB,
-                Function::SetpointC,
-            ][usize::from(group.min(2))],
-            Message::Feedback { group, .. } => [
-                Function::FeedbackA,
-                Function::FeedbackB,
-                Function::FeedbackC,
-            ][usize::from(group.min(2))],
+            Message::Setpoint { group, .. } => group.setpoint(),
+            Message::Feedback { group, .. } => group.feedback(),
             Message::Velocity { group, .. } => {
                 [Function::VelocityA, Function::VelocityB][usize::from(group.min(1))]
             }
@@ -352,7 +413,7 @@ impl Message {
     }
 
     /// Encode, with E2E protection: `counter` is the sender's alive counter for this identifier.
-    /// Out-of-range groups are clamped to the last group (the typed constructors never make one).
+    /// An out-of-range velocity group is clamped to the last group.
     pub fn encode(&self, ids: &NodeIds, counter: u8) -> RawFrame {
         let f = self.function();
         let mut d = [0u8; 8];
@@ -418,18 +479,9 @@ impl Message {
             field,
             raw: u32::from(raw),
         };
+        let group = |f: Function| Group::of_function(f).unwrap_or(Group::A);
         let group_of = |f: Function, base: Function| f as u8 - base as u8;
-        if hi_nibble != 0
-            && !matches!(
-                f,
-                Function::FeedbackA
-                    | Function::FeedbackB
-                    | Function::FeedbackC
-                    | Function::SetpointA
-                    | Function::SetpointB
-                    | Function::SetpointC
-            )
-        {
+        if hi_nibble != 0 && !f.is_cyclic() {
             return Err(DecodeError::Reserved { id });
         }
         let msg = match f {
@@ -455,12 +507,12 @@ impl Message {
                 })
             }
             Function::SetpointA | Function::SetpointB | Function::SetpointC => Message::Setpoint {
-                group: group_of(f, Function::SetpointA),
+                group: group(f),
                 q: [Position(get_i24(&d[2..])), Position(get_i24(&d[5..]))],
                 limited: [hi_nibble & 3, hi_nibble >> 2],
             },
             Function::FeedbackA | Function::FeedbackB | Function::FeedbackC => Message::Feedback {
-                group: group_of(f, Function::FeedbackA),
+                group: group(f),
                 q: [Position(get_i24(&d[2..])), Position(get_i24(&d[5..]))],
                 state: DriveState::from_code(hi_nibble).ok_or(value("state", hi_nibble))?,
             },
@@ -482,18 +534,18 @@ impl Message {
 
     /// The three setpoint messages of one cycle, with each axis's [`limit_code`].
     pub fn setpoints(q: &[Position; AXES], limited: &[u8; AXES]) -> [Message; 3] {
-        core::array::from_fn(|g| Message::Setpoint {
-            group: g as u8,
-            q: [q[2 * g], q[2 * g + 1]],
-            limited: [limited[2 * g], limited[2 * g + 1]],
+        Group::ALL.map(|group| Message::Setpoint {
+            group,
+            q: group.of(q),
+            limited: group.of(limited),
         })
     }
 
     /// The three feedback messages of one cycle.
     pub fn feedback(q: &[Position; AXES], state: DriveState) -> [Message; 3] {
-        core::array::from_fn(|g| Message::Feedback {
-            group: g as u8,
-            q: [q[2 * g], q[2 * g + 1]],
+        Group::ALL.map(|group| Message::Feedback {
+            group,
+            q: group.of(q),
             state,
         })
     }

@@ -2,7 +2,7 @@
 
 use can_dbc::{ByteOrder, Dbc, ValueType};
 use can_protocol::message::{Command, DriveState, NmtState, Position, Status, Velocity};
-use can_protocol::{DecodeError, Message, NodeIds, RawFrame};
+use can_protocol::{DecodeError, Group, Message, NodeIds, RawFrame};
 use proptest::prelude::*;
 
 fn position() -> impl Strategy<Value = Position> {
@@ -31,20 +31,28 @@ fn message() -> impl Strategy<Value = Message> {
                     fault_axis,
                 })
             }),
-        (0u8..3, position(), position(), 0u8..4, 0u8..4).prop_map(|(group, a, b, la, lb)| {
-            Message::Setpoint {
-                group,
-                q: [a, b],
-                limited: [la, lb],
+        (pick(&Group::ALL), position(), position(), 0u8..4, 0u8..4).prop_map(
+            |(group, a, b, la, lb)| {
+                Message::Setpoint {
+                    group,
+                    q: [a, b],
+                    limited: [la, lb],
+                }
             }
-        }),
-        (0u8..3, position(), position(), pick(DriveState::ALL)).prop_map(|(group, a, b, state)| {
-            Message::Feedback {
-                group,
-                q: [a, b],
-                state,
-            }
-        }),
+        ),
+        (
+            pick(&Group::ALL),
+            position(),
+            position(),
+            pick(DriveState::ALL)
+        )
+            .prop_map(|(group, a, b, state)| {
+                Message::Feedback {
+                    group,
+                    q: [a, b],
+                    state,
+                }
+            }),
         (0u8..2, any::<[i16; 3]>()).prop_map(|(group, v)| Message::Velocity {
             group,
             v: v.map(Velocity)
@@ -120,17 +128,13 @@ fn expected_signals(m: &Message) -> Vec<(String, f64)> {
         }
         Message::Setpoint { group, q, limited } => {
             for (i, p) in q.iter().enumerate() {
-                axis("Target", 2 * usize::from(group) + i + 1, p.rad());
-                axis(
-                    "Limit",
-                    2 * usize::from(group) + i + 1,
-                    f64::from(limited[i]),
-                );
+                axis("Target", group.axes()[i] + 1, p.rad());
+                axis("Limit", group.axes()[i] + 1, f64::from(limited[i]));
             }
         }
         Message::Feedback { group, q, state } => {
             for (i, p) in q.iter().enumerate() {
-                axis("Actual", 2 * usize::from(group) + i + 1, p.rad());
+                axis("Actual", group.axes()[i] + 1, p.rad());
             }
             v.push(("State".into(), f64::from(state as u8)));
         }

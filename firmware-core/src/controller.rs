@@ -4,9 +4,9 @@
 use crate::ControllerGmr;
 use crate::limits::{Active, AxisLimits, Limiter, TABLE_I};
 use crate::model::ModelError;
-use can_protocol::e2e::{AliveCounter, Checker, E2eStatus};
+use can_protocol::e2e::{AliveCounters, Checker};
 use can_protocol::message::{AXES, Command, DriveState, NmtState, Position};
-use can_protocol::{DecodeError, Function, Message, NodeIds, RawFrame};
+use can_protocol::{Message, NodeIds, RawFrame, RxKind};
 use embedded_hal::digital::InputPin;
 use nalgebra::SVector;
 
@@ -201,8 +201,10 @@ pub enum StopReason {
     DriveRestarted,
     /// The e-stop input is active.
     EStop,
-    /// The drive's actual position at start is outside the range (or the configuration is invalid).
+    /// The drive's actual position at start is outside the range.
     BadStart,
+    /// A limited setpoint could not be encoded for the wire (cannot happen with validated limits).
+    SetpointUnencodable,
 }
 
 /// Where the controller is.
@@ -218,26 +220,8 @@ pub enum Phase {
     Stopped(StopReason),
 }
 
-/// Counts of what was received, for supervision and traces.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct RxStats {
-    /// Usable frames.
-    pub ok: u32,
-    /// Frames lost (from counter gaps).
-    pub lost: u32,
-    /// Repeated frames.
-    pub repeated: u32,
-    /// Wrong sequence.
-    pub wrong_sequence: u32,
-    /// CRC mismatches.
-    pub crc: u32,
-    /// Other malformed frames (length, reserved bits, values).
-    pub malformed: u32,
-    /// Frames with identifiers foreign to the protocol (never acted on).
-    pub foreign: u32,
-    /// Frames that could not be sent (bus busy).
-    pub tx_dropped: u32,
-}
+/// Counts of what was received (and what could not be sent), for supervision and traces.
+pub use can_protocol::RxStats;
 
 /// What one cycle did.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -262,7 +246,7 @@ pub struct Controller<const O: usize> {
     limiter: Option<Limiter<AXES>>,
     cycle: u32,
     run_cycle: u32,
-    counters: [AliveCounter; 16],
+    counters: AliveCounters,
     fb_check: [Checker; 3],
     fb_q: [Position; AXES],
     fb_fresh: [bool; 3],
@@ -288,10 +272,6 @@ pub fn limit_code_of(a: Active) -> u8 {
     }
 }
 
-fn counter_slot(f: Function) -> usize {
-    f as usize & 0xF
-}
-
 impl<const O: usize> Controller<O> {
     /// A controller for `gmr` with `cfg`, which must pass [`Config::validate`].
     pub fn new(gmr: ControllerGmr<O>, cfg: Config<O>) -> Result<Self, ConfigError> {
@@ -304,7 +284,7 @@ impl<const O: usize> Controller<O> {
             limiter: None,
             cycle: 0,
             run_cycle: 0,
-            counters: [AliveCounter::default(); 16],
+            counters: AliveCounters::new(),
             fb_check: [ck; 3],
             fb_q: [Position::default(); AXES],
             fb_fresh: [false; 3],
@@ -343,75 +323,69 @@ impl<const O: usize> Controller<O> {
         self.fb_q
     }
 
+    /// Send `m` with its next alive counter. `transmit` may hand back a lower-priority pending frame
+    /// it displaced to make room (embedded-can's contract): that one is queued again once; whatever
+    /// still finds no room is counted in [`RxStats::tx_dropped`], never silently lost.
     fn send<C: embedded_can::nb::Can>(&mut self, can: &mut C, m: &Message) {
-        let slot = counter_slot(m.function());
-        let ctr = self.counters[slot].advance();
+        let ctr = self.counters.next(m.function());
         let raw = m.encode(&self.cfg.ids, ctr);
         let Some(frame) = raw.to_can::<C::Frame>() else {
+            self.stats.count_tx_dropped();
             return;
         };
-        if can.transmit(&frame).is_err() {
-            self.stats.tx_dropped += 1;
+        match can.transmit(&frame) {
+            Ok(None) => {}
+            Ok(Some(displaced)) => match can.transmit(&displaced) {
+                Ok(None) => {}
+                Ok(Some(_)) | Err(_) => self.stats.count_tx_dropped(),
+            },
+            Err(_) => self.stats.count_tx_dropped(),
         }
     }
 
     fn on_frame(&mut self, raw: &RawFrame) {
-        match Message::decode(&self.cfg.ids, raw) {
-            Ok((msg, _)) => {
-                let group = match msg {
-                    Message::Feedback { group, .. } => Some(usize::from(group)),
-                    _ => None,
-                };
-                if let Some(g) = group {
-                    match self.fb_check[g.min(2)].check(raw.id, raw.payload(), None) {
-                        E2eStatus::Repeated => {
-                            self.stats.repeated += 1;
-                            return;
-                        }
-                        E2eStatus::WrongSequence => {
-                            self.stats.wrong_sequence += 1;
-                            return;
-                        }
-                        E2eStatus::Lost(n) => self.stats.lost += u32::from(n),
-                        _ => {}
-                    }
-                }
-                self.stats.ok += 1;
-                match msg {
-                    Message::Feedback { group, q, state } => {
-                        let g = usize::from(group.min(2));
-                        self.fb_q[2 * g] = q[0];
-                        self.fb_q[2 * g + 1] = q[1];
-                        self.fb_fresh[g] = true;
-                        self.drive_state = Some(state);
-                    }
-                    Message::Status(s) => {
-                        self.drive_state = Some(s.state);
-                        if matches!(s.state, DriveState::Fault | DriveState::FaultReactionActive) {
-                            self.last_fault = (s.fault_code, s.fault_axis);
-                        }
-                    }
-                    Message::Heartbeat {
-                        controller: false,
-                        state: NmtState::BootUp,
-                    } => {
-                        if matches!(self.phase, Phase::Running | Phase::Finished) {
-                            self.stop(StopReason::DriveRestarted);
-                        }
-                        for c in &mut self.fb_check {
-                            c.reset();
-                        }
-                    }
-                    _ => {}
+        let msg = match Message::decode(&self.cfg.ids, raw) {
+            Ok((msg, _)) => msg,
+            Err(e) => {
+                self.stats.count(RxKind::of_decode_error(&e));
+                return;
+            }
+        };
+        let kind = match msg {
+            Message::Feedback { group, .. } => {
+                let ck = &mut self.fb_check[group.index()];
+                RxKind::of_e2e(ck.check(raw.id, raw.payload(), None))
+            }
+            _ => RxKind::Ok,
+        };
+        self.stats.count(kind);
+        if !kind.usable() {
+            return;
+        }
+        match msg {
+            Message::Feedback { group, q, state } => {
+                group.put(q, &mut self.fb_q);
+                self.fb_fresh[group.index()] = true;
+                self.drive_state = Some(state);
+            }
+            Message::Status(s) => {
+                self.drive_state = Some(s.state);
+                if matches!(s.state, DriveState::Fault | DriveState::FaultReactionActive) {
+                    self.last_fault = (s.fault_code, s.fault_axis);
                 }
             }
-            Err(
-                DecodeError::UnknownId(_)
-                | DecodeError::ExtendedId(_)
-                | DecodeError::RemoteFrame(_),
-            ) => self.stats.foreign += 1,
-            Err(DecodeError::Crc { .. }) => self.stats.crc += 1,
-            Err(_) => self.stats.malformed += 1,
+            Message::Heartbeat {
+                controller: false,
+                state: NmtState::BootUp,
+            } => {
+                if matches!(self.phase, Phase::Running | Phase::Finished) {
+                    self.stop(StopReason::DriveRestarted);
+                }
+                for c in &mut self.fb_check {
+                    c.reset();
+                }
+            }
+            _ => {}
         }
     }
 
@@ -432,9 +406,11 @@ impl<const O: usize> Controller<O> {
             match can.receive() {
                 Ok(f) => match RawFrame::from_can(&f) {
                     Ok(raw) => self.on_frame(&raw),
-                    Err(_) => self.stats.foreign += 1,
+                    Err(e) => self.stats.count(RxKind::of_decode_error(&e)),
                 },
-                Err(_) => break,
+                Err(nb::Error::WouldBlock) => break,
+                // an overrun or bus error is not "no frame": count it and keep reading (bounded)
+                Err(nb::Error::Other(_)) => self.stats.count_rx_error(),
             }
         }
         let complete = self.fb_fresh.iter().all(|f| *f);
@@ -584,7 +560,18 @@ impl<const O: usize> Controller<O> {
             }
             Err(_) => limiter.setpoint(),
         };
-        let pos = q.map(|v| Position::from_rad(f64::from(v)).unwrap_or_default());
+        // inside validated limits every setpoint fits the wire; should one not, stop rather than
+        // send a made-up position
+        let mut pos = [Position::default(); AXES];
+        for (p, v) in pos.iter_mut().zip(q) {
+            match Position::from_rad(f64::from(v)) {
+                Some(x) => *p = x,
+                None => {
+                    self.stop(StopReason::SetpointUnencodable);
+                    return;
+                }
+            }
+        }
         let codes = report.active.map(limit_code_of);
         for m in Message::setpoints(&pos, &codes) {
             self.send(can, &m);

@@ -2,9 +2,10 @@
 //! each complete setpoint set comes straight back as feedback. For running the controller where there
 //! is no drive — the emulated Cortex-M4, and the host build it is compared with bit for bit.
 
-use can_protocol::e2e::AliveCounter;
+use can_protocol::e2e::AliveCounters;
 use can_protocol::message::{AXES, Command, DriveState, Position};
 use can_protocol::{Message, NodeIds, RawFrame};
+use core::convert::Infallible;
 use heapless::Deque;
 
 /// The loopback bus and its ideal drive.
@@ -14,19 +15,9 @@ pub struct Loopback {
     q: [Position; AXES],
     got: [bool; 3],
     rx: Deque<RawFrame, 16>,
-    counters: [AliveCounter; 4],
+    counters: AliveCounters,
     /// Frames the controller transmitted.
-    pub transmitted: u32,
-}
-
-/// The loopback never fails; its error type says so.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Never;
-
-impl embedded_can::Error for Never {
-    fn kind(&self) -> embedded_can::ErrorKind {
-        embedded_can::ErrorKind::Other
-    }
+    pub transmitted: u64,
 }
 
 impl Loopback {
@@ -38,7 +29,7 @@ impl Loopback {
             q: q0,
             got: [false; 3],
             rx: Deque::new(),
-            counters: [AliveCounter::default(); 4],
+            counters: AliveCounters::new(),
             transmitted: 0,
         };
         l.feedback();
@@ -46,8 +37,8 @@ impl Loopback {
     }
 
     fn feedback(&mut self) {
-        for (i, m) in Message::feedback(&self.q, self.state).iter().enumerate() {
-            let c = self.counters[i].advance();
+        for m in Message::feedback(&self.q, self.state) {
+            let c = self.counters.next(m.function());
             // the queue holds 16 frames; if the controller stops reading, the oldest are dropped
             if self.rx.is_full() {
                 self.rx.pop_front();
@@ -59,10 +50,10 @@ impl Loopback {
 
 impl embedded_can::nb::Can for Loopback {
     type Frame = RawFrame;
-    type Error = Never;
+    type Error = Infallible;
 
-    fn transmit(&mut self, frame: &RawFrame) -> nb::Result<Option<RawFrame>, Never> {
-        self.transmitted += 1;
+    fn transmit(&mut self, frame: &RawFrame) -> nb::Result<Option<RawFrame>, Infallible> {
+        self.transmitted = self.transmitted.saturating_add(1);
         if let Ok((msg, _)) = Message::decode(&self.ids, frame) {
             match msg {
                 Message::Command(c) => {
@@ -80,10 +71,8 @@ impl embedded_can::nb::Can for Loopback {
                     self.feedback();
                 }
                 Message::Setpoint { group, q, .. } => {
-                    let g = usize::from(group.min(2));
-                    self.q[2 * g] = q[0];
-                    self.q[2 * g + 1] = q[1];
-                    self.got[g] = true;
+                    group.put(q, &mut self.q);
+                    self.got[group.index()] = true;
                     if self.got.iter().all(|g| *g) {
                         self.got = [false; 3];
                         self.feedback();
@@ -95,7 +84,7 @@ impl embedded_can::nb::Can for Loopback {
         Ok(None)
     }
 
-    fn receive(&mut self) -> nb::Result<RawFrame, Never> {
+    fn receive(&mut self) -> nb::Result<RawFrame, Infallible> {
         self.rx.pop_front().ok_or(nb::Error::WouldBlock)
     }
 }

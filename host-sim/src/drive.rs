@@ -8,11 +8,11 @@
 //! to the fault reaction (quick stop at the acceleration limit, then Fault) with its CiA emergency code.
 //! Fault reset recovers.
 
-use can_protocol::e2e::{AliveCounter, Checker, E2eStatus};
+use can_protocol::e2e::{AliveCounters, Checker};
 use can_protocol::message::{
-    AXES, Command, DriveState, NmtState, Position, Status, Velocity, fault_code,
+    AXES, Command, DriveState, Group, NmtState, Position, Status, Velocity, fault_code,
 };
-use can_protocol::{DecodeError, Message, NodeIds, RawFrame};
+use can_protocol::{Message, NodeIds, RawFrame, RxKind, RxStats};
 use firmware_core::limits::{AxisLimits, TABLE_I};
 
 /// Drive settings.
@@ -43,9 +43,7 @@ pub struct DriveConfig {
     pub feedback_noise: (f64, u64),
 }
 
-/// The drive's physical acceleration limits, rad/s² (the course model's ddq_max in
-/// comau-smart5-six.md); the controller plans with the lower `2 v_max`.
-pub const DRIVE_ACCEL: [f32; AXES] = [20.0, 20.0, 20.0, 35.0, 45.0, 45.0];
+pub use smart5_robot::DRIVE_ACCEL;
 
 impl Default for DriveConfig {
     fn default() -> Self {
@@ -76,25 +74,6 @@ impl Default for DriveConfig {
     }
 }
 
-/// Counts of what the drive received.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct DriveStats {
-    /// Valid setpoint frames.
-    pub setpoints: u64,
-    /// E2E or decode failures by kind.
-    pub crc: u64,
-    /// Repeated frames.
-    pub repeated: u64,
-    /// Lost frames (counter gaps).
-    pub lost: u64,
-    /// Wrong sequence.
-    pub wrong_sequence: u64,
-    /// Malformed (length, reserved, values).
-    pub malformed: u64,
-    /// Foreign identifiers (counted, never acted on).
-    pub foreign: u64,
-}
-
 /// The simulated drive.
 pub struct Drive {
     cfg: DriveConfig,
@@ -110,13 +89,13 @@ pub struct Drive {
     periods_without_setpoint: u32,
     fault: (u16, u8),
     active_limits: u8,
-    counters: [AliveCounter; 16],
+    counters: AliveCounters,
     period: u64,
     noise_state: u64,
     status_dirty: bool,
     booted: bool,
-    /// What was received.
-    pub stats: DriveStats,
+    /// What was received (only setpoint frames are sequence-checked; `ok` counts usable frames).
+    pub stats: RxStats,
 }
 
 impl Drive {
@@ -142,12 +121,12 @@ impl Drive {
             periods_without_setpoint: 0,
             fault: (0, 0),
             active_limits: 0,
-            counters: [AliveCounter::default(); 16],
+            counters: AliveCounters::new(),
             period: 0,
             noise_state: cfg.feedback_noise.1 ^ 0x9E37_79B9_7F4A_7C15,
             status_dirty: true,
             booted: false,
-            stats: DriveStats::default(),
+            stats: RxStats::default(),
         }
     }
 
@@ -210,57 +189,39 @@ impl Drive {
     pub fn on_frame(&mut self, raw: &RawFrame) -> bool {
         let msg = match Message::decode(&self.cfg.ids, raw) {
             Ok((m, _)) => m,
-            Err(
-                DecodeError::UnknownId(_)
-                | DecodeError::ExtendedId(_)
-                | DecodeError::RemoteFrame(_),
-            ) => {
-                self.stats.foreign += 1;
-                return false;
-            }
-            Err(DecodeError::Crc { .. }) => {
-                self.stats.crc += 1;
-                self.e2e_failure();
-                return false;
-            }
-            Err(_) => {
-                self.stats.malformed += 1;
-                self.e2e_failure();
+            Err(e) => {
+                let kind = RxKind::of_decode_error(&e);
+                self.stats.count(kind);
+                if kind.is_e2e_failure() {
+                    self.e2e_failure();
+                }
                 return false;
             }
         };
         match msg {
             Message::Command(c) => {
+                self.stats.count(RxKind::Ok);
                 self.command(c);
                 false
             }
             Message::Setpoint { group, q, .. } => {
-                let g = usize::from(group.min(2));
-                match self.checkers[g].check(raw.id, raw.payload(), None) {
-                    E2eStatus::Repeated => {
-                        self.stats.repeated += 1;
-                        self.e2e_failure();
-                        return false;
-                    }
-                    E2eStatus::WrongSequence => {
-                        self.stats.wrong_sequence += 1;
-                        self.e2e_failure();
-                        return false;
-                    }
-                    E2eStatus::Lost(n) => {
-                        self.stats.lost += u64::from(n);
-                        self.e2e_failure();
-                    }
-                    _ => self.consecutive_e2e = 0,
+                let st = self.checkers[group.index()].check(raw.id, raw.payload(), None);
+                let kind = RxKind::of_e2e(st);
+                self.stats.count(kind);
+                if kind.is_e2e_failure() {
+                    self.e2e_failure();
+                } else {
+                    self.consecutive_e2e = 0;
                 }
-                self.stats.setpoints += 1;
-                self.pending[g] = Some(q);
+                if !kind.usable() {
+                    return false;
+                }
+                self.pending[group.index()] = Some(q);
                 if self.pending.iter().all(Option::is_some) {
                     let mut sp = [0.0; AXES];
-                    for (g, p) in self.pending.iter().enumerate() {
+                    for (g, p) in Group::ALL.iter().zip(self.pending) {
                         if let Some(p) = p {
-                            sp[2 * g] = p[0].rad();
-                            sp[2 * g + 1] = p[1].rad();
+                            g.put(p.map(Position::rad), &mut sp);
                         }
                     }
                     self.pending = [None; 3];
@@ -269,7 +230,10 @@ impl Drive {
                 }
                 false
             }
-            _ => false,
+            _ => {
+                self.stats.count(RxKind::Ok);
+                false
+            }
         }
     }
 
@@ -424,8 +388,7 @@ impl Drive {
     }
 
     fn send(&mut self, out: &mut Vec<RawFrame>, m: Message) {
-        let slot = (m.function() as usize) & 0xF;
-        let c = self.counters[slot].advance();
+        let c = self.counters.next(m.function());
         out.push(m.encode(&self.cfg.ids, c));
     }
 

@@ -3,10 +3,10 @@
 //! real time on absolute deadlines).
 
 use crate::drive::Drive;
-use crate::trace::TraceWriter;
 use can_protocol::RawFrame;
 use firmware_core::loopback::Released;
 use firmware_core::{Controller, Phase, StepReport};
+use smart5_trace::candump::TraceWriter;
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame, Socket};
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
@@ -71,6 +71,25 @@ pub fn to_socketcan(f: &RawFrame) -> Option<CanFrame> {
     f.to_can::<CanFrame>()
 }
 
+/// Write `f` to a (non-blocking) socket; the bus may be momentarily full (ENOBUFS, EAGAIN): retry
+/// for up to 50 ms, then report the error.
+pub fn write_with_retry(sock: &CanSocket, f: &RawFrame) -> std::io::Result<()> {
+    let Some(cf) = to_socketcan(f) else {
+        return Ok(());
+    };
+    let mut tries = 0;
+    loop {
+        match sock.write_frame(&cf) {
+            Ok(()) => return Ok(()),
+            Err(e) if tries >= 1000 => return Err(e),
+            Err(_) => {
+                tries += 1;
+                std::thread::sleep(Duration::from_micros(50));
+            }
+        }
+    }
+}
+
 /// The controller's side of the in-process bus: what it transmits is collected for the drive.
 #[derive(Default)]
 pub struct Port {
@@ -82,7 +101,7 @@ pub struct Port {
 
 impl embedded_can::nb::Can for Port {
     type Frame = RawFrame;
-    type Error = firmware_core::loopback::Never;
+    type Error = core::convert::Infallible;
     fn transmit(&mut self, f: &RawFrame) -> nb::Result<Option<RawFrame>, Self::Error> {
         self.tx.push(*f);
         Ok(None)
@@ -418,16 +437,7 @@ pub fn serve_drive(
                 run: &mut DriveRun|
      -> Result<(), RunError> {
         for f in frames {
-            let Some(cf) = to_socketcan(&f) else { continue };
-            // the bus may be momentarily full (ENOBUFS): retry briefly, then report
-            let mut tries = 0;
-            while let Err(e) = sock.write_frame(&cf) {
-                tries += 1;
-                if tries > 1000 {
-                    return Err(sock_err(e));
-                }
-                std::thread::sleep(Duration::from_micros(50));
-            }
+            write_with_retry(&sock, &f).map_err(sock_err)?;
             run.sent += 1;
             if let Some(w) = trace.as_deref_mut() {
                 w.record(now_us(), &f)?;

@@ -119,6 +119,10 @@ pub const FLANGE_OFFSET: [f64; 3] = [0.0, 0.0, 0.015];
 /// Default time from rest to maximum speed, s: acceleration limit `a_max = v_max / ACCEL_TIME_S`.
 pub const ACCEL_TIME_S: f64 = 0.5;
 
+/// The drive's physical acceleration limits, rad/s² (a course model's `ddq_max`): what the simulated
+/// drive can do. The controller plans with the lower [`TABLE_I`] accelerations.
+pub const DRIVE_ACCEL: [f32; AXIS_COUNT] = [20.0, 20.0, 20.0, 35.0, 45.0, 45.0];
+
 /// Limits of one axis as the controller uses them (rad, rad/s, rad/s², f32).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AxisLimits {

@@ -16,7 +16,7 @@ pub fn bin() -> PathBuf {
         .join("smart5");
     assert!(
         bin.exists(),
-        "{} missing: cargo build -p host-sim --bin smart5",
+        "{} missing: cargo build -p smart5 --bin smart5",
         bin.display()
     );
     bin

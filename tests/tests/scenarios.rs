@@ -7,9 +7,10 @@
 //! here) sees them, deterministically in control time whatever the emulation's speed.
 #![cfg(feature = "vcan")]
 
-use host_sim::scenario::{self, Detected, Motion, Timed};
 use smart5_tests::can::open_or_skip;
 use smart5_tests::smart5::{finish, learn_small_model, spawn};
+use smart5_trace::faultlog::FaultKind;
+use smart5_trace::scenario::{self, Detected, Motion, Timed};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -209,29 +210,28 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
     };
     // the receiver's clock check: far beyond any cycle here, well under the 300 ms delay injected
     let d: Detected = scenario::detect(received, &ids, of_interest, 0.25);
-    let kind = inj.first().map(|i| i.kind.clone()).unwrap_or_default();
+    let kind = inj.first().map_or(FaultKind::None, |i| i.kind);
     let n = inj.len() as u64;
-    let (detected, detection_ok) = match kind.as_str() {
-        "" => (0, true),
-        "Drop" => (d.missing, d.missing == n),
-        "Duplicate" => (d.repeated, d.repeated == n),
-        "Reorder" => (d.out_of_order, d.out_of_order == n),
+    let (detected, detection_ok) = match kind {
+        FaultKind::None => (0, true),
+        FaultKind::Drop => (d.missing, d.missing == n),
+        FaultKind::Duplicate => (d.repeated, d.repeated == n),
+        FaultKind::Reorder => (d.out_of_order, d.out_of_order == n),
         // a delayed frame is missing at its due time (its successor shows the counter gap) and comes
         // late or out of order after; a 300 ms delay spans more than the 4-bit counter's 15 cycles,
         // so its late arrival alone cannot always be told from a frame in sequence
-        "Delay" => {
+        FaultKind::Delay => {
             let flagged = d.missing + d.out_of_order + d.late;
             (flagged, d.missing >= n && flagged >= n)
         }
-        "Corrupt" => (d.crc, d.crc == n),
-        "Inject" => (d.foreign, d.foreign == n),
+        FaultKind::Corrupt => (d.crc, d.crc == n),
+        FaultKind::Inject => (d.foreign, d.foreign == n),
         // silence: detected when the drive faults within 3 periods of the last setpoint set
-        "Silence" => {
+        FaultKind::Silence => {
             let m = scenario::motion(&dsid, &csid, &ids, 0.001);
             let ok = m.periods_to_fault.is_some_and(|p| p <= 3);
             (u64::from(ok) * n, ok)
         }
-        other => panic!("unknown fault kind {other}"),
     };
     Outcome {
         injected: inj.len(),

@@ -3,9 +3,9 @@
 //! what it injected.
 
 use can_protocol::e2e::{COUNTER_MODULUS, crc_ok};
-use can_protocol::message::{AXES, Command, DriveState, fault_code};
+use can_protocol::message::{AXES, Command, DriveState, Group, fault_code};
 use can_protocol::{Function, Message, NodeIds, RawFrame};
-use firmware_core::limits::TABLE_I;
+use smart5_robot::TABLE_I;
 use std::collections::BTreeMap;
 
 /// One frame of a trace with its time (s); `None` frames are foreign forms (extended, FD, error).
@@ -16,40 +16,14 @@ pub fn frames(text: &str) -> Vec<Timed> {
     text.lines()
         .enumerate()
         .filter_map(|(i, l)| {
-            crate::trace::parse_line(i + 1, l)
+            crate::candump::parse_line(i + 1, l)
                 .ok()
                 .map(|(t, _, f)| (t as f64 * 1e-6, f, l.to_string()))
         })
         .collect()
 }
 
-/// One injected fault from the gateway's log.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Injected {
-    /// Controller cycle.
-    pub cycle: u64,
-    /// Toward the drive (else toward the controller).
-    pub to_drive: bool,
-    /// Kind, as the gateway spells it.
-    pub kind: String,
-    /// Identifier.
-    pub id: u16,
-}
-
-/// Read the gateway's log.
-pub fn injected(log: &str) -> Vec<Injected> {
-    log.lines()
-        .filter_map(|l| {
-            let v: Vec<&str> = l.split_whitespace().collect();
-            Some(Injected {
-                cycle: v.first()?.parse().ok()?,
-                to_drive: *v.get(1)? == "to_drive",
-                kind: v.get(2)?.to_string(),
-                id: u16::from_str_radix(v.get(3)?, 16).ok()?,
-            })
-        })
-        .collect()
-}
+pub use crate::faultlog::{Injected, read as injected};
 
 /// What a receiver can detect in the frames it got, counted per kind.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -146,9 +120,9 @@ pub struct Motion {
     pub clamped_setpoints: u64,
 }
 
-/// The drive's physical acceleration limits, rad/s² (as `crate::drive::DRIVE_ACCEL`).
+/// The drive's physical acceleration limits, rad/s² ([`smart5_robot::DRIVE_ACCEL`], what the simulated drive does).
 fn accel(a: usize) -> f64 {
-    f64::from(crate::drive::DRIVE_ACCEL[a])
+    f64::from(smart5_robot::DRIVE_ACCEL[a])
 }
 
 /// Judge the motion in the drive-side trace (`drive_side`) and the setpoints as the controller sent
@@ -180,15 +154,13 @@ pub fn motion(drive_side: &[Timed], controller_side: &[Timed], ids: &NodeIds, dt
         };
         match msg {
             Message::Feedback { group, q, .. } => {
-                let g = usize::from(group.min(2));
-                cur[2 * g] = q[0].rad();
-                cur[2 * g + 1] = q[1].rad();
-                if group == 2 {
+                group.put(q.map(|p| p.rad()), &mut cur);
+                if group == Group::C {
                     periods.push(cur);
                 }
             }
             Message::Setpoint { group, .. } => {
-                sp_groups |= 1 << group.min(2);
+                sp_groups |= 1 << group.index();
                 if sp_groups == 0b111 {
                     sp_groups = 0;
                     last_sp_period = Some(periods.len());
@@ -272,20 +244,16 @@ pub fn motion(drive_side: &[Timed], controller_side: &[Timed], ids: &NodeIds, dt
                 prev = actual.iter().all(|v| v.is_finite()).then_some(actual);
             }
             Ok((Message::Feedback { group, q, .. }, _)) => {
-                let g = usize::from(group.min(2));
-                actual[2 * g] = q[0].rad();
-                actual[2 * g + 1] = q[1].rad();
+                group.put(q.map(|p| p.rad()), &mut actual);
             }
             _ => {}
         }
         let Ok((Message::Setpoint { group, q, limited }, _)) = Message::decode(ids, f) else {
             continue;
         };
-        let g = usize::from(group.min(2));
-        sp[2 * g] = q[0].rad();
-        sp[2 * g + 1] = q[1].rad();
+        group.put(q.map(|p| p.rad()), &mut sp);
         m.clamped_setpoints += u64::from(limited.iter().any(|l| *l != 0));
-        if group == 2 {
+        if group == Group::C {
             if let Some(p) = prev {
                 for a in 0..AXES {
                     if (sp[a] - p[a]).abs() > f64::from(TABLE_I[a].v_max) * dt + tol {
@@ -305,7 +273,7 @@ pub fn motion(drive_side: &[Timed], controller_side: &[Timed], ids: &NodeIds, dt
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::trace::format_line;
+    use crate::candump::format_line;
     use can_protocol::message::Position;
 
     #[test]
@@ -314,7 +282,7 @@ mod tests {
         let q = [Position::default(); 2];
         let f = |c: u8| {
             Message::Setpoint {
-                group: 0,
+                group: Group::A,
                 q,
                 limited: [0, 0],
             }

@@ -103,7 +103,7 @@ fn limiter(c: &mut Criterion) {
 fn frames(c: &mut Criterion) {
     let ids = NodeIds::default();
     let m = Message::Setpoint {
-        group: 1,
+        group: can_protocol::Group::B,
         q: [
             Position::from_raw(12345).expect("p"),
             Position::from_raw(-54321).expect("p"),

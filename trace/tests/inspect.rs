@@ -2,7 +2,7 @@
 //! frame, an error frame, an extended and an FD frame, a line that is not candump, and a truncated
 //! last line written in by hand.
 
-use host_sim::inspect::{read, rows_csv, summarize, summary_table};
+use smart5_trace::inspect::{read, rows_csv, summarize, summary_table};
 
 const FIXTURE: &str = include_str!("data/handwritten.log");
 

@@ -16,9 +16,9 @@
 //!
 //! The data is synthetic (see `lfd::synth`); the numbers say how this pipeline behaves, not how people do.
 
-use crate::drive::{Drive, DriveConfig};
-use crate::runner;
 use firmware_core::{Config, Phase};
+use host_sim::drive::{Drive, DriveConfig};
+use host_sim::runner;
 use lfd::retarget::{JointTrajectory, retarget};
 use lfd::skeleton::SensorToRobot;
 use lfd::synth::{self, REST, Task};

@@ -1,9 +1,9 @@
 //! `smart5 trace decode|summary|plot|diff` and `smart5 record`.
 
 use super::BusArgs;
-use host_sim::inspect::{self, Trace};
-use host_sim::plot::{self, Panel};
-use host_sim::trace::format_line;
+use crate::plot::{self, Panel};
+use smart5_trace::candump::format_line;
+use smart5_trace::inspect::{self, Trace};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};

@@ -1,6 +1,6 @@
 //! `smart5 synth`, `smart5 retarget`, `smart5 train`: from (synthetic) demonstrations to a model.
 
-use host_sim::plot::{self, Panel};
+use crate::plot::{self, Panel};
 use indicatif::{ProgressBar, ProgressStyle};
 use lfd::gmm::BicRow;
 use lfd::retarget::{JointTrajectory, retarget};

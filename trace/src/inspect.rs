@@ -7,12 +7,12 @@
 //! since the drive integrates first), the latest velocities (sent every 10th period), the drive
 //! state, and the worst E2E status seen in it. Tracking error = setpoint - actual.
 
-use crate::trace::parse_line;
-use can_protocol::e2e::{Checker, E2eStatus};
-use can_protocol::message::{AXES, DriveState};
-use can_protocol::{DecodeError, Function, Message, NodeIds};
-use firmware_core::limits::TABLE_I;
+use crate::candump::parse_line;
+use can_protocol::e2e::Checker;
+use can_protocol::message::{AXES, DriveState, Group};
+use can_protocol::{DecodeError, Function, Message, NodeIds, RxKind, RxStats};
 use serde::Serialize;
+use smart5_robot::TABLE_I;
 use std::collections::BTreeMap;
 
 /// One control cycle of a trace.
@@ -30,8 +30,8 @@ pub struct CycleRow {
     pub velocity: [f64; AXES],
     /// Drive state.
     pub state: String,
-    /// Worst E2E classification of the cycle's frames ("ok" if none worse).
-    pub e2e: String,
+    /// The last E2E event among the cycle's frames ([`RxKind::name`]; "ok" if none).
+    pub e2e: &'static str,
 }
 
 impl CycleRow {
@@ -69,8 +69,10 @@ pub struct Trace {
     pub bad_lines: Vec<(usize, String)>,
     /// The last line was cut short (reported, skipped).
     pub truncated_last_line: bool,
-    /// E2E events by kind (wrong CRC, repeated, lost, wrong sequence, malformed, late).
-    pub e2e: BTreeMap<String, u64>,
+    /// What the frames were, as a receiver classifies them (E2E events: wrong CRC, repeated, lost,
+    /// wrong sequence, malformed, late).
+    #[serde(serialize_with = "e2e_map")]
+    pub e2e: RxStats,
     /// Faults.
     pub faults: Vec<FaultEvent>,
     /// Bits on the wire of the frames read (stuff bits counted).
@@ -85,16 +87,13 @@ fn state_name(s: DriveState) -> String {
     format!("{s:?}")
 }
 
-fn kind(s: E2eStatus) -> Option<&'static str> {
-    match s {
-        E2eStatus::Ok | E2eStatus::Initial => None,
-        E2eStatus::Lost(_) => Some("lost"),
-        E2eStatus::Repeated => Some("repeated"),
-        E2eStatus::WrongSequence => Some("wrong_sequence"),
-        E2eStatus::WrongCrc => Some("wrong_crc"),
-        E2eStatus::Late => Some("late"),
-        E2eStatus::NoNewData => Some("no_new_data"),
-    }
+/// The E2E events that happened, by name.
+pub fn e2e_events(s: &RxStats) -> BTreeMap<&'static str, u64> {
+    s.e2e_events().into_iter().filter(|(_, n)| *n > 0).collect()
+}
+
+fn e2e_map<S: serde::Serializer>(s: &RxStats, ser: S) -> Result<S::Ok, S::Error> {
+    ser.collect_map(e2e_events(s))
 }
 
 /// Read a trace's text. `ids`: the bus's node IDs. Setpoint and feedback frames later than
@@ -150,44 +149,33 @@ pub fn read(text: &str, ids: &NodeIds, deadline_s: f64) -> Trace {
                 bump(&mut tr.unknown, &format!("{id:03X}"), 1);
                 continue;
             }
-            Err(DecodeError::Crc { .. }) => {
-                bump(&mut tr.e2e, "wrong_crc", 1);
-                if let Some(r) = cur.as_mut() {
-                    r.e2e = "wrong_crc".into();
+            Err(e) => {
+                let k = RxKind::of_decode_error(&e);
+                tr.e2e.count(k);
+                if let (Some(r), RxKind::Crc) = (cur.as_mut(), k) {
+                    r.e2e = k.name();
                 }
-                continue;
-            }
-            Err(_) => {
-                bump(&mut tr.e2e, "malformed", 1);
                 continue;
             }
         };
         // only the cyclic frames have a deadline; status, velocities and heartbeats run slower
-        let cyclic = matches!(msg, Message::Setpoint { .. } | Message::Feedback { .. });
+        let cyclic = msg.function().is_cyclic();
         let ck = checkers
             .entry(f.id)
             .or_insert_with(|| Checker::new(2, cyclic.then_some((deadline_s * 1e6) as u64)));
-        let st = ck.check(f.id, f.payload(), Some(t_us));
-        if let Some(k) = kind(st) {
-            bump(
-                &mut tr.e2e,
-                k,
-                if let E2eStatus::Lost(n) = st {
-                    u64::from(n)
-                } else {
-                    1
-                },
-            );
-            if let Some(r) = cur.as_mut() {
-                r.e2e = k.into();
-            }
+        let k = RxKind::of_e2e(ck.check(f.id, f.payload(), Some(t_us)));
+        tr.e2e.count(k);
+        if k != RxKind::Ok
+            && let Some(r) = cur.as_mut()
+        {
+            r.e2e = k.name();
         }
-        if !st.usable() {
+        if !k.usable() {
             continue;
         }
         match msg {
             Message::Setpoint { group, q, limited } => {
-                if group == 0 {
+                if group == Group::A {
                     if let Some(r) = cur.take() {
                         tr.rows.push(r);
                     }
@@ -202,23 +190,18 @@ pub fn read(text: &str, ids: &NodeIds, deadline_s: f64) -> Trace {
                         actual: [f64::NAN; AXES],
                         velocity,
                         state: state.clone(),
-                        e2e: "ok".into(),
+                        e2e: RxKind::Ok.name(),
                     });
                 }
                 if let Some(r) = cur.as_mut() {
-                    let g = usize::from(group.min(2));
-                    r.setpoint[2 * g] = q[0].rad();
-                    r.setpoint[2 * g + 1] = q[1].rad();
-                    r.limited[2 * g] = limited[0];
-                    r.limited[2 * g + 1] = limited[1];
+                    group.put(q.map(|p| p.rad()), &mut r.setpoint);
+                    group.put(limited, &mut r.limited);
                 }
             }
             Message::Feedback { group, q, state: s } => {
                 state = state_name(s);
                 if let Some(r) = cur.as_mut() {
-                    let g = usize::from(group.min(2));
-                    r.actual[2 * g] = q[0].rad();
-                    r.actual[2 * g + 1] = q[1].rad();
+                    group.put(q.map(|p| p.rad()), &mut r.actual);
                     r.state = state.clone();
                 }
             }
@@ -287,8 +270,8 @@ pub struct Summary {
     pub bus_load: f64,
     /// Bit rate assumed.
     pub bitrate: u32,
-    /// E2E events by kind.
-    pub e2e: BTreeMap<String, u64>,
+    /// E2E events by kind ([`RxKind::name`]), those that happened.
+    pub e2e: BTreeMap<&'static str, u64>,
     /// Unknown frames by identifier.
     pub unknown: BTreeMap<String, u64>,
     /// Error frames.
@@ -366,7 +349,7 @@ pub fn summarize(tr: &Trace, bitrate: u32) -> Summary {
         frames: tr.frames,
         bus_load: tr.bus_bits as f64 / (f64::from(bitrate) * span),
         bitrate,
-        e2e: tr.e2e.clone(),
+        e2e: e2e_events(&tr.e2e),
         unknown: tr.unknown.clone(),
         error_frames: tr.error_frames,
         faults: tr.faults.clone(),
@@ -532,7 +515,7 @@ pub const CYCLE_START: Function = Function::SetpointA;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::trace::format_line;
+    use crate::candump::format_line;
     use can_protocol::message::{Position, Status, fault_code};
 
     fn line(t_us: u64, m: Message, ctr: u8) -> String {
@@ -551,22 +534,22 @@ mod tests {
         let mut v = vec![];
         for c in 0..5u8 {
             let t = u64::from(c) * 1000;
-            for g in 0..3 {
+            for (g, group) in (0u64..).zip(Group::ALL) {
                 v.push(line(
-                    t + 10 * u64::from(g),
+                    t + 10 * g,
                     Message::Setpoint {
-                        group: g,
+                        group,
                         q: q(0.1 * f64::from(c)),
                         limited: [u8::from(c == 3), 0],
                     },
                     c,
                 ));
             }
-            for g in 0..3 {
+            for (g, group) in (0u64..).zip(Group::ALL) {
                 v.push(line(
-                    t + 500 + 10 * u64::from(g),
+                    t + 500 + 10 * g,
                     Message::Feedback {
-                        group: g,
+                        group,
                         q: q(0.1 * f64::from(c) - 0.01),
                         state: DriveState::OperationEnabled,
                     },
@@ -579,7 +562,7 @@ mod tests {
         v.insert(5, "(0.000300) vcan0 20000004#0004000000000000".into());
         v.insert(7, "(0.000400) vcan0 12345678#00".into());
         let mut bad = Message::Setpoint {
-            group: 1,
+            group: Group::B,
             q: q(0.0),
             limited: [0, 0],
         }
@@ -616,7 +599,7 @@ mod tests {
         assert_eq!(tr.unknown.get("123"), Some(&1));
         assert_eq!(tr.unknown.get("12345678"), Some(&1));
         assert_eq!(tr.error_frames, 1);
-        assert_eq!(tr.e2e.get("wrong_crc"), Some(&1));
+        assert_eq!(tr.e2e.crc, 1);
         assert_eq!(tr.faults.len(), 1);
         assert_eq!(tr.faults[0].code, fault_code::PROTOCOL);
         assert!(tr.truncated_last_line);

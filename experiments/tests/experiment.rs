@@ -1,9 +1,9 @@
 //! The experiments' judges and a small end-to-end run of each.
 
-use host_sim::experiment::{self, ExperimentConfig, Reproduction, pushed_distance};
 use lfd::synth::Task;
 use lfd::task::{ReachTarget, push};
 use nalgebra::Vector3;
+use smart5_experiments::{self as experiment, ExperimentConfig, Reproduction, pushed_distance};
 
 #[test]
 fn when_flange_path_pushes_then_leaves_expect_the_distance_covered_in_contact() {

@@ -1,8 +1,8 @@
 //! `smart5 experiment reach|push`: the seed paper's experiments, in simulation.
 
-use host_sim::experiment::{self, ExperimentConfig, SubtaskResult};
 use lfd::synth::Task;
 use lfd::task::ReachTarget;
+use smart5_experiments::{self as experiment, ExperimentConfig, SubtaskResult};
 use std::path::PathBuf;
 
 /// Which experiment.

@@ -1,6 +1,7 @@
 //! `smart5`: the command-line program of the smart5 rig. One subcommand per job; `smart5 help <cmd>`.
 
-mod cli;
+mod cmd;
+mod plot;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -19,26 +20,26 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Run controller and simulated drive end to end on the in-process bus (no CAN interface needed).
-    Demo(cli::run::DemoArgs),
+    Demo(cmd::run::DemoArgs),
     /// Run the simulated Comau drive on a SocketCAN interface.
-    Drive(cli::run::DriveArgs),
+    Drive(cmd::run::DriveArgs),
     /// Run the controller core on a SocketCAN interface against a drive.
-    Control(cli::run::ControlArgs),
+    Control(cmd::run::ControlArgs),
     /// Forward frames between the controller's and the drive's interfaces, injecting faults.
-    Gateway(cli::run::GatewayArgs),
+    Gateway(cmd::run::GatewayArgs),
     /// Synthesize skeleton demonstrations (SYNTHETIC data: no recordings ship with smart5).
-    Synth(cli::learn::SynthArgs),
+    Synth(cmd::learn::SynthArgs),
     /// Retarget skeleton demonstrations onto the robot's axes 1-3.
-    Retarget(cli::learn::RetargetArgs),
+    Retarget(cmd::learn::RetargetArgs),
     /// Train the GMM (EM, K by BIC) on joint demonstrations and export the controller's model file.
-    Train(cli::learn::TrainArgs),
+    Train(cmd::learn::TrainArgs),
     /// Reproduce the seed paper's experiments in simulation (reach three boxes; push a box 45 cm).
-    Experiment(cli::experiment::ExperimentArgs),
+    Experiment(cmd::experiment::ExperimentArgs),
     /// Inspect setpoint traces (candump log format): decode, summary, plot, diff.
     #[command(subcommand)]
-    Trace(cli::trace::TraceCmd),
+    Trace(cmd::trace::TraceCmd),
     /// Record every frame on a SocketCAN interface (candump log format).
-    Record(cli::trace::RecordArgs),
+    Record(cmd::trace::RecordArgs),
     /// Print the configuration file's defaults (TOML) for --config.
     Config,
 }
@@ -46,16 +47,16 @@ enum Cmd {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match cli.cmd {
-        Cmd::Demo(a) => cli::run::demo(a),
-        Cmd::Drive(a) => cli::run::drive(a),
-        Cmd::Control(a) => cli::run::control(a),
-        Cmd::Gateway(a) => cli::run::gateway(a),
-        Cmd::Synth(a) => cli::learn::synth_cmd(a),
-        Cmd::Retarget(a) => cli::learn::retarget_cmd(a),
-        Cmd::Train(a) => cli::learn::train_cmd(a),
-        Cmd::Experiment(a) => cli::experiment::experiment_cmd(a),
-        Cmd::Trace(c) => cli::trace::trace_cmd(c),
-        Cmd::Record(a) => cli::trace::record_cmd(a),
+        Cmd::Demo(a) => cmd::run::demo(a),
+        Cmd::Drive(a) => cmd::run::drive(a),
+        Cmd::Control(a) => cmd::run::control(a),
+        Cmd::Gateway(a) => cmd::run::gateway(a),
+        Cmd::Synth(a) => cmd::learn::synth_cmd(a),
+        Cmd::Retarget(a) => cmd::learn::retarget_cmd(a),
+        Cmd::Train(a) => cmd::learn::train_cmd(a),
+        Cmd::Experiment(a) => cmd::experiment::experiment_cmd(a),
+        Cmd::Trace(c) => cmd::trace::trace_cmd(c),
+        Cmd::Record(a) => cmd::trace::record_cmd(a),
         Cmd::Config => {
             print!("{}", host_sim::config::Settings::defaults_toml());
             Ok(())

@@ -5,8 +5,9 @@ use super::{BusArgs, fmt6};
 use firmware_core::{Config, Controller};
 use host_sim::config::Settings;
 use host_sim::drive::Drive;
+use host_sim::gateway::{Direction, FaultKind};
 use host_sim::runner::{self, RunSummary, Timing};
-use host_sim::trace::TraceWriter;
+use smart5_trace::candump::TraceWriter;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -214,7 +215,7 @@ pub fn demo(a: DemoArgs) -> Result<(), String> {
     let tr = super::trace::load(&trace_path)?;
     print!(
         "{}",
-        host_sim::inspect::summary_table(&host_sim::inspect::summarize(&tr, a.bitrate))
+        smart5_trace::inspect::summary_table(&smart5_trace::inspect::summarize(&tr, a.bitrate))
     );
     super::trace::figure(
         &tr,
@@ -369,11 +370,12 @@ pub struct GatewayArgs {
     #[arg(long, default_value = "vcan1")]
     drive_iface: String,
     /// The fault to inject.
-    #[arg(long, value_enum, default_value_t = host_sim::gateway::FaultKind::None)]
-    fault: host_sim::gateway::FaultKind,
-    /// Which way.
-    #[arg(long, value_enum, default_value_t = host_sim::gateway::Direction::ToDrive)]
-    direction: host_sim::gateway::Direction,
+    #[arg(long, default_value = "none", value_parser = parse_fault,
+          help = "The fault to inject: none, drop, duplicate, reorder, delay, corrupt, inject, silence")]
+    fault: FaultKind,
+    /// Which way: to-drive, to-controller, both.
+    #[arg(long, default_value = "to-drive", value_parser = parse_direction)]
+    direction: Direction,
     /// Probability per cyclic frame of starting a fault event.
     #[arg(long, default_value_t = 0.01)]
     rate: f64,
@@ -398,6 +400,15 @@ pub struct GatewayArgs {
     /// Exit after this long without a frame, s.
     #[arg(long, default_value_t = 2.0)]
     idle_exit: f64,
+}
+
+fn parse_fault(s: &str) -> Result<FaultKind, String> {
+    s.parse()
+        .map_err(|e: host_sim::gateway::UnknownFaultKind| e.to_string())
+}
+
+fn parse_direction(s: &str) -> Result<Direction, String> {
+    s.parse()
 }
 
 /// Run the fault-injecting gateway.
