@@ -13,6 +13,9 @@ use nalgebra::SVector;
 /// Most frames read from the bus in one cycle (keeps the cycle's time bounded).
 pub const MAX_RX_PER_CYCLE: usize = 32;
 
+/// A command the drive has not acted on is sent again after this many cycles.
+pub const COMMAND_REPEAT_CYCLES: u32 = 10;
+
 /// Controller settings.
 #[derive(Clone, Copy, Debug)]
 pub struct Config<const O: usize> {
@@ -253,7 +256,8 @@ pub struct Controller<const O: usize> {
     cycles_without_feedback: u32,
     drive_state: Option<DriveState>,
     last_fault: (u16, u8),
-    last_command_cycle: Option<u32>,
+    /// The last command sent and its cycle.
+    last_command: Option<(Command, u32)>,
     stats: RxStats,
 }
 
@@ -291,7 +295,7 @@ impl<const O: usize> Controller<O> {
             cycles_without_feedback: 0,
             drive_state: None,
             last_fault: (0, 0),
-            last_command_cycle: None,
+            last_command: None,
             stats: RxStats::default(),
         })
     }
@@ -392,7 +396,7 @@ impl<const O: usize> Controller<O> {
     fn stop(&mut self, why: StopReason) {
         if !matches!(self.phase, Phase::Stopped(_)) {
             self.phase = Phase::Stopped(why);
-            self.last_command_cycle = None;
+            self.last_command = None;
         }
     }
 
@@ -473,15 +477,7 @@ impl<const O: usize> Controller<O> {
         match self.phase {
             Phase::Startup => self.startup(can, complete),
             Phase::Running | Phase::Finished => self.run(can, &mut report),
-            Phase::Stopped(_) => {
-                let due = self
-                    .last_command_cycle
-                    .is_none_or(|c| self.cycle.wrapping_sub(c) >= 10);
-                if due {
-                    self.send(can, &Message::Command(Command::QuickStop));
-                    self.last_command_cycle = Some(self.cycle);
-                }
-            }
+            Phase::Stopped(_) => self.command(can, Command::QuickStop),
         }
         report.phase = self.phase;
         self.cycle = self.cycle.wrapping_add(1);
@@ -515,17 +511,21 @@ impl<const O: usize> Controller<O> {
                 None
             }
         };
-        if let Some(cmd) = cmd {
-            // one command per state change, repeated every 10 cycles while the drive has not moved on
-            let due = self
-                .last_command_cycle
-                .is_none_or(|c| self.cycle.wrapping_sub(c) >= 10);
-            if due {
-                self.send(can, &Message::Command(cmd));
-                self.last_command_cycle = Some(self.cycle);
-            }
-        } else {
-            self.last_command_cycle = None;
+        match cmd {
+            Some(cmd) => self.command(can, cmd),
+            None => self.last_command = None,
+        }
+    }
+
+    /// Send `cmd` at once if it is new, else repeat it every [`COMMAND_REPEAT_CYCLES`] while the
+    /// drive has not moved on (a lost command costs that long, a drive is never flooded).
+    fn command<C: embedded_can::nb::Can>(&mut self, can: &mut C, cmd: Command) {
+        let due = self.last_command.is_none_or(|(last, at)| {
+            last != cmd || self.cycle.wrapping_sub(at) >= COMMAND_REPEAT_CYCLES
+        });
+        if due {
+            self.send(can, &Message::Command(cmd));
+            self.last_command = Some((cmd, self.cycle));
         }
     }
 
