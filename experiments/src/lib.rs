@@ -58,7 +58,8 @@ pub fn reproduce(
     for (h, v) in cfg.hold[3..].iter_mut().zip(task::HELD_AXES) {
         *h = v as f32;
     }
-    let cycles = (duration * 1000.0) as u32 + 800;
+    // the trajectory, then 0.8 s to settle
+    let cycles = ((duration + 0.8) / cfg.dt).ceil() as u32;
     let mut path = Vec::new();
     let mut on_step = |r: &firmware_core::StepReport, d: &Drive| {
         if r.cycle.is_multiple_of(10) {

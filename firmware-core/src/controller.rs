@@ -54,7 +54,7 @@ impl<const O: usize> Config<O> {
         hold[4] = core::f32::consts::FRAC_PI_2;
         Self {
             ids: NodeIds::default(),
-            dt: 0.001,
+            dt: crate::DEFAULT_DT,
             duration,
             axes,
             hold,

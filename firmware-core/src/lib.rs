@@ -26,6 +26,11 @@ const E2E_COUNTER_MODULUS: u8 = can_protocol::e2e::COUNTER_MODULUS;
 pub use gmr::{Gmr, GmrCovariance, GmrOutput};
 pub use limits::{Active, AxisLimits, Limiter, TABLE_I};
 
+/// The default control period, µs (1 kHz). Controller and drive take it from one setting.
+pub const DEFAULT_PERIOD_US: u32 = 1000;
+/// [`DEFAULT_PERIOD_US`] in seconds.
+pub const DEFAULT_DT: f32 = DEFAULT_PERIOD_US as f32 / 1e6;
+
 /// Most GMM components the controller holds: its model's `K` is read at run time, up to this.
 /// Worst-case evaluation time and the controller's memory are those of this capacity.
 pub const MAX_COMPONENTS: usize = 12;

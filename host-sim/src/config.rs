@@ -8,6 +8,7 @@
 //! lockstep = false           # lockstep (deterministic) instead of real time
 //! controller_node = 1        # node IDs, 1..=127
 //! drive_node = 2
+//! period_us = 1000           # control period (controller and drive), 100..=100000 us
 //!
 //! [drive]
 //! bandwidth_hz = 15.0        # servo bandwidth
@@ -38,6 +39,8 @@ pub struct Bus {
     pub controller_node: u8,
     /// Drive node ID.
     pub drive_node: u8,
+    /// The control period of controller and drive, µs.
+    pub period_us: u32,
 }
 
 impl Default for Bus {
@@ -47,6 +50,7 @@ impl Default for Bus {
             lockstep: false,
             controller_node: 1,
             drive_node: 2,
+            period_us: firmware_core::DEFAULT_PERIOD_US,
         }
     }
 }
@@ -176,6 +180,30 @@ impl Settings {
                 self.bus.controller_node, self.bus.drive_node
             ));
         }
+        if !(100..=100_000).contains(&self.bus.period_us) {
+            return bad(format!(
+                "bus.period_us {} must be 100..=100000",
+                self.bus.period_us
+            ));
+        }
+        let ranges = smart5_robot::TABLE_I;
+        for (a, (q, l)) in self.drive.initial_pose_deg.iter().zip(ranges).enumerate() {
+            let r = q.to_radians();
+            if !(r.is_finite() && r >= f64::from(l.lower) && r <= f64::from(l.upper)) {
+                return bad(format!(
+                    "drive.initial_pose_deg[{a}] = {q} is outside axis {}'s range {:.1}..{:.1} deg",
+                    a + 1,
+                    f64::from(l.lower).to_degrees(),
+                    f64::from(l.upper).to_degrees()
+                ));
+            }
+        }
+        if self.drive.watchdog_periods == 0 {
+            return bad("drive.watchdog_periods must be at least 1".into());
+        }
+        if self.control.feedback_timeout_cycles == 0 {
+            return bad("control.feedback_timeout_cycles must be at least 1".into());
+        }
         if !(self.drive.bandwidth_hz.is_finite() && self.drive.bandwidth_hz > 0.0) {
             return bad(format!(
                 "drive.bandwidth_hz {} must be positive",
@@ -219,10 +247,32 @@ impl Settings {
             .unwrap_or_default()
     }
 
+    /// The control period, s.
+    pub fn dt(&self) -> f64 {
+        f64::from(self.bus.period_us) / 1e6
+    }
+
+    /// Cycles a run takes: bring-up, the trajectory, the settling time.
+    pub fn cycles(&self) -> u32 {
+        let s = f64::from(self.control.duration + self.control.settle) / self.dt();
+        // bring-up takes a few cycles; the margin covers a drive that answers late
+        (s.ceil() as u32).saturating_add(50)
+    }
+
+    /// The controller configuration these settings describe (axes 1-3 from the model).
+    pub fn controller_config(&self) -> firmware_core::Config<3> {
+        let mut c = firmware_core::Config::<3>::new(self.control.duration);
+        c.ids = self.ids();
+        c.dt = self.dt() as f32;
+        c.feedback_timeout_cycles = self.control.feedback_timeout_cycles;
+        c
+    }
+
     /// The drive configuration these settings describe.
     pub fn drive_config(&self) -> crate::drive::DriveConfig {
         let mut d = crate::drive::DriveConfig {
             ids: self.ids(),
+            dt: self.dt(),
             ..Default::default()
         };
         d.bandwidth_hz = self.drive.bandwidth_hz;

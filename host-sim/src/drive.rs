@@ -53,7 +53,7 @@ impl Default for DriveConfig {
         }
         Self {
             ids: NodeIds::default(),
-            dt: 0.001,
+            dt: f64::from(firmware_core::DEFAULT_PERIOD_US) / 1e6,
             bandwidth_hz: 15.0,
             limits,
             q0: [

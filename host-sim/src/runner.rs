@@ -126,13 +126,20 @@ pub struct RunSummary {
     pub frames: u64,
     /// Bits those frames took on the wire, stuff bits counted (exact, not worst case).
     pub bus_bits: u64,
+    /// The control period, s.
+    pub dt: f64,
 }
 
 impl RunSummary {
-    /// Bus load at `bitrate` for the run's duration (1 ms cycles), 0..1.
+    /// Bus load at `bitrate` for the run's duration, 0..1.
     pub fn bus_load(&self, bitrate: u32) -> f64 {
-        self.bus_bits as f64 / (f64::from(bitrate) * f64::from(self.cycles.max(1)) * 1e-3)
+        self.bus_bits as f64 / (f64::from(bitrate) * f64::from(self.cycles.max(1)) * self.dt)
     }
+}
+
+/// A controller's control period as a [`Duration`].
+fn period_of<const O: usize>(ctl: &Controller<O>) -> Duration {
+    Duration::from_secs_f64(f64::from(ctl.config().dt))
 }
 
 impl RunSummary {
@@ -150,6 +157,7 @@ impl RunSummary {
             feedback: ctl.feedback().map(|p| p.rad()),
             frames,
             bus_bits,
+            dt: f64::from(ctl.config().dt),
         }
     }
 }
@@ -172,7 +180,7 @@ pub fn run_in_process<const O: usize>(
 ) -> Result<RunSummary, RunError> {
     let mut port = Port::default();
     let mut pin = Released;
-    let period_us = 1000u64;
+    let period_us = period_of(ctl).as_micros() as u64;
     let mut bus_bits = 0u64;
     let wire_us = |bits: u32| u64::from(bits) * 1_000_000 / u64::from(bitrate.max(1));
     let mut frames = 0u64;
@@ -317,7 +325,7 @@ pub fn run_socketcan<const O: usize, P: embedded_hal::digital::InputPin>(
         log: Vec::new(),
         sent: 0,
     };
-    let period = Duration::from_millis(1);
+    let period = period_of(ctl);
     let lockstep_timeout = Duration::from_millis(200);
     let mut last = None;
     let mut frames = 0u64;
@@ -402,8 +410,8 @@ pub struct DriveRun {
 }
 
 /// Serve `drive` on a SocketCAN interface until no frame arrived for `idle_exit` (None: forever).
-/// Lockstep: one period per complete setpoint set or command. Real time: one period per millisecond
-/// on absolute deadlines (the watchdog then sees missing setpoints).
+/// Lockstep: one period per complete setpoint set or command. Real time: one period per `dt` of the
+/// drive's configuration, on absolute deadlines (the watchdog then sees missing setpoints).
 ///
 /// `lockstep_timeout`: in lockstep, advance anyway when no complete setpoint set came for this long
 /// (wall clock), so missing setpoints still cost periods and the watchdog sees them. Pick it well
@@ -452,7 +460,7 @@ pub fn serve_drive(
     send(first, &mut trace, &mut run)?;
     let mut last_rx = Instant::now();
     let mut last_advance = Instant::now();
-    let period = Duration::from_millis(1);
+    let period = Duration::from_secs_f64(drive.config().dt);
     let mut next = Instant::now() + period;
     loop {
         let mut advance = false;

@@ -286,8 +286,9 @@ pub struct Summary {
     pub truncated_last_line: bool,
 }
 
-/// Summarise a trace.
-pub fn summarize(tr: &Trace, bitrate: u32) -> Summary {
+/// Summarise a trace of a run with control period `dt` (s).
+pub fn summarize(tr: &Trace, bitrate: u32, dt: f64) -> Summary {
+    let nominal_dt = dt;
     let mut axes = Vec::new();
     for a in 0..AXES {
         let mut s = AxisSummary {
@@ -308,12 +309,13 @@ pub fn summarize(tr: &Trace, bitrate: u32) -> Summary {
             s.peak_speed = s.peak_speed.max(r.velocity[a].abs());
             if i > 0 {
                 let dt = r.t - tr.rows[i - 1].t;
+                let period = nominal_dt;
                 let v = (r.setpoint[a] - tr.rows[i - 1].setpoint[a]) / dt.max(1e-6);
-                // a lockstep trace has virtual times; use the nominal 1 ms when times do not advance
+                // a lockstep trace has virtual times; use the nominal period when times do not advance
                 let v = if dt > 1e-5 {
                     v
                 } else {
-                    (r.setpoint[a] - tr.rows[i - 1].setpoint[a]) / 1e-3
+                    (r.setpoint[a] - tr.rows[i - 1].setpoint[a]) / period
                 };
                 if v.is_finite() {
                     s.peak_setpoint_speed = s.peak_setpoint_speed.max(v.abs());
@@ -321,7 +323,7 @@ pub fn summarize(tr: &Trace, bitrate: u32) -> Summary {
             }
             let on = r.limited[a] != 0;
             if on {
-                s.time_at_limit += 1e-3;
+                s.time_at_limit += nominal_dt;
                 if !was {
                     s.clamps += 1;
                 }
@@ -341,7 +343,7 @@ pub fn summarize(tr: &Trace, bitrate: u32) -> Summary {
     let sd =
         (p.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / p.len().max(1) as f64).sqrt();
     let span = (tr.span.1 - tr.span.0)
-        .max(1e-3 * tr.rows.len() as f64)
+        .max(nominal_dt * tr.rows.len() as f64)
         .max(1e-9);
     Summary {
         axes,
@@ -605,7 +607,7 @@ mod tests {
         assert!(tr.truncated_last_line);
         assert_eq!(tr.bad_lines.len(), 1);
         assert_eq!(tr.bad_lines[0].0, 36);
-        let s = summarize(&tr, 1_000_000);
+        let s = summarize(&tr, 1_000_000, 1e-3);
         assert_eq!(s.axes[0].clamps, 1);
         assert!((s.axes[0].max_tracking_error - 0.01).abs() < 1e-9);
         assert!((s.period_us[0] - 1000.0).abs() < 1e-6);
@@ -643,7 +645,7 @@ mod tests {
             "(99999999999999999999.000000) a 1#00",
             "\n\n\u{1F600}#",
         ] {
-            let _ = summarize(&read(s, &NodeIds::default(), 0.003), 1_000_000);
+            let _ = summarize(&read(s, &NodeIds::default(), 0.003), 1_000_000, 1e-3);
         }
     }
 }

@@ -2,7 +2,7 @@
 
 use super::model::ModelArgs;
 use super::{BusArgs, fmt6};
-use firmware_core::{Config, Controller};
+use firmware_core::Controller;
 use host_sim::config::Settings;
 use host_sim::drive::Drive;
 use host_sim::gateway::{Direction, FaultKind};
@@ -108,18 +108,6 @@ pub struct ControlArgs {
     estop_file: Option<PathBuf>,
 }
 
-fn cycles_for(s: &Settings) -> u32 {
-    // start-up takes a few dozen cycles; then the trajectory and the settling time at 1 kHz
-    ((s.control.duration + s.control.settle) * 1000.0) as u32 + 50
-}
-
-fn controller_config(s: &Settings) -> Config<3> {
-    let mut c = Config::<3>::new(s.control.duration);
-    c.ids = s.ids();
-    c.feedback_timeout_cycles = s.control.feedback_timeout_cycles;
-    c
-}
-
 fn open_trace(p: &Option<PathBuf>, iface: &str) -> Result<Option<TraceWriter>, String> {
     p.as_ref()
         .map(|p| {
@@ -154,6 +142,7 @@ pub fn demo(a: DemoArgs) -> Result<(), String> {
         ..Default::default()
     }
     .settings()?;
+    let dt = s.dt();
     std::fs::create_dir_all(&a.out)
         .map_err(|e| format!("cannot create {}: {e}", a.out.display()))?;
     let model = match &a.model {
@@ -215,7 +204,7 @@ pub fn demo(a: DemoArgs) -> Result<(), String> {
     let tr = super::trace::load(&trace_path)?;
     print!(
         "{}",
-        smart5_trace::inspect::summary_table(&smart5_trace::inspect::summarize(&tr, a.bitrate))
+        smart5_trace::inspect::summary_table(&smart5_trace::inspect::summarize(&tr, a.bitrate, dt))
     );
     super::trace::figure(
         &tr,
@@ -244,13 +233,13 @@ pub fn run_in_process(
     let mut trace = TraceWriter::create(&trace_path, "inproc0")
         .map_err(|e| format!("{}: {e}", trace_path.display()))?;
     let mut drive = Drive::new(s.drive_config());
-    let cycles = cycles_for(s);
+    let cycles = s.cycles();
     let name = model.name();
     println!(
         "controller <-> drive: model {name}, {} s trajectory + {} s settle, in-process bus, lockstep",
         s.control.duration, s.control.settle
     );
-    let mut ctl = Controller::<3>::from_model(&bytes, controller_config(s))
+    let mut ctl = Controller::<3>::from_model(&bytes, s.controller_config())
         .map_err(|e| format!("{name}: {e}"))?;
     let summary = runner::run_in_process(
         &mut ctl,
@@ -327,7 +316,7 @@ pub fn control(a: ControlArgs) -> Result<(), String> {
     a.timing.apply(&mut s)?;
     let bytes = a.model.bytes()?;
     let mut trace = open_trace(&a.trace, &s.bus.iface)?;
-    let cycles = cycles_for(&s);
+    let cycles = s.cycles();
     let mut timing = Timing::default();
     // no e-stop file given: a path that never exists, so the input reads released
     let mut estop = runner::FileEstop(
@@ -336,7 +325,7 @@ pub fn control(a: ControlArgs) -> Result<(), String> {
             .unwrap_or_else(|| PathBuf::from("/nonexistent/smart5-no-estop")),
     );
     let name = a.model.name();
-    let mut ctl = Controller::<3>::from_model(&bytes, controller_config(&s))
+    let mut ctl = Controller::<3>::from_model(&bytes, s.controller_config())
         .map_err(|e| format!("{name}: {e}"))?;
     let summary = runner::run_socketcan(
         &mut ctl,

@@ -42,6 +42,9 @@ pub struct SummaryArgs {
     /// Bit rate for the bus load, bit/s.
     #[arg(long, default_value_t = 1_000_000)]
     pub bitrate: u32,
+    /// The run's control period, µs [config bus.period_us].
+    #[arg(long, default_value_t = firmware_core::DEFAULT_PERIOD_US)]
+    pub period_us: u32,
 }
 
 /// `trace plot`.
@@ -199,7 +202,7 @@ pub fn trace_cmd(c: TraceCmd) -> Result<(), String> {
         }
         TraceCmd::Summary(a) => {
             let tr = load(&a.file)?;
-            let s = inspect::summarize(&tr, a.bitrate);
+            let s = inspect::summarize(&tr, a.bitrate, f64::from(a.period_us) / 1e6);
             let text = if a.json {
                 serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n"
             } else {
