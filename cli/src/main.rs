@@ -1,4 +1,9 @@
 //! `smart5`: the command-line program of the smart5 rig. One subcommand per job; `smart5 help <cmd>`.
+//!
+//! Place in the data flow: the user's handle on every stage — `synth`, `retarget`, `train` (lfd),
+//! `demo`, `drive`, `control`, `gateway` (host-sim, firmware-core), `record` and `trace` (smart5-trace),
+//! `experiment` (smart5-experiments). It holds only the command line, progress bars and plots; errors
+//! become strings here, at the edge, and nowhere below.
 
 mod cmd;
 mod plot;

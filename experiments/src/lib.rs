@@ -1,6 +1,10 @@
 //! The seed paper's two experiments, in simulation: learn from synthetic demonstrations, then let the
 //! controller core drive the simulated drive and judge the robot's motion by forward kinematics.
 //!
+//! Place in the data flow: the whole of it, end to end, many times — `lfd` learns, `firmware-core`
+//! plays on `host-sim`'s in-process bus and drive, `smart5-urdf` judges where the flange went.
+//! `smart5 experiment reach|push` runs it; `docs/experiments.md` sets the results beside the paper's.
+//!
 //! - **Reach**: per target box, 3 demonstrators x 15 demonstrations; a demonstration "led to a correct
 //!   task" when its own retargeted end pose puts the flange on the target (forward kinematics from
 //!   `urdf`). The model learned from all of them is reproduced 20 times, each from a different initial

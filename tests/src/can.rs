@@ -25,7 +25,7 @@ pub fn open_or_skip(iface: &str) -> Option<CanSocket> {
             if in_ci() {
                 panic!("{why}");
             }
-            eprintln!("SKIPPED (not in CI): {why}");
+            crate::report_skip(&why);
             None
         }
     }

@@ -5,7 +5,6 @@
 //! Lockstep with a drive-side timeout: the drive advances one period per complete setpoint set, or
 //! after 60 ms of wall time without one, so lost setpoints cost periods and the watchdog (2 periods
 //! here) sees them, deterministically in control time whatever the emulation's speed.
-#![cfg(feature = "vcan")]
 
 use smart5_tests::can::open_or_skip;
 use smart5_tests::smart5::{finish, learn_small_model, spawn};
@@ -243,6 +242,10 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "vcan"),
+    ignore = "needs a real SocketCAN stack: --features vcan through tests/vm/can-run (scripts/test does)"
+)]
 fn fault_scenarios_keep_the_robot_safe() {
     if open_or_skip("vcan0").is_none() || open_or_skip("vcan1").is_none() {
         return;

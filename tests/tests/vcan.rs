@@ -1,5 +1,4 @@
 //! The SocketCAN stack itself: frames sent on vcan0 through the `socketcan` crate come back.
-#![cfg(feature = "vcan")]
 
 use smart5_tests::can::open_or_skip;
 use smart5_tests::smart5::{finish, learn_small_model, run, spawn};
@@ -7,6 +6,10 @@ use socketcan::{CanFrame, EmbeddedFrame, Frame, Socket, StandardId};
 use std::time::Duration;
 
 #[test]
+#[cfg_attr(
+    not(feature = "vcan"),
+    ignore = "needs a real SocketCAN stack: --features vcan through tests/vm/can-run (scripts/test does)"
+)]
 fn vcan0_frames_sent_on_one_socket_arrive_on_another() {
     let (Some(tx), Some(rx)) = (open_or_skip("vcan0"), open_or_skip("vcan0")) else {
         return;
@@ -50,6 +53,10 @@ fn frames_of(trace: &std::path::Path) -> Vec<String> {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "vcan"),
+    ignore = "needs a real SocketCAN stack: --features vcan through tests/vm/can-run (scripts/test does)"
+)]
 fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
     if open_or_skip("vcan0").is_none() {
         return;
@@ -153,6 +160,10 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "vcan"),
+    ignore = "needs a real SocketCAN stack: --features vcan through tests/vm/can-run (scripts/test does)"
+)]
 fn real_time_mode_over_vcan0_prints_cycle_period_and_jitter() {
     if open_or_skip("vcan0").is_none() {
         return;
@@ -199,6 +210,10 @@ fn real_time_mode_over_vcan0_prints_cycle_period_and_jitter() {
 }
 
 #[test]
+#[cfg_attr(
+    not(feature = "vcan"),
+    ignore = "needs a real SocketCAN stack: --features vcan through tests/vm/can-run (scripts/test does)"
+)]
 fn when_interface_is_down_expect_clear_error() {
     if open_or_skip("vcan1").is_none() {
         return;

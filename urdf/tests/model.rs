@@ -243,8 +243,11 @@ fn committed_urdf_passes_check_urdf_when_available() {
         Err(e) if std::env::var("CI").is_ok_and(|v| v == "true") => {
             panic!("check_urdf not runnable in CI: {e}")
         }
-        Err(e) => eprintln!(
-            "SKIPPED (not in CI): check_urdf not found ({e}); apt-get install liburdfdom-tools"
-        ),
+        // straight to stderr: the harness's capture would hide an eprintln! of a passing test
+        Err(e) => drop(std::io::Write::write_all(
+            &mut std::io::stderr(),
+            format!("SKIPPED (not in CI): check_urdf not found ({e}); apt-get install liburdfdom-tools\n")
+                .as_bytes(),
+        )),
     }
 }

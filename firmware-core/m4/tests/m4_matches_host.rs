@@ -13,7 +13,11 @@ fn m4_setpoint_stream_equals_host_stream() {
         if std::env::var("CI").is_ok_and(|v| v == "true") {
             panic!("{why}");
         }
-        eprintln!("SKIPPED (not in CI): {why}");
+        // straight to stderr: the harness's capture would hide an eprintln! of a passing test
+        let _ = std::io::Write::write_all(
+            &mut std::io::stderr(),
+            format!("SKIPPED (not in CI): {why}\n").as_bytes(),
+        );
         return;
     };
     // a relative path is taken from the workspace root
