@@ -43,6 +43,23 @@ pub struct Reproduction {
     pub finished: bool,
 }
 
+/// Why an experiment could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// Training failed.
+    #[error("training: {0}")]
+    Train(#[from] lfd::gmm::GmmError),
+    /// The trained model could not be exported.
+    #[error("model export: {0}")]
+    Export(#[from] smart5_model::ModelError),
+    /// The controller refused the model or its configuration.
+    #[error("controller: {0}")]
+    Controller(#[from] firmware_core::LoadError),
+    /// The run failed.
+    #[error("run: {0}")]
+    Run(#[from] host_sim::runner::RunError),
+}
+
 /// Run a model from `q0` (axes 1-3, rad) with sensor noise `noise` (rad, seed).
 pub fn reproduce(
     robot: &RobotModel,
@@ -50,7 +67,7 @@ pub fn reproduce(
     q0: [f64; 3],
     noise: (f64, u64),
     duration: f32,
-) -> Result<Reproduction, String> {
+) -> Result<Reproduction, ExperimentError> {
     let mut dcfg = DriveConfig {
         feedback_noise: noise,
         ..DriveConfig::default()
@@ -71,11 +88,9 @@ pub fn reproduce(
             path.push(task::flange(robot, [q[0], q[1], q[2]]));
         }
     };
-    let mut ctl = firmware_core::Controller::<3>::from_model(model, cfg)
-        .map_err(|e| format!("(experiment model): {e}"))?;
+    let mut ctl = firmware_core::Controller::<3>::from_model(model, cfg)?;
     let summary =
-        runner::run_in_process(&mut ctl, &mut drive, cycles, 1_000_000, None, &mut on_step)
-            .map_err(|e| e.to_string())?;
+        runner::run_in_process(&mut ctl, &mut drive, cycles, 1_000_000, None, &mut on_step)?;
     let q = drive.position();
     Ok(Reproduction {
         flange: task::flange(robot, [q[0], q[1], q[2]]),
@@ -159,13 +174,21 @@ fn demos_for(robot: &RobotModel, task: Task, per: usize, seed: u64) -> Vec<Joint
     out
 }
 
-fn learn(demos: &[JointTrajectory], cfg: &TrainConfig) -> Result<(Vec<u8>, f32, usize), String> {
-    let t = train(demos, cfg, |_| {}).map_err(|e| e.to_string())?;
-    let bytes = lfd::gmr::export(&t.fit.gmm, t.span.0, t.span.1).map_err(|e| e.to_string())?;
+fn learn(
+    demos: &[JointTrajectory],
+    cfg: &TrainConfig,
+) -> Result<(Vec<u8>, f32, usize), ExperimentError> {
+    let t = train(demos, cfg, |_| {})?;
+    let bytes = lfd::gmr::export(&t.fit.gmm, t.span.0, t.span.1)?;
     Ok((bytes, (t.span.1 - t.span.0) as f32, t.fit.gmm.weights.len()))
 }
 
-fn nominal_ok(robot: &RobotModel, task: Task, model: &[u8], dur: f32) -> Result<bool, String> {
+fn nominal_ok(
+    robot: &RobotModel,
+    task: Task,
+    model: &[u8],
+    dur: f32,
+) -> Result<bool, ExperimentError> {
     let r = reproduce(robot, model, REST, (0.0, 0), dur)?;
     Ok(match task {
         Task::Reach(t) => reach_success(t, &r),
@@ -193,7 +216,7 @@ pub fn run_subtask(
     task: Task,
     cfg: &ExperimentConfig,
     mut log: impl FnMut(&str),
-) -> Result<SubtaskResult, String> {
+) -> Result<SubtaskResult, ExperimentError> {
     let robot = RobotModel::smart5();
     let name = match task {
         Task::Reach(t) => format!("reach {}", t.name()),

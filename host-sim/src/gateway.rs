@@ -43,13 +43,18 @@ impl Direction {
     }
 }
 
+/// A name that is not a [`Direction`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown direction {0:?} (to-drive, to-controller, both)")]
+pub struct UnknownDirection(pub String);
+
 impl std::str::FromStr for Direction {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownDirection;
+    fn from_str(s: &str) -> Result<Self, UnknownDirection> {
         Self::ALL
             .into_iter()
             .find(|d| d.name() == s)
-            .ok_or_else(|| format!("unknown direction {s:?} (to-drive, to-controller, both)"))
+            .ok_or_else(|| UnknownDirection(s.to_string()))
     }
 }
 

@@ -39,6 +39,20 @@ pub struct JointTrajectory {
     pub clamped: usize,
 }
 
+/// A joint file that cannot be read, with where (line and column are 1-based; 0: the whole file).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{path}:{line}:{column}: {message}")]
+pub struct JointFileError {
+    /// File.
+    pub path: String,
+    /// Line.
+    pub line: usize,
+    /// Column (CSV field).
+    pub column: usize,
+    /// What is wrong.
+    pub message: String,
+}
+
 impl JointTrajectory {
     /// CSV: `t,q1,q2,q3` (s, rad).
     pub fn to_csv(&self) -> String {
@@ -50,21 +64,23 @@ impl JointTrajectory {
     }
 
     /// Read the CSV `to_csv` writes; errors name line and column.
-    pub fn from_csv(text: &str, path: &str) -> Result<Self, String> {
+    pub fn from_csv(text: &str, path: &str) -> Result<Self, JointFileError> {
+        let at = |line: usize, column: usize, message: String| JointFileError {
+            path: path.to_string(),
+            line,
+            column,
+            message,
+        };
         let mut lines = text.lines().enumerate();
         match lines.next() {
             Some((_, h)) if h.trim() == "t,q1,q2,q3" => {}
-            _ => return Err(format!("{path}:1:1: header must be 't,q1,q2,q3'")),
+            _ => return Err(at(1, 1, "header must be 't,q1,q2,q3'".into())),
         }
         let mut out = JointTrajectory::default();
         for (i, l) in lines.filter(|(_, l)| !l.trim().is_empty()) {
             let v: Vec<&str> = l.split(',').collect();
             if v.len() != 4 {
-                return Err(format!(
-                    "{path}:{}:1: {} fields, expected 4",
-                    i + 1,
-                    v.len()
-                ));
+                return Err(at(i + 1, 1, format!("{} fields, expected 4", v.len())));
             }
             let mut x = [0.0; 4];
             for (c, f) in v.iter().enumerate() {
@@ -73,22 +89,19 @@ impl JointTrajectory {
                     .parse::<f64>()
                     .ok()
                     .filter(|x| x.is_finite())
-                    .ok_or(format!(
-                        "{path}:{}:{}: '{f}' is not a finite number",
-                        i + 1,
-                        c + 1
-                    ))?;
+                    .ok_or_else(|| at(i + 1, c + 1, format!("'{f}' is not a finite number")))?;
             }
             if out.t.last().is_some_and(|&t| x[0] <= t) {
-                return Err(format!("{path}:{}:1: time does not increase", i + 1));
+                return Err(at(i + 1, 1, "time does not increase".into()));
             }
             out.t.push(x[0]);
             out.q.push([x[1], x[2], x[3]]);
         }
         if out.t.len() < 4 {
-            return Err(format!(
-                "{path}: {} samples; at least 4 are needed",
-                out.t.len()
+            return Err(at(
+                0,
+                0,
+                format!("{} samples; at least 4 are needed", out.t.len()),
             ));
         }
         Ok(out)

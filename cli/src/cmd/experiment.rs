@@ -55,7 +55,9 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<(), String> {
     let start = std::time::Instant::now();
     let mut rows: Vec<SubtaskResult> = Vec::new();
     for t in tasks {
-        rows.push(experiment::run_subtask(t, &cfg, |l| eprintln!("{l}"))?);
+        rows.push(
+            experiment::run_subtask(t, &cfg, |l| eprintln!("{l}")).map_err(|e| e.to_string())?,
+        );
     }
     let table = experiment::results_markdown(&rows);
     print!("{table}");

@@ -172,7 +172,7 @@ pub fn read_joints(inputs: &[PathBuf]) -> Result<Vec<JointTrajectory>, String> {
         .iter()
         .map(|f| {
             let text = std::fs::read_to_string(f).map_err(|e| format!("{}: {e}", f.display()))?;
-            JointTrajectory::from_csv(&text, &f.display().to_string())
+            JointTrajectory::from_csv(&text, &f.display().to_string()).map_err(|e| e.to_string())
         })
         .collect()
 }

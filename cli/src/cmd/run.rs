@@ -398,6 +398,7 @@ fn parse_fault(s: &str) -> Result<FaultKind, String> {
 
 fn parse_direction(s: &str) -> Result<Direction, String> {
     s.parse()
+        .map_err(|e: host_sim::gateway::UnknownDirection| e.to_string())
 }
 
 /// Run the fault-injecting gateway.
