@@ -6,7 +6,7 @@ use crate::frame::{Function, RawFrame};
 /// Bits of a classic frame with an 11-bit identifier that are subject to bit stuffing:
 /// SOF, identifier, RTR, IDE, r0, DLC, data, CRC-15.
 const fn stuffed_region_bits(dlc: u32) -> u32 {
-    1 + 11 + 1 + 1 + 1 + 4 + 8 * dlc + 15
+    (1 + 11 + 1 + 1 + 1 + 4 + 15u32).saturating_add(dlc.saturating_mul(8))
 }
 /// CRC delimiter, ACK slot, ACK delimiter, end of frame, intermission: never stuffed.
 const TAIL_BITS: u32 = 1 + 1 + 1 + 7 + 3;
@@ -16,34 +16,42 @@ const TAIL_BITS: u32 = 1 + 1 + 1 + 7 + 3;
 /// 55 + 10·dlc.
 pub const fn classic_worst_bits(dlc: u32) -> u32 {
     let r = stuffed_region_bits(dlc);
-    r + TAIL_BITS + (r - 1) / 4
+    r.saturating_add(TAIL_BITS)
+        .saturating_add(r.saturating_sub(1) / 4)
 }
 
 /// Bits with no stuff bits at all: 47 + 8·dlc.
 pub const fn classic_min_bits(dlc: u32) -> u32 {
-    stuffed_region_bits(dlc) + TAIL_BITS
+    stuffed_region_bits(dlc).saturating_add(TAIL_BITS)
 }
 
-/// A small fixed-capacity bit string (enough for one classic frame's stuffed region).
+/// A frame's stuffed region as a bit string, first bit the most significant of the used ones
+/// (at most 1 + 11 + 3 + 4 + 64 + 15 = 98 bits).
+#[derive(Clone, Copy)]
 struct Bits {
-    b: [bool; 128],
-    n: usize,
+    b: u128,
+    n: u32,
 }
+
 impl Bits {
+    /// Append the low `width` bits of `value`, most significant first.
     fn push(&mut self, value: u32, width: u32) {
-        for i in (0..width).rev() {
-            if self.n < self.b.len() {
-                self.b[self.n] = (value >> i) & 1 == 1;
-                self.n += 1;
-            }
-        }
+        let width = width.min(32).min(128u32.saturating_sub(self.n));
+        let mask = (1u128 << width).wrapping_sub(1);
+        self.b = self.b.checked_shl(width).unwrap_or(0) | (u128::from(value) & mask);
+        self.n = self.n.saturating_add(width);
+    }
+
+    /// The bits, first first.
+    fn iter(self) -> impl Iterator<Item = bool> {
+        (0..self.n).rev().map(move |i| (self.b >> i) & 1 == 1)
     }
 }
 
 /// The CAN CRC-15 (polynomial 0x4599) over a bit string.
-fn can_crc15(bits: &[bool]) -> u32 {
+fn can_crc15(bits: Bits) -> u32 {
     let mut crc: u32 = 0;
-    for &bit in bits {
+    for bit in bits.iter() {
         let next = bit ^ ((crc >> 14) & 1 == 1);
         crc = (crc << 1) & 0x7FFF;
         if next {
@@ -55,19 +63,19 @@ fn can_crc15(bits: &[bool]) -> u32 {
 
 /// Stuff bits the transmitter inserts into a bit string (after five equal bits, one of the other value;
 /// the stuff bit starts the next run).
-fn stuff_count(bits: &[bool]) -> u32 {
-    let mut count = 0;
-    let mut run = 0;
+fn stuff_count(bits: Bits) -> u32 {
+    let mut count = 0u32;
+    let mut run = 0u32;
     let mut last = None;
-    for &bit in bits {
+    for bit in bits.iter() {
         if Some(bit) == last {
-            run += 1;
+            run = run.saturating_add(1);
         } else {
             last = Some(bit);
             run = 1;
         }
         if run == 5 {
-            count += 1;
+            count = count.saturating_add(1);
             last = Some(!bit);
             run = 1;
         }
@@ -77,10 +85,7 @@ fn stuff_count(bits: &[bool]) -> u32 {
 
 /// Exact bits on the wire of this data frame, its stuff bits counted, interframe space included.
 pub fn classic_exact_bits(f: &RawFrame) -> u32 {
-    let mut bits = Bits {
-        b: [false; 128],
-        n: 0,
-    };
+    let mut bits = Bits { b: 0, n: 0 };
     bits.push(0, 1); // SOF (dominant)
     bits.push(u32::from(f.id & 0x7FF), 11);
     bits.push(0, 3); // RTR, IDE, r0: dominant for a standard data frame
@@ -89,9 +94,11 @@ pub fn classic_exact_bits(f: &RawFrame) -> u32 {
     for &byte in f.payload() {
         bits.push(u32::from(byte), 8);
     }
-    let crc = can_crc15(&bits.b[..bits.n]);
+    let crc = can_crc15(bits);
     bits.push(crc, 15);
-    bits.n as u32 + stuff_count(&bits.b[..bits.n]) + TAIL_BITS
+    bits.n
+        .saturating_add(stuff_count(bits))
+        .saturating_add(TAIL_BITS)
 }
 
 /// CAN FD data lengths.
@@ -106,14 +113,23 @@ pub const FD_LENGTHS: [u32; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32
 /// to the stuff count and one fixed stuff bit per 4 bits from there on. Tail: CRC delimiter, ACK, ACK
 /// delimiter, EOF, intermission at the nominal rate.
 pub fn fd_worst_ns(len: u32, nominal_bps: u32, data_bps: u32) -> u64 {
+    // every length is at most 64: the sums below stay far below u32::MAX
     let len = FD_LENGTHS.into_iter().find(|&l| l >= len).unwrap_or(64);
-    let arb = 17 + (17 - 1) / 4;
-    let dyn_data = 1 + 4 + 8 * len;
-    let crc = if len <= 16 { 17 } else { 21 };
-    let fixed = 4 + crc;
-    let data = dyn_data + dyn_data / 4 + fixed + fixed.div_ceil(4);
-    let ns = |bits: u32, bps: u32| u64::from(bits) * 1_000_000_000 / u64::from(bps.max(1));
-    ns(arb + TAIL_BITS, nominal_bps) + ns(data, data_bps)
+    let arb: u32 = 17 + (17 - 1) / 4;
+    let dyn_data = len.saturating_mul(8).saturating_add(1 + 4);
+    let crc: u32 = if len <= 16 { 17 } else { 21 };
+    let fixed = crc.saturating_add(4);
+    let data = dyn_data
+        .saturating_add(dyn_data / 4)
+        .saturating_add(fixed)
+        .saturating_add(fixed.div_ceil(4));
+    let ns = |bits: u32, bps: u32| {
+        u64::from(bits)
+            .saturating_mul(1_000_000_000)
+            .checked_div(u64::from(bps))
+            .unwrap_or(u64::MAX)
+    };
+    ns(arb.saturating_add(TAIL_BITS), nominal_bps).saturating_add(ns(data, data_bps))
 }
 
 /// One row of the per-cycle budget.
@@ -138,27 +154,31 @@ pub fn cycle_budget(bps: u32) -> [BudgetRow; 5] {
         BudgetRow {
             name: "CiA 402 CSP: SYNC + 6 RPDO + 6 TPDO",
             frames: 13,
-            worst_us: us(classic_worst_bits(0) + 12 * pdo),
+            worst_us: us(classic_worst_bits(0).saturating_add(pdo.saturating_mul(12))),
         },
         BudgetRow {
             name: "CiA 402 CSP, 2-byte E2E header per PDO",
             frames: 13,
-            worst_us: us(classic_worst_bits(0) + 12 * pdo_e2e),
+            worst_us: us(classic_worst_bits(0).saturating_add(pdo_e2e.saturating_mul(12))),
         },
         BudgetRow {
             name: "smart5: 3 setpoint + 3 feedback frames, E2E",
             frames: 6,
-            worst_us: us(6 * ours),
+            worst_us: us(ours.saturating_mul(6)),
         },
         BudgetRow {
             name: "smart5, worst cycle with one slow frame",
             frames: 7,
-            worst_us: us(6 * ours + aux),
+            worst_us: us(ours.saturating_mul(6).saturating_add(aux)),
         },
         BudgetRow {
             name: "smart5 CAN FD (1 + 5 Mbit/s): 1 setpoint (20 B) + 1 feedback (48 B)",
             frames: 2,
-            worst_us: (fd_worst_ns(20, bps, 5 * bps) + fd_worst_ns(48, bps, 5 * bps)) as f64
+            worst_us: fd_worst_ns(20, bps, bps.saturating_mul(5)).saturating_add(fd_worst_ns(
+                48,
+                bps,
+                bps.saturating_mul(5),
+            )) as f64
                 / 1000.0,
         },
     ]
@@ -202,11 +222,20 @@ mod tests {
 
     #[test]
     fn when_five_equal_bits_expect_one_stuff_bit() {
-        assert_eq!(stuff_count(&[false; 5]), 1);
-        assert_eq!(stuff_count(&[false; 4]), 0);
+        let bits = |b: &[bool]| {
+            let mut s = Bits { b: 0, n: 0 };
+            for &x in b {
+                s.push(u32::from(x), 1);
+            }
+            s
+        };
+        assert_eq!(stuff_count(bits(&[false; 5])), 1);
+        assert_eq!(stuff_count(bits(&[false; 4])), 0);
         // the stuff bit (1) plus four more 1s make another run of five
         assert_eq!(
-            stuff_count(&[false, false, false, false, false, true, true, true, true]),
+            stuff_count(bits(&[
+                false, false, false, false, false, true, true, true, true
+            ])),
             2
         );
     }

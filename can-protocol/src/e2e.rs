@@ -12,6 +12,8 @@
 /// The counter modulus: counters run 0..=14.
 pub const COUNTER_MODULUS: u8 = 15;
 
+// evaluated at compile time: an index out of bounds or an overflow here fails the build
+#[allow(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
 const fn crc8_table() -> [u8; 256] {
     let mut t = [0u8; 256];
     let mut i = 0;
@@ -35,9 +37,10 @@ static CRC8_TABLE: [u8; 256] = crc8_table();
 
 /// CRC-8 SAE J1850 over `bytes`, continuing from a previous (un-finalised) value `start` (0xFF to begin).
 pub fn crc8_update(start: u8, bytes: &[u8]) -> u8 {
-    bytes
-        .iter()
-        .fold(start, |c, &b| CRC8_TABLE[usize::from(c ^ b)])
+    bytes.iter().fold(start, |c, &b| {
+        // a u8 index into a 256-entry table: always present
+        CRC8_TABLE.get(usize::from(c ^ b)).copied().unwrap_or(0)
+    })
 }
 
 /// CRC-8 SAE J1850 of `bytes` (init 0xFF, final XOR 0xFF).
@@ -53,11 +56,14 @@ pub fn frame_crc(data_id: u16, payload: &[u8]) -> u8 {
 
 /// Write counter and CRC into `payload` (len >= 2). The counter is reduced modulo 15.
 pub fn protect(data_id: u16, counter: u8, payload: &mut [u8]) {
-    if payload.len() < 2 {
+    let Some(b1) = payload.get_mut(1) else {
         return;
+    };
+    *b1 = (*b1 & 0xF0) | (counter % COUNTER_MODULUS);
+    let crc = frame_crc(data_id, payload);
+    if let Some(b0) = payload.first_mut() {
+        *b0 = crc;
     }
-    payload[1] = (payload[1] & 0xF0) | (counter % COUNTER_MODULUS);
-    payload[0] = frame_crc(data_id, payload);
 }
 
 /// Whether `payload`'s CRC is right for `data_id`.
@@ -159,12 +165,14 @@ impl Checker {
         let status = match self.last_counter {
             None => E2eStatus::Initial,
             Some(last) => {
-                let delta = (counter + COUNTER_MODULUS - last) % COUNTER_MODULUS;
+                // both counters are below the modulus (checked on decode): no wrap
+                let delta =
+                    counter.wrapping_add(COUNTER_MODULUS).wrapping_sub(last) % COUNTER_MODULUS;
                 match delta {
                     0 => return E2eStatus::Repeated,
                     1 if late => E2eStatus::Late,
                     1 => E2eStatus::Ok,
-                    d if d <= self.max_delta => E2eStatus::Lost(d - 1),
+                    d if d <= self.max_delta => E2eStatus::Lost(d.saturating_sub(1)),
                     _ => E2eStatus::WrongSequence,
                 }
             }
@@ -204,7 +212,7 @@ impl AliveCounter {
     /// The value for the next frame; advances the counter.
     pub fn advance(&mut self) -> u8 {
         let c = self.0;
-        self.0 = (self.0 + 1) % COUNTER_MODULUS;
+        self.0 = self.0.wrapping_add(1) % COUNTER_MODULUS;
         c
     }
     /// The value the next frame will carry.

@@ -14,11 +14,11 @@ pub struct RawFrame {
 impl RawFrame {
     /// A frame from an identifier and payload; `None` if the id is not 11-bit or the payload is longer than 8.
     pub fn new(id: u16, payload: &[u8]) -> Option<Self> {
-        if id > 0x7FF || payload.len() > 8 {
+        if id > 0x7FF {
             return None;
         }
         let mut data = [0u8; 8];
-        data[..payload.len()].copy_from_slice(payload);
+        data.get_mut(..payload.len())?.copy_from_slice(payload);
         Some(Self {
             id,
             len: payload.len() as u8,
@@ -28,7 +28,8 @@ impl RawFrame {
 
     /// The payload, `len` bytes.
     pub fn payload(&self) -> &[u8] {
-        &self.data[..usize::from(self.len.min(8))]
+        let n = usize::from(self.len).min(self.data.len());
+        self.data.split_at(n).0
     }
 
     /// Convert from any `embedded-can` frame. Extended identifiers and remote frames are not ours.

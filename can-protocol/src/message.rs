@@ -76,21 +76,38 @@ impl Group {
 
     /// The 0-based indices of its two axes.
     pub const fn axes(self) -> [usize; 2] {
-        let first = self as usize * 2;
-        [first, first + 1]
+        match self {
+            Group::A => [0, 1],
+            Group::B => [2, 3],
+            Group::C => [4, 5],
+        }
     }
 
     /// Its two values of a six-axis array.
     pub fn of<T: Copy>(self, all: &[T; AXES]) -> [T; 2] {
-        let [a, b] = self.axes();
-        [all[a], all[b]]
+        match self {
+            Group::A => [all[0], all[1]],
+            Group::B => [all[2], all[3]],
+            Group::C => [all[4], all[5]],
+        }
     }
 
     /// Write its two values into a six-axis array.
-    pub fn put<T: Copy>(self, pair: [T; 2], all: &mut [T; AXES]) {
-        let [a, b] = self.axes();
-        all[a] = pair[0];
-        all[b] = pair[1];
+    pub fn put<T: Copy>(self, [a, b]: [T; 2], all: &mut [T; AXES]) {
+        match self {
+            Group::A => (all[0], all[1]) = (a, b),
+            Group::B => (all[2], all[3]) = (a, b),
+            Group::C => (all[4], all[5]) = (a, b),
+        }
+    }
+
+    /// Its slot of a per-group array.
+    pub fn slot<T>(self, per_group: &mut [T; 3]) -> &mut T {
+        match self {
+            Group::A => &mut per_group[0],
+            Group::B => &mut per_group[1],
+            Group::C => &mut per_group[2],
+        }
     }
 
     /// The setpoint frame of this group.
@@ -374,13 +391,27 @@ impl core::fmt::Display for DecodeError {
 
 impl core::error::Error for DecodeError {}
 
-fn put_i24(b: &mut [u8], v: i32) {
-    let le = v.to_le_bytes();
-    b[..3].copy_from_slice(&le[..3]);
+/// The low three bytes of `v`, little-endian.
+fn i24_bytes(v: i32) -> [u8; 3] {
+    let [a, b, c, _] = v.to_le_bytes();
+    [a, b, c]
 }
-fn get_i24(b: &[u8]) -> i32 {
-    // sign-extend from bit 23
-    (i32::from_le_bytes([b[0], b[1], b[2], 0]) << 8) >> 8
+/// A signed 24-bit little-endian value, sign-extended.
+fn i24_of([a, b, c]: [u8; 3]) -> i32 {
+    // the top byte is 0: the shift left keeps every bit, the arithmetic shift right extends the sign
+    i32::from_le_bytes([a, b, c, 0]).wrapping_shl(8) >> 8
+}
+/// Two signed 24-bit positions in bytes 2-4 and 5-7 of a payload.
+fn positions(d: &[u8; 8]) -> [Position; 2] {
+    [
+        Position(i24_of([d[2], d[3], d[4]])),
+        Position(i24_of([d[5], d[6], d[7]])),
+    ]
+}
+/// Write two positions into bytes 2-4 and 5-7.
+fn put_positions(d: &mut [u8; 8], q: [Position; 2]) {
+    [d[2], d[3], d[4]] = i24_bytes(q[0].raw());
+    [d[5], d[6], d[7]] = i24_bytes(q[1].raw());
 }
 
 impl Message {
@@ -391,9 +422,8 @@ impl Message {
             Message::Status(_) => Function::Status,
             Message::Setpoint { group, .. } => group.setpoint(),
             Message::Feedback { group, .. } => group.feedback(),
-            Message::Velocity { group, .. } => {
-                [Function::VelocityA, Function::VelocityB][usize::from(group.min(1))]
-            }
+            Message::Velocity { group: 0, .. } => Function::VelocityA,
+            Message::Velocity { .. } => Function::VelocityB,
             Message::Heartbeat { .. } => Function::Heartbeat,
         }
     }
@@ -428,24 +458,22 @@ impl Message {
             }
             Message::Setpoint { q, limited, .. } => {
                 d[1] = ((limited[0] & 3) | ((limited[1] & 3) << 2)) << 4;
-                put_i24(&mut d[2..], q[0].raw());
-                put_i24(&mut d[5..], q[1].raw());
+                put_positions(&mut d, q);
             }
             Message::Feedback { q, state, .. } => {
                 d[1] = (state as u8) << 4;
-                put_i24(&mut d[2..], q[0].raw());
-                put_i24(&mut d[5..], q[1].raw());
+                put_positions(&mut d, q);
             }
             Message::Velocity { v, .. } => {
-                for (i, vi) in v.iter().enumerate() {
-                    d[2 + 2 * i..4 + 2 * i].copy_from_slice(&vi.0.to_le_bytes());
-                }
+                [d[2], d[3]] = v[0].0.to_le_bytes();
+                [d[4], d[5]] = v[1].0.to_le_bytes();
+                [d[6], d[7]] = v[2].0.to_le_bytes();
             }
             Message::Heartbeat { state, .. } => d[2] = state as u8,
         }
-        let len = usize::from(f.dlc());
         let id = self.id(ids);
-        e2e::protect(id, counter, &mut d[..len]);
+        let (protected, _) = d.split_at_mut(usize::from(f.dlc()).min(8));
+        e2e::protect(id, counter, protected);
         RawFrame {
             id,
             len: f.dlc(),
@@ -465,10 +493,11 @@ impl Message {
                 expected: f.dlc(),
             });
         }
-        let d = frame.payload();
-        if !e2e::crc_ok(id, d) {
+        if !e2e::crc_ok(id, frame.payload()) {
             return Err(DecodeError::Crc { id });
         }
+        // the length is the function's; bytes past it are zero
+        let d = frame.data;
         let counter = d[1] & 0x0F;
         if counter >= e2e::COUNTER_MODULUS {
             return Err(DecodeError::Counter { id });
@@ -480,7 +509,6 @@ impl Message {
             raw: u32::from(raw),
         };
         let group = |f: Function| Group::of_function(f).unwrap_or(Group::A);
-        let group_of = |f: Function, base: Function| f as u8 - base as u8;
         if hi_nibble != 0 && !f.is_cyclic() {
             return Err(DecodeError::Reserved { id });
         }
@@ -508,16 +536,16 @@ impl Message {
             }
             Function::SetpointA | Function::SetpointB | Function::SetpointC => Message::Setpoint {
                 group: group(f),
-                q: [Position(get_i24(&d[2..])), Position(get_i24(&d[5..]))],
+                q: positions(&d),
                 limited: [hi_nibble & 3, hi_nibble >> 2],
             },
             Function::FeedbackA | Function::FeedbackB | Function::FeedbackC => Message::Feedback {
                 group: group(f),
-                q: [Position(get_i24(&d[2..])), Position(get_i24(&d[5..]))],
+                q: positions(&d),
                 state: DriveState::from_code(hi_nibble).ok_or(value("state", hi_nibble))?,
             },
             Function::VelocityA | Function::VelocityB => Message::Velocity {
-                group: group_of(f, Function::VelocityA),
+                group: u8::from(f == Function::VelocityB),
                 v: [
                     Velocity(i16::from_le_bytes([d[2], d[3]])),
                     Velocity(i16::from_le_bytes([d[4], d[5]])),

@@ -110,13 +110,13 @@ impl core::fmt::Display for ConfigError {
             ConfigError::Limits { axis } => write!(
                 f,
                 "axis {}: limits must be finite, lower < upper within +-83 rad, speed and acceleration > 0",
-                axis + 1
+                axis.saturating_add(1)
             ),
             ConfigError::Hold { axis } => {
                 write!(
                     f,
                     "axis {}: hold position not finite or outside its range",
-                    axis + 1
+                    axis.saturating_add(1)
                 )
             }
             ConfigError::NodeIds => write!(f, "node IDs must be 1..=127 and different"),
@@ -357,7 +357,7 @@ impl<const O: usize> Controller<O> {
         };
         let kind = match msg {
             Message::Feedback { group, .. } => {
-                let ck = &mut self.fb_check[group.index()];
+                let ck = group.slot(&mut self.fb_check);
                 RxKind::of_e2e(ck.check(raw.id, raw.payload(), None))
             }
             _ => RxKind::Ok,
@@ -369,7 +369,7 @@ impl<const O: usize> Controller<O> {
         match msg {
             Message::Feedback { group, q, state } => {
                 group.put(q, &mut self.fb_q);
-                self.fb_fresh[group.index()] = true;
+                *group.slot(&mut self.fb_fresh) = true;
                 self.drive_state = Some(state);
             }
             Message::Status(s) => {
@@ -547,9 +547,9 @@ impl<const O: usize> Controller<O> {
         let mut desired = self.cfg.hold;
         if let Ok(out) = self.gmr.eval(&SVector::<f32, 1>::new(x)) {
             report.out_of_distribution = !out.in_distribution;
-            for (o, &axis) in self.cfg.axes.iter().enumerate() {
+            for (&axis, &m) in self.cfg.axes.iter().zip(out.mean.iter()) {
                 if let Some(d) = desired.get_mut(usize::from(axis)) {
-                    *d = out.mean[o];
+                    *d = m;
                 }
             }
         }

@@ -29,17 +29,49 @@ const LN_2PI: f32 = 1.837_877_1;
 /// Below this marginal log-density a query is flagged out of distribution.
 pub const DEFAULT_OOD_LOG_DENSITY: f32 = -20.0;
 
+/// One component, with everything evaluation needs precomputed.
+#[derive(Clone, Copy, Debug)]
+struct Component<const I: usize, const O: usize> {
+    log_prior: f32,
+    log_norm: f32,
+    mu_x: SVector<f32, I>,
+    mu_y: SVector<f32, O>,
+    l_xx: SMatrix<f32, I, I>,
+    a: SMatrix<f32, O, I>,
+    s: SMatrix<f32, O, O>,
+}
+
+impl<const I: usize, const O: usize> Component<I, O> {
+    /// Storage past the model's K: prior 0 (`log pi = -inf`), never contributes.
+    fn unused() -> Self {
+        Self {
+            log_prior: f32::NEG_INFINITY,
+            log_norm: 0.0,
+            mu_x: SVector::zeros(),
+            mu_y: SVector::zeros(),
+            l_xx: SMatrix::identity(),
+            a: SMatrix::zeros(),
+            s: SMatrix::zeros(),
+        }
+    }
+}
+
+/// One component's part of a query.
+#[derive(Clone, Copy, Debug)]
+struct Term<const I: usize> {
+    /// `log p_k`.
+    logp: f32,
+    /// `x - mu_x,k`.
+    diff: SVector<f32, I>,
+    /// Infinity-norm distance to the component's input mean.
+    dist: f32,
+}
+
 /// A loaded GMR model with room for `N` components.
 #[derive(Clone, Debug)]
 pub struct Gmr<const N: usize, const I: usize, const O: usize> {
     k: usize,
-    log_prior: [f32; N],
-    log_norm: [f32; N],
-    mu_x: [SVector<f32, I>; N],
-    mu_y: [SVector<f32, O>; N],
-    l_xx: [SMatrix<f32, I, I>; N],
-    a: [SMatrix<f32, O, I>; N],
-    s: [SMatrix<f32, O, O>; N],
+    comps: [Component<I, O>; N],
     t0: f32,
     t1: f32,
     /// Threshold for [`GmrOutput::in_distribution`].
@@ -92,92 +124,107 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 dims: (I, O),
             });
         }
-        let d = I + O;
         let mut g = Self {
             k: k_file,
-            log_prior: [f32::NEG_INFINITY; N],
-            log_norm: [0.0; N],
-            mu_x: [SVector::zeros(); N],
-            mu_y: [SVector::zeros(); N],
-            l_xx: [SMatrix::identity(); N],
-            a: [SMatrix::zeros(); N],
-            s: [SMatrix::zeros(); N],
+            comps: [Component::unused(); N],
             t0: h.t0,
             t1: h.t1,
             ood_log_density: DEFAULT_OOD_LOG_DENSITY,
         };
         let mut sum = 0.0f32;
-        for k in 0..k_file {
+        for (k, c) in g.comps.iter_mut().take(k_file).enumerate() {
             let p = model::value(values, k)?;
             if p < 0.0 {
                 return Err(ModelError::NegativePrior { component: k });
             }
             sum += p;
-            g.log_prior[k] = libm::logf(p); // a zero prior gives -inf: the component never contributes
+            c.log_prior = libm::logf(p); // a zero prior gives -inf: the component never contributes
         }
         if libm::fabsf(sum - 1.0) > 1e-4 {
             return Err(ModelError::PriorSum { sum });
         }
-        for k in 0..k_file {
-            let base = k_file + k * (d + d * d);
-            let mean = |j: usize| model::value(values, base + j);
-            let cov = |r: usize, c: usize| model::value(values, base + d + r * d + c);
-            for r in 0..d {
-                for c in 0..r {
-                    let (a, b) = (cov(r, c)?, cov(c, r)?);
-                    let scale = libm::fmaxf(
-                        1.0,
-                        libm::fmaxf(libm::fabsf(cov(r, r)?), libm::fabsf(cov(c, c)?)),
-                    );
-                    if !symmetric_tol(a, b, scale) {
-                        return Err(ModelError::NotSymmetric { component: k });
-                    }
-                }
-            }
-            let mut sxx = SMatrix::<f32, I, I>::zeros();
-            let mut syx = SMatrix::<f32, O, I>::zeros();
-            let mut syy = SMatrix::<f32, O, O>::zeros();
-            for r in 0..I {
-                g.mu_x[k][r] = mean(r)?;
-                for c in 0..I {
-                    sxx[(r, c)] = cov(r, c)?;
-                }
-            }
-            for r in 0..O {
-                g.mu_y[k][r] = mean(I + r)?;
-                for c in 0..I {
-                    syx[(r, c)] = cov(I + r, c)?;
-                }
-                for c in 0..O {
-                    syy[(r, c)] = cov(I + r, I + c)?;
-                }
-            }
-            let chol = sxx
-                .cholesky()
-                .ok_or(ModelError::NotPositiveDefinite { component: k })?;
-            let l = chol.l();
-            let mut log_det = 0.0;
-            for r in 0..I {
-                log_det += 2.0 * libm::logf(l[(r, r)]);
-            }
-            // A = Syx Sxx^-1, i.e. A^T = Sxx^-1 Sxy
-            let a_t = chol.solve(&syx.transpose());
-            let a = a_t.transpose();
-            let s = syy - a * syx.transpose();
-            // the full covariance is SPD iff Sxx and its Schur complement S are
-            let s_sym = (s + s.transpose()) * 0.5;
-            if s_sym.cholesky().is_none() {
-                return Err(ModelError::NotPositiveDefinite { component: k });
-            }
-            g.l_xx[k] = l;
-            g.log_norm[k] = -0.5 * (I as f32 * LN_2PI + log_det);
-            g.a[k] = a;
-            g.s[k] = s_sym;
-            if !g.log_norm[k].is_finite() || a.iter().chain(s_sym.iter()).any(|v| !v.is_finite()) {
-                return Err(ModelError::NotPositiveDefinite { component: k });
-            }
+        // value offsets saturate: an offset past the end is a `Length` error from `model::value`
+        let d = I.saturating_add(O);
+        let per_component = d.saturating_add(d.saturating_mul(d));
+        for (k, comp) in g.comps.iter_mut().take(k_file).enumerate() {
+            let base = k_file.saturating_add(k.saturating_mul(per_component));
+            *comp = Component {
+                log_prior: comp.log_prior,
+                ..Self::component(values, k, base)?
+            };
         }
         Ok(g)
+    }
+
+    /// Component `k`, whose mean and covariance start at value `base` (its prior set by the caller).
+    fn component(values: &[u8], k: usize, base: usize) -> Result<Component<I, O>, ModelError> {
+        let d = I.saturating_add(O);
+        let mean = |j: usize| model::value(values, base.saturating_add(j));
+        let cov = |r: usize, c: usize| {
+            let at = base
+                .saturating_add(d)
+                .saturating_add(r.saturating_mul(d))
+                .saturating_add(c);
+            model::value(values, at)
+        };
+        for r in 0..d {
+            for c in 0..r {
+                let (a, b) = (cov(r, c)?, cov(c, r)?);
+                let scale = libm::fmaxf(
+                    1.0,
+                    libm::fmaxf(libm::fabsf(cov(r, r)?), libm::fabsf(cov(c, c)?)),
+                );
+                if !symmetric_tol(a, b, scale) {
+                    return Err(ModelError::NotSymmetric { component: k });
+                }
+            }
+        }
+        let mut comp = Component::<I, O>::unused();
+        for (r, m) in comp.mu_x.iter_mut().enumerate() {
+            *m = mean(r)?;
+        }
+        for (r, m) in comp.mu_y.iter_mut().enumerate() {
+            *m = mean(I.saturating_add(r))?;
+        }
+        let mut bad = None;
+        let mut read = |r: usize, c: usize| {
+            cov(r, c).unwrap_or_else(|e| {
+                bad.get_or_insert(e);
+                0.0
+            })
+        };
+        let sxx = SMatrix::<f32, I, I>::from_fn(&mut read);
+        let syx = SMatrix::<f32, O, I>::from_fn(|r, c| read(I.saturating_add(r), c));
+        let syy =
+            SMatrix::<f32, O, O>::from_fn(|r, c| read(I.saturating_add(r), I.saturating_add(c)));
+        if let Some(e) = bad {
+            return Err(e);
+        }
+        let chol = sxx
+            .cholesky()
+            .ok_or(ModelError::NotPositiveDefinite { component: k })?;
+        let l = chol.l();
+        let log_det = l
+            .diagonal()
+            .iter()
+            .fold(0.0, |acc, v| acc + 2.0 * libm::logf(*v));
+        // A = Syx Sxx^-1, i.e. A^T = Sxx^-1 Sxy
+        let a_t = chol.solve(&syx.transpose());
+        let a = a_t.transpose();
+        let s = syy - a * syx.transpose();
+        // the full covariance is SPD iff Sxx and its Schur complement S are
+        let s_sym = (s + s.transpose()) * 0.5;
+        if s_sym.cholesky().is_none() {
+            return Err(ModelError::NotPositiveDefinite { component: k });
+        }
+        comp.l_xx = l;
+        comp.log_norm = -0.5 * (I as f32 * LN_2PI + log_det);
+        comp.a = a;
+        comp.s = s_sym;
+        if !comp.log_norm.is_finite() || a.iter().chain(s_sym.iter()).any(|v| !v.is_finite()) {
+            return Err(ModelError::NotPositiveDefinite { component: k });
+        }
+        Ok(comp)
     }
 
     /// The model's number of components `K` (1..=N).
@@ -190,59 +237,61 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         (self.t0, self.t1)
     }
 
-    #[allow(clippy::type_complexity)]
-    fn terms(
-        &self,
-        x: &SVector<f32, I>,
-    ) -> Result<([f32; N], [SVector<f32, I>; N], [f32; N]), GmrError> {
+    /// The model's components (its K of the N slots).
+    fn used(&self) -> &[Component<I, O>] {
+        self.comps.split_at(self.k.min(N)).0
+    }
+
+    fn terms(&self, x: &SVector<f32, I>) -> Result<[Term<I>; N], GmrError> {
         if x.iter().any(|v| !v.is_finite()) {
             return Err(GmrError::NonFiniteInput);
         }
-        let mut logp = [f32::NEG_INFINITY; N];
-        let mut diff = [SVector::<f32, I>::zeros(); N];
-        let mut dist = [f32::INFINITY; N];
-        for k in 0..self.k {
-            diff[k] = x - self.mu_x[k];
-            let z = self.l_xx[k]
-                .solve_lower_triangular(&diff[k])
-                .unwrap_or_else(|| diff[k]);
+        let mut terms = [Term {
+            logp: f32::NEG_INFINITY,
+            diff: SVector::zeros(),
+            dist: f32::INFINITY,
+        }; N];
+        for (t, c) in terms.iter_mut().zip(self.used()) {
+            t.diff = x - c.mu_x;
+            let z = c.l_xx.solve_lower_triangular(&t.diff).unwrap_or(t.diff);
             let m = z.norm_squared();
-            dist[k] = diff[k].amax();
-            logp[k] = self.log_prior[k] + self.log_norm[k] - 0.5 * m;
+            t.dist = t.diff.amax();
+            t.logp = c.log_prior + c.log_norm - 0.5 * m;
         }
-        Ok((logp, diff, dist))
+        Ok(terms)
     }
 
     /// Evaluate the conditional mean and responsibilities at `x`.
     pub fn eval(&self, x: &SVector<f32, I>) -> Result<GmrOutput<N, O>, GmrError> {
-        self.eval_inner(x).map(|(o, _, _)| o)
+        self.eval_inner(x).map(|(o, _)| o)
     }
 
-    #[allow(clippy::type_complexity)]
+    /// The output and each component's conditional mean `m_k`.
     fn eval_inner(
         &self,
         x: &SVector<f32, I>,
-    ) -> Result<(GmrOutput<N, O>, [SVector<f32, O>; N], bool), GmrError> {
-        let (logp, diff, dist) = self.terms(x)?;
-        let used = self.k.min(N);
-        let max = logp[..used]
+    ) -> Result<(GmrOutput<N, O>, [SVector<f32, O>; N]), GmrError> {
+        let terms = self.terms(x)?;
+        let used = self.used();
+        let max = terms
             .iter()
-            .copied()
+            .take(used.len())
+            .map(|t| t.logp)
             .fold(f32::NEG_INFINITY, f32::max);
         let mut beta = [0.0f32; N];
         let mut m = [SVector::<f32, O>::zeros(); N];
         if max.is_finite() {
             let mut sum = 0.0;
-            for k in 0..used {
-                beta[k] = libm::expf(logp[k] - max);
-                sum += beta[k];
+            for (b, t) in beta.iter_mut().zip(&terms).take(used.len()) {
+                *b = libm::expf(t.logp - max);
+                sum += *b;
             }
             // sum >= 1 (the max term is exp(0))
             let mut mean = SVector::<f32, O>::zeros();
-            for k in 0..used {
-                beta[k] /= sum;
-                m[k] = self.mu_y[k] + self.a[k] * diff[k];
-                mean += m[k] * beta[k];
+            for (((b, mk), t), c) in beta.iter_mut().zip(m.iter_mut()).zip(&terms).zip(used) {
+                *b /= sum;
+                *mk = c.mu_y + c.a * t.diff;
+                mean += *mk * *b;
             }
             let log_density = max + libm::logf(sum);
             if mean.iter().all(|v| v.is_finite()) {
@@ -252,32 +301,34 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                     in_distribution: log_density >= self.ood_log_density,
                     beta,
                 };
-                return Ok((out, m, true));
+                return Ok((out, m));
             }
         }
         // Every log p_k underflowed (or the regression term overflowed): the nearest component's
         // output mean, flagged. The nearest is by largest finite log p, else by infinity-norm distance.
         let mut best = 0;
-        for k in 1..used {
-            let better = if max.is_finite() {
-                logp[k] > logp[best]
-            } else {
-                dist[k] < dist[best]
-            };
-            if better && self.log_prior[k].is_finite() {
+        let mut best_term = terms.first().copied();
+        for (k, (t, c)) in terms.iter().zip(used).enumerate().skip(1) {
+            let better = best_term.is_some_and(|b| {
+                if max.is_finite() {
+                    t.logp > b.logp
+                } else {
+                    t.dist < b.dist
+                }
+            });
+            if better && c.log_prior.is_finite() {
                 best = k;
+                best_term = Some(*t);
             }
         }
         beta = [0.0; N];
-        if N > 0 {
-            beta[best] = 1.0;
+        if let Some(b) = beta.get_mut(best) {
+            *b = 1.0;
         }
-        let mean = if N > 0 {
-            self.mu_y[best]
-        } else {
-            SVector::zeros()
-        };
-        m = self.mu_y;
+        let mean = used.get(best).map_or_else(SVector::zeros, |c| c.mu_y);
+        for (mk, c) in m.iter_mut().zip(used) {
+            mk.copy_from(&c.mu_y);
+        }
         Ok((
             GmrOutput {
                 mean,
@@ -286,7 +337,6 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 beta,
             },
             m,
-            false,
         ))
     }
 
@@ -295,14 +345,13 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         &self,
         x: &SVector<f32, I>,
     ) -> Result<(GmrOutput<N, O>, GmrCovariance<O>), GmrError> {
-        let (out, m, _) = self.eval_inner(x)?;
+        let (out, m) = self.eval_inner(x)?;
         let mut exact = SMatrix::<f32, O, O>::zeros();
         let mut eq11 = SMatrix::<f32, O, O>::zeros();
-        for k in 0..self.k.min(N) {
-            let b = out.beta[k];
-            let dm = m[k] - out.mean; // centred form: sum b (S + dm dm^T), no cancellation
-            exact += (self.s[k] + dm * dm.transpose()) * b;
-            eq11 += self.s[k] * (b * b);
+        for ((b, mk), c) in out.beta.iter().zip(&m).zip(self.used()) {
+            let dm = mk - out.mean; // centred form: sum b (S + dm dm^T), no cancellation
+            exact += (c.s + dm * dm.transpose()) * *b;
+            eq11 += c.s * (b * b);
         }
         Ok((out, GmrCovariance { exact, eq11 }))
     }

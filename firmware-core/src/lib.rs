@@ -8,9 +8,22 @@
 //! (`embedded-hal` `InputPin`). `host-sim` runs this same code on Linux over SocketCAN or the
 //! in-process bus; `firmware-core/m4` runs it on an emulated Cortex-M4.
 //!
-//! `#![no_std]`, no allocator, all state in fixed-size structures, no panics on any input.
+//! `#![no_std]`, no allocator, all state in fixed-size structures, no panics on any input: clippy's
+//! `indexing_slicing`, `arithmetic_side_effects`, `panic`, `expect_used` and `unwrap_used` are denied
+//! in this crate, `can-protocol`, `smart5-model` and `smart5-robot` (nalgebra's float matrix operators
+//! are allowed in `clippy.toml`).
 #![no_std]
 #![forbid(unsafe_code)]
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::indexing_slicing,
+        clippy::arithmetic_side_effects,
+        clippy::panic,
+        clippy::expect_used,
+        clippy::unwrap_used
+    )
+)]
 
 pub mod controller;
 pub mod gmr;

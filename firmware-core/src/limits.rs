@@ -119,18 +119,24 @@ impl<const N: usize> Limiter<N> {
             return Err(LimitError::NonFiniteTarget { axis });
         }
         let mut active = [Active::default(); N];
-        for j in 0..N {
-            let l = self.limits[j];
-            let (q, v) = (self.q[j], self.v[j]);
+        let axes = self
+            .limits
+            .iter()
+            .zip(self.q.iter_mut())
+            .zip(self.v.iter_mut())
+            .zip(desired)
+            .zip(active.iter_mut());
+        for ((((&l, q_out), v_out), &wanted), act) in axes {
+            let (q, v) = (*q_out, *v_out);
             let mut flags = 0;
-            let target = if desired[j] > l.upper {
+            let target = if wanted > l.upper {
                 flags |= Active::POSITION;
                 l.upper
-            } else if desired[j] < l.lower {
+            } else if wanted < l.lower {
                 flags |= Active::POSITION;
                 l.lower
             } else {
-                desired[j]
+                wanted
             };
             // approach the target as fast as a stop at a_max exactly there allows: no overshoot, no
             // bang-bang oscillation around a target that holds still
@@ -180,9 +186,9 @@ impl<const N: usize> Limiter<N> {
                 q_new = q - max_step;
             }
             q_new = libm::fminf(l.upper, libm::fmaxf(l.lower, q_new));
-            self.v[j] = (q_new - q) / dt;
-            self.q[j] = q_new;
-            active[j] = Active(flags);
+            *v_out = (q_new - q) / dt;
+            *q_out = q_new;
+            *act = Active(flags);
         }
         Ok((self.q, active))
     }

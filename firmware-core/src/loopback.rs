@@ -72,7 +72,7 @@ impl embedded_can::nb::Can for Loopback {
                 }
                 Message::Setpoint { group, q, .. } => {
                     group.put(q, &mut self.q);
-                    self.got[group.index()] = true;
+                    *group.slot(&mut self.got) = true;
                     if self.got.iter().all(|g| *g) {
                         self.got = [false; 3];
                         self.feedback();

@@ -27,30 +27,19 @@ pub fn fixed_model(buf: &mut [u8; MODEL_LEN]) -> Result<usize, model::ModelError
         t0: 0.0,
         t1: 2.0,
     };
-    let mut v = [0.0f32; K + K * 20];
-    let priors = [0.25f32, 0.25, 0.25, 0.25];
-    v[..K].copy_from_slice(&priors);
-    for k in 0..K {
-        let t = 0.25 + 0.5 * k as f32;
-        let base = K + k * 20;
-        let mean = [
-            t,
-            0.3 * k as f32,
-            0.2 + 0.1 * k as f32,
-            -1.2 + 0.15 * k as f32,
-        ];
-        v[base..base + 4].copy_from_slice(&mean);
-        let c = [
-            [0.04, 0.01, 0.004, -0.003],
-            [0.01, 0.01, 0.001, 0.0],
-            [0.004, 0.001, 0.005, 0.0005],
-            [-0.003, 0.0, 0.0005, 0.004],
-        ];
-        for r in 0..4 {
-            v[base + 4 + 4 * r..base + 8 + 4 * r].copy_from_slice(&c[r]);
-        }
-    }
-    model::encode(&h, v, buf)
+    let priors = [0.25f32; K];
+    let cov = [
+        [0.04, 0.01, 0.004, -0.003],
+        [0.01, 0.01, 0.001, 0.0],
+        [0.004, 0.001, 0.005, 0.0005],
+        [-0.003, 0.0, 0.0005, 0.004],
+    ];
+    let components = (0..K).flat_map(move |k| {
+        let k = k as f32;
+        let mean = [0.25 + 0.5 * k, 0.3 * k, 0.2 + 0.1 * k, -1.2 + 0.15 * k];
+        mean.into_iter().chain(cov.into_iter().flatten())
+    });
+    model::encode(&h, priors.into_iter().chain(components), buf)
 }
 
 /// Run the controller for `cycles` cycles on the loopback bus with the fixed model, 3 s execution,
@@ -60,7 +49,7 @@ pub fn run(cycles: u32, mut f: impl FnMut(&StepReport)) -> bool {
     let Ok(n) = fixed_model(&mut buf) else {
         return false;
     };
-    let Ok(gmr) = ControllerGmr::<O>::from_bytes(&buf[..n]) else {
+    let Ok(gmr) = ControllerGmr::<O>::from_bytes(buf.get(..n).unwrap_or(&[])) else {
         return false;
     };
     let cfg = Config::<O>::new(3.0);

@@ -23,6 +23,16 @@
 
 #![no_std]
 #![forbid(unsafe_code)]
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::indexing_slicing,
+        clippy::arithmetic_side_effects,
+        clippy::panic,
+        clippy::expect_used,
+        clippy::unwrap_used
+    )
+)]
 
 use serde::{Deserialize, Serialize};
 
@@ -55,8 +65,15 @@ pub struct Header {
 impl Header {
     /// Number of f32 values after the header.
     pub const fn value_count(&self) -> usize {
-        let (k, d) = (self.k as usize, self.i as usize + self.o as usize);
-        k + k * (d + d * d)
+        // at most 255 (510 + 510^2): no overflow on 32-bit targets; saturating all the same
+        let k = self.k as usize;
+        let d = (self.i as usize).saturating_add(self.o as usize);
+        k.saturating_add(k.saturating_mul(d.saturating_add(d.saturating_mul(d))))
+    }
+
+    /// Bytes of the values after the header.
+    const fn values_len(&self) -> usize {
+        self.value_count().saturating_mul(4)
     }
 }
 
@@ -174,7 +191,18 @@ pub fn encoded_len(h: &Header) -> usize {
     let head = postcard::to_slice(h, &mut buf)
         .map(|s| s.len())
         .unwrap_or(32);
-    head + 4 * h.value_count() + 4
+    head.saturating_add(h.values_len()).saturating_add(4)
+}
+
+/// The 4 bytes at `at` of `buf`, if there are 4.
+fn word(buf: &[u8], at: usize) -> Option<[u8; 4]> {
+    let b = buf.get(at..at.checked_add(4)?)?;
+    Some([*b.first()?, *b.get(1)?, *b.get(2)?, *b.get(3)?])
+}
+
+/// The 4 bytes at `at` of `buf` to write, if there is room.
+fn word_mut(buf: &mut [u8], at: usize) -> Option<&mut [u8]> {
+    buf.get_mut(at..at.checked_add(4)?)
 }
 
 /// Write a model file into `out`: the header, then `values` (exactly `h.value_count()` of them, in the
@@ -187,30 +215,33 @@ pub fn encode(
     let mut n = postcard::to_slice(h, out)
         .map_err(|_| ModelError::BufferTooSmall)?
         .len();
-    let mut count = 0;
+    let mut count = 0usize;
     for v in values {
-        let dst = out.get_mut(n..n + 4).ok_or(ModelError::BufferTooSmall)?;
+        let dst = word_mut(out, n).ok_or(ModelError::BufferTooSmall)?;
         dst.copy_from_slice(&v.to_le_bytes());
-        n += 4;
-        count += 1;
+        n = n.saturating_add(4);
+        count = count.saturating_add(1);
     }
     if count != h.value_count() {
         return Err(ModelError::Length);
     }
-    let crc = CRC32.checksum(&out[..n]);
-    out.get_mut(n..n + 4)
+    let crc = CRC32.checksum(out.get(..n).ok_or(ModelError::BufferTooSmall)?);
+    word_mut(out, n)
         .ok_or(ModelError::BufferTooSmall)?
         .copy_from_slice(&crc.to_le_bytes());
-    Ok(n + 4)
+    Ok(n.saturating_add(4))
 }
 
 /// Check length, checksum, magic and version; return the header and the value bytes.
 pub fn parse(bytes: &[u8]) -> Result<(Header, &[u8]), ModelError> {
+    let too_short = ModelError::TooShort { len: bytes.len() };
     if bytes.len() < 8 {
-        return Err(ModelError::TooShort { len: bytes.len() });
+        return Err(too_short);
     }
-    let (content, tail) = bytes.split_at(bytes.len() - 4);
-    let stored = u32::from_le_bytes([tail[0], tail[1], tail[2], tail[3]]);
+    let (content, tail) = bytes
+        .split_at_checked(bytes.len().saturating_sub(4))
+        .ok_or(too_short)?;
+    let stored = u32::from_le_bytes(word(tail, 0).ok_or(too_short)?);
     let computed = CRC32.checksum(content);
     if stored != computed {
         return Err(ModelError::Checksum { stored, computed });
@@ -223,7 +254,7 @@ pub fn parse(bytes: &[u8]) -> Result<(Header, &[u8]), ModelError> {
     if h.version != VERSION {
         return Err(ModelError::Version { found: h.version });
     }
-    if rest.len() != 4 * h.value_count() {
+    if rest.len() != h.values_len() {
         return Err(ModelError::Length);
     }
     if !h.t0.is_finite() || !h.t1.is_finite() {
@@ -237,10 +268,8 @@ pub fn parse(bytes: &[u8]) -> Result<(Header, &[u8]), ModelError> {
 
 /// The `index`-th f32 of the value bytes, checked finite (callers check the length first).
 pub fn value(values: &[u8], index: usize) -> Result<f32, ModelError> {
-    let b = values
-        .get(4 * index..4 * index + 4)
-        .ok_or(ModelError::Length)?;
-    let v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+    let at = index.checked_mul(4).ok_or(ModelError::Length)?;
+    let v = f32::from_le_bytes(word(values, at).ok_or(ModelError::Length)?);
     if v.is_finite() {
         Ok(v)
     } else {

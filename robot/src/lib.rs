@@ -16,6 +16,16 @@
 //! `#![no_std]`, no dependencies.
 #![no_std]
 #![forbid(unsafe_code)]
+#![cfg_attr(
+    not(test),
+    deny(
+        clippy::indexing_slicing,
+        clippy::arithmetic_side_effects,
+        clippy::panic,
+        clippy::expect_used,
+        clippy::unwrap_used
+    )
+)]
 
 /// Number of axes.
 pub const AXIS_COUNT: usize = 6;
@@ -161,6 +171,8 @@ impl AxisSpec {
     }
 }
 
+// evaluated at compile time: an index out of bounds or an overflow here fails the build, not a run
+#[allow(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
 const fn table_i() -> [AxisLimits; AXIS_COUNT] {
     let mut t = [AxisLimits {
         lower: 0.0,
