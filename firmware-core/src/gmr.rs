@@ -63,8 +63,6 @@ struct Term<const I: usize> {
     logp: f32,
     /// `x - mu_x,k`.
     diff: SVector<f32, I>,
-    /// Infinity-norm distance to the component's input mean.
-    dist: f32,
 }
 
 /// A loaded GMR model with room for `N` components.
@@ -249,13 +247,11 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         let mut terms = [Term {
             logp: f32::NEG_INFINITY,
             diff: SVector::zeros(),
-            dist: f32::INFINITY,
         }; N];
         for (t, c) in terms.iter_mut().zip(self.used()) {
             t.diff = x - c.mu_x;
             let z = c.l_xx.solve_lower_triangular(&t.diff).unwrap_or(t.diff);
             let m = z.norm_squared();
-            t.dist = t.diff.amax();
             t.logp = c.log_prior + c.log_norm - 0.5 * m;
         }
         Ok(terms)
@@ -263,14 +259,15 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
 
     /// Evaluate the conditional mean and responsibilities at `x`.
     pub fn eval(&self, x: &SVector<f32, I>) -> Result<GmrOutput<N, O>, GmrError> {
-        self.eval_inner(x).map(|(o, _)| o)
+        self.eval_into(x, None)
     }
 
-    /// The output and each component's conditional mean `m_k`.
-    fn eval_inner(
+    /// The output; each component's conditional mean `m_k` into `ms` when given.
+    fn eval_into(
         &self,
         x: &SVector<f32, I>,
-    ) -> Result<(GmrOutput<N, O>, [SVector<f32, O>; N]), GmrError> {
+        mut ms: Option<&mut [SVector<f32, O>; N]>,
+    ) -> Result<GmrOutput<N, O>, GmrError> {
         let terms = self.terms(x)?;
         let used = self.used();
         let max = terms
@@ -279,7 +276,6 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             .map(|t| t.logp)
             .fold(f32::NEG_INFINITY, f32::max);
         let mut beta = [0.0f32; N];
-        let mut m = [SVector::<f32, O>::zeros(); N];
         if max.is_finite() {
             let mut sum = 0.0;
             for (b, t) in beta.iter_mut().zip(&terms).take(used.len()) {
@@ -288,10 +284,13 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             }
             // sum >= 1 (the max term is exp(0))
             let mut mean = SVector::<f32, O>::zeros();
-            for (((b, mk), t), c) in beta.iter_mut().zip(m.iter_mut()).zip(&terms).zip(used) {
+            for (k, ((b, t), c)) in beta.iter_mut().zip(&terms).zip(used).enumerate() {
                 *b /= sum;
-                *mk = c.mu_y + c.a * t.diff;
-                mean += *mk * *b;
+                let mk = c.mu_y + c.a * t.diff;
+                mean += mk * *b;
+                if let Some(slot) = ms.as_deref_mut().and_then(|ms| ms.get_mut(k)) {
+                    *slot = mk;
+                }
             }
             let log_density = max + libm::logf(sum);
             if mean.iter().all(|v| v.is_finite()) {
@@ -301,11 +300,12 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                     in_distribution: log_density >= self.ood_log_density,
                     beta,
                 };
-                return Ok((out, m));
+                return Ok(out);
             }
         }
         // Every log p_k underflowed (or the regression term overflowed): the nearest component's
         // output mean, flagged. The nearest is by largest finite log p, else by infinity-norm distance.
+        let dist = |t: &Term<I>| t.diff.amax();
         let mut best = 0;
         let mut best_term = terms.first().copied();
         for (k, (t, c)) in terms.iter().zip(used).enumerate().skip(1) {
@@ -313,7 +313,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 if max.is_finite() {
                     t.logp > b.logp
                 } else {
-                    t.dist < b.dist
+                    dist(t) < dist(&b)
                 }
             });
             if better && c.log_prior.is_finite() {
@@ -326,18 +326,17 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             *b = 1.0;
         }
         let mean = used.get(best).map_or_else(SVector::zeros, |c| c.mu_y);
-        for (mk, c) in m.iter_mut().zip(used) {
-            mk.copy_from(&c.mu_y);
+        if let Some(ms) = ms {
+            for (mk, c) in ms.iter_mut().zip(used) {
+                mk.copy_from(&c.mu_y);
+            }
         }
-        Ok((
-            GmrOutput {
-                mean,
-                log_density: f32::NEG_INFINITY,
-                in_distribution: false,
-                beta,
-            },
-            m,
-        ))
+        Ok(GmrOutput {
+            mean,
+            log_density: f32::NEG_INFINITY,
+            in_distribution: false,
+            beta,
+        })
     }
 
     /// Evaluate the mean and both conditional covariances at `x`.
@@ -345,7 +344,8 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         &self,
         x: &SVector<f32, I>,
     ) -> Result<(GmrOutput<N, O>, GmrCovariance<O>), GmrError> {
-        let (out, m) = self.eval_inner(x)?;
+        let mut m = [SVector::<f32, O>::zeros(); N];
+        let out = self.eval_into(x, Some(&mut m))?;
         let mut exact = SMatrix::<f32, O, O>::zeros();
         let mut eq11 = SMatrix::<f32, O, O>::zeros();
         for ((b, mk), c) in out.beta.iter().zip(&m).zip(self.used()) {
