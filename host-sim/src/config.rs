@@ -297,6 +297,40 @@ mod tests {
     use super::*;
 
     #[test]
+    fn when_values_would_fault_or_panic_the_run_expect_validation_to_name_them() {
+        let refused = |f: &dyn Fn(&mut Settings), key: &str| {
+            let mut s = Settings::default();
+            f(&mut s);
+            let e = s.validate("t.toml").expect_err(key).to_string();
+            assert!(e.contains(key) && e.contains("t.toml"), "{key}: {e}");
+        };
+        refused(
+            &|s| s.drive.initial_pose_deg[0] = f64::NAN,
+            "initial_pose_deg[0]",
+        );
+        refused(
+            &|s| s.drive.initial_pose_deg[2] = 10.0,
+            "initial_pose_deg[2]",
+        );
+        refused(
+            &|s| s.drive.initial_pose_deg[5] = f64::INFINITY,
+            "initial_pose_deg[5]",
+        );
+        refused(&|s| s.drive.watchdog_periods = 0, "watchdog_periods");
+        refused(
+            &|s| s.control.feedback_timeout_cycles = 0,
+            "feedback_timeout_cycles",
+        );
+        refused(&|s| s.bus.period_us = 0, "period_us");
+        assert!(Settings::default().validate("t.toml").is_ok());
+        // the controller and drive built from settings share one period
+        let mut s = Settings::default();
+        s.bus.period_us = 2000;
+        assert_eq!(s.drive_config().dt, 0.002);
+        assert_eq!(s.controller_config().dt, 0.002);
+    }
+
+    #[test]
     fn when_file_is_partial_expect_defaults_for_the_rest() {
         let s: Settings = toml::from_str("[drive]\nbandwidth_hz = 30.0\n").expect("parse");
         assert_eq!(s.drive.bandwidth_hz, 30.0);

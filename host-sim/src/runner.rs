@@ -530,3 +530,128 @@ impl embedded_hal::digital::InputPin for FileEstop {
         Ok(self.0.exists())
     }
 }
+
+/// When [`record`] stops.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RecordUntil {
+    /// After this long in all.
+    pub duration: Option<Duration>,
+    /// After this long without a frame.
+    pub idle: Option<Duration>,
+}
+
+/// What [`record`] did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RecordRun {
+    /// Frames written.
+    pub frames: u64,
+    /// The socket's receive buffer, bytes (what a burst can queue before the kernel drops frames).
+    pub receive_buffer: usize,
+    /// Whether the timestamps are the kernel's (arrival at the socket) rather than read time.
+    pub kernel_timestamps: bool,
+}
+
+/// Receive buffer a recorder asks for: room for tens of thousands of queued frames.
+const RECORD_RCVBUF: usize = 32 << 20;
+
+/// Record every frame on `iface` (data, remote, error; standard and extended identifiers) into
+/// `trace` until `until`. Reads block in the kernel (no polling gaps), the receive buffer is enlarged
+/// (beyond `rmem_max` when running as root), and each frame carries the kernel's arrival timestamp
+/// where the socket provides one.
+pub fn record(
+    iface: &str,
+    trace: &mut TraceWriter,
+    until: RecordUntil,
+) -> Result<RecordRun, RunError> {
+    use smart5_trace::candump::AnyFrame;
+    use socketcan::SocketOptions;
+    let err = |source: std::io::Error| RunError::Socket {
+        iface: iface.to_string(),
+        source,
+    };
+    let sock = open_iface(iface)?;
+    sock.set_nonblocking(false).map_err(err)?;
+    let _ = sock.set_error_filter_accept_all();
+    let raw = sock.as_raw_socket();
+    // SO_RCVBUFFORCE (root) lifts rmem_max; without it the kernel caps SO_RCVBUF there
+    if sock
+        .set_socket_option_int(
+            libc::SOL_SOCKET,
+            libc::SO_RCVBUFFORCE,
+            RECORD_RCVBUF as libc::c_int,
+        )
+        .is_err()
+    {
+        let _ = raw.set_recv_buffer_size(RECORD_RCVBUF);
+    }
+    let receive_buffer = raw.recv_buffer_size().unwrap_or(0);
+    let kernel_timestamps = sock.set_recv_timestamp(true).is_ok();
+    // wake at least this often to check the stop conditions
+    sock.set_read_timeout(Duration::from_millis(50))
+        .map_err(err)?;
+    let start = Instant::now();
+    let mut last_rx = Instant::now();
+    let mut since_flush = 0u32;
+    loop {
+        let got = if kernel_timestamps {
+            sock.read_frame_with_timestamp().map(|(f, t)| (f, Some(t)))
+        } else {
+            sock.read_frame().map(|f| (f, None))
+        };
+        match got {
+            Ok((fr, stamp)) => {
+                last_rx = Instant::now();
+                let at = stamp.unwrap_or_else(std::time::SystemTime::now);
+                let t_us = at
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .unwrap_or_default()
+                    .as_micros() as u64;
+                let any = match &fr {
+                    CanFrame::Error(_) => AnyFrame::Error {
+                        class: fr.raw_id() & 0x1FFF_FFFF,
+                        data: fr.data(),
+                    },
+                    _ if fr.is_remote_frame() => AnyFrame::Remote {
+                        id: fr.raw_id(),
+                        extended: fr.is_extended(),
+                        dlc: fr.dlc() as u8,
+                    },
+                    _ => AnyFrame::Data {
+                        id: fr.raw_id(),
+                        extended: fr.is_extended(),
+                        data: fr.data(),
+                    },
+                };
+                trace.record_any(t_us, any)?;
+                since_flush += 1;
+                // flushed every 64 frames: a crash or Ctrl-C loses at most that many
+                if since_flush >= 64 {
+                    trace.flush()?;
+                    since_flush = 0;
+                }
+            }
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                trace.flush()?;
+                since_flush = 0;
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(err(e)),
+        }
+        if until.duration.is_some_and(|d| start.elapsed() > d)
+            || until.idle.is_some_and(|d| last_rx.elapsed() > d)
+        {
+            break;
+        }
+    }
+    trace.flush()?;
+    Ok(RecordRun {
+        frames: trace.frames,
+        receive_buffer,
+        kernel_timestamps,
+    })
+}

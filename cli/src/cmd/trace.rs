@@ -2,11 +2,11 @@
 
 use super::BusArgs;
 use crate::plot::{self, Panel};
-use smart5_trace::candump::format_line;
+use smart5_trace::candump::TraceWriter;
 use smart5_trace::inspect::{self, Trace};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// `smart5 trace ...`.
 #[derive(clap::Subcommand)]
@@ -250,76 +250,29 @@ pub fn trace_cmd(c: TraceCmd) -> Result<(), String> {
 
 /// `smart5 record`: every frame on the interface, flushed as it comes.
 pub fn record_cmd(a: RecordArgs) -> Result<(), String> {
-    use socketcan::{CanFrame, EmbeddedFrame, Frame, Socket, SocketOptions};
     let s = a.bus.settings()?;
-    let sock = host_sim::runner::open_iface(&s.bus.iface).map_err(|e| e.to_string())?;
-    let _ = sock.set_error_filter_accept_all();
-    let sock = sock;
     if let Some(d) = a.out.parent() {
         std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
     }
-    let f = std::fs::File::create(&a.out)
+    let mut trace = TraceWriter::create(&a.out, &s.bus.iface)
         .map_err(|e| format!("cannot write {}: {e}", a.out.display()))?;
-    let mut w = std::io::BufWriter::new(f);
-    let start = Instant::now();
-    let epoch = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or_default();
-    let mut last_rx = Instant::now();
-    let mut n = 0u64;
+    let until = host_sim::runner::RecordUntil {
+        duration: a.duration.map(Duration::from_secs_f64),
+        idle: (a.idle_exit > 0.0).then(|| Duration::from_secs_f64(a.idle_exit)),
+    };
     eprintln!("smart5 record: {} -> {}", s.bus.iface, a.out.display());
-    loop {
-        match sock.read_frame() {
-            Ok(fr) => {
-                last_rx = Instant::now();
-                let t = (epoch + start.elapsed()).as_micros() as u64;
-                let line = match &fr {
-                    CanFrame::Data(_) | CanFrame::Remote(_)
-                        if !fr.is_extended() && !fr.is_remote_frame() =>
-                    {
-                        match can_protocol::RawFrame::new(fr.raw_id() as u16, fr.data()) {
-                            Some(r) => format_line(t, &s.bus.iface, &r),
-                            None => continue,
-                        }
-                    }
-                    _ => {
-                        // extended, remote and error frames in candump's spelling
-                        let id = if matches!(fr, CanFrame::Error(_)) {
-                            0x2000_0000 | fr.raw_id()
-                        } else {
-                            fr.raw_id()
-                        };
-                        let data: String = fr.data().iter().map(|b| format!("{b:02X}")).collect();
-                        let r = if fr.is_remote_frame() { "R" } else { "" };
-                        format!(
-                            "({}.{:06}) {} {id:08X}#{r}{data}",
-                            t / 1_000_000,
-                            t % 1_000_000,
-                            s.bus.iface
-                        )
-                    }
-                };
-                writeln!(w, "{line}").map_err(|e| e.to_string())?;
-                n += 1;
-                // flushed every 64 frames: a crash or Ctrl-C loses at most that many
-                if n.is_multiple_of(64) {
-                    w.flush().map_err(|e| e.to_string())?;
-                }
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
-                w.flush().map_err(|e| e.to_string())?;
-                std::thread::sleep(Duration::from_micros(100));
-            }
-            Err(e) => return Err(format!("{}: {e}", s.bus.iface)),
+    let run =
+        host_sim::runner::record(&s.bus.iface, &mut trace, until).map_err(|e| e.to_string())?;
+    println!(
+        "record: {} frames in {} (receive buffer {} KiB, {} timestamps)",
+        run.frames,
+        a.out.display(),
+        run.receive_buffer / 1024,
+        if run.kernel_timestamps {
+            "kernel"
+        } else {
+            "user-space"
         }
-        if a.duration
-            .is_some_and(|d| start.elapsed().as_secs_f64() > d)
-            || (a.idle_exit > 0.0 && last_rx.elapsed().as_secs_f64() > a.idle_exit)
-        {
-            break;
-        }
-    }
-    w.flush().map_err(|e| e.to_string())?;
-    println!("record: {n} frames in {}", a.out.display());
+    );
     Ok(())
 }
