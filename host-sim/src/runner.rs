@@ -554,16 +554,84 @@ pub struct RecordRun {
 /// Receive buffer a recorder asks for: room for tens of thousands of queued frames.
 const RECORD_RCVBUF: usize = 32 << 20;
 
+/// Frames are written in the order of their kernel timestamps, held back this long: on vcan with
+/// several CPUs a frame's delivery to one socket can overtake an earlier frame's (each receiver is
+/// served in the sender's context), so a socket's queue order is not the bus order; the timestamp,
+/// taken once per frame, is.
+const REORDER_WINDOW_US: u64 = 100_000;
+
+/// One received frame, owned, waiting in the reorder window.
+#[derive(Clone, Copy)]
+struct Held {
+    t_us: u64,
+    kind: u8,
+    id: u32,
+    extended: bool,
+    len: u8,
+    data: [u8; 8],
+}
+
+impl Held {
+    const DATA: u8 = 0;
+    const REMOTE: u8 = 1;
+    const ERROR: u8 = 2;
+
+    fn of(fr: &CanFrame, t_us: u64) -> Self {
+        let mut data = [0u8; 8];
+        let n = fr.data().len().min(8);
+        data[..n].copy_from_slice(&fr.data()[..n]);
+        let kind = match fr {
+            CanFrame::Error(_) => Self::ERROR,
+            _ if fr.is_remote_frame() => Self::REMOTE,
+            _ => Self::DATA,
+        };
+        Self {
+            t_us,
+            kind,
+            id: fr.raw_id(),
+            extended: fr.is_extended(),
+            len: if kind == Self::REMOTE {
+                fr.dlc() as u8
+            } else {
+                n as u8
+            },
+            data,
+        }
+    }
+
+    fn write(&self, trace: &mut TraceWriter) -> std::io::Result<()> {
+        use smart5_trace::candump::AnyFrame;
+        let data = &self.data[..usize::from(self.len.min(8))];
+        let any = match self.kind {
+            Self::ERROR => AnyFrame::Error {
+                class: self.id & 0x1FFF_FFFF,
+                data,
+            },
+            Self::REMOTE => AnyFrame::Remote {
+                id: self.id,
+                extended: self.extended,
+                dlc: self.len,
+            },
+            _ => AnyFrame::Data {
+                id: self.id,
+                extended: self.extended,
+                data,
+            },
+        };
+        trace.record_any(self.t_us, any)
+    }
+}
+
 /// Record every frame on `iface` (data, remote, error; standard and extended identifiers) into
 /// `trace` until `until`. Reads block in the kernel (no polling gaps), the receive buffer is enlarged
 /// (beyond `rmem_max` when running as root), and each frame carries the kernel's arrival timestamp
-/// where the socket provides one.
+/// where the socket provides one; frames are then written in timestamp order (see
+/// [`REORDER_WINDOW_US`]).
 pub fn record(
     iface: &str,
     trace: &mut TraceWriter,
     until: RecordUntil,
 ) -> Result<RecordRun, RunError> {
-    use smart5_trace::candump::AnyFrame;
     use socketcan::SocketOptions;
     let err = |source: std::io::Error| RunError::Socket {
         iface: iface.to_string(),
@@ -591,7 +659,20 @@ pub fn record(
         .map_err(err)?;
     let start = Instant::now();
     let mut last_rx = Instant::now();
-    let mut since_flush = 0u32;
+    let mut held: VecDeque<Held> = VecDeque::new();
+    let emit_older_than = |held: &mut VecDeque<Held>,
+                           trace: &mut TraceWriter,
+                           limit: Option<u64>|
+     -> std::io::Result<()> {
+        while let Some(h) = held.front() {
+            if limit.is_some_and(|l| h.t_us >= l) {
+                break;
+            }
+            h.write(trace)?;
+            held.pop_front();
+        }
+        trace.flush()
+    };
     loop {
         let got = if kernel_timestamps {
             sock.read_frame_with_timestamp().map(|(f, t)| (f, Some(t)))
@@ -606,28 +687,22 @@ pub fn record(
                     .duration_since(std::time::UNIX_EPOCH)
                     .unwrap_or_default()
                     .as_micros() as u64;
-                let any = match &fr {
-                    CanFrame::Error(_) => AnyFrame::Error {
-                        class: fr.raw_id() & 0x1FFF_FFFF,
-                        data: fr.data(),
-                    },
-                    _ if fr.is_remote_frame() => AnyFrame::Remote {
-                        id: fr.raw_id(),
-                        extended: fr.is_extended(),
-                        dlc: fr.dlc() as u8,
-                    },
-                    _ => AnyFrame::Data {
-                        id: fr.raw_id(),
-                        extended: fr.is_extended(),
-                        data: fr.data(),
-                    },
-                };
-                trace.record_any(t_us, any)?;
-                since_flush += 1;
-                // flushed every 64 frames: a crash or Ctrl-C loses at most that many
-                if since_flush >= 64 {
-                    trace.flush()?;
-                    since_flush = 0;
+                // insert in timestamp order (stable: equal times keep their arrival order)
+                let pos = held
+                    .iter()
+                    .rposition(|h| h.t_us <= t_us)
+                    .map_or(0, |p| p + 1);
+                held.insert(pos, Held::of(&fr, t_us));
+                let newest = held.back().map_or(t_us, |h| h.t_us);
+                if held
+                    .front()
+                    .is_some_and(|h| h.t_us.saturating_add(REORDER_WINDOW_US) < newest)
+                {
+                    emit_older_than(
+                        &mut held,
+                        trace,
+                        Some(newest.saturating_sub(REORDER_WINDOW_US)),
+                    )?;
                 }
             }
             Err(e)
@@ -636,8 +711,8 @@ pub fn record(
                     std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
                 ) =>
             {
-                trace.flush()?;
-                since_flush = 0;
+                // 50 ms of silence: everything held is older than anything still to come
+                emit_older_than(&mut held, trace, None)?;
             }
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
             Err(e) => return Err(err(e)),
@@ -648,7 +723,7 @@ pub fn record(
             break;
         }
     }
-    trace.flush()?;
+    emit_older_than(&mut held, trace, None)?;
     Ok(RecordRun {
         frames: trace.frames,
         receive_buffer,
