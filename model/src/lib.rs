@@ -23,16 +23,8 @@
 
 #![no_std]
 #![forbid(unsafe_code)]
-#![cfg_attr(
-    not(test),
-    deny(
-        clippy::indexing_slicing,
-        clippy::arithmetic_side_effects,
-        clippy::panic,
-        clippy::expect_used,
-        clippy::unwrap_used
-    )
-)]
+#![deny(clippy::indexing_slicing, clippy::arithmetic_side_effects, clippy::panic)]
+#![deny(clippy::expect_used, clippy::unwrap_used)]
 
 use serde::{Deserialize, Serialize};
 
