@@ -7,13 +7,21 @@
 //! Each cycle, per axis, from the previous setpoint `q` and velocity `v` (both the limiter's own):
 //!
 //! ```text
-//! v_des   = sign(e) a (sqrt(dt^2 + 2 |e| / a) - dt),  e = q_des - q   (arrive at rest, no overshoot)
+//! e       = q_des - q,  v_req = e / dt                the step that lands on the target
 //! v_brake = a (sqrt(dt^2 + 2 (bound - q) / a) - dt)   fastest speed toward a bound from which a stop
 //!                                                     at deceleration a still ends at the bound:
 //!                                                     v dt + v^2 / (2a) <= bound - q
 //! window  = [max(-v_max, v - a dt, -v_brake_lower), min(v_max, v + a dt, v_brake_upper)]
-//! v'      = clamp(v_des, window);  q' = clamp(q + v' dt, lower, upper)
+//! v'      = v_req                                     if v_req is in the window: q' = q_des exactly
+//!         = clamp(sign(e) min(|v_req|, a (sqrt(dt^2 + 2 |e| / a) - dt)), window)   otherwise
+//!                                                     (toward the target as fast as a stop exactly
+//!                                                     there allows: no overshoot, no oscillation)
+//! q'      = clamp(q + v' dt, lower, upper)
 //! ```
+//!
+//! So a feasible stream of targets passes unchanged (no lag behind a moving target), and a target
+//! out of reach is approached at the limits and reached at rest; any cycle whose setpoint is not the
+//! target carries the flag of the limit that shaped it.
 //!
 //! Range and speed are hard limits; the acceleration window is dropped only if it and the braking
 //! window do not intersect (it never is when the limiter is the only source of setpoints).
@@ -138,14 +146,8 @@ impl<const N: usize> Limiter<N> {
             } else {
                 wanted
             };
-            // approach the target as fast as a stop at a_max exactly there allows: no overshoot, no
-            // bang-bang oscillation around a target that holds still
             let dist = target - q;
-            let v_des = if dist >= 0.0 {
-                braking_speed(&l, dist, dt)
-            } else {
-                -braking_speed(&l, -dist, dt)
-            };
+            let v_req = dist / dt;
             let up_brake = braking_speed(&l, l.upper - q, dt);
             let down_brake = braking_speed(&l, q - l.lower, dt);
             let (acc_lo, acc_hi) = (v - l.a_max * dt, v + l.a_max * dt);
@@ -157,7 +159,26 @@ impl<const N: usize> Limiter<N> {
                 lo = hard_lo;
                 hi = hard_hi;
             }
-            let mut v_new = v_des;
+            if v_req >= lo && v_req <= hi {
+                // reachable this cycle within every limit: the target itself
+                *v_out = v_req;
+                *q_out = target;
+                *act = Active(flags);
+                continue;
+            }
+            // out of reach: toward it as fast as a stop at a_max exactly there allows (no overshoot,
+            // no bang-bang oscillation around a target that holds still)
+            let toward = if dist >= 0.0 {
+                braking_speed(&l, dist, dt)
+            } else {
+                -braking_speed(&l, -dist, dt)
+            };
+            let mut v_new = if libm::fabsf(toward) < libm::fabsf(v_req) {
+                flags |= Active::ACCELERATION;
+                toward
+            } else {
+                v_req
+            };
             if v_new > hi {
                 v_new = hi;
                 flags |= if hi == l.v_max {

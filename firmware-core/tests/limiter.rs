@@ -96,3 +96,49 @@ fn when_limits_invalid_expect_bad_start() {
     };
     assert!(Limiter::new(lim, [0.0; 6]).is_err());
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(2_000))]
+
+    /// A stream of targets that is itself within every limit (half the speed, 90 % of the
+    /// acceleration, clear of the bounds' braking zones) passes the limiter unchanged and unflagged:
+    /// the limiter adds no lag to a feasible path.
+    #[test]
+    fn feasible_targets_pass_unchanged_and_unflagged(
+        axis in 0usize..6,
+        accels in proptest::collection::vec(-0.9f32..0.9, 300),
+    ) {
+        let dt = 0.001;
+        let l0 = TABLE_I[axis];
+        let q0: [f32; 6] = core::array::from_fn(|j| 0.5 * (TABLE_I[j].lower + TABLE_I[j].upper));
+        let mut l = Limiter::new(TABLE_I, q0).expect("start");
+        let (mut p, mut v) = (q0[axis], 0.0f32);
+        for (n, u) in accels.iter().enumerate() {
+            v = (v + u * l0.a_max * dt).clamp(-0.5 * l0.v_max, 0.5 * l0.v_max);
+            p += v * dt;
+            let mut d = q0;
+            d[axis] = p;
+            let (q, active) = l.step(&d, dt).expect("step");
+            prop_assert_eq!(q[axis], p, "cycle {}", n);
+            prop_assert!(!active[axis].any(), "cycle {}: {:?}", n, active[axis]);
+        }
+    }
+}
+
+#[test]
+fn when_target_ramps_within_limits_expect_no_lag() {
+    // up to 1 rad/s at half the acceleration limit on axis 1 (2.44 rad/s, 4.89 rad/s^2): before, the
+    // limiter trailed such a ramp by v^2 / 2a = 0.10 rad without flagging anything
+    let l0 = TABLE_I[0];
+    let mut l = Limiter::new([l0], [0.0]).expect("start");
+    let dt = 0.001;
+    let (mut d, mut worst) = (0.0f32, 0.0f32);
+    for n in 0..3000 {
+        let v = (0.5 * l0.a_max * n as f32 * dt).min(1.0);
+        d += v * dt;
+        let (q, a) = l.step(&[d], dt).expect("step");
+        worst = worst.max((q[0] - d).abs());
+        assert!(!a[0].any(), "cycle {n}: {:?}", a[0]);
+    }
+    assert!(worst == 0.0, "largest lag {worst} rad");
+}

@@ -558,7 +558,7 @@ const RECORD_RCVBUF: usize = 32 << 20;
 /// several CPUs a frame's delivery to one socket can overtake an earlier frame's (each receiver is
 /// served in the sender's context), so a socket's queue order is not the bus order; the timestamp,
 /// taken once per frame, is.
-const REORDER_WINDOW_US: u64 = 100_000;
+pub const REORDER_WINDOW_US: u64 = 100_000;
 
 /// One received frame, owned, waiting in the reorder window.
 #[derive(Clone, Copy)]
