@@ -40,8 +40,8 @@
 //! `cargo run -p can-protocol --example budget` for the table, CAN FD included.
 #![no_std]
 #![forbid(unsafe_code)]
-#![deny(clippy::indexing_slicing, clippy::arithmetic_side_effects, clippy::panic)]
-#![deny(clippy::expect_used, clippy::unwrap_used)]
+#![deny(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
+#![deny(clippy::panic, clippy::expect_used, clippy::unwrap_used)]
 
 pub mod budget;
 pub mod e2e;

@@ -14,8 +14,8 @@
 //! are allowed in `clippy.toml`).
 #![no_std]
 #![forbid(unsafe_code)]
-#![deny(clippy::indexing_slicing, clippy::arithmetic_side_effects, clippy::panic)]
-#![deny(clippy::expect_used, clippy::unwrap_used)]
+#![deny(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
+#![deny(clippy::panic, clippy::expect_used, clippy::unwrap_used)]
 
 pub mod controller;
 pub mod gmr;

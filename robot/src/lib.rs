@@ -16,8 +16,8 @@
 //! `#![no_std]`, no dependencies.
 #![no_std]
 #![forbid(unsafe_code)]
-#![deny(clippy::indexing_slicing, clippy::arithmetic_side_effects, clippy::panic)]
-#![deny(clippy::expect_used, clippy::unwrap_used)]
+#![deny(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
+#![deny(clippy::panic, clippy::expect_used, clippy::unwrap_used)]
 
 /// Number of axes.
 pub const AXIS_COUNT: usize = 6;
