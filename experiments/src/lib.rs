@@ -79,8 +79,11 @@ pub fn reproduce(
     for (h, v) in cfg.hold[3..].iter_mut().zip(task::HELD_AXES) {
         *h = v as f32;
     }
-    // the trajectory, then 0.8 s to settle
-    let cycles = ((duration + 0.8) / cfg.dt).ceil() as u32;
+    // until 0.8 s after the trajectory's end (its clock may slow where the limits need it)
+    let length = runner::RunLength {
+        max_cycles: ((20.0 * duration + 30.0) / cfg.dt).ceil() as u32,
+        after_end: (0.8 / cfg.dt).ceil() as u32,
+    };
     let mut path = Vec::new();
     let mut on_step = |r: &firmware_core::StepReport, d: &Drive| {
         if r.cycle.is_multiple_of(10) {
@@ -90,7 +93,7 @@ pub fn reproduce(
     };
     let mut ctl = firmware_core::Controller::<3>::from_model(model, cfg)?;
     let summary =
-        runner::run_in_process(&mut ctl, &mut drive, cycles, 1_000_000, None, &mut on_step)?;
+        runner::run_in_process(&mut ctl, &mut drive, length, 1_000_000, None, &mut on_step)?;
     let q = drive.position();
     Ok(Reproduction {
         flange: task::flange(robot, [q[0], q[1], q[2]]),

@@ -4,6 +4,7 @@
 use crate::ControllerGmr;
 use crate::limits::{Active, AxisLimits, Limiter, TABLE_I};
 use crate::model::ModelError;
+use crate::timing::{Player, Stage};
 use can_protocol::e2e::{AliveCounters, Checker};
 use can_protocol::message::{AXES, Command, DriveState, NmtState, Position};
 use can_protocol::{Message, NodeIds, RawFrame, RxKind};
@@ -23,7 +24,8 @@ pub struct Config<const O: usize> {
     pub ids: NodeIds,
     /// Control period, s.
     pub dt: f32,
-    /// Execution duration, s: the model's time span is scaled to it.
+    /// Execution duration at full speed, s: the model's time span is scaled to it (0: the model's
+    /// own span). Where the limits need it the trajectory's clock slows, so a run can take longer.
     pub duration: f32,
     /// Model output `o` drives axis `axes[o]` (0-based).
     pub axes: [u8; O],
@@ -215,7 +217,9 @@ pub enum StopReason {
 pub enum Phase {
     /// Bringing the drive to Operation enabled.
     Startup,
-    /// Following the model.
+    /// Moving from where the drive stood to the trajectory's first setpoint.
+    Approach,
+    /// Following the model (its clock slowed where the limits need it).
     Running,
     /// Past the end of the trajectory, holding its last setpoint.
     Finished,
@@ -239,6 +243,10 @@ pub struct StepReport {
     pub active: [Active; AXES],
     /// The model query was out of distribution.
     pub out_of_distribution: bool,
+    /// The trajectory clock's scale this cycle, 0 < s <= 1 (0 outside the trajectory).
+    pub s: f32,
+    /// The model's input (its time) this cycle.
+    pub model_time: f32,
 }
 
 /// The controller core for a model of time in, `O` outputs (any K up to [`crate::MAX_COMPONENTS`]).
@@ -247,8 +255,8 @@ pub struct Controller<const O: usize> {
     gmr: ControllerGmr<O>,
     phase: Phase,
     limiter: Option<Limiter<AXES>>,
+    player: Option<Player>,
     cycle: u32,
-    run_cycle: u32,
     counters: AliveCounters,
     fb_check: [Checker; 3],
     fb_q: [Position; AXES],
@@ -286,8 +294,8 @@ impl<const O: usize> Controller<O> {
             gmr,
             phase: Phase::Startup,
             limiter: None,
+            player: None,
             cycle: 0,
-            run_cycle: 0,
             counters: AliveCounters::new(),
             fb_check: [ck; 3],
             fb_q: [Position::default(); AXES],
@@ -382,7 +390,10 @@ impl<const O: usize> Controller<O> {
                 controller: false,
                 state: NmtState::BootUp,
             } => {
-                if matches!(self.phase, Phase::Running | Phase::Finished) {
+                if matches!(
+                    self.phase,
+                    Phase::Approach | Phase::Running | Phase::Finished
+                ) {
                     self.stop(StopReason::DriveRestarted);
                 }
                 for c in &mut self.fb_check {
@@ -443,7 +454,10 @@ impl<const O: usize> Controller<O> {
                 });
             }
         }
-        if matches!(self.phase, Phase::Running | Phase::Finished) {
+        if matches!(
+            self.phase,
+            Phase::Approach | Phase::Running | Phase::Finished
+        ) {
             if self.cycles_without_feedback > self.cfg.feedback_timeout_cycles {
                 self.stop(StopReason::FeedbackLost);
             } else if !matches!(self.drive_state, Some(DriveState::OperationEnabled)) {
@@ -457,6 +471,8 @@ impl<const O: usize> Controller<O> {
             setpoint: None,
             active: [Active::default(); AXES],
             out_of_distribution: false,
+            s: 0.0,
+            model_time: 0.0,
         };
         // the heartbeat goes first: the cycle's last frame is then its setpoint C or command,
         // which is what a lockstep drive advances on
@@ -476,7 +492,7 @@ impl<const O: usize> Controller<O> {
         }
         match self.phase {
             Phase::Startup => self.startup(can, complete),
-            Phase::Running | Phase::Finished => self.run(can, &mut report),
+            Phase::Approach | Phase::Running | Phase::Finished => self.run(can, &mut report),
             Phase::Stopped(_) => self.command(can, Command::QuickStop),
         }
         report.phase = self.phase;
@@ -502,8 +518,11 @@ impl<const O: usize> Controller<O> {
                     match Limiter::new(self.cfg.limits, q0) {
                         Ok(l) => {
                             self.limiter = Some(l);
-                            self.phase = Phase::Running;
-                            self.run_cycle = 0;
+                            let t0 = self.gmr.time_span().0;
+                            let (start, slope) = path_at(&self.gmr, &self.cfg, t0)
+                                .map_or((self.cfg.hold, [0.0; AXES]), |(q, d, _)| (q, d));
+                            self.player = Some(Player::new(q0, start, slope, t0, &self.cfg.limits));
+                            self.phase = Phase::Approach;
                         }
                         Err(_) => self.stop(StopReason::BadStart),
                     }
@@ -530,29 +549,28 @@ impl<const O: usize> Controller<O> {
     }
 
     fn run<C: embedded_can::nb::Can>(&mut self, can: &mut C, report: &mut StepReport) {
-        let Some(limiter) = self.limiter.as_mut() else {
+        let (Some(limiter), Some(player)) = (self.limiter.as_mut(), self.player.as_mut()) else {
             return;
         };
-        let (t0, t1) = self.gmr.time_span();
-        let t = self.run_cycle as f32 * self.cfg.dt;
-        let frac = if self.cfg.duration > 0.0 {
-            t / self.cfg.duration
-        } else {
-            1.0
+        let (_, t1) = self.gmr.time_span();
+        let u = nominal_rate(&self.gmr, &self.cfg) * self.cfg.dt;
+        let (gmr, cfg) = (&self.gmr, &self.cfg);
+        let mut ood = false;
+        let target = player.next(&cfg.limits, cfg.dt, t1, u, |tau| {
+            path_at(gmr, cfg, tau).map(|(q, slope, in_dist)| {
+                ood = !in_dist;
+                (q, slope)
+            })
+        });
+        report.out_of_distribution = ood;
+        report.s = target.s;
+        report.model_time = target.tau;
+        self.phase = match player.stage() {
+            Stage::Approach { .. } => Phase::Approach,
+            Stage::Path => Phase::Running,
+            Stage::End => Phase::Finished,
         };
-        let x = t0 + libm::fminf(frac, 1.0) * (t1 - t0);
-        if frac >= 1.0 {
-            self.phase = Phase::Finished;
-        }
-        let mut desired = self.cfg.hold;
-        if let Ok(out) = self.gmr.eval(&SVector::<f32, 1>::new(x)) {
-            report.out_of_distribution = !out.in_distribution;
-            for (&axis, &m) in self.cfg.axes.iter().zip(out.mean.iter()) {
-                if let Some(d) = desired.get_mut(usize::from(axis)) {
-                    *d = m;
-                }
-            }
-        }
+        let desired = target.q;
         let q = match limiter.step(&desired, self.cfg.dt) {
             Ok((q, active)) => {
                 report.active = active;
@@ -577,6 +595,38 @@ impl<const O: usize> Controller<O> {
             self.send(can, &m);
         }
         report.setpoint = Some(pos);
-        self.run_cycle = self.run_cycle.saturating_add(1);
     }
+}
+
+/// Model time per second of execution: the model's span over the configured duration (1 when the
+/// duration is 0: the model plays its own span).
+fn nominal_rate<const O: usize>(gmr: &ControllerGmr<O>, cfg: &Config<O>) -> f32 {
+    let (t0, t1) = gmr.time_span();
+    if cfg.duration > 0.0 {
+        (t1 - t0) / cfg.duration
+    } else {
+        1.0
+    }
+}
+
+/// The path at model time `tau`: all six axes' positions (held axes at their hold position), their
+/// slopes `d q / d tau`, and whether the query was in distribution.
+fn path_at<const O: usize>(
+    gmr: &ControllerGmr<O>,
+    cfg: &Config<O>,
+    tau: f32,
+) -> Option<([f32; AXES], [f32; AXES], bool)> {
+    let (out, jac) = gmr.eval_with_jacobian(&SVector::<f32, 1>::new(tau)).ok()?;
+    let mut q = cfg.hold;
+    let mut slope = [0.0; AXES];
+    for ((&axis, &m), &d) in cfg.axes.iter().zip(out.mean.iter()).zip(jac.iter()) {
+        if let (Some(qa), Some(sa)) = (
+            q.get_mut(usize::from(axis)),
+            slope.get_mut(usize::from(axis)),
+        ) {
+            *qa = m;
+            *sa = d;
+        }
+    }
+    Some((q, slope, out.in_distribution))
 }

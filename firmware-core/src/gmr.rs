@@ -63,6 +63,8 @@ struct Term<const I: usize> {
     logp: f32,
     /// `x - mu_x,k`.
     diff: SVector<f32, I>,
+    /// `L_k^-1 (x - mu_x,k)`.
+    z: SVector<f32, I>,
 }
 
 /// A loaded GMR model with room for `N` components.
@@ -247,11 +249,12 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         let mut terms = [Term {
             logp: f32::NEG_INFINITY,
             diff: SVector::zeros(),
+            z: SVector::zeros(),
         }; N];
         for (t, c) in terms.iter_mut().zip(self.used()) {
             t.diff = x - c.mu_x;
-            let z = c.l_xx.solve_lower_triangular(&t.diff).unwrap_or(t.diff);
-            let m = z.norm_squared();
+            t.z = c.l_xx.solve_lower_triangular(&t.diff).unwrap_or(t.diff);
+            let m = t.z.norm_squared();
             t.logp = c.log_prior + c.log_norm - 0.5 * m;
         }
         Ok(terms)
@@ -259,14 +262,34 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
 
     /// Evaluate the conditional mean and responsibilities at `x`.
     pub fn eval(&self, x: &SVector<f32, I>) -> Result<GmrOutput<N, O>, GmrError> {
-        self.eval_into(x, None)
+        self.eval_into(x, None, None)
     }
 
-    /// The output; each component's conditional mean `m_k` into `ms` when given.
+    /// Evaluate the conditional mean and its Jacobian `d mean / d x` (O x I) at `x`:
+    ///
+    /// ```text
+    /// g_k = d log p_k / dx = -Sigma_xx,k^-1 (x - mu_x,k)
+    /// J   = sum_k beta_k A_k + sum_k beta_k m_k g_k^T - mean (sum_k beta_k g_k)^T
+    /// ```
+    ///
+    /// (`d beta_k / dx = beta_k (g_k - sum_j beta_j g_j)`). Where every component underflowed the
+    /// answer is a constant, and so `J = 0`.
+    pub fn eval_with_jacobian(
+        &self,
+        x: &SVector<f32, I>,
+    ) -> Result<(GmrOutput<N, O>, SMatrix<f32, O, I>), GmrError> {
+        let mut jac = SMatrix::<f32, O, I>::zeros();
+        let out = self.eval_into(x, None, Some(&mut jac))?;
+        Ok((out, jac))
+    }
+
+    /// The output; each component's conditional mean `m_k` into `ms`, and the mean's Jacobian into
+    /// `jac`, when given.
     fn eval_into(
         &self,
         x: &SVector<f32, I>,
         mut ms: Option<&mut [SVector<f32, O>; N]>,
+        mut jac: Option<&mut SMatrix<f32, O, I>>,
     ) -> Result<GmrOutput<N, O>, GmrError> {
         let terms = self.terms(x)?;
         let used = self.used();
@@ -284,6 +307,8 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             }
             // sum >= 1 (the max term is exp(0))
             let mut mean = SVector::<f32, O>::zeros();
+            let (mut sum_a, mut sum_mg) = (SMatrix::<f32, O, I>::zeros(), SMatrix::zeros());
+            let mut sum_g = SVector::<f32, I>::zeros();
             for (k, ((b, t), c)) in beta.iter_mut().zip(&terms).zip(used).enumerate() {
                 *b /= sum;
                 let mk = c.mu_y + c.a * t.diff;
@@ -291,6 +316,16 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 if let Some(slot) = ms.as_deref_mut().and_then(|ms| ms.get_mut(k)) {
                     *slot = mk;
                 }
+                if jac.is_some() {
+                    // g_k = -L^-T L^-1 d_k
+                    let g = -c.l_xx.tr_solve_lower_triangular(&t.z).unwrap_or(t.z);
+                    sum_a += c.a * *b;
+                    sum_mg += mk * g.transpose() * *b;
+                    sum_g += g * *b;
+                }
+            }
+            if let Some(j) = jac.as_deref_mut() {
+                *j = sum_a + sum_mg - mean * sum_g.transpose();
             }
             let log_density = max + libm::logf(sum);
             if mean.iter().all(|v| v.is_finite()) {
@@ -325,6 +360,9 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         if let Some(b) = beta.get_mut(best) {
             *b = 1.0;
         }
+        if let Some(j) = jac {
+            *j = SMatrix::zeros();
+        }
         let mean = used.get(best).map_or_else(SVector::zeros, |c| c.mu_y);
         if let Some(ms) = ms {
             for (mk, c) in ms.iter_mut().zip(used) {
@@ -345,7 +383,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         x: &SVector<f32, I>,
     ) -> Result<(GmrOutput<N, O>, GmrCovariance<O>), GmrError> {
         let mut m = [SVector::<f32, O>::zeros(); N];
-        let out = self.eval_into(x, Some(&mut m))?;
+        let out = self.eval_into(x, Some(&mut m), None)?;
         let mut exact = SMatrix::<f32, O, O>::zeros();
         let mut eq11 = SMatrix::<f32, O, O>::zeros();
         for ((b, mk), c) in out.beta.iter().zip(&m).zip(self.used()) {

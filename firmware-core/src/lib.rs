@@ -17,6 +17,7 @@
 #![deny(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
 #![deny(clippy::panic, clippy::expect_used, clippy::unwrap_used)]
 
+pub mod approach;
 pub mod controller;
 pub mod gmr;
 pub mod limits;
@@ -24,6 +25,7 @@ pub mod loopback;
 /// The model file format (the `smart5-model` crate, shared with `lfd`).
 pub use smart5_model as model;
 pub mod selftest;
+pub mod timing;
 
 pub use controller::{Config, ConfigError, Controller, LoadError, Phase, StepReport, StopReason};
 

@@ -195,7 +195,7 @@ fn running(duration: f32) -> (Controller<3>, Bus, Drive) {
     let (mut ctl, mut bus, mut drive) = (controller(duration), Bus::new(), Drive::at(hold()));
     for _ in 0..100 {
         cycle(&mut ctl, &mut bus, &mut drive, &mut released());
-        if ctl.phase() == Phase::Running {
+        if matches!(ctl.phase(), Phase::Approach | Phase::Running) {
             return (ctl, bus, drive);
         }
     }
@@ -224,7 +224,11 @@ fn when_drive_follows_cia402_expect_shutdown_switch_on_enable_then_setpoints() {
         ],
         "one command per state change, in CiA 402 order"
     );
-    assert_eq!(ctl.phase(), Phase::Running);
+    assert!(
+        matches!(ctl.phase(), Phase::Approach | Phase::Running),
+        "{:?}",
+        ctl.phase()
+    );
     assert_eq!(ctl.drive_state(), Some(DriveState::OperationEnabled));
     // each command as soon as the drive reports the state it answers; no setpoint before the
     // drive is enabled and its position known: cycles 0-2 send the three commands, cycle 3 sees
@@ -284,7 +288,10 @@ fn when_feedback_stops_expect_feedback_lost_after_the_timeout_and_not_before() {
     // the frames queued last period still arrive in the first silent cycle
     for n in 0..=timeout {
         cycle(&mut ctl, &mut bus, &mut drive, &mut released());
-        assert_eq!(ctl.phase(), Phase::Running, "cycle {n}");
+        assert!(
+            matches!(ctl.phase(), Phase::Approach | Phase::Running),
+            "cycle {n}"
+        );
     }
     cycle(&mut ctl, &mut bus, &mut drive, &mut released());
     assert_eq!(ctl.phase(), Phase::Stopped(StopReason::FeedbackLost));
@@ -409,7 +416,7 @@ fn when_receive_reports_an_error_expect_it_counted_and_the_frames_behind_it_read
         3,
         "the feedback behind the error was read"
     );
-    assert_eq!(ctl.phase(), Phase::Running);
+    assert!(matches!(ctl.phase(), Phase::Approach | Phase::Running));
 }
 
 #[test]

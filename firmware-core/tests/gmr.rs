@@ -343,3 +343,35 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn when_jacobian_asked_expect_it_to_match_central_differences_of_the_mean() {
+    let mut rng = StdRng::seed_from_u64(21);
+    for k in [1usize, 3, 6] {
+        let bytes = blob(&random_params(&mut rng, k, 4), 1, 3);
+        let g = Gmr::<12, 1, 3>::from_bytes(&bytes).expect("load");
+        for i in 0..60 {
+            let x = -0.5 + i as f32 * 0.03;
+            let (out, jac) = g
+                .eval_with_jacobian(&SVector::<f32, 1>::new(x))
+                .expect("eval");
+            assert_eq!(out, g.eval(&SVector::<f32, 1>::new(x)).expect("eval"));
+            if !out.in_distribution {
+                continue;
+            }
+            // central differences in f64 of the f32 mean: h = 1e-3 keeps rounding (~1e-7 / h) small
+            let h = 1e-3f32;
+            let at = |x: f32| g.eval(&SVector::<f32, 1>::new(x)).expect("eval").mean;
+            let fd = (at(x + h) - at(x - h)) / (2.0 * h);
+            for o in 0..3 {
+                let scale = fd[o].abs().max(1.0);
+                assert!(
+                    (jac[(o, 0)] - fd[o]).abs() <= 2e-2 * scale,
+                    "K={k} x={x} output {o}: jacobian {} vs differences {}",
+                    jac[(o, 0)],
+                    fd[o]
+                );
+            }
+        }
+    }
+}

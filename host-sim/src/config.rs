@@ -19,7 +19,7 @@
 //! accel_limits = [20.0, 20.0, 20.0, 35.0, 45.0, 45.0]   # rad/s^2
 //!
 //! [control]
-//! duration = 3.0             # s, the model's time span is scaled to it
+//! duration = 0.0             # s at full speed, the model's time span scaled to it; 0: its own span
 //! settle = 1.0               # s held at the end
 //! feedback_timeout_cycles = 3
 //! ```
@@ -102,7 +102,7 @@ pub struct ControlSection {
 impl Default for ControlSection {
     fn default() -> Self {
         Self {
-            duration: 3.0,
+            duration: 0.0,
             settle: 1.0,
             feedback_timeout_cycles: 3,
         }
@@ -226,9 +226,9 @@ impl Settings {
                 "drive.accel_limits: {a} is not a positive acceleration"
             ));
         }
-        if !(self.control.duration.is_finite() && self.control.duration > 0.0) {
+        if !(self.control.duration.is_finite() && self.control.duration >= 0.0) {
             return bad(format!(
-                "control.duration {} must be positive",
+                "control.duration {} must be >= 0 (0: the model's own time span)",
                 self.control.duration
             ));
         }
@@ -252,11 +252,20 @@ impl Settings {
         f64::from(self.bus.period_us) / 1e6
     }
 
-    /// Cycles a run takes: bring-up, the trajectory, the settling time.
-    pub fn cycles(&self) -> u32 {
-        let s = f64::from(self.control.duration + self.control.settle) / self.dt();
-        // bring-up takes a few cycles; the margin covers a drive that answers late
-        (s.ceil() as u32).saturating_add(50)
+    /// How long a run of a model spanning `span` s of its own time lasts: until `control.settle`
+    /// after the trajectory's end, at most 20 times its nominal duration plus 30 s (the approach, a
+    /// clock slowed by the limits).
+    pub fn run_length(&self, span: f32) -> crate::runner::RunLength {
+        let nominal = if self.control.duration > 0.0 {
+            self.control.duration
+        } else {
+            span
+        };
+        let cycles = |s: f64| (s / self.dt()).ceil().min(f64::from(u32::MAX)) as u32;
+        crate::runner::RunLength {
+            max_cycles: cycles(20.0 * f64::from(nominal) + 30.0),
+            after_end: cycles(f64::from(self.control.settle)),
+        }
     }
 
     /// The controller configuration these settings describe (axes 1-3 from the model).

@@ -137,6 +137,39 @@ impl RunSummary {
     }
 }
 
+/// How long a run lasts: until `after_end` cycles after the controller first reports the end of
+/// its trajectory (or a stop), and never more than `max_cycles`. A run's length is not known in
+/// advance: the trajectory's clock slows where the limits need it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RunLength {
+    /// Most cycles run.
+    pub max_cycles: u32,
+    /// Cycles run after the end (settling).
+    pub after_end: u32,
+}
+
+impl RunLength {
+    /// Exactly `cycles` cycles, whatever happens.
+    pub fn fixed(cycles: u32) -> Self {
+        Self {
+            max_cycles: cycles,
+            after_end: u32::MAX,
+        }
+    }
+
+    /// Whether the run is over after `ended` cycles past the end.
+    fn over(&self, ended: u32) -> bool {
+        ended > self.after_end
+    }
+}
+
+/// Counts the cycles past the trajectory's end (or a stop).
+fn past_end(phase: Phase, ended: &mut u32) {
+    if matches!(phase, Phase::Finished | Phase::Stopped(_)) {
+        *ended = ended.saturating_add(1);
+    }
+}
+
 /// A controller's control period as a [`Duration`].
 fn period_of<const O: usize>(ctl: &Controller<O>) -> Duration {
     Duration::from_secs_f64(f64::from(ctl.config().dt))
@@ -173,7 +206,7 @@ impl RunSummary {
 pub fn run_in_process<const O: usize>(
     ctl: &mut Controller<O>,
     drive: &mut Drive,
-    cycles: u32,
+    length: RunLength,
     bitrate: u32,
     mut trace: Option<&mut TraceWriter>,
     mut on_step: impl FnMut(&StepReport, &Drive),
@@ -193,7 +226,9 @@ pub fn run_in_process<const O: usize>(
         }
     }
     port.rx.extend(boot.iter().copied());
-    for c in 0..cycles {
+    let (mut cycles, mut ended) = (0u32, 0u32);
+    for c in 0..length.max_cycles {
+        cycles = c + 1;
         let r = ctl.step(&mut port, &mut pin);
         if let Some(q) = r.setpoint {
             last = Some(q.map(|p| p.rad()));
@@ -226,6 +261,10 @@ pub fn run_in_process<const O: usize>(
             w.flush()?;
         }
         on_step(&r, drive);
+        past_end(r.phase, &mut ended);
+        if length.over(ended) {
+            break;
+        }
     }
     Ok(RunSummary::of(ctl, cycles, last, frames, bus_bits))
 }
@@ -310,7 +349,7 @@ impl Timing {
 pub fn run_socketcan<const O: usize, P: embedded_hal::digital::InputPin>(
     ctl: &mut Controller<O>,
     iface: &str,
-    cycles: u32,
+    length: RunLength,
     lockstep: bool,
     estop: &mut P,
     mut trace: Option<&mut TraceWriter>,
@@ -336,7 +375,9 @@ pub fn run_socketcan<const O: usize, P: embedded_hal::digital::InputPin>(
         .config()
         .ids
         .id(can_protocol::Function::FeedbackC, false);
-    for _ in 0..cycles {
+    let (mut cycles, mut ended) = (0u32, 0u32);
+    for _ in 0..length.max_cycles {
+        cycles += 1;
         if !lockstep {
             let now = Instant::now();
             let deadline = start + period * next_deadline;
@@ -394,6 +435,10 @@ pub fn run_socketcan<const O: usize, P: embedded_hal::digital::InputPin>(
             .sum::<u64>();
         port.log.clear();
         port.sent = 0;
+        past_end(r.phase, &mut ended);
+        if length.over(ended) {
+            break;
+        }
     }
     Ok(RunSummary::of(ctl, cycles, last, frames, bus_bits))
 }

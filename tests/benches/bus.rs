@@ -167,8 +167,16 @@ fn main() {
         let mut timing = runner::Timing::default();
         let t = Instant::now();
         let cycles = 3000;
-        let s = runner::run_socketcan(&mut ctl, "vcan0", cycles, true, &mut pin, None, &mut timing)
-            .expect("run");
+        let s = runner::run_socketcan(
+            &mut ctl,
+            "vcan0",
+            runner::RunLength::fixed(cycles),
+            true,
+            &mut pin,
+            None,
+            &mut timing,
+        )
+        .expect("run");
         let rate = f64::from(cycles) / t.elapsed().as_secs_f64();
         rows.push((
             "vcan0 lockstep cycles per second (controller + drive processes' loops)".into(),
@@ -184,10 +192,17 @@ fn main() {
     let mut last = Instant::now();
     let t = Instant::now();
     let cycles = 20_000;
-    runner::run_in_process(&mut ctl, &mut d, cycles, 1_000_000, None, |_, _| {
-        times.push(last.elapsed().as_secs_f64() * 1e6);
-        last = Instant::now();
-    })
+    runner::run_in_process(
+        &mut ctl,
+        &mut d,
+        runner::RunLength::fixed(cycles),
+        1_000_000,
+        None,
+        |_, _| {
+            times.push(last.elapsed().as_secs_f64() * 1e6);
+            last = Instant::now();
+        },
+    )
     .expect("run");
     let rate = f64::from(cycles) / t.elapsed().as_secs_f64();
     let (p50, p99) = pct(times);

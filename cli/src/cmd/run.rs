@@ -14,7 +14,8 @@ use std::time::Duration;
 /// Trajectory timing.
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct TimingArgs {
-    /// Execution duration of the trajectory, s [config control.duration; default 3].
+    /// Execution duration of the trajectory at full speed, s; the model's clock slows where Table I
+    /// needs it [config control.duration; default 0: the model's own time span].
     #[arg(long)]
     pub duration: Option<f32>,
     /// Time after the trajectory, holding its last setpoint, s [config control.settle; default 1].
@@ -108,6 +109,24 @@ pub struct ControlArgs {
     estop_file: Option<PathBuf>,
 }
 
+/// The model's own time span, s (from its header; the file is checked fully when loaded).
+fn model_span(bytes: &[u8], name: &str) -> Result<f32, String> {
+    let (h, _) = firmware_core::model::parse(bytes).map_err(|e| format!("{name}: {e}"))?;
+    Ok(h.t1 - h.t0)
+}
+
+/// How the trajectory is timed, in words.
+fn timing_text(s: &Settings, span: f32) -> String {
+    if s.control.duration > 0.0 {
+        format!(
+            "{span:.3} s of model time played in {} s at full speed",
+            s.control.duration
+        )
+    } else {
+        format!("its own {span:.3} s at full speed")
+    }
+}
+
 fn open_trace(p: &Option<PathBuf>, iface: &str) -> Result<Option<TraceWriter>, String> {
     p.as_ref()
         .map(|p| {
@@ -166,16 +185,12 @@ pub fn demo(a: DemoArgs) -> Result<(), String> {
                 lfd::resample::DEFAULT_T
             );
             let path = a.out.join("model.s5gm");
-            let trained = learn::train_to(
+            learn::train_to(
                 &joints,
                 &lfd::train::TrainConfig::default(),
                 &path,
                 Some(&a.out.join("model")),
             )?;
-            // execute at the demonstrations' own pace unless told otherwise
-            if a.timing.duration.is_none() {
-                s.control.duration = (trained.span.1 - trained.span.0) as f32;
-            }
             ModelArgs { model: Some(path) }
         }
     };
@@ -233,11 +248,13 @@ pub fn run_in_process(
     let mut trace = TraceWriter::create(&trace_path, "inproc0")
         .map_err(|e| format!("{}: {e}", trace_path.display()))?;
     let mut drive = Drive::new(s.drive_config());
-    let cycles = s.cycles();
     let name = model.name();
+    let span = model_span(&bytes, &name)?;
+    let cycles = s.run_length(span);
     println!(
-        "controller <-> drive: model {name}, {} s trajectory + {} s settle, in-process bus, lockstep",
-        s.control.duration, s.control.settle
+        "controller <-> drive: model {name} ({}), then {} s settle, in-process bus, lockstep",
+        timing_text(s, span),
+        s.control.settle
     );
     let mut ctl = Controller::<3>::from_model(&bytes, s.controller_config())
         .map_err(|e| format!("{name}: {e}"))?;
@@ -316,7 +333,8 @@ pub fn control(a: ControlArgs) -> Result<(), String> {
     a.timing.apply(&mut s)?;
     let bytes = a.model.bytes()?;
     let mut trace = open_trace(&a.trace, &s.bus.iface)?;
-    let cycles = s.cycles();
+    let name = a.model.name();
+    let cycles = s.run_length(model_span(&bytes, &name)?);
     let mut timing = Timing::default();
     // no e-stop file given: a path that never exists, so the input reads released
     let mut estop = runner::FileEstop(
@@ -324,7 +342,6 @@ pub fn control(a: ControlArgs) -> Result<(), String> {
             .clone()
             .unwrap_or_else(|| PathBuf::from("/nonexistent/smart5-no-estop")),
     );
-    let name = a.model.name();
     let mut ctl = Controller::<3>::from_model(&bytes, s.controller_config())
         .map_err(|e| format!("{name}: {e}"))?;
     let summary = runner::run_socketcan(
