@@ -80,13 +80,15 @@ pub enum Function {
     VelocityA = 0x9,
     /// Drive → controller: actual velocities of axes 4-6.
     VelocityB = 0xA,
+    /// Controller → drive: where the run is (phase, time scale, model time), every 10th cycle.
+    Progress = 0xB,
     /// Either node: heartbeat.
     Heartbeat = 0xE,
 }
 
 impl Function {
     /// Every function, in identifier order.
-    pub const ALL: [Function; 11] = [
+    pub const ALL: [Function; 12] = [
         Function::Command,
         Function::Status,
         Function::SetpointA,
@@ -97,6 +99,7 @@ impl Function {
         Function::FeedbackC,
         Function::VelocityA,
         Function::VelocityB,
+        Function::Progress,
         Function::Heartbeat,
     ];
 
@@ -126,6 +129,7 @@ impl Function {
         match self {
             Function::Command => 4,
             Function::Heartbeat => 3,
+            Function::Progress => 6,
             _ => 8,
         }
     }
@@ -134,7 +138,11 @@ impl Function {
     pub const fn from_drive(self) -> bool {
         !matches!(
             self,
-            Function::Command | Function::SetpointA | Function::SetpointB | Function::SetpointC
+            Function::Command
+                | Function::SetpointA
+                | Function::SetpointB
+                | Function::SetpointC
+                | Function::Progress
         )
     }
 }

@@ -16,11 +16,13 @@
 //! | `SetpointA/B/C` 0x3-0x5 | 0x182, 0x202, 0x282 | C→D | 8 | target positions of axes 1-2 / 3-4 / 5-6 | every cycle |
 //! | `FeedbackA/B/C` 0x6-0x8 | 0x302, 0x382, 0x402 | D→C | 8 | actual positions of axes 1-2 / 3-4 / 5-6 (A also carries the drive state) | every cycle |
 //! | `VelocityA/B` 0x9-0xA | 0x482, 0x502 | D→C | 8 | actual velocities of axes 1-3 / 4-6 | every 10th cycle (A, then B five cycles later) |
+//! | `Progress` 0xB | 0x582 | C→D | 6 | run phase, time scale s, model time | every 10th cycle (at cycle 3 mod 10) |
 //! | `Heartbeat` 0xE | 0x701 / 0x702 | both | 3 | node state | every 100 cycles |
 //!
 //! Every frame starts with the E2E header (see [`e2e`]): byte 0 CRC-8 (SAE J1850, data ID = the CAN
 //! identifier folded in), byte 1 bits 0-3 the alive counter, bits 4-7 frame-specific (must be 0 where
-//! unused; setpoints carry there a 2-bit limit code per axis, feedback the drive state). Multi-byte fields are little-endian. Positions are signed 24-bit in units of 10 µrad
+//! unused; setpoints carry there a 2-bit limit code per axis, feedback the drive state, progress the
+//! run phase). Multi-byte fields are little-endian. Positions are signed 24-bit in units of 10 µrad
 //! (range ±83.88 rad = ±4806°); velocities signed 16-bit in mrad/s (±32.767 rad/s). `smart5.dbc` in
 //! this crate describes every frame; a test keeps the two in sync.
 //!
@@ -34,7 +36,8 @@
 //! | smart5, worst cycle including one velocity/status/heartbeat frame | 7 | 945 |
 //!
 //! The cyclic set (setpoints and feedback of all 6 axes) needs 810 µs, under the 840 µs goal. The
-//! slower frames (velocities at 100 Hz, status, heartbeats, commands) are scheduled so that at most one
+//! slower frames (velocities at 100 Hz, the controller's progress, status, heartbeats, commands)
+//! are scheduled so that at most one
 //! of them shares a cycle with the cyclic set; that cycle needs 945 µs, still inside the 1 ms period.
 //! [`budget`] computes these figures (and the exact bits of a given frame, stuff bits counted); run
 //! `cargo run -p can-protocol --example budget` for the table, CAN FD included.
@@ -52,6 +55,7 @@ pub mod rx;
 pub use e2e::{Checker, E2eStatus};
 pub use frame::{Function, NodeIds, RawFrame};
 pub use message::{
-    AXES, Command, DecodeError, DriveState, Group, Message, NmtState, Position, Status, Velocity,
+    AXES, Command, DecodeError, DriveState, Group, Message, NmtState, Position, RunPhase, Status,
+    Velocity,
 };
 pub use rx::{RxKind, RxStats};

@@ -219,6 +219,22 @@ code_enum! {
 }
 
 code_enum! {
+    /// Where the controller's run is (the progress frame's phase).
+    RunPhase {
+        /// Bringing the drive up (CiA 402).
+        Startup = 0,
+        /// Moving to the trajectory's first setpoint.
+        Approach = 1,
+        /// On the trajectory.
+        Running = 2,
+        /// At its end, holding.
+        Finished = 3,
+        /// Stopped (quick stop commanded).
+        Stopped = 4,
+    }
+}
+
+code_enum! {
     /// Node states, as in CANopen heartbeats.
     NmtState {
         /// Just booted.
@@ -310,6 +326,16 @@ pub enum Message {
         group: u8,
         /// Actual velocities.
         v: [Velocity; 3],
+    },
+    /// Controller → drive (and any recorder): where the run is, every 10th cycle.
+    Progress {
+        /// The run's phase.
+        phase: RunPhase,
+        /// The trajectory clock's scale `s` in units of 1/65535 (65535: full speed; 0 outside the
+        /// trajectory).
+        scale: u16,
+        /// The model's time input, ms (saturating at 65.535 s).
+        model_time_ms: u16,
     },
     /// Heartbeat of the controller (`controller: true`) or the drive.
     Heartbeat {
@@ -415,6 +441,16 @@ fn put_positions(d: &mut [u8; 8], q: [Position; 2]) {
 }
 
 impl Message {
+    /// The progress frame for `phase`, time scale `s` (clamped to 0..=1) and model time `tau` s.
+    pub fn progress(phase: RunPhase, s: f32, tau: f32) -> Message {
+        // `as` saturates (and maps NaN to 0)
+        Message::Progress {
+            phase,
+            scale: (s.clamp(0.0, 1.0) * 65535.0 + 0.5) as u16,
+            model_time_ms: (tau * 1000.0 + 0.5) as u16,
+        }
+    }
+
     /// The frame kind.
     pub fn function(&self) -> Function {
         match *self {
@@ -424,6 +460,7 @@ impl Message {
             Message::Feedback { group, .. } => group.feedback(),
             Message::Velocity { group: 0, .. } => Function::VelocityA,
             Message::Velocity { .. } => Function::VelocityB,
+            Message::Progress { .. } => Function::Progress,
             Message::Heartbeat { .. } => Function::Heartbeat,
         }
     }
@@ -469,6 +506,15 @@ impl Message {
                 [d[4], d[5]] = v[1].0.to_le_bytes();
                 [d[6], d[7]] = v[2].0.to_le_bytes();
             }
+            Message::Progress {
+                phase,
+                scale,
+                model_time_ms,
+            } => {
+                d[1] = (phase as u8) << 4;
+                [d[2], d[3]] = scale.to_le_bytes();
+                [d[4], d[5]] = model_time_ms.to_le_bytes();
+            }
             Message::Heartbeat { state, .. } => d[2] = state as u8,
         }
         let id = self.id(ids);
@@ -509,7 +555,7 @@ impl Message {
             raw: u32::from(raw),
         };
         let group = |f: Function| Group::of_function(f).unwrap_or(Group::A);
-        if hi_nibble != 0 && !f.is_cyclic() {
+        if hi_nibble != 0 && !f.is_cyclic() && f != Function::Progress {
             return Err(DecodeError::Reserved { id });
         }
         let msg = match f {
@@ -551,6 +597,11 @@ impl Message {
                     Velocity(i16::from_le_bytes([d[4], d[5]])),
                     Velocity(i16::from_le_bytes([d[6], d[7]])),
                 ],
+            },
+            Function::Progress => Message::Progress {
+                phase: RunPhase::from_code(hi_nibble).ok_or(value("phase", hi_nibble))?,
+                scale: u16::from_le_bytes([d[2], d[3]]),
+                model_time_ms: u16::from_le_bytes([d[4], d[5]]),
             },
             Function::Heartbeat => Message::Heartbeat {
                 controller,

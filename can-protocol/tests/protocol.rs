@@ -1,7 +1,7 @@
 //! Round trips, single-bit flips, the DBC description, and arbitrary frames.
 
 use can_dbc::{ByteOrder, Dbc, ValueType};
-use can_protocol::message::{Command, DriveState, NmtState, Position, Status, Velocity};
+use can_protocol::message::{Command, DriveState, NmtState, Position, RunPhase, Status, Velocity};
 use can_protocol::{DecodeError, Group, Message, NodeIds, RawFrame};
 use proptest::prelude::*;
 
@@ -59,6 +59,13 @@ fn message() -> impl Strategy<Value = Message> {
         }),
         (any::<bool>(), pick(NmtState::ALL))
             .prop_map(|(controller, state)| Message::Heartbeat { controller, state }),
+        (pick(RunPhase::ALL), any::<u16>(), any::<u16>()).prop_map(
+            |(phase, scale, model_time_ms)| Message::Progress {
+                phase,
+                scale,
+                model_time_ms
+            }
+        ),
     ]
 }
 
@@ -145,6 +152,17 @@ fn expected_signals(m: &Message) -> Vec<(String, f64)> {
         }
         Message::Heartbeat { state, .. } => {
             return vec![("NmtState".into(), f64::from(state as u8))];
+        }
+        Message::Progress {
+            phase,
+            scale,
+            model_time_ms,
+        } => {
+            return vec![
+                ("Phase".into(), f64::from(phase as u8)),
+                ("TimeScale".into(), f64::from(scale) / 65535.0),
+                ("ModelTime".into(), f64::from(model_time_ms) * 1e-3),
+            ];
         }
     }
     v

@@ -6,13 +6,16 @@ use crate::limits::{Active, AxisLimits, Limiter, TABLE_I};
 use crate::model::ModelError;
 use crate::timing::{Player, Stage};
 use can_protocol::e2e::{AliveCounters, Checker};
-use can_protocol::message::{AXES, Command, DriveState, NmtState, Position};
+use can_protocol::message::{AXES, Command, DriveState, NmtState, Position, RunPhase};
 use can_protocol::{Message, NodeIds, RawFrame, RxKind};
 use embedded_hal::digital::InputPin;
 use nalgebra::SVector;
 
 /// Most frames read from the bus in one cycle (keeps the cycle's time bounded).
 pub const MAX_RX_PER_CYCLE: usize = 32;
+
+/// The progress frame goes out every this many cycles.
+pub const PROGRESS_EVERY: u32 = 10;
 
 /// A command the drive has not acted on is sent again after this many cycles.
 pub const COMMAND_REPEAT_CYCLES: u32 = 10;
@@ -491,9 +494,15 @@ impl<const O: usize> Controller<O> {
             );
         }
         match self.phase {
-            Phase::Startup => self.startup(can, complete),
+            Phase::Startup => {
+                self.progress(can, 0.0, 0.0);
+                self.startup(can, complete);
+            }
             Phase::Approach | Phase::Running | Phase::Finished => self.run(can, &mut report),
-            Phase::Stopped(_) => self.command(can, Command::QuickStop),
+            Phase::Stopped(_) => {
+                self.progress(can, 0.0, self.player.map_or(0.0, |p| p.model_time()));
+                self.command(can, Command::QuickStop);
+            }
         }
         report.phase = self.phase;
         self.cycle = self.cycle.wrapping_add(1);
@@ -534,6 +543,23 @@ impl<const O: usize> Controller<O> {
             Some(cmd) => self.command(can, cmd),
             None => self.last_command = None,
         }
+    }
+
+    /// Every [`PROGRESS_EVERY`] cycles (at cycle 3 of 10, beside no other slow frame), where the run
+    /// is: phase, time scale, model time. Sent before the cycle's setpoints or command, which stay
+    /// its last frame (what a lockstep drive advances on).
+    fn progress<C: embedded_can::nb::Can>(&mut self, can: &mut C, s: f32, tau: f32) {
+        if self.cycle % PROGRESS_EVERY != 3 {
+            return;
+        }
+        let phase = match self.phase {
+            Phase::Startup => RunPhase::Startup,
+            Phase::Approach => RunPhase::Approach,
+            Phase::Running => RunPhase::Running,
+            Phase::Finished => RunPhase::Finished,
+            Phase::Stopped(_) => RunPhase::Stopped,
+        };
+        self.send(can, &Message::progress(phase, s, tau));
     }
 
     /// Send `cmd` at once if it is new, else repeat it every [`COMMAND_REPEAT_CYCLES`] while the
@@ -590,6 +616,7 @@ impl<const O: usize> Controller<O> {
                 }
             }
         }
+        self.progress(can, target.s, target.tau);
         let codes = report.active.map(limit_code_of);
         for m in Message::setpoints(&pos, &codes) {
             self.send(can, &m);

@@ -105,6 +105,11 @@ impl Player {
         self.approach.duration()
     }
 
+    /// The model's time input now.
+    pub fn model_time(&self) -> f32 {
+        self.tau
+    }
+
     /// The stage.
     pub fn stage(&self) -> Stage {
         self.stage

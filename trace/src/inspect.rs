@@ -9,7 +9,7 @@
 
 use crate::candump::parse_line;
 use can_protocol::e2e::Checker;
-use can_protocol::message::{AXES, DriveState, Group};
+use can_protocol::message::{AXES, DriveState, Group, RunPhase};
 use can_protocol::{DecodeError, Function, Message, NodeIds, RxKind, RxStats};
 use serde::Serialize;
 use smart5_robot::TABLE_I;
@@ -32,6 +32,23 @@ pub struct CycleRow {
     pub state: String,
     /// The last E2E event among the cycle's frames ([`RxKind::name`]; "ok" if none).
     pub e2e: &'static str,
+    /// The controller's run phase, from its latest progress frame ("unknown" before one).
+    pub phase: &'static str,
+    /// The trajectory clock's scale `s` from the latest progress frame (NaN before one).
+    pub s: f64,
+    /// The model time from the latest progress frame, s (NaN before one).
+    pub model_time: f64,
+}
+
+/// A run phase's name in rows and summaries.
+fn phase_name(p: RunPhase) -> &'static str {
+    match p {
+        RunPhase::Startup => "Startup",
+        RunPhase::Approach => "Approach",
+        RunPhase::Running => "Running",
+        RunPhase::Finished => "Finished",
+        RunPhase::Stopped => "Stopped",
+    }
 }
 
 impl CycleRow {
@@ -104,6 +121,7 @@ pub fn read(text: &str, ids: &NodeIds, deadline_s: f64) -> Trace {
     let mut cur: Option<CycleRow> = None;
     let mut state = String::from("unknown");
     let mut velocity = [0.0; AXES];
+    let mut progress: (&'static str, f64, f64) = ("unknown", f64::NAN, f64::NAN);
     let mut last_sp_a: Option<f64> = None;
     let mut first_t = None;
     let ends_with_newline = text.ends_with('\n');
@@ -191,6 +209,9 @@ pub fn read(text: &str, ids: &NodeIds, deadline_s: f64) -> Trace {
                         velocity,
                         state: state.clone(),
                         e2e: RxKind::Ok.name(),
+                        phase: progress.0,
+                        s: progress.1,
+                        model_time: progress.2,
                     });
                 }
                 if let Some(r) = cur.as_mut() {
@@ -212,6 +233,18 @@ pub fn read(text: &str, ids: &NodeIds, deadline_s: f64) -> Trace {
                 if let Some(r) = cur.as_mut() {
                     r.velocity = velocity;
                 }
+            }
+            Message::Progress {
+                phase,
+                scale,
+                model_time_ms,
+            } => {
+                // sent before the cycle's setpoints: it belongs to the row they start
+                progress = (
+                    phase_name(phase),
+                    f64::from(scale) / 65535.0,
+                    f64::from(model_time_ms) * 1e-3,
+                );
             }
             Message::Status(s) => {
                 state = state_name(s.state);
@@ -257,6 +290,21 @@ pub struct AxisSummary {
     pub clamps: u64,
 }
 
+/// How the controller played its trajectory, counted in cycles times the period.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct RunTiming {
+    /// Time moving from the drive's position to the trajectory's start, s.
+    pub approach_s: f64,
+    /// Time on the trajectory (its clock stretched where the limits needed it), s.
+    pub trajectory_s: f64,
+    /// Of that, time with the clock slowed (s < 1), s.
+    pub slowed_s: f64,
+    /// The lowest time scale seen on the trajectory (1 if never slowed; NaN without progress).
+    pub min_s: f64,
+    /// The model time the trajectory covered, s (its last value).
+    pub model_time_s: f64,
+}
+
 /// A trace's summary.
 #[derive(Clone, Debug, Serialize)]
 pub struct Summary {
@@ -280,6 +328,8 @@ pub struct Summary {
     pub faults: Vec<FaultEvent>,
     /// Cycle period p50, p99, max, µs; and its standard deviation (jitter), µs.
     pub period_us: [f64; 4],
+    /// How the run was played, from the controller's progress frames (10-cycle resolution).
+    pub run: RunTiming,
     /// Lines skipped.
     pub bad_lines: usize,
     /// The last line was truncated.
@@ -308,15 +358,9 @@ pub fn summarize(tr: &Trace, bitrate: u32, dt: f64) -> Summary {
             }
             s.peak_speed = s.peak_speed.max(r.velocity[a].abs());
             if i > 0 {
-                let dt = r.t - tr.rows[i - 1].t;
-                let period = nominal_dt;
-                let v = (r.setpoint[a] - tr.rows[i - 1].setpoint[a]) / dt.max(1e-6);
-                // a lockstep trace has virtual times; use the nominal period when times do not advance
-                let v = if dt > 1e-5 {
-                    v
-                } else {
-                    (r.setpoint[a] - tr.rows[i - 1].setpoint[a]) / period
-                };
+                // consecutive rows are consecutive cycles, one period apart whatever the
+                // timestamps' jitter says
+                let v = (r.setpoint[a] - tr.rows[i - 1].setpoint[a]) / nominal_dt;
                 if v.is_finite() {
                     s.peak_setpoint_speed = s.peak_setpoint_speed.max(v.abs());
                 }
@@ -345,8 +389,24 @@ pub fn summarize(tr: &Trace, bitrate: u32, dt: f64) -> Summary {
     let span = (tr.span.1 - tr.span.0)
         .max(nominal_dt * tr.rows.len() as f64)
         .max(1e-9);
+    let in_phase = |p: &str| tr.rows.iter().filter(|r| r.phase == p).count() as f64 * nominal_dt;
+    let on_path = || tr.rows.iter().filter(|r| r.phase == "Running");
+    let run = RunTiming {
+        approach_s: in_phase("Approach"),
+        trajectory_s: in_phase("Running"),
+        slowed_s: on_path().filter(|r| r.s < 0.9995).count() as f64 * nominal_dt,
+        min_s: on_path().map(|r| r.s).fold(f64::NAN, f64::min),
+        model_time_s: tr
+            .rows
+            .iter()
+            .rev()
+            .map(|r| r.model_time)
+            .find(|t| t.is_finite())
+            .unwrap_or(f64::NAN),
+    };
     Summary {
         axes,
+        run,
         cycles: tr.rows.len(),
         frames: tr.frames,
         bus_load: tr.bus_bits as f64 / (f64::from(bitrate) * span),
@@ -391,6 +451,12 @@ pub fn summary_table(s: &Summary) -> String {
         "cycle period us: p50 {:.1}  p99 {:.1}  max {:.1}  jitter (sd) {:.1}\n",
         s.period_us[0], s.period_us[1], s.period_us[2], s.period_us[3]
     );
+    if s.run.min_s.is_finite() {
+        o += &format!(
+            "run: approach {:.3} s, trajectory {:.3} s for {:.3} s of model time, {:.3} s of it slowed (lowest s {:.3})\n",
+            s.run.approach_s, s.run.trajectory_s, s.run.model_time_s, s.run.slowed_s, s.run.min_s
+        );
+    }
     o += &format!(
         "E2E events: {}\n",
         if s.e2e.is_empty() {
@@ -439,7 +505,7 @@ pub fn rows_csv(tr: &Trace) -> String {
             o += &format!(",{k}{a}");
         }
     }
-    o += ",e2e,state\n";
+    o += ",e2e,state,phase,s,model_time\n";
     for r in &tr.rows {
         o += &format!("{:.6}", r.t);
         let e = r.error();
@@ -455,7 +521,10 @@ pub fn rows_csv(tr: &Trace) -> String {
         for l in r.limited {
             o += &format!(",{l}");
         }
-        o += &format!(",{},{}\n", r.e2e, r.state);
+        o += &format!(
+            ",{},{},{},{:.5},{:.3}\n",
+            r.e2e, r.state, r.phase, r.s, r.model_time
+        );
     }
     o
 }

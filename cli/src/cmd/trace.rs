@@ -45,6 +45,10 @@ pub struct SummaryArgs {
     /// The run's control period, µs [config bus.period_us].
     #[arg(long, default_value_t = firmware_core::DEFAULT_PERIOD_US)]
     pub period_us: u32,
+    /// The model the run played: also report the path deviation, the largest joint-space distance
+    /// (axes 1-3) of a trajectory setpoint from the model's path.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
 }
 
 /// `trace plot`.
@@ -203,10 +207,24 @@ pub fn trace_cmd(c: TraceCmd) -> Result<(), String> {
         TraceCmd::Summary(a) => {
             let tr = load(&a.file)?;
             let s = inspect::summarize(&tr, a.bitrate, f64::from(a.period_us) / 1e6);
+            let deviation = match &a.model {
+                Some(m) => Some(path_deviation(&tr, m)?),
+                None => None,
+            };
             let text = if a.json {
-                serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n"
+                let mut v = serde_json::to_value(&s).map_err(|e| e.to_string())?;
+                if let (Some(d), Some(o)) = (deviation, v.as_object_mut()) {
+                    o.insert("path_deviation_rad".into(), d.into());
+                }
+                serde_json::to_string_pretty(&v).map_err(|e| e.to_string())? + "\n"
             } else {
-                inspect::summary_table(&s)
+                let mut t = inspect::summary_table(&s);
+                if let Some(d) = deviation {
+                    t += &format!(
+                        "path deviation: {d:.2e} rad (largest distance of a trajectory setpoint from the model's path, axes 1-3)\n"
+                    );
+                }
+                t
             };
             emit(&None, &text)
         }
@@ -246,6 +264,59 @@ pub fn trace_cmd(c: TraceCmd) -> Result<(), String> {
             Ok(())
         }
     }
+}
+
+/// The largest joint-space distance (axes 1-3) of a trajectory setpoint of `tr` from the path of
+/// the model in `model` (a polyline through 20,000 points of its time span).
+fn path_deviation(tr: &Trace, model: &Path) -> Result<f64, String> {
+    let bytes = std::fs::read(model)
+        .map_err(|e| format!("cannot read model file {}: {e}", model.display()))?;
+    let g = firmware_core::ControllerGmr::<3>::from_bytes(&bytes)
+        .map_err(|e| format!("{}: {e}", model.display()))?;
+    let (t0, t1) = g.time_span();
+    let n = 20_000;
+    let path: Vec<[f64; 3]> = (0..=n)
+        .filter_map(|i| {
+            let t = t0 + (t1 - t0) * i as f32 / n as f32;
+            let m = g.eval(&nalgebra::SVector::<f32, 1>::new(t)).ok()?.mean;
+            Some([f64::from(m[0]), f64::from(m[1]), f64::from(m[2])])
+        })
+        .collect();
+    // distance from q to the segment a-b
+    let to_segment = |q: &[f64], a: &[f64; 3], b: &[f64; 3]| {
+        let ab: Vec<f64> = (0..3).map(|i| b[i] - a[i]).collect();
+        let len2: f64 = ab.iter().map(|x| x * x).sum();
+        let t = if len2 > 0.0 {
+            ((0..3).map(|i| (q[i] - a[i]) * ab[i]).sum::<f64>() / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (0..3)
+            .map(|i| (q[i] - (a[i] + t * ab[i])).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let d = tr
+        .rows
+        .iter()
+        .filter(|r| r.phase == "Running")
+        .map(|r| {
+            // the row's model time (from a progress frame at most 10 cycles old) bounds the search
+            let (lo, hi) = if r.model_time.is_finite() {
+                let span = f64::from(t1 - t0).max(1e-9);
+                let at =
+                    |t: f64| (((t - f64::from(t0)) / span * n as f64).max(0.0) as usize).min(n);
+                (at(r.model_time - 0.05), at(r.model_time + 0.05).max(1))
+            } else {
+                (0, n)
+            };
+            path[lo.min(n - 1)..=hi.min(n)]
+                .windows(2)
+                .map(|w| to_segment(&r.setpoint, &w[0], &w[1]))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(0.0, f64::max);
+    Ok(d)
 }
 
 /// `smart5 record`: every frame on the interface, flushed as it comes.
