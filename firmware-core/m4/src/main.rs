@@ -116,10 +116,17 @@ mod m4 {
         let mut total = 0u64;
         let mut last = SYST::get_current();
         let mut steps = 0u64;
+        let (mut on_path, mut path_steps, mut worst) = (0u64, 0u64, 0u32);
         let ok = firmware_core::selftest::run(super::CYCLES, |r| {
             // time the step itself, not the printing
-            total += u64::from(ticks(&p.SYST, last));
+            let t = ticks(&p.SYST, last);
+            total += u64::from(t);
             steps += 1;
+            if r.phase == firmware_core::Phase::Running {
+                on_path += u64::from(t);
+                path_steps += 1;
+                worst = worst.max(t);
+            }
             super::line(r, |a| hprint!("{}", a));
             last = SYST::get_current();
         });
@@ -128,6 +135,12 @@ mod m4 {
             "COST controller_step: {} instructions per step (mean of {} steps, K=4, O=3, loopback bus)",
             total * 40 / steps.max(1),
             steps
+        );
+        hprintln!(
+            "COST controller_step on the trajectory: {} instructions per step, {} at the most (mean of {} steps)",
+            on_path * 40 / path_steps.max(1),
+            u64::from(worst) * 40,
+            path_steps
         );
         gmr_cost::<4>(&p.SYST);
         gmr_cost::<8>(&p.SYST);
