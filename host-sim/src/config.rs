@@ -27,6 +27,9 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Longest trajectory duration and settling time accepted, s (an hour).
+pub const MAX_RUN_S: f32 = 3600.0;
+
 /// Bus settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -226,15 +229,17 @@ impl Settings {
                 "drive.accel_limits: {a} is not a positive acceleration"
             ));
         }
-        if !(self.control.duration.is_finite() && self.control.duration >= 0.0) {
+        if !(self.control.duration.is_finite()
+            && (0.0..=MAX_RUN_S).contains(&self.control.duration))
+        {
             return bad(format!(
-                "control.duration {} must be >= 0 (0: the model's own time span)",
+                "control.duration {} must be 0..={MAX_RUN_S} s (0: the model's own time span)",
                 self.control.duration
             ));
         }
-        if !(self.control.settle.is_finite() && self.control.settle >= 0.0) {
+        if !(self.control.settle.is_finite() && (0.0..=MAX_RUN_S).contains(&self.control.settle)) {
             return bad(format!(
-                "control.settle {} must be >= 0",
+                "control.settle {} must be 0..={MAX_RUN_S} s",
                 self.control.settle
             ));
         }
@@ -331,6 +336,8 @@ mod tests {
             "feedback_timeout_cycles",
         );
         refused(&|s| s.bus.period_us = 0, "period_us");
+        refused(&|s| s.control.duration = 1e9, "control.duration");
+        refused(&|s| s.control.settle = 1e9, "control.settle");
         assert!(Settings::default().validate("t.toml").is_ok());
         // the controller and drive built from settings share one period
         let mut s = Settings::default();
