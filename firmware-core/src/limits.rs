@@ -23,8 +23,9 @@
 //! out of reach is approached at the limits and reached at rest; any cycle whose setpoint is not the
 //! target carries the flag of the limit that shaped it.
 //!
-//! Range and speed are hard limits; the acceleration window is dropped only if it and the braking
-//! window do not intersect (it never is when the limiter is the only source of setpoints).
+//! Range and speed are hard limits; where the acceleration window and the braking window do not
+//! intersect (rounding, or a start already too fast for the room left) the setpoint brakes exactly as
+//! hard as the bound needs, never reversing within a cycle.
 
 pub use smart5_robot::{AxisLimits, TABLE_I};
 
@@ -155,9 +156,16 @@ impl<const N: usize> Limiter<N> {
             let hard_hi = libm::fminf(l.v_max, up_brake);
             let (mut lo, mut hi) = (libm::fmaxf(hard_lo, acc_lo), libm::fminf(hard_hi, acc_hi));
             if lo > hi {
-                // acceleration window outside the braking window: braking wins
-                lo = hard_lo;
-                hi = hard_hi;
+                // the acceleration window lies outside the braking window: brake exactly as hard
+                // as the bound needs, and no more (dropping the acceleration window altogether
+                // would let the setpoint reverse within one cycle)
+                if acc_lo > hard_hi {
+                    lo = hard_hi;
+                    hi = hard_hi;
+                } else {
+                    lo = hard_lo;
+                    hi = hard_lo;
+                }
             }
             if v_req >= lo && v_req <= hi {
                 // reachable this cycle within every limit: the target itself

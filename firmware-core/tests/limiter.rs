@@ -142,3 +142,83 @@ fn when_target_ramps_within_limits_expect_no_lag() {
     }
     assert!(worst == 0.0, "largest lag {worst} rad");
 }
+
+#[test]
+fn when_target_falls_behind_a_fast_setpoint_near_a_bound_expect_braking_never_a_reversal() {
+    // a setpoint running at full speed toward the upper bound, then a target that stops behind it:
+    // the setpoint decelerates (at a_max, or as hard as the bound needs), it never turns around
+    // within a cycle
+    let l0 = TABLE_I[0];
+    let dt = 0.001;
+    let mut l = Limiter::new([l0], [l0.upper - 3.0]).expect("start");
+    let (mut target, mut v) = (l0.upper - 3.0, 0.0f32);
+    for _ in 0..3000 {
+        // a feasible ramp to 95 % of v_max
+        v = (v + 0.9 * l0.a_max * dt).min(0.95 * l0.v_max);
+        target += v * dt;
+        if l0.upper - target < 0.62 {
+            break;
+        }
+        l.step(&[target], dt).expect("step");
+    }
+    let stop_at = l.setpoint()[0] - 0.05;
+    let mut v_prev = l.velocity()[0];
+    assert!(v_prev > 2.0, "{v_prev}");
+    for n in 0..3000 {
+        l.step(&[stop_at], dt).expect("step");
+        let v = l.velocity()[0];
+        let q = l.setpoint()[0];
+        assert!(q <= l0.upper);
+        // from any speed above a dt, the next cycle's speed keeps its sign
+        if v_prev.abs() > l0.a_max * dt * 1.01 {
+            assert!(
+                v * v_prev >= 0.0,
+                "cycle {n}: reversed from {v_prev} to {v}"
+            );
+        }
+        assert!(
+            (v - v_prev).abs() <= l0.a_max * dt * 1.001 + 1e-3,
+            "cycle {n}: {v_prev} -> {v}"
+        );
+        v_prev = v;
+    }
+    assert!(
+        (l.setpoint()[0] - stop_at).abs() < 1e-4,
+        "settles on the target"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(3_000))]
+
+    /// Whatever the targets: the setpoint's speed changes by at most a_max dt per cycle, except
+    /// where a range bound forces a harder stop, and it never turns around within one cycle while
+    /// moving faster than a_max dt.
+    #[test]
+    fn setpoints_never_reverse_within_a_cycle(
+        axis in 0usize..6,
+        u0 in 0.0f32..1.0,
+        targets in proptest::collection::vec(-0.2f32..1.2, 1..400),
+        dt in 0.0005f32..0.01,
+    ) {
+        let l0 = TABLE_I[axis];
+        let span = l0.upper - l0.lower;
+        let mut q0: [f32; 6] = core::array::from_fn(|j| 0.5 * (TABLE_I[j].lower + TABLE_I[j].upper));
+        q0[axis] = l0.lower + u0 * span;
+        let mut l = Limiter::new(TABLE_I, q0).expect("start");
+        let mut v_prev = 0.0f32;
+        for (n, u) in targets.iter().enumerate() {
+            // each target held for a while, so the setpoint gets up to speed
+            for _ in 0..20 {
+                let mut d = q0;
+                d[axis] = l0.lower + u * span;
+                l.step(&d, dt).expect("step");
+                let v = l.velocity()[axis];
+                if v_prev.abs() > 1.01 * l0.a_max * dt + tol(l.setpoint()[axis]) / dt {
+                    prop_assert!(v * v_prev >= 0.0, "target {}: reversed from {} to {}", n, v_prev, v);
+                }
+                v_prev = v;
+            }
+        }
+    }
+}
