@@ -4,7 +4,7 @@
 use crate::ControllerGmr;
 use crate::limits::{Active, AxisLimits, Limiter, TABLE_I};
 use crate::model::ModelError;
-use crate::timing::{Player, Stage};
+use crate::timing::{Player, SpeedProfile, Stage};
 use can_protocol::e2e::{AliveCounters, Checker};
 use can_protocol::message::{AXES, Command, DriveState, NmtState, Position, RunPhase};
 use can_protocol::{Message, NodeIds, RawFrame, RxKind};
@@ -259,6 +259,7 @@ pub struct Controller<const O: usize> {
     phase: Phase,
     limiter: Option<Limiter<AXES>>,
     player: Option<Player>,
+    profile: SpeedProfile,
     cycle: u32,
     counters: AliveCounters,
     fb_check: [Checker; 3],
@@ -292,12 +293,18 @@ impl<const O: usize> Controller<O> {
     pub fn new(gmr: ControllerGmr<O>, cfg: Config<O>) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let ck = Checker::new(cfg.max_delta_counter, None);
+        // the look-ahead profile: a fixed number of GMR evaluations, once, before any cycle
+        let (t0, t1) = gmr.time_span();
+        let profile = SpeedProfile::new(&cfg.limits, t0, t1, |tau| {
+            path_at(&gmr, &cfg, tau).map(|(_, slope, _)| slope)
+        });
         Ok(Self {
             cfg,
             gmr,
             phase: Phase::Startup,
             limiter: None,
             player: None,
+            profile,
             cycle: 0,
             counters: AliveCounters::new(),
             fb_check: [ck; 3],
@@ -582,7 +589,7 @@ impl<const O: usize> Controller<O> {
         let u = nominal_rate(&self.gmr, &self.cfg) * self.cfg.dt;
         let (gmr, cfg) = (&self.gmr, &self.cfg);
         let mut ood = false;
-        let target = player.next(&cfg.limits, cfg.dt, t1, u, |tau| {
+        let target = player.next(&cfg.limits, cfg.dt, t1, u, &self.profile, |tau| {
             path_at(gmr, cfg, tau).map(|(q, slope, in_dist)| {
                 ood = !in_dist;
                 (q, slope)

@@ -13,9 +13,12 @@
 //!                                                     v dt + v^2 / (2a) <= bound - q
 //! window  = [max(-v_max, v - a dt, -v_brake_lower), min(v_max, v + a dt, v_brake_upper)]
 //! v'      = v_req                                     if v_req is in the window: q' = q_des exactly
-//!         = clamp(sign(e) min(|v_req|, a (sqrt(dt^2 + 2 |e| / a) - dt)), window)   otherwise
-//!                                                     (toward the target as fast as a stop exactly
-//!                                                     there allows: no overshoot, no oscillation)
+//!         = clamp(v_t + sign(e) a (sqrt(dt^2 + 2 |e| / a) - dt), window)   otherwise, with v_t the
+//!                                                     target's own speed (its change since the last
+//!                                                     cycle): the gap closes as fast as a stop
+//!                                                     relative to the target allows — no overshoot,
+//!                                                     no oscillation, and a moving target is caught
+//!                                                     up with rather than trailed
 //! q'      = clamp(q + v' dt, lower, upper)
 //! ```
 //!
@@ -80,6 +83,8 @@ pub struct Limiter<const N: usize> {
     limits: [AxisLimits; N],
     q: [f32; N],
     v: [f32; N],
+    /// The last target (range-clamped): its change per cycle is the target's own speed.
+    target: [f32; N],
 }
 
 impl<const N: usize> Limiter<N> {
@@ -94,6 +99,7 @@ impl<const N: usize> Limiter<N> {
             limits,
             q: q0,
             v: [0.0; N],
+            target: q0,
         })
     }
 
@@ -134,8 +140,9 @@ impl<const N: usize> Limiter<N> {
             .zip(self.q.iter_mut())
             .zip(self.v.iter_mut())
             .zip(desired)
-            .zip(active.iter_mut());
-        for ((((&l, q_out), v_out), &wanted), act) in axes {
+            .zip(active.iter_mut())
+            .zip(self.target.iter_mut());
+        for (((((&l, q_out), v_out), &wanted), act), last_target) in axes {
             let (q, v) = (*q_out, *v_out);
             let mut flags = 0;
             let target = if wanted > l.upper {
@@ -149,6 +156,8 @@ impl<const N: usize> Limiter<N> {
             };
             let dist = target - q;
             let v_req = dist / dt;
+            let v_target = (target - *last_target) / dt;
+            *last_target = target;
             let up_brake = braking_speed(&l, l.upper - q, dt);
             let down_brake = braking_speed(&l, q - l.lower, dt);
             let (acc_lo, acc_hi) = (v - l.a_max * dt, v + l.a_max * dt);
@@ -174,13 +183,15 @@ impl<const N: usize> Limiter<N> {
                 *act = Active(flags);
                 continue;
             }
-            // out of reach: toward it as fast as a stop at a_max exactly there allows (no overshoot,
-            // no bang-bang oscillation around a target that holds still)
-            let toward = if dist >= 0.0 {
+            // out of reach: close the gap as fast as a stop relative to the target at a_max allows
+            // (no overshoot, no bang-bang oscillation around a target that holds still), riding on
+            // the target's own speed so that a moving target is caught up with, not trailed
+            let closing = if dist >= 0.0 {
                 braking_speed(&l, dist, dt)
             } else {
                 -braking_speed(&l, -dist, dt)
             };
+            let toward = v_target + closing;
             let mut v_new = if libm::fabsf(toward) < libm::fabsf(v_req) {
                 flags |= Active::ACCELERATION;
                 toward

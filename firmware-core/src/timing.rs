@@ -36,6 +36,114 @@ pub const END_BRAKING_SHARE: f32 = 0.8;
 /// from rest on any path slope, so it never overrides it).
 pub const S_MIN: f32 = 1e-6;
 
+/// Knots of the path's speed profile.
+pub const PROFILE_KNOTS: usize = 128;
+
+/// The largest rate the path may be played at (model time per second) at `PROFILE_KNOTS` evenly
+/// spaced knots of its span, computed once when a model is loaded: it looks ahead, where the per-cycle
+/// time scaling cannot.
+///
+/// At each knot, from the path's slope `q'` and curvature `q''` (differences of the slopes):
+///
+/// ```text
+/// r_i <= kv v_max,j / |q'_ij|                 speed
+/// r_i^2 <= ka a_max,j / (2 |q''_ij|)          the acceleration a turn of the path needs at speed r
+/// r_i^2 <= r_(i+1)^2 + 2 A_i h,  A_i = min_j ka a_max,j / (2 |q'_ij|)   (backward pass: slow down
+///                                             before a knot that needs it, not at it)
+/// ```
+///
+/// Turning and slowing down along the path each plan with half of each axis's acceleration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpeedProfile {
+    rate: [f32; PROFILE_KNOTS],
+    t0: f32,
+    step: f32,
+}
+
+impl SpeedProfile {
+    /// No limit (a model whose path could not be sampled).
+    pub const UNLIMITED: SpeedProfile = SpeedProfile {
+        rate: [f32::INFINITY; PROFILE_KNOTS],
+        t0: 0.0,
+        step: 0.0,
+    };
+
+    /// The profile of the path on `[t0, t1]`; `slope(tau)` gives `d q / d tau` of all axes.
+    pub fn new(
+        limits: &[AxisLimits; AXES],
+        t0: f32,
+        t1: f32,
+        mut slope: impl FnMut(f32) -> Option<[f32; AXES]>,
+    ) -> Self {
+        let n = PROFILE_KNOTS;
+        let step = (t1 - t0) / (n as f32 - 1.0);
+        if !(step.is_finite() && step > 0.0) {
+            return Self::UNLIMITED;
+        }
+        let mut slopes = [[0.0f32; AXES]; PROFILE_KNOTS];
+        for (i, s) in slopes.iter_mut().enumerate() {
+            if let Some(v) = slope(t0 + step * i as f32) {
+                *s = v;
+            }
+        }
+        let mut rate = [f32::INFINITY; PROFILE_KNOTS];
+        let mut budget = [f32::INFINITY; PROFILE_KNOTS];
+        let mut prev = slopes[0];
+        for (i, ((r, b), s)) in rate
+            .iter_mut()
+            .zip(budget.iter_mut())
+            .zip(&slopes)
+            .enumerate()
+        {
+            let next = slopes.get(i.saturating_add(1)).copied().unwrap_or(*s);
+            let gap = if i == 0 || i == n - 1 {
+                step
+            } else {
+                2.0 * step
+            };
+            for (j, l) in limits.iter().enumerate() {
+                let (sj, pj, nj) = (
+                    s.get(j).copied().unwrap_or(0.0),
+                    prev.get(j).copied().unwrap_or(0.0),
+                    next.get(j).copied().unwrap_or(0.0),
+                );
+                let speed = libm::fabsf(sj);
+                let turn = libm::fabsf(nj - pj) / gap;
+                if speed > 0.0 {
+                    *r = libm::fminf(*r, SPEED_MARGIN * l.v_max / speed);
+                    *b = libm::fminf(*b, 0.5 * ACCEL_MARGIN * l.a_max / speed);
+                }
+                if turn > 0.0 {
+                    *r = libm::fminf(*r, libm::sqrtf(0.5 * ACCEL_MARGIN * l.a_max / turn));
+                }
+            }
+            prev = *s;
+        }
+        // backward: every knot slow enough to reach the next one's limit within its budget
+        for i in (0..n - 1).rev() {
+            let (Some(&later), Some(&b)) = (rate.get(i.saturating_add(1)), budget.get(i)) else {
+                continue;
+            };
+            if let Some(r) = rate.get_mut(i) {
+                *r = libm::fminf(*r, libm::sqrtf(later * later + 2.0 * b * step));
+            }
+        }
+        Self { rate, t0, step }
+    }
+
+    /// The rate allowed at `tau`: the lower of the two knots around it.
+    pub fn at(&self, tau: f32) -> f32 {
+        if self.step.is_nan() || self.step <= 0.0 {
+            return f32::INFINITY;
+        }
+        let x = libm::fmaxf(0.0, (tau - self.t0) / self.step);
+        let i = x as usize;
+        let a = self.rate.get(i).copied().unwrap_or(f32::INFINITY);
+        let b = self.rate.get(i.saturating_add(1)).copied().unwrap_or(a);
+        libm::fminf(a, b)
+    }
+}
+
 /// Where the controller is in the run.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Stage {
@@ -65,6 +173,8 @@ pub struct Player {
     step: [f32; AXES],
     /// `d q / d tau` at `tau`.
     slope: [f32; AXES],
+    /// `d^2 q / d tau^2` near `tau` (from the last two slopes).
+    curve: [f32; AXES],
 }
 
 /// One cycle's target and the scale it was taken at.
@@ -97,6 +207,7 @@ impl Player {
             q: from,
             step: [0.0; AXES],
             slope,
+            curve: [0.0; AXES],
         }
     }
 
@@ -124,6 +235,7 @@ impl Player {
         dt: f32,
         t1: f32,
         u: f32,
+        profile: &SpeedProfile,
         mut eval: impl FnMut(f32) -> Option<([f32; AXES], [f32; AXES])>,
     ) -> Target {
         match self.stage {
@@ -148,10 +260,18 @@ impl Player {
                 tau: self.tau,
             },
             Stage::Path => {
-                let s = self.scale(limits, dt, t1, u);
+                // the profile's rate (model time per second) as a scale: u is its advance per cycle
+                let cap = profile.at(self.tau) * dt / u;
+                let s = self.scale(limits, dt, t1, u, cap);
                 let tau = libm::fminf(self.tau + s * u, t1);
                 if let Some((q, slope)) = eval(tau) {
                     self.track(q);
+                    let d_tau = tau - self.tau;
+                    if d_tau > 0.0 {
+                        for ((c, new), old) in self.curve.iter_mut().zip(slope).zip(self.slope) {
+                            *c = (new - old) / d_tau;
+                        }
+                    }
                     self.slope = slope;
                 }
                 self.tau = tau;
@@ -172,19 +292,29 @@ impl Player {
     }
 
     /// The largest `s` the limits allow this cycle (see the module documentation).
-    fn scale(&self, limits: &[AxisLimits; AXES], dt: f32, t1: f32, u: f32) -> f32 {
+    fn scale(&self, limits: &[AxisLimits; AXES], dt: f32, t1: f32, u: f32, cap: f32) -> f32 {
         let mut hi = libm::fminf(1.0, self.s + S_RECOVERY_PER_S * dt);
+        if cap.is_finite() {
+            hi = libm::fminf(hi, cap);
+        }
         let mut speed_cap = f32::INFINITY;
         // the smallest s that keeps every axis's deceleration within its limit
         let mut lo = 0.0f32;
         let mut ds_dec = f32::INFINITY;
-        for ((l, &slope), &p) in limits.iter().zip(&self.slope).zip(&self.step) {
+        let axes = limits
+            .iter()
+            .zip(&self.slope)
+            .zip(&self.step)
+            .zip(&self.curve);
+        for (((l, &slope), &p), &curve) in axes {
             let w = u * slope;
             let aw = libm::fabsf(w);
             if aw.is_nan() || aw == 0.0 {
                 continue;
             }
-            let a = ACCEL_MARGIN * l.a_max * dt * dt;
+            // the path's own bend adds about (s u)^2 q'' / 2 to the next step: keep room for it
+            let bend = 0.5 * self.s * self.s * u * u * libm::fabsf(curve);
+            let a = libm::fmaxf(0.0, ACCEL_MARGIN * l.a_max * dt * dt - bend);
             speed_cap = libm::fminf(speed_cap, SPEED_MARGIN * l.v_max * dt / aw);
             // |s w - p| <= a  ->  s in [(p - a) / w, (p + a) / w] (ordered by the sign of w)
             let (b1, b2) = ((p - a) / w, (p + a) / w);

@@ -222,3 +222,23 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn when_behind_a_moving_target_expect_to_catch_up_then_track_it_exactly() {
+    // the target starts 0.05 rad ahead and moves at 1 rad/s: the setpoint must close the gap and
+    // then follow exactly, not trail it by v^2 / 2a for ever
+    let l0 = TABLE_I[0];
+    let dt = 0.001;
+    let mut l = Limiter::new([l0], [0.0]).expect("start");
+    let mut last_off = 0;
+    // 2 s: the target stays well inside the range (it ends at 2.05 rad of 2.97)
+    for n in 0..2000 {
+        let target = 0.05 + 1.0 * n as f32 * dt;
+        let (q, a) = l.step(&[target], dt).expect("step");
+        if q[0] != target || a[0].any() {
+            last_off = n;
+        }
+    }
+    // on the target, unflagged, for good within a second
+    assert!(last_off < 1000, "still off the target at cycle {last_off}");
+}

@@ -229,3 +229,69 @@ fn when_model_is_feasible_expect_it_played_at_full_speed_on_its_own_time_span() 
     assert!(played <= (t1 - t0) + 0.2, "{played}");
     assert!(reports.iter().all(|r| !r.active.iter().any(|a| a.any())));
 }
+
+/// A two-component model whose axis 1 ramps at `rate` rad/s, then stops within a few tens of
+/// milliseconds of model time and stays: a path that stops far faster than a_max allows.
+fn ramp_then_hold_model(rate: f32) -> Vec<u8> {
+    let h = Header {
+        magic: model::MAGIC,
+        version: model::VERSION,
+        k: 2,
+        i: 1,
+        o: 3,
+        t0: 0.0,
+        t1: 0.45,
+    };
+    let var_t = 0.004f32;
+    let comp = |t: f32, q1: f32, slope: f32| {
+        let mean = [t, q1, 0.3, -1.2];
+        let mut cov = [[0.0f32; 4]; 4];
+        cov[0][0] = var_t;
+        cov[0][1] = slope * var_t;
+        cov[1][0] = slope * var_t;
+        cov[1][1] = slope * slope * var_t + 1e-4;
+        cov[2][2] = 1e-4;
+        cov[3][3] = 1e-4;
+        mean.into_iter().chain(cov.into_iter().flatten())
+    };
+    // the ramp reaches 0.9 rad at t = 0.225, where the hold component takes over
+    let values = [0.5f32, 0.5]
+        .into_iter()
+        .chain(comp(0.1, 0.4, rate))
+        .chain(comp(0.35, 0.4 + rate * 0.125, 0.0));
+    let mut buf = vec![0u8; 512];
+    let n = model::encode(&h, values, &mut buf).expect("encode");
+    buf.truncate(n);
+    buf
+}
+
+#[test]
+fn when_path_stops_abruptly_expect_slowing_ahead_of_it_not_a_clamp_at_it() {
+    let bytes = ramp_then_hold_model(4.0);
+    let cfg = Config::<3>::new(0.0);
+    let g = ControllerGmr::<3>::from_bytes(&bytes).expect("load");
+    let start = g.eval(&SVector::<f32, 1>::new(0.0)).expect("eval").mean;
+    let mut q0 = cfg.hold;
+    q0[..3].copy_from_slice(&[start[0], start[1], start[2]]);
+    let reports = play(&bytes, cfg, q0);
+    let clamped = reports
+        .iter()
+        .filter(|r| r.active.iter().any(|a| a.any()))
+        .count();
+    let running: Vec<&StepReport> = reports
+        .iter()
+        .filter(|r| r.phase == Phase::Running)
+        .collect();
+    let sp: Vec<[f32; AXES]> = running
+        .iter()
+        .filter_map(|r| r.setpoint.as_ref().map(rad))
+        .collect();
+    let deviation = path_deviation(&bytes, &cfg, &sp);
+    let min_s = running.iter().map(|r| r.s).fold(1.0, f32::min);
+    println!(
+        "ramp then hold: played in {:.3} s, lowest s {min_s:.3}, path deviation {deviation:.2e} rad, clamps {clamped}",
+        running.len() as f32 * cfg.dt
+    );
+    assert_eq!(clamped, 0, "the limiter shaped {clamped} cycles");
+    assert!(deviation <= 1e-3, "path deviation {deviation} rad");
+}
