@@ -47,7 +47,10 @@ m4 = subprocess.run(["qemu-system-arm", "-cpu", "cortex-m4", "-machine", "mps2-a
                     check=True, capture_output=True, text=True).stdout
 out += ["", "## The controller core on an emulated Cortex-M4 (QEMU mps2-an386, -icount shift=0)", "",
         "`cargo run -p smart5-m4 --release --target thumbv7em-none-eabihf` — SysTick counts instructions (one tick per 40).", "", "```"]
-out += [l for l in m4.splitlines() if l.startswith(("COST", "MEM"))] + ["```"]
+out += [l for l in m4.splitlines() if l.startswith(("COST", "MEM"))] + ["```", "",
+        "For comparison, measured the same way at earlier commits: 9334 instructions per step before the model's K was read at",
+        "run time (0b054e4), 9487 with K at run time and before the approach and time scaling (3ded3a2); the trajectory",
+        "line above is what a cycle costs with the time scaling (the GMR's Jacobian, the per-axis bounds, the look-ahead profile)."]
 
 bus = run(["cargo", "bench", "-q", "-p", "smart5-tests", "--features", "vcan", "--bench", "bus"],
           env={**env, "CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER": os.path.abspath("tests/vm/can-run")})
@@ -56,7 +59,10 @@ out += ["", "## Bus latency and throughput", "",
         "`CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER=tests/vm/can-run cargo bench -p smart5-tests --features vcan --bench bus`", "",
         "" if native else "This machine's kernel has no CAN: the vcan0 rows ran inside the QEMU VM under TCG emulation, so they are\n"
         "emulation figures (tens of times slower than a native kernel); the in-process rows ran in that same VM.", ""]
-out += [l for l in bus.splitlines() if l.startswith("|")]
+bus_rows = [l for l in bus.splitlines() if l.startswith("|")]
+if not bus_rows:
+    sys.exit("bench/run_all.py: the bus benchmark printed no table (its output: %r)" % bus[-2000:])
+out += bus_rows
 
 out += ["", "## EM training against scikit-learn", "", "`python3 bench/em_compare.py` (45 demonstrations x 1750 points x D = 4; K = 1..10; tol 1e-3, max_iter 100, n_init 1)", ""]
 out += run([sys.executable, "bench/em_compare.py"]).strip().splitlines()
