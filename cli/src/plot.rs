@@ -98,6 +98,11 @@ fn bounds(p: &Panel) -> (f64, f64, f64, f64) {
         fin(&ys, f64::min, f64::INFINITY),
         fin(&ys, f64::max, f64::NEG_INFINITY),
     );
+    if !(y0.is_finite() && y1.is_finite()) {
+        // no finite value on this panel (an axis the trace never reports): a plain unit range,
+        // not (+inf, -inf), which the plotting library loops on
+        (y0, y1) = (-1.0, 1.0);
+    }
     if let Some((lo, hi)) = p.limits {
         // show the limits if they are near the data
         let span = (y1 - y0).max(0.1);
@@ -109,7 +114,7 @@ fn bounds(p: &Panel) -> (f64, f64, f64, f64) {
         }
     }
     let pad = ((y1 - y0) * 0.08).max(1e-3);
-    if !x0.is_finite() {
+    if !(x0.is_finite() && x1.is_finite()) {
         return (0.0, 1.0, 0.0, 1.0);
     }
     (x0, x1.max(x0 + 1e-9), y0 - pad, y1 + pad)

@@ -114,3 +114,54 @@ fn when_configuration_malformed_expect_error_with_file_and_line() {
     let (ok, msg) = smart5(&["demo", "--duration=-1"]);
     assert!(!ok && msg.contains("control.duration"), "{msg}");
 }
+
+#[test]
+fn when_diff_gets_nothing_to_compare_or_a_bad_tolerance_expect_failure_not_identical() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    std::fs::write(p("empty.log"), "").expect("write");
+    std::fs::write(p("garbage.log"), "not a trace\n\u{1F600}\n").expect("write");
+    for (a, b) in [("empty.log", "empty.log"), ("garbage.log", "garbage.log")] {
+        let (ok, msg) = smart5(&["trace", "diff", &p(a), &p(b)]);
+        assert!(!ok && msg.contains("no setpoint cycles"), "{a}: {msg}");
+    }
+    let (ok, msg) = smart5(&[
+        "trace",
+        "diff",
+        &p("empty.log"),
+        &p("empty.log"),
+        "--tol",
+        "NaN",
+    ]);
+    assert!(!ok && msg.contains("--tol"), "{msg}");
+    let (ok, msg) = smart5(&[
+        "trace",
+        "diff",
+        &p("empty.log"),
+        &p("empty.log"),
+        "--tol",
+        "1e9",
+    ]);
+    assert!(!ok && msg.contains("--tol"), "{msg}");
+}
+
+#[test]
+fn when_trace_has_one_line_or_no_feedback_expect_plot_written_not_a_hang() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    // one setpoint cycle, no feedback: every "actual" series is empty
+    let ids = can_protocol::NodeIds::default();
+    let q = [can_protocol::Position::default(); 6];
+    let lines: String = can_protocol::Message::setpoints(&q, &[0; 6])
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            smart5_trace::candump::format_line(1_000_000 + i as u64, "vcan0", &m.encode(&ids, 0))
+                + "\n"
+        })
+        .collect();
+    std::fs::write(p("one.log"), lines).expect("write");
+    let (ok, msg) = smart5(&["trace", "plot", &p("one.log"), "--out", &p("one")]);
+    assert!(ok, "{msg}");
+    assert!(dir.path().join("one.png").exists());
+}

@@ -239,7 +239,23 @@ pub fn trace_cmd(c: TraceCmd) -> Result<(), String> {
             Ok(())
         }
         TraceCmd::Diff(a) => {
+            if !(a.tol.is_finite() && (0.0..=0.1).contains(&a.tol)) {
+                return Err(format!(
+                    "--tol {} must be a finite number of radians in 0..=0.1",
+                    a.tol
+                ));
+            }
             let (ta, tb) = (load(&a.a)?, load(&a.b)?);
+            for (t, p) in [(&ta, &a.a), (&tb, &a.b)] {
+                if t.rows.is_empty() {
+                    return Err(format!(
+                        "{}: no setpoint cycles to compare ({} frames, {} unreadable lines)",
+                        p.display(),
+                        t.frames,
+                        t.bad_lines.len()
+                    ));
+                }
+            }
             let d = inspect::diff(&ta, &tb, a.tol);
             match d.first_cycle {
                 None => println!("identical within {} rad: {} cycles", a.tol, d.cycles.0),
