@@ -125,24 +125,17 @@ fn when_diff_gets_nothing_to_compare_or_a_bad_tolerance_expect_failure_not_ident
         let (ok, msg) = smart5(&["trace", "diff", &p(a), &p(b)]);
         assert!(!ok && msg.contains("no setpoint cycles"), "{a}: {msg}");
     }
-    let (ok, msg) = smart5(&[
-        "trace",
-        "diff",
-        &p("empty.log"),
-        &p("empty.log"),
-        "--tol",
-        "NaN",
-    ]);
-    assert!(!ok && msg.contains("--tol"), "{msg}");
-    let (ok, msg) = smart5(&[
-        "trace",
-        "diff",
-        &p("empty.log"),
-        &p("empty.log"),
-        "--tol",
-        "1e9",
-    ]);
-    assert!(!ok && msg.contains("--tol"), "{msg}");
+    for tol in ["NaN", "1e9"] {
+        let (ok, msg) = smart5(&[
+            "trace",
+            "diff",
+            &p("empty.log"),
+            &p("empty.log"),
+            "--tol",
+            tol,
+        ]);
+        assert!(!ok && msg.contains("--tol"), "{tol}: {msg}");
+    }
 }
 
 #[test]

@@ -166,7 +166,7 @@ impl<const O: usize> Config<O> {
         if self.feedback_timeout_cycles == 0 {
             return Err(ConfigError::FeedbackTimeout);
         }
-        if !(1..crate::E2E_COUNTER_MODULUS).contains(&self.max_delta_counter) {
+        if !(1..can_protocol::e2e::COUNTER_MODULUS).contains(&self.max_delta_counter) {
             return Err(ConfigError::MaxDeltaCounter);
         }
         Ok(())

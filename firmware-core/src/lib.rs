@@ -28,8 +28,6 @@ pub mod selftest;
 pub mod timing;
 
 pub use controller::{Config, ConfigError, Controller, LoadError, Phase, StepReport, StopReason};
-
-const E2E_COUNTER_MODULUS: u8 = can_protocol::e2e::COUNTER_MODULUS;
 pub use gmr::{Gmr, GmrCovariance, GmrOutput};
 pub use limits::{Active, AxisLimits, Limiter, TABLE_I};
 

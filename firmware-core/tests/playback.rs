@@ -78,7 +78,7 @@ fn rad(p: &[Position; AXES]) -> [f32; AXES] {
 
 /// The largest joint-space distance (axes 1-3) from an executed setpoint to the model's path,
 /// sampled every 1e-5 of its span.
-fn path_deviation(bytes: &[u8], cfg: &Config<3>, setpoints: &[[f32; AXES]]) -> f32 {
+fn path_deviation(bytes: &[u8], setpoints: &[[f32; AXES]]) -> f32 {
     let g = ControllerGmr::<3>::from_bytes(bytes).expect("load");
     let (t0, t1) = g.time_span();
     let path: Vec<[f32; 3]> = (0..=100_000)
@@ -88,7 +88,6 @@ fn path_deviation(bytes: &[u8], cfg: &Config<3>, setpoints: &[[f32; AXES]]) -> f
             [m[0], m[1], m[2]]
         })
         .collect();
-    let _ = cfg;
     setpoints
         .iter()
         .map(|q| {
@@ -124,7 +123,7 @@ fn when_model_needs_twice_table_i_speed_expect_path_kept_clock_stretched_and_no_
         .iter()
         .filter_map(|r| r.setpoint.as_ref().map(rad))
         .collect();
-    let deviation = path_deviation(&bytes, &cfg, &sp);
+    let deviation = path_deviation(&bytes, &sp);
     let peak = sp
         .windows(2)
         .map(|w| (w[1][0] - w[0][0]).abs() / dt)
@@ -286,7 +285,7 @@ fn when_path_stops_abruptly_expect_slowing_ahead_of_it_not_a_clamp_at_it() {
         .iter()
         .filter_map(|r| r.setpoint.as_ref().map(rad))
         .collect();
-    let deviation = path_deviation(&bytes, &cfg, &sp);
+    let deviation = path_deviation(&bytes, &sp);
     let min_s = running.iter().map(|r| r.s).fold(1.0, f32::min);
     println!(
         "ramp then hold: played in {:.3} s, lowest s {min_s:.3}, path deviation {deviation:.2e} rad, clamps {clamped}",

@@ -336,9 +336,8 @@ pub struct Summary {
     pub truncated_last_line: bool,
 }
 
-/// Summarise a trace of a run with control period `dt` (s).
-pub fn summarize(tr: &Trace, bitrate: u32, dt: f64) -> Summary {
-    let nominal_dt = dt;
+/// Summarise a trace of a run with control period `nominal_dt` (s).
+pub fn summarize(tr: &Trace, bitrate: u32, nominal_dt: f64) -> Summary {
     let mut axes = Vec::new();
     for a in 0..AXES {
         let mut s = AxisSummary {
