@@ -6,6 +6,8 @@
 //! become strings here, at the edge, and nowhere below.
 
 mod cmd;
+mod fail;
+mod out;
 mod plot;
 
 use clap::{Parser, Subcommand};
@@ -15,7 +17,8 @@ use std::process::ExitCode;
 #[command(
     name = "smart5",
     version,
-    about = "Learning from demonstration on a Comau Smart5 SiX: controller core, simulated drive, CAN traces"
+    about = "Learning from demonstration on a Comau Smart5 SiX: controller core, simulated drive, CAN traces",
+    after_help = fail::EXIT_CODES
 )]
 struct Cli {
     #[command(subcommand)]
@@ -71,7 +74,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("smart5: error: {e}");
-            ExitCode::FAILURE
+            e.exit_code()
         }
     }
 }

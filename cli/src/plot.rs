@@ -3,7 +3,7 @@
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 /// Where the plot font is looked for (Debian's fonts-dejavu-core).
@@ -234,8 +234,8 @@ where
 pub fn write(stem: &Path, title: &str, panels: &[Panel], x_label: &str) -> Result<(), String> {
     ensure_font()?;
     let h = 260 * panels.len() as u32 + 40;
-    let png = stem.with_extension("png");
-    let svg = stem.with_extension("svg");
+    let png = with_ext(stem, "png");
+    let svg = with_ext(stem, "svg");
     draw(
         BitMapBackend::new(&png, (1000, h)).into_drawing_area(),
         title,
@@ -251,6 +251,14 @@ pub fn write(stem: &Path, title: &str, panels: &[Panel], x_label: &str) -> Resul
     )
     .map_err(|e| format!("{}: {e}", svg.display()))?;
     Ok(())
+}
+
+/// `STEM.EXT`, the extension appended (a stem's own dots are part of its name).
+pub fn with_ext(stem: &Path, ext: &str) -> PathBuf {
+    let mut s = stem.as_os_str().to_owned();
+    s.push(".");
+    s.push(ext);
+    PathBuf::from(s)
 }
 
 /// The 2-sigma ellipse of a 2x2 covariance around a mean.

@@ -30,6 +30,12 @@ use std::path::Path;
 /// Longest trajectory duration and settling time accepted, s (an hour).
 pub const MAX_RUN_S: f32 = 3600.0;
 
+/// The largest count setting accepted (watchdog periods, E2E tolerance, feedback timeout): ten
+/// seconds of cycles at the default period.
+pub const MAX_COUNT: u32 = 10_000;
+/// The largest drive acceleration accepted, rad/s² (50 times the fastest Smart5 SiX axis's).
+pub const MAX_ACCEL: f32 = 2000.0;
+
 /// Bus settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -201,33 +207,48 @@ impl Settings {
                 ));
             }
         }
-        if self.drive.watchdog_periods == 0 {
-            return bad("drive.watchdog_periods must be at least 1".into());
+        let counts = [
+            ("drive.watchdog_periods", self.drive.watchdog_periods, 1),
+            ("drive.e2e_tolerance", self.drive.e2e_tolerance, 0),
+            (
+                "control.feedback_timeout_cycles",
+                self.control.feedback_timeout_cycles,
+                1,
+            ),
+        ];
+        for (name, v, min) in counts {
+            if !(min..=MAX_COUNT).contains(&v) {
+                return bad(format!("{name} {v} must be {min}..={MAX_COUNT}"));
+            }
         }
-        if self.control.feedback_timeout_cycles == 0 {
-            return bad("control.feedback_timeout_cycles must be at least 1".into());
+        let nyquist = 1e6 / (2.0 * f64::from(self.bus.period_us));
+        let reals = [
+            (
+                "drive.bandwidth_hz",
+                self.drive.bandwidth_hz,
+                nyquist,
+                "Hz (half the control rate)",
+            ),
+            (
+                "drive.following_window",
+                self.drive.following_window,
+                std::f64::consts::PI,
+                "rad",
+            ),
+        ];
+        for (name, v, max, unit) in reals {
+            if !(v.is_finite() && v > 0.0 && v <= max) {
+                return bad(format!(
+                    "{name} {v} must be above 0 and at most {max} {unit}"
+                ));
+            }
         }
-        if !(self.drive.bandwidth_hz.is_finite() && self.drive.bandwidth_hz > 0.0) {
-            return bad(format!(
-                "drive.bandwidth_hz {} must be positive",
-                self.drive.bandwidth_hz
-            ));
-        }
-        if !(self.drive.following_window.is_finite() && self.drive.following_window > 0.0) {
-            return bad(format!(
-                "drive.following_window {} must be positive",
-                self.drive.following_window
-            ));
-        }
-        if let Some(a) = self
-            .drive
-            .accel_limits
-            .iter()
-            .find(|a| !(a.is_finite() && **a > 0.0))
-        {
-            return bad(format!(
-                "drive.accel_limits: {a} is not a positive acceleration"
-            ));
+        for (a, v) in self.drive.accel_limits.iter().enumerate() {
+            if !(v.is_finite() && *v > 0.0 && *v <= MAX_ACCEL) {
+                return bad(format!(
+                    "drive.accel_limits[{a}] {v} must be above 0 and at most {MAX_ACCEL} rad/s^2"
+                ));
+            }
         }
         if !(self.control.duration.is_finite()
             && (0.0..=MAX_RUN_S).contains(&self.control.duration))
@@ -338,6 +359,10 @@ mod tests {
         refused(&|s| s.bus.period_us = 0, "period_us");
         refused(&|s| s.control.duration = 1e9, "control.duration");
         refused(&|s| s.control.settle = 1e9, "control.settle");
+        refused(&|s| s.drive.accel_limits[1] = 1e25, "accel_limits[1]");
+        refused(&|s| s.drive.bandwidth_hz = 1e9, "bandwidth_hz");
+        refused(&|s| s.drive.following_window = f64::NAN, "following_window");
+        refused(&|s| s.drive.e2e_tolerance = u32::MAX, "e2e_tolerance");
         assert!(Settings::default().validate("t.toml").is_ok());
         // the controller and drive built from settings share one period
         let mut s = Settings::default();

@@ -583,6 +583,8 @@ pub struct RecordUntil {
     pub duration: Option<Duration>,
     /// After this long without a frame.
     pub idle: Option<Duration>,
+    /// When this flag is set (a Ctrl-C handler sets it), within 50 ms.
+    pub stop: Option<&'static std::sync::atomic::AtomicBool>,
 }
 
 /// What [`record`] did.
@@ -764,6 +766,9 @@ pub fn record(
         }
         if until.duration.is_some_and(|d| start.elapsed() > d)
             || until.idle.is_some_and(|d| last_rx.elapsed() > d)
+            || until
+                .stop
+                .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
         {
             break;
         }

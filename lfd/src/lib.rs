@@ -12,4 +12,5 @@ pub mod retarget;
 pub mod skeleton;
 pub mod synth;
 pub mod task;
+pub mod text;
 pub mod train;

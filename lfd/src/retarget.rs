@@ -39,6 +39,10 @@ pub struct JointTrajectory {
     pub clamped: usize,
 }
 
+/// How far a joint file's angle may lie outside Table I, rad: the rounding of the file's six
+/// decimals, with room.
+pub const JOINT_FILE_TOLERANCE: f64 = 1e-4;
+
 /// A joint file that cannot be read, with where (line and column are 1-based; 0: the whole file).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{path}:{line}:{column}: {message}")]
@@ -63,7 +67,19 @@ impl JointTrajectory {
         s
     }
 
-    /// Read the CSV `to_csv` writes; errors name line and column.
+    /// Read a joint file's bytes (UTF-8, a BOM and CRLF accepted; see [`crate::text::decode`]).
+    pub fn from_bytes(bytes: &[u8], path: &str) -> Result<Self, JointFileError> {
+        let text = crate::text::decode(bytes).map_err(|e| JointFileError {
+            path: path.to_string(),
+            line: e.line,
+            column: e.column,
+            message: e.message,
+        })?;
+        Self::from_csv(text, path)
+    }
+
+    /// Read the CSV `to_csv` writes; errors name line and column. Every angle must lie in its axis's
+    /// Table I range (within [`JOINT_FILE_TOLERANCE`]): the files hold radians, retargeted and clamped.
     pub fn from_csv(text: &str, path: &str) -> Result<Self, JointFileError> {
         let at = |line: usize, column: usize, message: String| JointFileError {
             path: path.to_string(),
@@ -74,8 +90,18 @@ impl JointTrajectory {
         let mut lines = text.lines().enumerate();
         match lines.next() {
             Some((_, h)) if h.trim() == "t,q1,q2,q3" => {}
-            _ => return Err(at(1, 1, "header must be 't,q1,q2,q3'".into())),
+            Some((_, h)) => {
+                crate::text::check_separator(h, 1).map_err(|e| at(e.line, e.column, e.message))?;
+                return Err(at(
+                    1,
+                    1,
+                    format!("header is '{}', expected 't,q1,q2,q3'", h.trim()),
+                ));
+            }
+            None => return Err(at(1, 1, "empty file: header must be 't,q1,q2,q3'".into())),
         }
+        let table = smart5_urdf::RobotModel::smart5();
+        let ranges = crate::task::axis_ranges(&table);
         let mut out = JointTrajectory::default();
         for (i, l) in lines.filter(|(_, l)| !l.trim().is_empty()) {
             let v: Vec<&str> = l.split(',').collect();
@@ -91,8 +117,28 @@ impl JointTrajectory {
                     .filter(|x| x.is_finite())
                     .ok_or_else(|| at(i + 1, c + 1, format!("'{f}' is not a finite number")))?;
             }
-            if out.t.last().is_some_and(|&t| x[0] <= t) {
-                return Err(at(i + 1, 1, "time does not increase".into()));
+            crate::text::check_time(x[0], out.t.last().copied(), out.t.first().copied())
+                .map_err(|m| at(i + 1, 1, m))?;
+            for (a, (q, (lo, hi))) in x[1..].iter().zip(ranges).enumerate() {
+                let tol = JOINT_FILE_TOLERANCE;
+                if *q < lo - tol || *q > hi + tol {
+                    let hint = if q.to_radians() >= lo && q.to_radians() <= hi {
+                        " (degrees? the file holds radians)"
+                    } else {
+                        ""
+                    };
+                    return Err(at(
+                        i + 1,
+                        a + 2,
+                        format!(
+                            "q{} = {q} rad is outside axis {}'s Table I range {lo:.4}..{hi:.4} rad ({:.1}..{:.1} deg){hint}",
+                            a + 1,
+                            a + 1,
+                            lo.to_degrees(),
+                            hi.to_degrees()
+                        ),
+                    ));
+                }
             }
             out.t.push(x[0]);
             out.q.push([x[1], x[2], x[3]]);

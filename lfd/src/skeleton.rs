@@ -110,6 +110,12 @@ pub enum SkeletonError {
     },
 }
 
+/// The largest coordinate accepted, mm: 20 m from the sensor, far beyond any skeleton tracker's range.
+pub const MAX_COORD_MM: f64 = 20_000.0;
+/// The range of a person's median neck-to-torso distance accepted, mm: below it the file is in
+/// centimetres or metres; above it, not a person in millimetres.
+pub const NECK_TORSO_MM: (f64, f64) = (80.0, 1000.0);
+
 /// The header line.
 pub fn header() -> String {
     let mut h = String::from("t");
@@ -137,11 +143,22 @@ impl Demonstration {
     /// Read a file.
     pub fn read(path: &Path) -> Result<Self, SkeletonError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| SkeletonError::Io {
+        let bytes = std::fs::read(path).map_err(|source| SkeletonError::Io {
             path: p.clone(),
             source,
         })?;
-        Self::parse(&text, &p)
+        Self::parse_bytes(&bytes, &p)
+    }
+
+    /// Parse a file's bytes (UTF-8, a BOM and CRLF accepted; see [`crate::text::decode`]).
+    pub fn parse_bytes(bytes: &[u8], path: &str) -> Result<Self, SkeletonError> {
+        let text = crate::text::decode(bytes).map_err(|e| SkeletonError::At {
+            path: path.to_string(),
+            line: e.line,
+            column: e.column,
+            message: e.message,
+        })?;
+        Self::parse(text, path)
     }
 
     /// Parse file text; `path` names it in errors.
@@ -159,6 +176,7 @@ impl Demonstration {
         let Some((hl, head)) = lines.next() else {
             return Err(at(1, 1, "empty file: no header line".into()));
         };
+        crate::text::check_separator(head, hl + 1).map_err(|e| at(e.line, e.column, e.message))?;
         let expected = header();
         let cols: Vec<&str> = head.split(',').map(str::trim).collect();
         for (c, want) in expected.split(',').enumerate() {
@@ -188,7 +206,7 @@ impl Demonstration {
             ));
         }
         let mut frames = Vec::new();
-        let mut last_t = f64::NEG_INFINITY;
+        let mut last_t: Option<f64> = None;
         for (i, l) in lines {
             let fields: Vec<&str> = l.split(',').collect();
             if fields.len() != 46 {
@@ -211,16 +229,21 @@ impl Demonstration {
                         format!("{x} is not a finite number (drop the frame instead)"),
                     ));
                 }
+                if c > 0 && x.abs() > MAX_COORD_MM {
+                    return Err(at(
+                        i + 1,
+                        c + 1,
+                        format!(
+                            "{} = {x} mm is outside +-{MAX_COORD_MM} mm (a tracker sees a few metres)",
+                            expected.split(',').nth(c).unwrap_or("coordinate")
+                        ),
+                    ));
+                }
                 v[c] = x;
             }
-            if v[0] <= last_t {
-                return Err(at(
-                    i + 1,
-                    1,
-                    format!("time {} does not increase (previous {last_t})", v[0]),
-                ));
-            }
-            last_t = v[0];
+            crate::text::check_time(v[0], last_t, frames.first().map(|f: &Frame| f.t))
+                .map_err(|m| at(i + 1, 1, m))?;
+            last_t = Some(v[0]);
             let joints =
                 core::array::from_fn(|j| Vector3::new(v[1 + 3 * j], v[2 + 3 * j], v[3 + 3 * j]));
             frames.push(Frame { t: v[0], joints });
@@ -239,12 +262,20 @@ impl Demonstration {
             .collect();
         spans.sort_by(f64::total_cmp);
         let median = spans[spans.len() / 2];
-        if median < 20.0 {
+        let (lo, hi) = NECK_TORSO_MM;
+        if !(lo..=hi).contains(&median) {
+            let guess = if median < 1.0 {
+                "looks like metres"
+            } else if median < lo {
+                "looks like centimetres"
+            } else {
+                "too long for a person"
+            };
             return Err(at(
                 hl + 2,
                 2,
                 format!(
-                    "neck-torso distance is {median:.3}: looks like metres; the format is millimetres"
+                    "the median neck-torso distance is {median:.3}: {guess}; the format is millimetres (a person's is {lo}-{hi} mm)"
                 ),
             ));
         }

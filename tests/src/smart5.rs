@@ -34,9 +34,15 @@ pub fn spawn(args: &[&str]) -> Child {
 
 /// Wait for a started `smart5`: (success, stdout and stderr).
 pub fn finish(c: Child) -> (bool, String) {
+    let (code, out) = finish_code(c);
+    (code == Some(0), out)
+}
+
+/// Wait for a started `smart5`: (exit code, None if killed by a signal; stdout and stderr).
+pub fn finish_code(c: Child) -> (Option<i32>, String) {
     let o = c.wait_with_output().expect("wait for smart5");
     (
-        o.status.success(),
+        o.status.code(),
         format!(
             "{}{}",
             String::from_utf8_lossy(&o.stdout),

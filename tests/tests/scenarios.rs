@@ -7,7 +7,7 @@
 //! here) sees them, deterministically in control time whatever the emulation's speed.
 
 use smart5_tests::can::open_or_skip;
-use smart5_tests::smart5::{finish, learn_small_model, spawn};
+use smart5_tests::smart5::{finish, finish_code, learn_small_model, spawn};
 use smart5_trace::faultlog::FaultKind;
 use smart5_trace::scenario::{self, Detected, Motion, Timed};
 use std::path::{Path, PathBuf};
@@ -175,9 +175,16 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
             std::fs::write(&estop, b"pressed").expect("press e-stop");
         }
     }
-    let (c_ok, c_out) = finish(control);
+    let (c_code, c_out) = finish_code(control);
     control_out += &c_out;
-    assert!(c_ok, "{}: controller failed: {control_out}", s.name);
+    // exit 4 exactly when the run ended in a stop (a detected fault, the e-stop), 0 when it finished
+    let stopped = c_out.contains("final phase Stopped");
+    assert_eq!(
+        c_code,
+        Some(if stopped { 4 } else { 0 }),
+        "{}: controller exit code: {control_out}",
+        s.name
+    );
     for c in [drive, gateway, rec0, rec1] {
         let (ok, out) = finish(c);
         assert!(ok, "{}: a process failed: {out}", s.name);

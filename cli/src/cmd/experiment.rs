@@ -37,7 +37,7 @@ pub struct ExperimentArgs {
 }
 
 /// Run it.
-pub fn experiment_cmd(a: ExperimentArgs) -> Result<(), String> {
+pub fn experiment_cmd(a: ExperimentArgs) -> crate::fail::Result {
     let (tasks, reps): (Vec<Task>, usize) = match a.which {
         Which::Reach => (
             ReachTarget::ALL.iter().map(|t| Task::Reach(*t)).collect(),
@@ -67,7 +67,10 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<(), String> {
         a.seed
     );
     if let Some(p) = a.out {
-        std::fs::write(&p, &table).map_err(|e| format!("{}: {e}", p.display()))?;
+        let mut outs = crate::out::Outputs::new();
+        let tmp = outs.stage(&p)?;
+        std::fs::write(&tmp, &table).map_err(|e| format!("{}: {e}", tmp.display()))?;
+        outs.commit()?;
         println!("table: {}", p.display());
     }
     Ok(())

@@ -1,5 +1,7 @@
 //! `smart5 synth`, `smart5 retarget`, `smart5 train`: from (synthetic) demonstrations to a model.
 
+use crate::fail::{Fail, Result};
+use crate::out::{Outputs, refuse_overwrite};
 use crate::plot::{self, Panel};
 use indicatif::{ProgressBar, ProgressStyle};
 use lfd::gmm::BicRow;
@@ -12,7 +14,7 @@ use smart5_urdf::RobotModel;
 use std::path::{Path, PathBuf};
 
 /// A task on the command line.
-pub fn parse_task(s: &str) -> Result<Task, String> {
+pub fn parse_task(s: &str) -> std::result::Result<Task, String> {
     match s {
         "push" => Ok(Task::Push),
         "reach:centre-top" => Ok(Task::Reach(ReachTarget::CentreTop)),
@@ -81,12 +83,12 @@ pub struct TrainArgs {
     plot: Option<PathBuf>,
 }
 
-fn files_in(inputs: &[PathBuf], ext: &str) -> Result<Vec<PathBuf>, String> {
+fn files_in(inputs: &[PathBuf], ext: &str) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for p in inputs {
         if p.is_dir() {
             let mut v: Vec<PathBuf> = std::fs::read_dir(p)
-                .map_err(|e| format!("{}: {e}", p.display()))?
+                .map_err(|e| Fail::input(format!("{}: {e}", p.display())))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|f| f.extension().is_some_and(|x| x == ext))
                 .collect();
@@ -97,7 +99,7 @@ fn files_in(inputs: &[PathBuf], ext: &str) -> Result<Vec<PathBuf>, String> {
         }
     }
     if out.is_empty() {
-        return Err(format!("no .{ext} files in {inputs:?}"));
+        return Err(Fail::input(format!("no .{ext} files in {inputs:?}")));
     }
     Ok(out)
 }
@@ -114,7 +116,7 @@ fn bar(n: usize, what: &str) -> ProgressBar {
 }
 
 /// Synthesize demonstrations into `out`; returns the files.
-pub fn synth_to(task: Task, per: usize, seed: u64, out: &Path) -> Result<Vec<PathBuf>, String> {
+pub fn synth_to(task: Task, per: usize, seed: u64, out: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let robot = RobotModel::smart5();
     let b = bar(3 * per, "synthesize");
@@ -139,19 +141,20 @@ pub fn synth_to(task: Task, per: usize, seed: u64, out: &Path) -> Result<Vec<Pat
     Ok(files)
 }
 
-/// Retarget skeleton files into joint files in `out`.
-pub fn retarget_to(
-    inputs: &[PathBuf],
-    out: &Path,
-) -> Result<Vec<(PathBuf, JointTrajectory)>, String> {
+/// Retarget skeleton files (or folders of them) into joint files in `out`, named as their inputs.
+pub fn retarget_to(inputs: &[PathBuf], out: &Path) -> Result<Vec<(PathBuf, JointTrajectory)>> {
+    let files = files_in(inputs, "csv")?;
+    retarget_files(&files, out)
+}
+
+fn retarget_files(files: &[PathBuf], out: &Path) -> Result<Vec<(PathBuf, JointTrajectory)>> {
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let robot = RobotModel::smart5();
-    let files = files_in(inputs, "csv")?;
     let b = bar(files.len(), "retarget");
     let mut res = Vec::new();
     let mut clamped = 0;
     for f in files {
-        let d = Demonstration::read(&f).map_err(|e| e.to_string())?;
+        let d = Demonstration::read(f).map_err(Fail::input)?;
         let j = retarget(&d, &SensorToRobot::default(), &robot);
         clamped += j.clamped;
         let o = out.join(f.file_name().unwrap_or_default());
@@ -167,26 +170,28 @@ pub fn retarget_to(
 }
 
 /// Read joint files.
-pub fn read_joints(inputs: &[PathBuf]) -> Result<Vec<JointTrajectory>, String> {
-    files_in(inputs, "csv")?
+pub fn read_joints(files: &[PathBuf]) -> Result<Vec<JointTrajectory>> {
+    files
         .iter()
         .map(|f| {
-            let text = std::fs::read_to_string(f).map_err(|e| format!("{}: {e}", f.display()))?;
-            JointTrajectory::from_csv(&text, &f.display().to_string()).map_err(|e| e.to_string())
+            let bytes =
+                std::fs::read(f).map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
+            JointTrajectory::from_bytes(&bytes, &f.display().to_string()).map_err(Fail::input)
         })
         .collect()
 }
 
-/// Train, print the BIC table, write the model (and figure).
+/// Train, print the BIC table, write the model to `out` (named `name` in messages) and the figure
+/// at `plot_stem`; returns the model file's bytes.
 pub fn train_to(
     demos: &[JointTrajectory],
     cfg: &TrainConfig,
     out: &Path,
+    name: &Path,
     plot_stem: Option<&Path>,
-) -> Result<Trained, String> {
+) -> Result<Vec<u8>> {
     let b = bar(cfg.k_max + 1 - cfg.k_min, "EM + BIC");
-    let trained =
-        lfd::train::train(demos, cfg, |_: &BicRow| b.inc(1)).map_err(|e| e.to_string())?;
+    let trained = lfd::train::train(demos, cfg, |_: &BicRow| b.inc(1)).map_err(Fail::input)?;
     b.finish_and_clear();
     println!(
         "{:>3} {:>12} {:>7} {:>14} {:>5}",
@@ -212,20 +217,19 @@ pub fn train_to(
     std::fs::write(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))?;
     println!(
         "model: {} (K = {chosen}, {} demonstrations x {} points, {} bytes)",
-        out.display(),
+        name.display(),
         demos.len(),
         cfg.points,
         bytes.len()
     );
     if let Some(stem) = plot_stem {
         model_figure(&trained, stem)?;
-        println!("figure: {}.png / .svg", stem.display());
     }
-    Ok(trained)
+    Ok(bytes)
 }
 
 /// The seed's Figure 8: per axis, demonstrations, GMM components (2-sigma ellipses in (t, q)), GMR mean +- 2 sigma.
-pub fn model_figure(t: &Trained, stem: &Path) -> Result<(), String> {
+pub fn model_figure(t: &Trained, stem: &Path) -> Result {
     let d = &t.data;
     let n = d.n();
     let mut panels = Vec::new();
@@ -279,12 +283,16 @@ pub fn model_figure(t: &Trained, stem: &Path) -> Result<(), String> {
         ),
         &panels,
         "t (s)",
-    )
+    )?;
+    Ok(())
 }
 
 /// `smart5 synth`.
-pub fn synth_cmd(a: SynthArgs) -> Result<(), String> {
-    let files = synth_to(a.task, a.per_demonstrator, a.seed, &a.out)?;
+pub fn synth_cmd(a: SynthArgs) -> Result {
+    let mut outs = Outputs::new();
+    let tmp = outs.stage_files_in(&a.out)?;
+    let files = synth_to(a.task, a.per_demonstrator, a.seed, &tmp)?;
+    outs.commit()?;
     println!(
         "synth: {} SYNTHETIC demonstrations of {:?} in {}",
         files.len(),
@@ -295,8 +303,13 @@ pub fn synth_cmd(a: SynthArgs) -> Result<(), String> {
 }
 
 /// `smart5 retarget`.
-pub fn retarget_cmd(a: RetargetArgs) -> Result<(), String> {
-    let r = retarget_to(&a.inputs, &a.out)?;
+pub fn retarget_cmd(a: RetargetArgs) -> Result {
+    let files = files_in(&a.inputs, "csv")?;
+    refuse_overwrite(&a.out, &files)?;
+    let mut outs = Outputs::new();
+    let tmp = outs.stage_files_in(&a.out)?;
+    let r = retarget_files(&files, &tmp)?;
+    outs.commit()?;
     println!(
         "retarget: {} demonstrations onto axes 1-3 in {}",
         r.len(),
@@ -306,14 +319,22 @@ pub fn retarget_cmd(a: RetargetArgs) -> Result<(), String> {
 }
 
 /// `smart5 train`.
-pub fn train_cmd(a: TrainArgs) -> Result<(), String> {
-    if a.k_min == 0 || a.k_min > a.k_max || a.k_max > 12 {
-        return Err(format!(
-            "K range {}..={} must be within 1..=12 (the controller's build)",
+pub fn train_cmd(a: TrainArgs) -> Result {
+    let cap = firmware_core::MAX_COMPONENTS;
+    if a.k_min == 0 || a.k_min > a.k_max || a.k_max > cap {
+        return Err(Fail::usage(format!(
+            "K range {}..={} must be within 1..={cap} (the controller's capacity)",
             a.k_min, a.k_max
-        ));
+        )));
     }
-    let demos = read_joints(&a.inputs)?;
+    let files = files_in(&a.inputs, "csv")?;
+    refuse_overwrite(&a.out, &files)?;
+    if let Some(stem) = &a.plot {
+        for ext in ["png", "svg"] {
+            refuse_overwrite(&plot::with_ext(stem, ext), &files)?;
+        }
+    }
+    let demos = read_joints(&files)?;
     let cfg = TrainConfig {
         points: a.points,
         k_min: a.k_min,
@@ -324,5 +345,13 @@ pub fn train_cmd(a: TrainArgs) -> Result<(), String> {
             ..Default::default()
         },
     };
-    train_to(&demos, &cfg, &a.out, a.plot.as_deref()).map(|_| ())
+    let mut outs = Outputs::new();
+    let model = outs.stage(&a.out)?;
+    let stem = a.plot.as_ref().map(|p| outs.stage_figure(p)).transpose()?;
+    train_to(&demos, &cfg, &model, &a.out, stem.as_deref())?;
+    outs.commit()?;
+    if let Some(p) = &a.plot {
+        println!("figure: {}.png / .svg", p.display());
+    }
+    Ok(())
 }

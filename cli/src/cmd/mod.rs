@@ -34,9 +34,9 @@ pub struct BusArgs {
 
 impl BusArgs {
     /// The configuration file (or defaults) with these options applied, checked.
-    pub fn settings(&self) -> Result<Settings, String> {
+    pub fn settings(&self) -> crate::fail::Result<Settings> {
         let mut s = match &self.config {
-            Some(p) => Settings::load(p).map_err(|e| e.to_string())?,
+            Some(p) => Settings::load(p).map_err(crate::fail::Fail::input)?,
             None => Settings::default(),
         };
         if let Some(i) = &self.iface {
@@ -54,7 +54,8 @@ impl BusArgs {
         if let Some(n) = self.drive_node {
             s.bus.drive_node = n;
         }
-        s.validate("command line").map_err(|e| e.to_string())?;
+        s.validate("command line")
+            .map_err(crate::fail::Fail::input)?;
         Ok(s)
     }
 }

@@ -1,8 +1,10 @@
 //! `smart5 demo`, `smart5 drive`, `smart5 control`: controller and drive, together or apart.
 
-use super::model::ModelArgs;
+use super::model::{LoadedModel, ModelArgs};
 use super::{BusArgs, fmt6};
-use firmware_core::Controller;
+use crate::fail::{Fail, Result};
+use crate::out::{Outputs, refuse_overwrite};
+use firmware_core::{Controller, Phase};
 use host_sim::config::Settings;
 use host_sim::drive::Drive;
 use host_sim::gateway::{Direction, FaultKind};
@@ -24,14 +26,14 @@ pub struct TimingArgs {
 }
 
 impl TimingArgs {
-    fn apply(&self, s: &mut Settings) -> Result<(), String> {
+    fn apply(&self, s: &mut Settings) -> Result {
         if let Some(d) = self.duration {
             s.control.duration = d;
         }
         if let Some(d) = self.settle {
             s.control.settle = d;
         }
-        s.validate("command line").map_err(|e| e.to_string())
+        s.validate("command line").map_err(Fail::input)
     }
 }
 
@@ -93,8 +95,6 @@ pub struct DriveArgs {
 #[derive(clap::Args)]
 pub struct ControlArgs {
     /// Settings decided by a caller (not a command-line option).
-    #[arg(skip)]
-    preset: Option<Settings>,
     #[command(flatten)]
     model: ModelArgs,
     #[command(flatten)]
@@ -109,12 +109,6 @@ pub struct ControlArgs {
     estop_file: Option<PathBuf>,
 }
 
-/// The model's own time span, s (from its header; the file is checked fully when loaded).
-fn model_span(bytes: &[u8], name: &str) -> Result<f32, String> {
-    let (h, _) = firmware_core::model::parse(bytes).map_err(|e| format!("{name}: {e}"))?;
-    Ok(h.t1 - h.t0)
-}
-
 /// How the trajectory is timed, in words.
 fn timing_text(s: &Settings, span: f32) -> String {
     if s.control.duration > 0.0 {
@@ -127,13 +121,19 @@ fn timing_text(s: &Settings, span: f32) -> String {
     }
 }
 
-fn open_trace(p: &Option<PathBuf>, iface: &str) -> Result<Option<TraceWriter>, String> {
-    p.as_ref()
-        .map(|p| {
-            TraceWriter::create(p, iface)
-                .map_err(|e| format!("cannot write trace {}: {e}", p.display()))
-        })
-        .transpose()
+/// A trace file staged in `outs` (written at its partial name until the command succeeds).
+fn open_trace(
+    outs: &mut Outputs,
+    p: &Option<PathBuf>,
+    iface: &str,
+    inputs: &[PathBuf],
+) -> Result<Option<TraceWriter>> {
+    let Some(p) = p else { return Ok(None) };
+    refuse_overwrite(p, inputs)?;
+    let tmp = outs.stage(p)?;
+    TraceWriter::create(&tmp, iface)
+        .map(Some)
+        .map_err(|e| Fail::from(format!("cannot write trace {}: {e}", tmp.display())))
 }
 
 fn print_summary(s: &RunSummary, bitrate: u32) {
@@ -151,9 +151,37 @@ fn print_summary(s: &RunSummary, bitrate: u32) {
     println!("feedback      (rad): {}", fmt6(&s.feedback));
 }
 
+/// A run that did not end with the trajectory finished (the controller stopped, or the drive
+/// faulted): exit code 4, after the outputs are in place.
+fn run_verdict(phase: Phase, drive_fault: Option<String>) -> Result {
+    match (phase, drive_fault) {
+        (Phase::Finished, None) => Ok(()),
+        (p, Some(f)) => Err(Fail::run(format!(
+            "the run ended in a drive fault ({f}); controller phase {p:?}"
+        ))),
+        (p, None) => Err(Fail::run(format!(
+            "the run ended with the controller in phase {p:?}, not Finished"
+        ))),
+    }
+}
+
+/// What `demo` writes into its output folder; a rerun replaces all of them (removing those it does
+/// not produce, such as the learned model's figure when `--model` is given).
+const DEMO_OUTPUTS: [&str; 8] = [
+    "demos",
+    "joints",
+    "model.s5gm",
+    "model.png",
+    "model.svg",
+    "trace.log",
+    "trace.png",
+    "trace.svg",
+];
+
 /// The main job: synthesize demonstrations, retarget, train with BIC, export the model, run controller
-/// and drive, record the trace, print the summary, write the plots — all into `out`.
-pub fn demo(a: DemoArgs) -> Result<(), String> {
+/// and drive, record the trace, print the summary, write the plots — all into `out`, each output in
+/// place only when the whole run succeeded.
+pub fn demo(a: DemoArgs) -> Result {
     use super::learn;
     let start = std::time::Instant::now();
     let mut s = BusArgs {
@@ -161,22 +189,39 @@ pub fn demo(a: DemoArgs) -> Result<(), String> {
         ..Default::default()
     }
     .settings()?;
+    a.timing.apply(&mut s)?;
     let dt = s.dt();
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| format!("cannot create {}: {e}", a.out.display()))?;
-    let model = match &a.model {
-        Some(m) => ModelArgs {
-            model: Some(m.clone()),
-        },
+    // a given model is read and checked before anything is written
+    let given = match &a.model {
+        Some(m) => {
+            let m = ModelArgs {
+                model: Some(m.clone()),
+            };
+            Some(m.load()?)
+        }
+        None => None,
+    };
+    let mut outs = Outputs::new();
+    let mut staged = std::collections::HashMap::new();
+    for n in DEMO_OUTPUTS {
+        staged.insert(n, outs.stage(&a.out.join(n))?);
+    }
+    let at = |n: &str| staged[n].clone();
+    let model = match given {
+        Some(m) => {
+            std::fs::write(at("model.s5gm"), &m.bytes)
+                .map_err(|e| format!("{}: {e}", at("model.s5gm").display()))?;
+            m
+        }
         None => {
             println!(
                 "[1/5] synthesize {} demonstrations of {:?} (SYNTHETIC data)",
                 3 * a.per_demonstrator,
                 a.task
             );
-            let demos = learn::synth_to(a.task, a.per_demonstrator, a.seed, &a.out.join("demos"))?;
+            let demos = learn::synth_to(a.task, a.per_demonstrator, a.seed, &at("demos"))?;
             println!("[2/5] retarget onto axes 1-3 (Eq. 3-6)");
-            let joints: Vec<_> = learn::retarget_to(&demos, &a.out.join("joints"))?
+            let joints: Vec<_> = learn::retarget_to(&demos, &at("joints"))?
                 .into_iter()
                 .map(|(_, j)| j)
                 .collect();
@@ -184,37 +229,31 @@ pub fn demo(a: DemoArgs) -> Result<(), String> {
                 "[3/5] train: resample to {} points, EM for K = 1..10, BIC",
                 lfd::resample::DEFAULT_T
             );
-            let path = a.out.join("model.s5gm");
-            learn::train_to(
+            let bytes = learn::train_to(
                 &joints,
                 &lfd::train::TrainConfig::default(),
-                &path,
-                Some(&a.out.join("model")),
+                &at("model.s5gm"),
+                &a.out.join("model.s5gm"),
+                Some(&at("model.png").with_extension("")),
             )?;
-            ModelArgs { model: Some(path) }
+            ModelArgs {
+                model: Some(a.out.join("model.s5gm")),
+            }
+            .checked(bytes)?
         }
     };
-    a.timing.apply(&mut s)?;
     println!("[4/5] run controller <-> simulated drive");
-    let trace_path = a.out.join("trace.log");
-    match &a.iface {
-        None => {
-            run_in_process(&model, &s, &a.out, a.bitrate)?;
-        }
+    let trace_path = at("trace.log");
+    let verdict = match &a.iface {
+        None => run_in_process(&model, &s, &trace_path, a.bitrate)?,
         Some(iface) => {
             s.bus.iface = iface.clone();
             s.bus.lockstep = true;
-            let args = ControlArgs {
-                preset: Some(s),
-                model,
-                timing: TimingArgs::default(),
-                bus: BusArgs::default(),
-                trace: Some(trace_path.clone()),
-                estop_file: None,
-            };
-            control(args)?;
+            let mut trace = TraceWriter::create(&trace_path, iface)
+                .map_err(|e| format!("cannot write trace {}: {e}", trace_path.display()))?;
+            run_control(&model, &s, None, Some(&mut trace))?
         }
-    }
+    };
     println!("[5/5] trace summary and plots");
     let tr = super::trace::load(&trace_path)?;
     print!(
@@ -224,40 +263,43 @@ pub fn demo(a: DemoArgs) -> Result<(), String> {
     super::trace::figure(
         &tr,
         &[1, 2, 3],
-        &a.out.join("trace"),
+        &at("trace.png").with_extension(""),
         "smart5 demo: setpoints and drive motion",
     )?;
+    outs.commit()?;
     println!(
-        "outputs in {}: model.s5gm, model.png/.svg, trace.log, trace.png/.svg ({:.1} s)",
+        "outputs in {}: model.s5gm{}, trace.log, trace.png/.svg ({:.1} s)",
         a.out.display(),
+        if a.model.is_none() {
+            ", model.png/.svg, demos/, joints/"
+        } else {
+            ""
+        },
         start.elapsed().as_secs_f64()
     );
-    Ok(())
+    verdict
 }
 
-/// The in-process run behind `demo` (and the experiments).
+/// The in-process run behind `demo` (and the experiments): controller and drive in lockstep, every
+/// frame written to the trace at `trace_path`. Returns the run's verdict ([`run_verdict`]).
 pub fn run_in_process(
-    model: &ModelArgs,
+    model: &LoadedModel,
     s: &Settings,
-    out: &Path,
+    trace_path: &Path,
     bitrate: u32,
-) -> Result<RunSummary, String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    let bytes = model.bytes()?;
-    let trace_path = out.join("trace.log");
-    let mut trace = TraceWriter::create(&trace_path, "inproc0")
+) -> Result<Result> {
+    let mut trace = TraceWriter::create(trace_path, "inproc0")
         .map_err(|e| format!("{}: {e}", trace_path.display()))?;
     let mut drive = Drive::new(s.drive_config());
-    let name = model.name();
-    let span = model_span(&bytes, &name)?;
-    let cycles = s.run_length(span);
+    let cycles = s.run_length(model.span);
     println!(
-        "controller <-> drive: model {name} ({}), then {} s settle, in-process bus, lockstep",
-        timing_text(s, span),
+        "controller <-> drive: model {} ({}), then {} s settle, in-process bus, lockstep",
+        model.name,
+        timing_text(s, model.span),
         s.control.settle
     );
-    let mut ctl = Controller::<3>::from_model(&bytes, s.controller_config())
-        .map_err(|e| format!("{name}: {e}"))?;
+    let mut ctl = Controller::<3>::from_model(&model.bytes, s.controller_config())
+        .map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
     let summary = runner::run_in_process(
         &mut ctl,
         &mut drive,
@@ -273,12 +315,14 @@ pub fn run_in_process(
         fmt6(&drive.position()),
         drive.state()
     );
-    println!("trace: {} ({} frames)", trace_path.display(), trace.frames);
-    Ok(summary)
+    println!("trace: {} frames", trace.frames);
+    let fault = (drive.fault().0 != 0)
+        .then(|| format!("code 0x{:04X} on axis {}", drive.fault().0, drive.fault().1));
+    Ok(run_verdict(summary.phase, fault))
 }
 
 /// Serve the simulated drive on SocketCAN.
-pub fn drive(a: DriveArgs) -> Result<(), String> {
+pub fn drive(a: DriveArgs) -> Result {
     let mut s = a.bus.settings()?;
     if let Some(b) = a.bandwidth {
         s.drive.bandwidth_hz = b;
@@ -286,8 +330,10 @@ pub fn drive(a: DriveArgs) -> Result<(), String> {
     if let Some(w) = a.watchdog {
         s.drive.watchdog_periods = w;
     }
-    s.validate("command line").map_err(|e| e.to_string())?;
-    let mut trace = open_trace(&a.trace, &s.bus.iface)?;
+    s.validate("command line").map_err(Fail::input)?;
+    let inputs: Vec<PathBuf> = a.bus.config.iter().cloned().collect();
+    let mut outs = Outputs::new();
+    let mut trace = open_trace(&mut outs, &a.trace, &s.bus.iface, &inputs)?;
     let mut d = Drive::new(s.drive_config());
     eprintln!(
         "smart5 drive: on {} ({}), state {:?}",
@@ -310,6 +356,8 @@ pub fn drive(a: DriveArgs) -> Result<(), String> {
         trace.as_mut(),
     )
     .map_err(|e| e.to_string())?;
+    drop(trace);
+    outs.commit()?;
     println!("drive final position (rad): {}", fmt6(&d.position()));
     println!(
         "drive final state {:?}, fault 0x{:04X} axis {}; {} periods, {} frames received, {} sent; {:?}",
@@ -325,32 +373,42 @@ pub fn drive(a: DriveArgs) -> Result<(), String> {
 }
 
 /// Run the controller on SocketCAN.
-pub fn control(a: ControlArgs) -> Result<(), String> {
-    let mut s = match a.preset.clone() {
-        Some(s) => s,
-        None => a.bus.settings()?,
-    };
+pub fn control(a: ControlArgs) -> Result {
+    let mut s = a.bus.settings()?;
     a.timing.apply(&mut s)?;
-    let bytes = a.model.bytes()?;
-    let mut trace = open_trace(&a.trace, &s.bus.iface)?;
-    let name = a.model.name();
-    let cycles = s.run_length(model_span(&bytes, &name)?);
+    let model = a.model.load()?;
+    let mut inputs: Vec<PathBuf> = a.bus.config.iter().cloned().collect();
+    inputs.extend(a.model.model.iter().cloned());
+    let mut outs = Outputs::new();
+    let mut trace = open_trace(&mut outs, &a.trace, &s.bus.iface, &inputs)?;
+    let verdict = run_control(&model, &s, a.estop_file.clone(), trace.as_mut())?;
+    drop(trace);
+    outs.commit()?;
+    verdict
+}
+
+/// The controller on `s.bus.iface` until the run's end; returns its verdict ([`run_verdict`]).
+fn run_control(
+    model: &LoadedModel,
+    s: &Settings,
+    estop_file: Option<PathBuf>,
+    trace: Option<&mut TraceWriter>,
+) -> Result<Result> {
+    let cycles = s.run_length(model.span);
     let mut timing = Timing::default();
     // no e-stop file given: a path that never exists, so the input reads released
     let mut estop = runner::FileEstop(
-        a.estop_file
-            .clone()
-            .unwrap_or_else(|| PathBuf::from("/nonexistent/smart5-no-estop")),
+        estop_file.unwrap_or_else(|| PathBuf::from("/nonexistent/smart5-no-estop")),
     );
-    let mut ctl = Controller::<3>::from_model(&bytes, s.controller_config())
-        .map_err(|e| format!("{name}: {e}"))?;
+    let mut ctl = Controller::<3>::from_model(&model.bytes, s.controller_config())
+        .map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
     let summary = runner::run_socketcan(
         &mut ctl,
         &s.bus.iface,
         cycles,
         s.bus.lockstep,
         &mut estop,
-        trace.as_mut(),
+        trace,
         &mut timing,
     )
     .map_err(|e| e.to_string())?;
@@ -363,7 +421,7 @@ pub fn control(a: ControlArgs) -> Result<(), String> {
             timing.overruns
         );
     }
-    Ok(())
+    Ok(run_verdict(summary.phase, None))
 }
 
 /// `smart5 gateway`.
@@ -408,18 +466,18 @@ pub struct GatewayArgs {
     idle_exit: f64,
 }
 
-fn parse_fault(s: &str) -> Result<FaultKind, String> {
+fn parse_fault(s: &str) -> std::result::Result<FaultKind, String> {
     s.parse()
         .map_err(|e: host_sim::gateway::UnknownFaultKind| e.to_string())
 }
 
-fn parse_direction(s: &str) -> Result<Direction, String> {
+fn parse_direction(s: &str) -> std::result::Result<Direction, String> {
     s.parse()
         .map_err(|e: host_sim::gateway::UnknownDirection| e.to_string())
 }
 
 /// Run the fault-injecting gateway.
-pub fn gateway(a: GatewayArgs) -> Result<(), String> {
+pub fn gateway(a: GatewayArgs) -> Result {
     let plan = host_sim::gateway::Plan {
         kind: a.fault,
         direction: a.direction,
@@ -429,11 +487,10 @@ pub fn gateway(a: GatewayArgs) -> Result<(), String> {
         delay_ms: a.delay_ms,
         seed: a.seed,
     };
-    if let Some(d) = a.log.parent() {
-        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
-    }
+    let mut outs = Outputs::new();
+    let tmp = outs.stage(&a.log)?;
     let mut log = std::io::BufWriter::new(
-        std::fs::File::create(&a.log).map_err(|e| format!("{}: {e}", a.log.display()))?,
+        std::fs::File::create(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?,
     );
     let n = host_sim::gateway::run(
         &a.controller_iface,
@@ -445,6 +502,8 @@ pub fn gateway(a: GatewayArgs) -> Result<(), String> {
     )
     .map_err(|e| e.to_string())?;
     std::io::Write::flush(&mut log).map_err(|e| e.to_string())?;
+    drop(log);
+    outs.commit()?;
     println!(
         "gateway: {n} faults injected ({:?}), log {}",
         a.fault,

@@ -1,6 +1,8 @@
 //! `smart5 trace decode|summary|plot|diff` and `smart5 record`.
 
 use super::BusArgs;
+use crate::fail::{Fail, Result};
+use crate::out::{Outputs, refuse_overwrite};
 use crate::plot::{self, Panel};
 use smart5_trace::candump::TraceWriter;
 use smart5_trace::inspect::{self, Trace};
@@ -62,6 +64,10 @@ pub struct PlotArgs {
     /// Axes to plot, 1-based, comma separated.
     #[arg(long, default_value = "1,2,3", value_delimiter = ',')]
     pub axes: Vec<usize>,
+    /// Replace STEM.png / STEM.svg beside the trace if they exist (without --out they are not
+    /// replaced unless this is given).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `trace diff`.
@@ -93,8 +99,9 @@ pub struct RecordArgs {
 }
 
 /// Read a trace file.
-pub fn load(p: &Path) -> Result<Trace, String> {
-    let text = std::fs::read(p).map_err(|e| format!("cannot read trace {}: {e}", p.display()))?;
+pub fn load(p: &Path) -> Result<Trace> {
+    let text = std::fs::read(p)
+        .map_err(|e| Fail::input(format!("cannot read trace {}: {e}", p.display())))?;
     let tr = inspect::read(
         &String::from_utf8_lossy(&text),
         &can_protocol::NodeIds::default(),
@@ -116,19 +123,26 @@ pub fn load(p: &Path) -> Result<Trace, String> {
     Ok(tr)
 }
 
-fn emit(out: &Option<PathBuf>, text: &str) -> Result<(), String> {
+/// Write `text` to `out` (staged: in place only once complete), or to standard output.
+fn emit(out: &Option<PathBuf>, inputs: &[PathBuf], text: &str) -> Result {
     match out {
-        Some(p) => std::fs::write(p, text).map_err(|e| format!("{}: {e}", p.display())),
+        Some(p) => {
+            refuse_overwrite(p, inputs)?;
+            let mut outs = Outputs::new();
+            let tmp = outs.stage(p)?;
+            std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
+            outs.commit()
+        }
         None => match std::io::stdout().write_all(text.as_bytes()) {
             // a reader that stopped early (`| head`) is not an error
             Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-            r => r.map_err(|e| e.to_string()),
+            r => r.map_err(|e| Fail::from(e.to_string())),
         },
     }
 }
 
 /// The trace figure.
-pub fn figure(tr: &Trace, axes: &[usize], stem: &Path, title: &str) -> Result<(), String> {
+pub fn figure(tr: &Trace, axes: &[usize], stem: &Path, title: &str) -> Result {
     let mut panels = Vec::new();
     let t0 = tr.rows.first().map_or(0.0, |r| r.t);
     let mut events: Vec<(f64, String)> = tr
@@ -138,7 +152,7 @@ pub fn figure(tr: &Trace, axes: &[usize], stem: &Path, title: &str) -> Result<()
         .collect();
     for a in axes {
         let Some(ax) = a.checked_sub(1).filter(|a| *a < 6) else {
-            return Err(format!("axis {a}: axes are 1..=6"));
+            return Err(Fail::usage(format!("--axes {a}: axes are 1..=6")));
         };
         let lim = firmware_core::TABLE_I[ax];
         let mut p = Panel::new(format!("axis {a}: setpoint and actual"), "rad");
@@ -194,15 +208,20 @@ pub fn figure(tr: &Trace, axes: &[usize], stem: &Path, title: &str) -> Result<()
         panels.push(v);
     }
     events.clear();
-    plot::write(stem, title, &panels, "t (s)")
+    plot::write(stem, title, &panels, "t (s)")?;
+    Ok(())
 }
 
 /// `smart5 trace ...`.
-pub fn trace_cmd(c: TraceCmd) -> Result<(), String> {
+pub fn trace_cmd(c: TraceCmd) -> Result {
     match c {
         TraceCmd::Decode(a) => {
             let tr = load(&a.file)?;
-            emit(&a.out, &inspect::rows_csv(&tr))
+            emit(
+                &a.out,
+                std::slice::from_ref(&a.file),
+                &inspect::rows_csv(&tr),
+            )
         }
         TraceCmd::Summary(a) => {
             let tr = load(&a.file)?;
@@ -212,11 +231,11 @@ pub fn trace_cmd(c: TraceCmd) -> Result<(), String> {
                 None => None,
             };
             let text = if a.json {
-                let mut v = serde_json::to_value(&s).map_err(|e| e.to_string())?;
+                let mut v = serde_json::to_value(&s).map_err(|e| Fail::from(e.to_string()))?;
                 if let (Some(d), Some(o)) = (deviation, v.as_object_mut()) {
                     o.insert("path_deviation_rad".into(), d.into());
                 }
-                serde_json::to_string_pretty(&v).map_err(|e| e.to_string())? + "\n"
+                serde_json::to_string_pretty(&v).map_err(|e| Fail::from(e.to_string()))? + "\n"
             } else {
                 let mut t = inspect::summary_table(&s);
                 if let Some(d) = deviation {
@@ -226,34 +245,58 @@ pub fn trace_cmd(c: TraceCmd) -> Result<(), String> {
                 }
                 t
             };
-            emit(&None, &text)
+            emit(&None, &[], &text)
         }
         TraceCmd::Plot(a) => {
             let tr = load(&a.file)?;
             if tr.rows.is_empty() {
-                return Err(format!("{}: no setpoint cycles to plot", a.file.display()));
+                return Err(Fail::input(format!(
+                    "{}: no setpoint cycles to plot",
+                    a.file.display()
+                )));
             }
-            let stem = a.out.unwrap_or_else(|| a.file.with_extension(""));
-            figure(&tr, &a.axes, &stem, &format!("trace {}", a.file.display()))?;
+            let stem = match a.out {
+                Some(o) => o,
+                None => {
+                    let stem = a.file.with_extension("");
+                    for ext in ["png", "svg"] {
+                        let f = plot::with_ext(&stem, ext);
+                        if f.exists() && !a.force {
+                            return Err(Fail::usage(format!(
+                                "{} exists; --force replaces it, --out STEM writes elsewhere",
+                                f.display()
+                            )));
+                        }
+                    }
+                    stem
+                }
+            };
+            for ext in ["png", "svg"] {
+                refuse_overwrite(&plot::with_ext(&stem, ext), std::slice::from_ref(&a.file))?;
+            }
+            let mut outs = Outputs::new();
+            let tmp = outs.stage_figure(&stem)?;
+            figure(&tr, &a.axes, &tmp, &format!("trace {}", a.file.display()))?;
+            outs.commit()?;
             println!("{}.png / .svg", stem.display());
             Ok(())
         }
         TraceCmd::Diff(a) => {
             if !(a.tol.is_finite() && (0.0..=0.1).contains(&a.tol)) {
-                return Err(format!(
+                return Err(Fail::usage(format!(
                     "--tol {} must be a finite number of radians in 0..=0.1",
                     a.tol
-                ));
+                )));
             }
             let (ta, tb) = (load(&a.a)?, load(&a.b)?);
             for (t, p) in [(&ta, &a.a), (&tb, &a.b)] {
                 if t.rows.is_empty() {
-                    return Err(format!(
+                    return Err(Fail::input(format!(
                         "{}: no setpoint cycles to compare ({} frames, {} unreadable lines)",
                         p.display(),
                         t.frames,
                         t.bad_lines.len()
-                    ));
+                    )));
                 }
             }
             let d = inspect::diff(&ta, &tb, a.tol);
@@ -275,7 +318,7 @@ pub fn trace_cmd(c: TraceCmd) -> Result<(), String> {
                 d.max_actual_diff.map(|v| (v * 1e6).round() / 1e6)
             );
             if d.first_cycle.is_some() {
-                return Err("traces differ".into());
+                return Err(Fail::run("traces differ"));
             }
             Ok(())
         }
@@ -284,11 +327,11 @@ pub fn trace_cmd(c: TraceCmd) -> Result<(), String> {
 
 /// The largest joint-space distance (axes 1-3) of a trajectory setpoint of `tr` from the path of
 /// the model in `model` (a polyline through 20,000 points of its time span).
-fn path_deviation(tr: &Trace, model: &Path) -> Result<f64, String> {
+fn path_deviation(tr: &Trace, model: &Path) -> Result<f64> {
     let bytes = std::fs::read(model)
-        .map_err(|e| format!("cannot read model file {}: {e}", model.display()))?;
+        .map_err(|e| Fail::input(format!("cannot read model file {}: {e}", model.display())))?;
     let g = firmware_core::ControllerGmr::<3>::from_bytes(&bytes)
-        .map_err(|e| format!("{}: {e}", model.display()))?;
+        .map_err(|e| Fail::input(format!("{}: {e}", model.display())))?;
     let (t0, t1) = g.time_span();
     let n = 20_000;
     let path: Vec<[f64; 3]> = (0..=n)
@@ -335,21 +378,38 @@ fn path_deviation(tr: &Trace, model: &Path) -> Result<f64, String> {
     Ok(d)
 }
 
-/// `smart5 record`: every frame on the interface, flushed as it comes.
-pub fn record_cmd(a: RecordArgs) -> Result<(), String> {
+/// Set by Ctrl-C while `smart5 record` runs: the recording then ends normally.
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// `smart5 record`: every frame on the interface, flushed as it comes, at the trace's partial name
+/// until the recording ends (by --duration, --idle-exit or Ctrl-C).
+pub fn record_cmd(a: RecordArgs) -> Result {
     let s = a.bus.settings()?;
-    if let Some(d) = a.out.parent() {
-        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+    for (what, v) in [
+        ("--duration", a.duration),
+        ("--idle-exit", Some(a.idle_exit)),
+    ] {
+        if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0 && *v <= 1e6)) {
+            return Err(Fail::usage(format!("{what} {v} must be 0..=1e6 s")));
+        }
     }
-    let mut trace = TraceWriter::create(&a.out, &s.bus.iface)
-        .map_err(|e| format!("cannot write {}: {e}", a.out.display()))?;
+    let inputs: Vec<PathBuf> = a.bus.config.iter().cloned().collect();
+    refuse_overwrite(&a.out, &inputs)?;
+    let mut outs = Outputs::new();
+    let tmp = outs.stage(&a.out)?;
+    let mut trace = TraceWriter::create(&tmp, &s.bus.iface)
+        .map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
+    let _ = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed));
     let until = host_sim::runner::RecordUntil {
         duration: a.duration.map(Duration::from_secs_f64),
         idle: (a.idle_exit > 0.0).then(|| Duration::from_secs_f64(a.idle_exit)),
+        stop: Some(&STOP),
     };
     eprintln!("smart5 record: {} -> {}", s.bus.iface, a.out.display());
     let run =
         host_sim::runner::record(&s.bus.iface, &mut trace, until).map_err(|e| e.to_string())?;
+    drop(trace);
+    outs.commit()?;
     println!(
         "record: {} frames in {} (receive buffer {} KiB, {} timestamps)",
         run.frames,

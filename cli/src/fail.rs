@@ -1,0 +1,90 @@
+//! How `smart5` fails: an error message and the exit code that says what kind of failure it was.
+//!
+//! | code | meaning |
+//! |---|---|
+//! | 0 | success |
+//! | 1 | the system failed: a file could not be written, an interface could not be opened, a bus error |
+//! | 2 | usage: an option or argument that cannot work (clap's own parse errors use 2 as well) |
+//! | 3 | bad input: a file or setting that is unreadable or out of range; nothing was written |
+//! | 4 | the run ended in a fault or a stop: the drive faulted or the controller stopped for any reason other than finishing (outputs are written: they are the evidence) |
+
+use std::fmt;
+use std::process::ExitCode;
+
+/// The exit codes, for `--help`.
+pub const EXIT_CODES: &str = "Exit codes: 0 success; 1 system failure (I/O, interface); 2 usage error; \
+3 bad input (file or setting unreadable or out of range; nothing written); 4 the run ended in a \
+fault or a stop (outputs written).";
+
+/// What kind of failure.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// I/O, the interface, the bus.
+    System,
+    /// An option that cannot work.
+    Usage,
+    /// An input file or setting that is unreadable or out of range.
+    Input,
+    /// The run ended in a drive fault or a controller stop.
+    Run,
+}
+
+/// A failure of a subcommand.
+#[derive(Debug)]
+pub struct Fail {
+    /// What kind.
+    pub kind: Kind,
+    /// What went wrong, where.
+    pub message: String,
+}
+
+impl Fail {
+    /// A usage error.
+    pub fn usage(message: impl Into<String>) -> Self {
+        Self {
+            kind: Kind::Usage,
+            message: message.into(),
+        }
+    }
+    /// A bad input.
+    pub fn input(message: impl fmt::Display) -> Self {
+        Self {
+            kind: Kind::Input,
+            message: message.to_string(),
+        }
+    }
+    /// A run that ended in a fault or a stop.
+    pub fn run(message: impl Into<String>) -> Self {
+        Self {
+            kind: Kind::Run,
+            message: message.into(),
+        }
+    }
+    /// The process's exit code.
+    pub fn exit_code(&self) -> ExitCode {
+        ExitCode::from(match self.kind {
+            Kind::System => 1,
+            Kind::Usage => 2,
+            Kind::Input => 3,
+            Kind::Run => 4,
+        })
+    }
+}
+
+impl From<String> for Fail {
+    fn from(message: String) -> Self {
+        Self {
+            kind: Kind::System,
+            message,
+        }
+    }
+}
+
+impl fmt::Display for Fail {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+/// A subcommand's result.
+pub type Result<T = ()> = std::result::Result<T, Fail>;
