@@ -38,8 +38,16 @@ for k in (1, 2, 4, 8, 12):
         a, b = c.get(f"gmr/f32/O{o}/{k}"), c.get(f"gmr/f64/O{o}/{k}")
         row += [ns(a), ns(b), f"{b / a:.1f}"] if a and b else ["?", "?", "?"]
     out.append("| " + " | ".join(row) + " |")
+out += ["", "## GMR on EM-trained models (criterion)", "",
+        "`cargo bench -p smart5-bench --bench core -- gmr_trained` — the controller's f32 GMR holding a model EM fitted with",
+        "that K (6 synthetic reach demonstrations x 400 points), the time swept over its span. A trained model's components",
+        "rarely overlap: those whose weight is below e^-40 of the largest are dropped (`firmware_core::gmr::PRUNE_LOG_WEIGHT`).", "",
+        "| K | mean only | with covariances |", "|---|---|---|"]
+for k in range(1, 13):
+    a, b = c.get(f"gmr_trained/mean/{k}"), c.get(f"gmr_trained/covariance/{k}")
+    out.append(f"| {k} | {ns(a) if a else '?'} | {ns(b) if b else '?'} |")
 out += ["", "## Control-cycle pieces on the host (criterion)", "", "`cargo bench -p smart5-bench --bench core`", "", "| what | time |", "|---|---|"]
-for key in sorted(k for k in c if not k.startswith("gmr/")):
+for key in sorted(k for k in c if not k.startswith("gmr/") and not k.startswith("gmr_trained/")):
     out.append(f"| {key} | {ns(c[key])} |")
 
 m4 = subprocess.run(["qemu-system-arm", "-cpu", "cortex-m4", "-machine", "mps2-an386", "-nographic", "-semihosting-config",
@@ -63,6 +71,15 @@ bus_rows = [l for l in bus.splitlines() if l.startswith("|")]
 if not bus_rows:
     sys.exit("bench/run_all.py: the bus benchmark printed no table (its output: %r)" % bus[-2000:])
 out += bus_rows
+
+out += ["", "## In-process lockstep (natively)", "", "`cargo run --release -p smart5-bench --example lockstep` — the built-in model, every cycle on its trajectory", ""]
+out += run(["cargo", "run", "-q", "--release", "-p", "smart5-bench", "--example", "lockstep"]).strip().splitlines()
+
+run(["cargo", "build", "-q", "--release", "-p", "smart5", "--bin", "smart5"])
+out += ["", "## The trace tools on an hour of trace", "",
+        "`python3 bench/trace_bench.py target/release/smart5 can-protocol/smart5.dbc target/trace-bench` (natively)", ""]
+out += run([sys.executable, "bench/trace_bench.py", "target/release/smart5", "can-protocol/smart5.dbc",
+            "target/trace-bench"]).strip().splitlines()
 
 out += ["", "## EM training against scikit-learn", "", "`python3 bench/em_compare.py` (45 demonstrations x 1750 points x D = 4; K = 1..10; tol 1e-3, max_iter 100, n_init 1)", ""]
 out += run([sys.executable, "bench/em_compare.py"]).strip().splitlines()

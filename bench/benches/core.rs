@@ -2,7 +2,8 @@
 //! results into BENCHMARKS.md.
 //!
 //! Groups: `gmr/<f32|f64>/O<o>/K<k>` (one evaluation with covariances; f32 = firmware-core's fixed-size
-//! path, f64 = lfd's reference), `limiter`, `frame/{encode,decode,e2e_check}`, `step/{controller,drive}`,
+//! path, f64 = lfd's reference), `gmr_trained/<mean|covariance>/<k>` (on EM-trained models),
+//! `bits/<table|serial reference>`, `limiter`, `frame/{encode,decode,e2e_check}`, `step/{controller,drive}`,
 //! `em/K<k>`.
 
 use can_protocol::e2e::Checker;
@@ -86,6 +87,73 @@ fn gmr(c: &mut Criterion) {
     }
     both!(1, 2, 4, 8, 12);
     group.finish();
+}
+
+/// GMR on models EM trained (K = 1..=12 fixed, on 6 synthetic reach demonstrations x 400 points): a
+/// trained model's components rarely overlap, so most of their weights underflow at any time — which
+/// the idealised models above never show. One evaluation, mean only and with covariances, the time
+/// swept over the model's span.
+fn gmr_trained(c: &mut Criterion) {
+    let robot = smart5_urdf::RobotModel::smart5();
+    let demos: Vec<_> = lfd::synth::demonstrations(
+        &robot,
+        lfd::synth::Task::Reach(lfd::task::ReachTarget::RightBottom),
+        2,
+        1,
+    )
+    .into_iter()
+    .map(|(_, d)| lfd::retarget::retarget(&d, &lfd::skeleton::SensorToRobot::default(), &robot))
+    .collect();
+    let (data, span) = lfd::train::dataset(&demos, 400);
+    let mut group = c.benchmark_group("gmr_trained");
+    for k in 1..=MAX_COMPONENTS {
+        let fit = lfd::gmm::fit(&data, k, &EmConfig::default()).expect("EM");
+        let g = Gmr::<MAX_COMPONENTS, 1, 3>::from_bytes(
+            &lfd::gmr::export(&fit.gmm, 0.0, span).expect("export"),
+        )
+        .expect("load");
+        let step = span as f32 / 997.0;
+        let mut t = 0.0f32;
+        group.bench_function(BenchmarkId::new("mean", k), |b| {
+            b.iter(|| {
+                t = if t > span as f32 { 0.0 } else { t + step };
+                black_box(g.eval(&SVector::<f32, 1>::new(black_box(t))))
+            })
+        });
+        group.bench_function(BenchmarkId::new("covariance", k), |b| {
+            b.iter(|| {
+                t = if t > span as f32 { 0.0 } else { t + step };
+                black_box(g.eval_with_covariance(&SVector::<f32, 1>::new(black_box(t))))
+            })
+        });
+    }
+    group.finish();
+}
+
+/// Bits on the wire of a frame: the byte tables against the serial reference.
+fn bits(c: &mut Criterion) {
+    let ids = NodeIds::default();
+    let frames: Vec<_> = Message::setpoints(&[Position::from_rad(0.3).expect("p"); 6], &[0; 6])
+        .iter()
+        .map(|m| m.encode(&ids, 3))
+        .collect();
+    let mut i = 0usize;
+    c.bench_function("bits/table (one 8-byte frame)", |b| {
+        b.iter(|| {
+            i = (i + 1) % frames.len();
+            black_box(can_protocol::budget::classic_exact_bits(black_box(
+                &frames[i],
+            )))
+        })
+    });
+    c.bench_function("bits/serial reference (one 8-byte frame)", |b| {
+        b.iter(|| {
+            i = (i + 1) % frames.len();
+            black_box(can_protocol::budget::classic_exact_bits_reference(
+                black_box(&frames[i]),
+            ))
+        })
+    });
 }
 
 fn limiter(c: &mut Criterion) {
@@ -211,5 +279,5 @@ fn em(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, gmr, limiter, frames, steps, em);
+criterion_group!(benches, gmr, gmr_trained, bits, limiter, frames, steps, em);
 criterion_main!(benches);

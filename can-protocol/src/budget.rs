@@ -41,33 +41,181 @@ impl Bits {
         self.b = self.b.checked_shl(width).unwrap_or(0) | (u128::from(value) & mask);
         self.n = self.n.saturating_add(width);
     }
+}
 
-    /// The bits, first first.
-    fn iter(self) -> impl Iterator<Item = bool> {
-        (0..self.n).rev().map(move |i| (self.b >> i) & 1 == 1)
+/// One bit into the CAN CRC-15 register (polynomial 0x4599).
+const fn crc15_bit(crc: u32, bit: bool) -> u32 {
+    let next = bit ^ ((crc >> 14) & 1 == 1);
+    let crc = (crc << 1) & 0x7FFF;
+    if next { crc ^ 0x4599 } else { crc }
+}
+
+/// The CRC-15 register after eight bits, for each byte value, starting from a register whose top
+/// eight bits are that value (the usual most-significant-first byte table). Built at compile time,
+/// where an index out of bounds or an overflow is a compile error, not a panic.
+#[allow(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
+const CRC15_TABLE: [u16; 256] = {
+    let mut t = [0u16; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut crc = (i as u32) << 7;
+        let mut k = 0;
+        while k < 8 {
+            crc = if crc & 0x4000 != 0 {
+                ((crc << 1) ^ 0x4599) & 0x7FFF
+            } else {
+                (crc << 1) & 0x7FFF
+            };
+            k += 1;
+        }
+        t[i] = crc as u16;
+        i += 1;
+    }
+    t
+};
+
+/// Bit stuffing state: the last bit sent (bit 2) and the length of its run minus one (bits 0-1; a
+/// run of five is cut by a stuff bit, which starts a run of one of the other value).
+const fn stuff_bit(state: u8, bit: bool) -> (u8, bool) {
+    let last = state & 4 != 0;
+    let run = (state & 3).wrapping_add(1);
+    if bit == last {
+        if run == 4 {
+            // a stuff bit of the other value goes out and starts the next run
+            (if bit { 0 } else { 4 }, true)
+        } else {
+            ((state & 4) | run, false)
+        }
+    } else {
+        (if bit { 4 } else { 0 }, false)
     }
 }
 
-/// The CAN CRC-15 (polynomial 0x4599) over a bit string.
-fn can_crc15(bits: Bits) -> u32 {
-    let mut crc: u32 = 0;
-    for bit in bits.iter() {
-        let next = bit ^ ((crc >> 14) & 1 == 1);
-        crc = (crc << 1) & 0x7FFF;
-        if next {
-            crc ^= 0x4599;
+/// For each stuffing state (8) and byte (256), most significant bit first: the new state (bits 0-2)
+/// and the stuff bits inserted (bits 3-4). Built at compile time, as [`CRC15_TABLE`].
+#[allow(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
+const STUFF_TABLE: [u8; 2048] = {
+    let mut t = [0u8; 2048];
+    let mut state = 0;
+    while state < 8 {
+        let mut byte = 0;
+        while byte < 256 {
+            let mut s = state as u8;
+            let mut count = 0u8;
+            let mut k = 0;
+            while k < 8 {
+                let (n, stuffed) = stuff_bit(s, (byte >> (7 - k)) & 1 == 1);
+                s = n;
+                if stuffed {
+                    count += 1;
+                }
+                k += 1;
+            }
+            t[state * 256 + byte] = s | (count << 3);
+            byte += 1;
         }
+        state += 1;
+    }
+    t
+};
+
+impl Bits {
+    /// The bit `i` places from the first (0: the first).
+    fn bit(self, i: u32) -> bool {
+        self.n
+            .checked_sub(i.saturating_add(1))
+            .is_some_and(|sh| (self.b >> sh) & 1 == 1)
+    }
+    /// The byte of bits `i..i + 8`.
+    fn byte(self, i: u32) -> u8 {
+        self.n
+            .checked_sub(i.saturating_add(8))
+            .map_or(0, |sh| (self.b >> sh) as u8)
+    }
+}
+
+/// The CAN CRC-15 over a bit string: the bits before the last whole bytes one at a time, then a
+/// byte at a time from [`CRC15_TABLE`].
+fn can_crc15(bits: Bits) -> u32 {
+    let lead = bits.n % 8;
+    let mut crc = 0u32;
+    for i in 0..lead {
+        crc = crc15_bit(crc, bits.bit(i));
+    }
+    let mut i = lead;
+    while i < bits.n {
+        let idx = ((crc >> 7) as u8) ^ bits.byte(i);
+        let t = CRC15_TABLE.get(usize::from(idx)).copied().unwrap_or(0);
+        crc = ((crc << 8) & 0x7FFF) ^ u32::from(t);
+        i = i.saturating_add(8);
     }
     crc
 }
 
-/// Stuff bits the transmitter inserts into a bit string (after five equal bits, one of the other value;
-/// the stuff bit starts the next run).
+/// Stuff bits the transmitter inserts into a bit string that starts with SOF (dominant): the bits
+/// before the last whole bytes one at a time, then a byte at a time from [`STUFF_TABLE`].
 fn stuff_count(bits: Bits) -> u32 {
+    // SOF is the first bit: a run of one dominant bit
+    let lead = (bits.n.saturating_sub(1)) % 8;
+    let mut state = 0u8;
+    let mut count = 0u32;
+    for i in 1..=lead {
+        let (s, stuffed) = stuff_bit(state, bits.bit(i));
+        state = s;
+        count = count.saturating_add(u32::from(stuffed));
+    }
+    let mut i = lead.saturating_add(1);
+    while i < bits.n {
+        let e = STUFF_TABLE
+            .get(usize::from(state) << 8 | usize::from(bits.byte(i)))
+            .copied()
+            .unwrap_or(0);
+        state = e & 7;
+        count = count.saturating_add(u32::from(e >> 3));
+        i = i.saturating_add(8);
+    }
+    count
+}
+
+/// The stuffed region of a standard data frame: SOF, identifier, RTR, IDE, r0, DLC, data, CRC-15.
+fn stuffed_region(f: &RawFrame, crc: fn(Bits) -> u32) -> Bits {
+    let mut bits = Bits { b: 0, n: 0 };
+    bits.push(0, 1); // SOF (dominant)
+    bits.push(u32::from(f.id & 0x7FF), 11);
+    bits.push(0, 3); // RTR, IDE, r0: dominant for a standard data frame
+    bits.push(u32::from(f.len.min(8)), 4);
+    for &byte in f.payload() {
+        bits.push(u32::from(byte), 8);
+    }
+    let c = crc(bits);
+    bits.push(c, 15);
+    bits
+}
+
+/// Exact bits on the wire of this data frame, its stuff bits counted, interframe space included.
+/// Table-driven (a byte at a time); bit-exact with [`classic_exact_bits_reference`].
+pub fn classic_exact_bits(f: &RawFrame) -> u32 {
+    let bits = stuffed_region(f, can_crc15);
+    bits.n
+        .saturating_add(stuff_count(bits))
+        .saturating_add(TAIL_BITS)
+}
+
+/// [`classic_exact_bits`] the plain way, one bit at a time: the reference the tables are checked
+/// against (and the peer in the benchmarks).
+pub fn classic_exact_bits_reference(f: &RawFrame) -> u32 {
+    let bits = stuffed_region(f, |b| {
+        let mut crc = 0;
+        for i in 0..b.n {
+            crc = crc15_bit(crc, b.bit(i));
+        }
+        crc
+    });
     let mut count = 0u32;
     let mut run = 0u32;
     let mut last = None;
-    for bit in bits.iter() {
+    for i in 0..bits.n {
+        let bit = bits.bit(i);
         if Some(bit) == last {
             run = run.saturating_add(1);
         } else {
@@ -80,25 +228,7 @@ fn stuff_count(bits: Bits) -> u32 {
             run = 1;
         }
     }
-    count
-}
-
-/// Exact bits on the wire of this data frame, its stuff bits counted, interframe space included.
-pub fn classic_exact_bits(f: &RawFrame) -> u32 {
-    let mut bits = Bits { b: 0, n: 0 };
-    bits.push(0, 1); // SOF (dominant)
-    bits.push(u32::from(f.id & 0x7FF), 11);
-    bits.push(0, 3); // RTR, IDE, r0: dominant for a standard data frame
-    let dlc = u32::from(f.len.min(8));
-    bits.push(dlc, 4);
-    for &byte in f.payload() {
-        bits.push(u32::from(byte), 8);
-    }
-    let crc = can_crc15(bits);
-    bits.push(crc, 15);
-    bits.n
-        .saturating_add(stuff_count(bits))
-        .saturating_add(TAIL_BITS)
+    bits.n.saturating_add(count).saturating_add(TAIL_BITS)
 }
 
 /// CAN FD data lengths.
@@ -229,6 +359,7 @@ mod tests {
             }
             s
         };
+        // SOF (dominant) first, as in a frame
         assert_eq!(stuff_count(bits(&[false; 5])), 1);
         assert_eq!(stuff_count(bits(&[false; 4])), 0);
         // the stuff bit (1) plus four more 1s make another run of five
@@ -238,5 +369,38 @@ mod tests {
             ])),
             2
         );
+        // the same across a byte boundary of the table
+        let mut long = [false; 16];
+        long[1] = true;
+        long[3] = true;
+        assert_eq!(stuff_count(bits(&long)), 2);
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn table_driven_bits_equal_the_serial_reference(
+            id in 0u16..0x800,
+            data in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..=8),
+        ) {
+            let f = RawFrame::new(id, &data).expect("frame");
+            proptest::prop_assert_eq!(classic_exact_bits(&f), classic_exact_bits_reference(&f));
+        }
+    }
+
+    #[test]
+    fn when_runs_of_equal_bits_cross_bytes_expect_the_reference_count() {
+        // the frames that stuff the most and the least, and every single-bit pattern
+        for id in [0u16, 0x7FF, 0x555, 0x2AA] {
+            for fill in [0u8, 0xFF, 0x55, 0xAA, 0x0F, 0xF0, 0x80, 0x01] {
+                for len in 0..=8 {
+                    let f = RawFrame::new(id, &[fill; 8][..len]).expect("frame");
+                    assert_eq!(
+                        classic_exact_bits(&f),
+                        classic_exact_bits_reference(&f),
+                        "{f:?}"
+                    );
+                }
+            }
+        }
     }
 }

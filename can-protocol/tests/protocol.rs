@@ -123,15 +123,22 @@ fn expected_signals(m: &Message) -> Vec<(String, f64)> {
     let mut v = Vec::new();
     let mut axis = |name: &str, a: usize, x: f64| v.push((format!("Axis{a}{name}"), x));
     match *m {
-        Message::Command(c) => return vec![("Command".into(), f64::from(c as u8))],
+        Message::Command(c) => return vec![("CommandCode".into(), f64::from(c as u8))],
         Message::Status(s) => {
-            return vec![
-                ("State".into(), f64::from(s.state as u8)),
-                ("ActiveLimits".into(), f64::from(s.active_limits)),
-                ("Warnings".into(), f64::from(s.warnings)),
+            let bit = |v: u8, b: u8| f64::from((v >> b) & 1);
+            let mut v = vec![
+                ("StatusState".into(), f64::from(s.state as u8)),
+                ("WarningE2E".into(), bit(s.warnings, 0)),
+                ("WarningFollowingError".into(), bit(s.warnings, 1)),
+                ("WarningLateSetpoints".into(), bit(s.warnings, 2)),
+                ("WarningsReserved".into(), f64::from(s.warnings >> 3)),
                 ("FaultCode".into(), f64::from(s.fault_code)),
                 ("FaultAxis".into(), f64::from(s.fault_axis)),
             ];
+            for a in 0..6u8 {
+                v.push((format!("ActiveLimitAxis{}", a + 1), bit(s.active_limits, a)));
+            }
+            return v;
         }
         Message::Setpoint { group, q, limited } => {
             for (i, p) in q.iter().enumerate() {
@@ -143,15 +150,16 @@ fn expected_signals(m: &Message) -> Vec<(String, f64)> {
             for (i, p) in q.iter().enumerate() {
                 axis("Actual", group.axes()[i] + 1, p.rad());
             }
-            v.push(("State".into(), f64::from(state as u8)));
+            v.push((format!("Feedback{group:?}State"), f64::from(state as u8)));
         }
         Message::Velocity { group, v: vel } => {
             for (i, x) in vel.iter().enumerate() {
                 axis("Velocity", 3 * usize::from(group) + i + 1, x.rad_s());
             }
         }
-        Message::Heartbeat { state, .. } => {
-            return vec![("NmtState".into(), f64::from(state as u8))];
+        Message::Heartbeat { state, controller } => {
+            let who = if controller { "Controller" } else { "Drive" };
+            return vec![(format!("{who}NmtState"), f64::from(state as u8))];
         }
         Message::Progress {
             phase,
@@ -192,8 +200,14 @@ fn dbc_describes_every_frame_exactly() {
                     .find(|s| s.name == n)
                     .expect("signal in DBC")
             };
-            prop_assert_eq!(dbc_raw(by_name("CRC"), &f.data), i64::from(f.data[0]));
-            prop_assert_eq!(dbc_raw(by_name("Counter"), &f.data), i64::from(counter));
+            prop_assert_eq!(
+                dbc_raw(by_name(&format!("{}CRC", msg.name)), &f.data),
+                i64::from(f.data[0])
+            );
+            prop_assert_eq!(
+                dbc_raw(by_name(&format!("{}Counter", msg.name)), &f.data),
+                i64::from(counter)
+            );
             let expected = expected_signals(&m);
             // every DBC signal is accounted for, and decodes to the Rust value
             prop_assert_eq!(
@@ -284,4 +298,105 @@ fn when_position_in_radians_expect_10_urad_rounding_and_2700_deg_range() {
     );
     assert_eq!(Position::from_rad(f64::NAN), None);
     assert_eq!(Position::from_rad(100.0), None);
+}
+
+#[test]
+fn dbc_names_are_unique_value_tables_match_the_code_and_cycle_times_are_declared() {
+    use can_dbc::{AttributeValue, MessageId, ValueDescription};
+    use can_protocol::message::fault_code;
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/smart5.dbc"))
+        .expect("read dbc");
+    let dbc = Dbc::try_from(text.as_str()).expect("parse smart5.dbc");
+    // signal names unique across messages (tools that flatten them, such as ARXML export, need it)
+    let mut names = std::collections::BTreeSet::new();
+    for m in &dbc.messages {
+        for s in &m.signals {
+            assert!(
+                names.insert(s.name.clone()),
+                "signal {} defined twice",
+                s.name
+            );
+        }
+    }
+    let table = |id: u16, sig: &str| -> Vec<(i64, String)> {
+        dbc.value_descriptions_for_signal(MessageId::Standard(id), sig)
+            .unwrap_or_else(|| panic!("no value table for {sig}"))
+            .iter()
+            .map(|v| (v.id, v.description.clone()))
+            .collect()
+    };
+    // every table entry names the code's variant, and every variant is in the table
+    fn same<T: std::fmt::Debug>(t: &[(i64, String)], of: impl Fn(u8) -> Option<T>, what: &str) {
+        let code: Vec<(i64, String)> = (0..=255u8)
+            .filter_map(|c| of(c).map(|v| (i64::from(c), format!("{v:?}"))))
+            .collect();
+        assert_eq!(t, code.as_slice(), "{what}");
+    }
+    for (id, sig) in [
+        (0x102, "StatusState"),
+        (0x302, "FeedbackAState"),
+        (0x382, "FeedbackBState"),
+        (0x402, "FeedbackCState"),
+    ] {
+        same(&table(id, sig), DriveState::from_code, sig);
+    }
+    same(
+        &table(0x082, "CommandCode"),
+        Command::from_code,
+        "CommandCode",
+    );
+    same(&table(0x582, "Phase"), RunPhase::from_code, "Phase");
+    same(
+        &table(0x701, "ControllerNmtState"),
+        NmtState::from_code,
+        "NMT",
+    );
+    same(&table(0x702, "DriveNmtState"), NmtState::from_code, "NMT");
+    let faults: Vec<i64> = table(0x102, "FaultCode").iter().map(|v| v.0).collect();
+    for c in [
+        fault_code::NONE,
+        fault_code::FOLLOWING_ERROR,
+        fault_code::POSITION_LIMIT,
+        fault_code::SPEED_LIMIT,
+        fault_code::PROTOCOL,
+        fault_code::SETPOINT_TIMEOUT,
+        fault_code::HEARTBEAT,
+        fault_code::QUICK_STOP,
+    ] {
+        assert!(
+            faults.contains(&i64::from(c)),
+            "fault code 0x{c:04X} not in the table"
+        );
+    }
+    for a in 1..=6 {
+        assert_eq!(table(0x102, &format!("ActiveLimitAxis{a}")).len(), 2);
+    }
+    let described = dbc
+        .value_descriptions
+        .iter()
+        .filter(|v| matches!(v, ValueDescription::Signal { .. }))
+        .count();
+    assert!(described >= 20, "{described} value tables");
+    // cycle times: every cyclic message declares one; the 1 ms ones are the control period's
+    let cycle = |id: u16| {
+        dbc.attribute_values_message
+            .iter()
+            .find(|a| a.name == "GenMsgCycleTime" && a.message_id == MessageId::Standard(id))
+            .map(|a| match a.value {
+                AttributeValue::Uint(v) => v as i64,
+                AttributeValue::Int(v) => v,
+                AttributeValue::Double(v) => v as i64,
+                AttributeValue::String(_) => -1,
+            })
+    };
+    for id in [0x182, 0x202, 0x282, 0x302, 0x382, 0x402] {
+        assert_eq!(cycle(id), Some(1), "0x{id:03X}");
+    }
+    for id in [0x482, 0x502, 0x582] {
+        assert_eq!(cycle(id), Some(10), "0x{id:03X}");
+    }
+    for id in [0x102, 0x701, 0x702] {
+        assert_eq!(cycle(id), Some(100), "0x{id:03X}");
+    }
+    assert_eq!(cycle(0x082), None, "commands are events");
 }

@@ -78,6 +78,15 @@ pub struct Gmr<const N: usize, const I: usize, const O: usize> {
     pub ood_log_density: f32,
 }
 
+/// Components whose log weight lies more than this below the largest one's are dropped from an
+/// evaluation (their weight taken as 0, their terms not computed). Each dropped weight is below
+/// e^-40 = 4.2e-18 of the largest, so with at most 12 components the mean moves by less than
+/// 5.1e-17 times the largest distance between two components' conditional means — nine orders of
+/// magnitude below f32's resolution (6e-8), so results change only in the last bits, if at all. It
+/// saves `expf`'s slow path on the arguments that underflow (a trained model's components rarely
+/// overlap: on one, 35 % of the arguments were below -40) and the dropped components' terms.
+pub const PRUNE_LOG_WEIGHT: f32 = 40.0;
+
 /// The result of one evaluation (`N` the capacity: `beta` is 0 past the model's `K`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GmrOutput<const N: usize, const O: usize> {
@@ -302,7 +311,13 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         if max.is_finite() {
             let mut sum = 0.0;
             for (b, t) in beta.iter_mut().zip(&terms).take(used.len()) {
-                *b = libm::expf(t.logp - max);
+                let d = t.logp - max;
+                // a component below e^-PRUNE of the largest is dropped: see PRUNE_LOG_WEIGHT
+                *b = if d < -PRUNE_LOG_WEIGHT {
+                    0.0
+                } else {
+                    libm::expf(d)
+                };
                 sum += *b;
             }
             // sum >= 1 (the max term is exp(0))
@@ -310,6 +325,9 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             let (mut sum_a, mut sum_mg) = (SMatrix::<f32, O, I>::zeros(), SMatrix::zeros());
             let mut sum_g = SVector::<f32, I>::zeros();
             for (k, ((b, t), c)) in beta.iter_mut().zip(&terms).zip(used).enumerate() {
+                if *b == 0.0 {
+                    continue;
+                }
                 *b /= sum;
                 let mk = c.mu_y + c.a * t.diff;
                 mean += mk * *b;

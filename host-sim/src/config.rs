@@ -167,11 +167,16 @@ impl Settings {
             path: p.clone(),
             source,
         })?;
-        let s: Settings = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            path: p.clone(),
+        Self::parse(&text, &p)
+    }
+
+    /// Parse and check a configuration's text; `path` names it in errors.
+    pub fn parse(text: &str, path: &str) -> Result<Self, ConfigError> {
+        let s: Settings = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_string(),
             message: e.to_string(),
         })?;
-        s.validate(&p)?;
+        s.validate(path)?;
         Ok(s)
     }
 

@@ -200,9 +200,11 @@ impl RunSummary {
 /// its frames reach the controller — the same rule `smart5 drive --lockstep` follows on SocketCAN, so
 /// both give the same frames. Deterministic. Each node sends its frames in its queue's order (in
 /// lockstep the two never contend for the bus).
-/// Frame times in the trace are virtual: the cycle's start plus the time each frame before it took on
-/// the wire at `bitrate` (exact bits, stuff bits counted) — the in-process bus's bit-timing model, so
-/// the bus load is measurable ([`RunSummary::bus_load`]).
+/// Frame times in the trace are virtual: the run's start on the wall clock (as a capture's would be,
+/// so tools that take time 0 for "not started" read them right), plus the cycle's start, plus the
+/// time each frame before it took on the wire at `bitrate` (exact bits, stuff bits counted) — the
+/// in-process bus's bit-timing model, so the bus load is measurable ([`RunSummary::bus_load`]). The
+/// trace is written in the writer's blocks and flushed at the end.
 pub fn run_in_process<const O: usize>(
     ctl: &mut Controller<O>,
     drive: &mut Drive,
@@ -218,11 +220,15 @@ pub fn run_in_process<const O: usize>(
     let wire_us = |bits: u32| u64::from(bits) * 1_000_000 / u64::from(bitrate.max(1));
     let mut frames = 0u64;
     let mut last = None;
+    let epoch = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_micros() as u64;
     // the drive announces itself before the first cycle
     let boot = drive.advance();
     if let Some(w) = trace.as_deref_mut() {
         for f in &boot {
-            w.record(0, f)?;
+            w.record(epoch, f)?;
         }
     }
     port.rx.extend(boot.iter().copied());
@@ -233,7 +239,7 @@ pub fn run_in_process<const O: usize>(
         if let Some(q) = r.setpoint {
             last = Some(q.map(|p| p.rad()));
         }
-        let mut t = u64::from(c) * period_us;
+        let mut t = epoch + u64::from(c) * period_us;
         let tx = std::mem::take(&mut port.tx);
         let command = ctl.config().ids.id(can_protocol::Function::Command, false);
         let mut advance = false;
@@ -257,14 +263,14 @@ pub fn run_in_process<const O: usize>(
         }
         frames += (tx.len() + back.len()) as u64;
         port.rx.extend(back);
-        if let Some(w) = trace.as_deref_mut() {
-            w.flush()?;
-        }
         on_step(&r, drive);
         past_end(r.phase, &mut ended);
         if length.over(ended) {
             break;
         }
+    }
+    if let Some(w) = trace {
+        w.flush()?;
     }
     Ok(RunSummary::of(ctl, cycles, last, frames, bus_bits))
 }
@@ -440,6 +446,9 @@ pub fn run_socketcan<const O: usize, P: embedded_hal::digital::InputPin>(
             break;
         }
     }
+    if let Some(w) = trace {
+        w.flush()?;
+    }
     Ok(RunSummary::of(ctl, cycles, last, frames, bus_bits))
 }
 
@@ -596,6 +605,9 @@ pub struct RecordRun {
     pub receive_buffer: usize,
     /// Whether the timestamps are the kernel's (arrival at the socket) rather than read time.
     pub kernel_timestamps: bool,
+    /// Frames the kernel dropped because the receive queue was full (its SO_RXQ_OVFL counter, as of
+    /// the last frame received); `None` where the socket does not report it.
+    pub kernel_drops: Option<u64>,
 }
 
 /// Receive buffer a recorder asks for: room for tens of thousands of queued frames.
@@ -623,25 +635,31 @@ impl Held {
     const REMOTE: u8 = 1;
     const ERROR: u8 = 2;
 
-    fn of(fr: &CanFrame, t_us: u64) -> Self {
-        let mut data = [0u8; 8];
-        let n = fr.data().len().min(8);
-        data[..n].copy_from_slice(&fr.data()[..n]);
-        let kind = match fr {
-            CanFrame::Error(_) => Self::ERROR,
-            _ if fr.is_remote_frame() => Self::REMOTE,
-            _ => Self::DATA,
+    /// A `struct can_frame` as the kernel delivers it (16 bytes, CAN_MTU): identifier and flags in
+    /// native byte order, length, three bytes of padding, data.
+    fn from_can_mtu(b: &[u8; 16], t_us: u64) -> Self {
+        let raw = u32::from_ne_bytes([b[0], b[1], b[2], b[3]]);
+        let extended = raw & libc::CAN_EFF_FLAG != 0;
+        let kind = if raw & libc::CAN_ERR_FLAG != 0 {
+            Self::ERROR
+        } else if raw & libc::CAN_RTR_FLAG != 0 {
+            Self::REMOTE
+        } else {
+            Self::DATA
         };
+        let id = if extended || kind == Self::ERROR {
+            raw & libc::CAN_EFF_MASK
+        } else {
+            raw & libc::CAN_SFF_MASK
+        };
+        let mut data = [0u8; 8];
+        data.copy_from_slice(&b[8..16]);
         Self {
             t_us,
             kind,
-            id: fr.raw_id(),
-            extended: fr.is_extended(),
-            len: if kind == Self::REMOTE {
-                fr.dlc() as u8
-            } else {
-                n as u8
-            },
+            id,
+            extended: extended && kind != Self::ERROR,
+            len: b[4].min(8),
             data,
         }
     }
@@ -701,6 +719,9 @@ pub fn record(
     }
     let receive_buffer = raw.recv_buffer_size().unwrap_or(0);
     let kernel_timestamps = sock.set_recv_timestamp(true).is_ok();
+    let overflow_counter = sock
+        .set_socket_option_int(libc::SOL_SOCKET, libc::SO_RXQ_OVFL, 1)
+        .is_ok();
     // wake at least this often to check the stop conditions
     sock.set_read_timeout(Duration::from_millis(50))
         .map_err(err)?;
@@ -720,26 +741,61 @@ pub fn record(
         }
         trace.flush()
     };
+    let fd = std::os::fd::AsRawFd::as_raw_fd(&sock);
+    let mut drops: Option<u64> = overflow_counter.then_some(0);
+    let mut cmsg = nix::cmsg_space!(nix::sys::time::TimeVal, u32);
+    // CANFD_MTU: a larger frame than can_frame arrives only with CAN_RAW_FD_FRAMES, never set here
+    let mut buf = [0u8; 72];
     loop {
-        let got = if kernel_timestamps {
-            sock.read_frame_with_timestamp().map(|(f, t)| (f, Some(t)))
-        } else {
-            sock.read_frame().map(|f| (f, None))
+        let got = {
+            let mut iov = [std::io::IoSliceMut::new(&mut buf)];
+            match nix::sys::socket::recvmsg::<()>(
+                fd,
+                &mut iov,
+                Some(&mut cmsg),
+                nix::sys::socket::MsgFlags::empty(),
+            ) {
+                Ok(m) => {
+                    let mut stamp = None;
+                    if let Ok(cs) = m.cmsgs() {
+                        for c in cs {
+                            match c {
+                                nix::sys::socket::ControlMessageOwned::ScmTimestamp(tv) => {
+                                    stamp = Some(
+                                        u64::try_from(tv.tv_sec()).unwrap_or(0) * 1_000_000
+                                            + u64::try_from(tv.tv_usec()).unwrap_or(0),
+                                    );
+                                }
+                                nix::sys::socket::ControlMessageOwned::RxqOvfl(n) => {
+                                    drops = Some(u64::from(n));
+                                }
+                                _ => {}
+                            }
+                        }
+                    }
+                    Ok((m.bytes, stamp))
+                }
+                Err(e) => Err(std::io::Error::from(e)),
+            }
         };
         match got {
-            Ok((fr, stamp)) => {
+            Ok((n, stamp)) => {
                 last_rx = Instant::now();
-                let at = stamp.unwrap_or_else(std::time::SystemTime::now);
-                let t_us = at
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .unwrap_or_default()
-                    .as_micros() as u64;
+                let t_us = stamp.filter(|_| kernel_timestamps).unwrap_or_else(|| {
+                    std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .unwrap_or_default()
+                        .as_micros() as u64
+                });
+                let Some(frame) = buf.first_chunk::<16>().filter(|_| n == 16) else {
+                    continue; // not a classic CAN frame
+                };
                 // insert in timestamp order (stable: equal times keep their arrival order)
                 let pos = held
                     .iter()
                     .rposition(|h| h.t_us <= t_us)
                     .map_or(0, |p| p + 1);
-                held.insert(pos, Held::of(&fr, t_us));
+                held.insert(pos, Held::from_can_mtu(frame, t_us));
                 let newest = held.back().map_or(t_us, |h| h.t_us);
                 if held
                     .front()
@@ -778,5 +834,73 @@ pub fn record(
         frames: trace.frames,
         receive_buffer,
         kernel_timestamps,
+        kernel_drops: drops,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `struct can_frame` as the kernel delivers it.
+    fn can_mtu(raw_id: u32, len: u8, data: &[u8]) -> [u8; 16] {
+        let mut b = [0u8; 16];
+        b[..4].copy_from_slice(&raw_id.to_ne_bytes());
+        b[4] = len;
+        b[8..8 + data.len()].copy_from_slice(data);
+        b
+    }
+
+    /// The trace line `h` becomes.
+    fn line(h: &Held) -> String {
+        struct Shared(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+        impl std::io::Write for Shared {
+            fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+                self.0
+                    .lock()
+                    .map_err(|_| std::io::ErrorKind::Other)?
+                    .extend_from_slice(b);
+                Ok(b.len())
+            }
+            fn flush(&mut self) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        let out = std::sync::Arc::new(std::sync::Mutex::new(Vec::<u8>::new()));
+        let mut w = TraceWriter::new(Box::new(Shared(out.clone())), "vcan0");
+        h.write(&mut w).expect("write");
+        w.flush().expect("flush");
+        let bytes = out.lock().expect("lock").clone();
+        String::from_utf8(bytes).expect("utf8")
+    }
+
+    #[test]
+    fn when_kernel_frames_are_recorded_expect_candumps_spelling_for_each_kind() {
+        let t = 1_700_000_000_123_456;
+        let cases = [
+            (
+                can_mtu(0x182, 3, &[0xDE, 0xAD, 0x01]),
+                "(1700000000.123456) vcan0 182#DEAD01\n",
+            ),
+            (
+                can_mtu(0x123 | libc::CAN_RTR_FLAG, 0, &[]),
+                "(1700000000.123456) vcan0 123#R\n",
+            ),
+            (
+                can_mtu(0x1234_5678 | libc::CAN_EFF_FLAG, 1, &[0x00]),
+                "(1700000000.123456) vcan0 12345678#00\n",
+            ),
+            (
+                can_mtu(0x123 | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG, 4, &[]),
+                "(1700000000.123456) vcan0 00000123#R4\n",
+            ),
+            (
+                can_mtu(0x004 | libc::CAN_ERR_FLAG, 8, &[0, 4, 0, 0, 0, 0, 0, 0]),
+                "(1700000000.123456) vcan0 20000004#0004000000000000\n",
+            ),
+        ];
+        for (raw, want) in cases {
+            assert_eq!(line(&Held::from_can_mtu(&raw, t)), want);
+        }
+    }
 }

@@ -36,14 +36,13 @@ struct Outcome {
     control_out: String,
 }
 
-/// A model that asks for more than Table I allows: axis 1 swings 2.5 rad in 0.4 s (6 rad/s; the
-/// limit is 2.44), axis 3 beyond its upper limit of 0 rad.
 /// Wait until the run is well under way: about 500 control cycles in the controller-side recording
 /// (it is flushed every 64 frames), whatever the machine's speed.
 fn mid_run(dir: &Path) {
     let t0 = std::time::Instant::now();
     while t0.elapsed() < Duration::from_secs(60) {
-        let lines = std::fs::read_to_string(dir.join("controller-side.log"))
+        // a recording in progress is at its partial name until the recorder ends
+        let lines = std::fs::read_to_string(dir.join("controller-side.partial.log"))
             .map_or(0, |t| t.lines().count());
         if lines >= 3000 {
             return;
@@ -53,6 +52,8 @@ fn mid_run(dir: &Path) {
     panic!("the run did not get under way within 60 s");
 }
 
+/// A model that asks for more than Table I allows: axis 1 swings 2.5 rad in 0.4 s (6 rad/s; the
+/// limit is 2.44), axis 3 beyond its upper limit of 0 rad.
 fn over_limit_model(dir: &Path) -> PathBuf {
     use lfd::retarget::JointTrajectory;
     let demos: Vec<JointTrajectory> = (0..3)

@@ -245,3 +245,79 @@ fn when_interface_is_down_expect_clear_error() {
         "{msg}"
     );
 }
+
+#[test]
+#[cfg_attr(
+    not(feature = "vcan"),
+    ignore = "needs a real SocketCAN stack: --features vcan through tests/vm/can-run (scripts/test does)"
+)]
+fn recorder_keeps_every_frame_of_a_burst_replay_or_reports_each_loss() {
+    if open_or_skip("vcan0").is_none() {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("smart5-burst-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let p = |n: &str| dir.join(n).display().to_string();
+    // a demo run's trace (about 26,000 frames), replayed on vcan0 as fast as canplayer sends
+    let model = learn_small_model(&dir).display().to_string();
+    run(&[
+        "demo",
+        "--model",
+        &model,
+        "--settle",
+        "1",
+        "--out",
+        &p("demo"),
+    ]);
+    let sent = std::fs::read_to_string(dir.join("demo/trace.log"))
+        .expect("trace")
+        .lines()
+        .count() as u64;
+    let recorder = spawn(&[
+        "record",
+        "--iface",
+        "vcan0",
+        "--idle-exit",
+        "2",
+        "--out",
+        &p("burst.log"),
+    ]);
+    std::thread::sleep(Duration::from_millis(500));
+    let replay = std::process::Command::new("canplayer")
+        .args(["-t", "-g", "0", "-I", &p("demo/trace.log"), "vcan0=inproc0"])
+        .output()
+        .expect("run canplayer (can-utils)");
+    assert!(
+        replay.status.success(),
+        "canplayer: {}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    let (ok, out) = finish(recorder);
+    assert!(ok, "record failed: {out}");
+    println!("{out}");
+    let kept = std::fs::read_to_string(dir.join("burst.log"))
+        .expect("recorded trace")
+        .lines()
+        .count() as u64;
+    let info = std::fs::read_to_string(dir.join("burst.log.info")).expect("recorder's info");
+    let drops: u64 = info
+        .lines()
+        .find_map(|l| l.strip_prefix("kernel_drops = "))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("the kernel's drop counter is reported: {info}"));
+    println!("burst replay: {sent} frames sent, {kept} recorded, {drops} dropped by the kernel");
+    // every frame is accounted for: recorded, or counted as dropped
+    assert_eq!(kept + drops, sent, "{out}");
+    assert!(
+        out.contains(&format!("kernel drops (SO_RXQ_OVFL): {drops}")),
+        "{out}"
+    );
+    // and what was kept is what was sent, in order
+    if drops == 0 {
+        let a = frames_of(&dir.join("demo/trace.log"));
+        let b = frames_of(&dir.join("burst.log"));
+        assert_eq!(a, b, "the recorded frames differ from those replayed");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

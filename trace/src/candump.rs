@@ -12,7 +12,6 @@
 //! Reading never panics, whatever the bytes of a line.
 
 use can_protocol::RawFrame;
-use std::fmt::Write as _;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
@@ -59,40 +58,87 @@ impl<'a> From<&'a RawFrame> for AnyFrame<'a> {
     }
 }
 
+const HEX: &[u8; 16] = b"0123456789ABCDEF";
+
 fn hex(s: &mut String, data: &[u8]) {
     for b in data {
-        let _ = write!(s, "{b:02X}");
+        s.push(char::from(HEX[usize::from(b >> 4)]));
+        s.push(char::from(HEX[usize::from(b & 0xF)]));
     }
+}
+
+/// `v`'s lowest `digits` hex digits, uppercase.
+fn hex_id(s: &mut String, v: u32, digits: u32) {
+    for i in (0..digits).rev() {
+        s.push(char::from(HEX[((v >> (4 * i)) & 0xF) as usize]));
+    }
+}
+
+/// `t_us` as candump's `(sec.usec)`.
+fn timestamp(s: &mut String, t_us: u64) {
+    let mut digits = [0u8; 20];
+    let mut n = 0;
+    let mut sec = t_us / 1_000_000;
+    loop {
+        digits[n] = b'0' + (sec % 10) as u8;
+        n += 1;
+        sec /= 10;
+        if sec == 0 {
+            break;
+        }
+    }
+    s.push('(');
+    for d in digits[..n].iter().rev() {
+        s.push(char::from(*d));
+    }
+    s.push('.');
+    let mut us = (t_us % 1_000_000) as u32;
+    let mut frac = [b'0'; 6];
+    for d in frac.iter_mut().rev() {
+        *d = b'0' + (us % 10) as u8;
+        us /= 10;
+    }
+    for d in frac {
+        s.push(char::from(d));
+    }
+    s.push(')');
 }
 
 /// Append one candump log line for `f` at `t_us` (microseconds since the epoch) to `s`, no newline.
 pub fn push_line(s: &mut String, t_us: u64, iface: &str, f: AnyFrame<'_>) {
-    let _ = write!(s, "({}.{:06}) {iface} ", t_us / 1_000_000, t_us % 1_000_000);
+    timestamp(s, t_us);
+    s.push(' ');
+    s.push_str(iface);
+    s.push(' ');
     match f {
         AnyFrame::Data {
             id,
             extended: false,
             data,
         } => {
-            let _ = write!(s, "{:03X}#", id & 0x7FF);
+            hex_id(s, id & 0x7FF, 3);
+            s.push('#');
             hex(s, data);
         }
         AnyFrame::Data { id, data, .. } => {
-            let _ = write!(s, "{:08X}#", id & 0x1FFF_FFFF);
+            hex_id(s, id & 0x1FFF_FFFF, 8);
+            s.push('#');
             hex(s, data);
         }
         AnyFrame::Remote { id, extended, dlc } => {
             if extended {
-                let _ = write!(s, "{:08X}#R", id & 0x1FFF_FFFF);
+                hex_id(s, id & 0x1FFF_FFFF, 8);
             } else {
-                let _ = write!(s, "{:03X}#R", id & 0x7FF);
+                hex_id(s, id & 0x7FF, 3);
             }
+            s.push_str("#R");
             if (1..=8).contains(&dlc) {
-                let _ = write!(s, "{dlc}");
+                s.push(char::from(b'0' + dlc));
             }
         }
         AnyFrame::Error { class, data } => {
-            let _ = write!(s, "{:08X}#", ERROR_FLAG | (class & 0x1FFF_FFFF));
+            hex_id(s, ERROR_FLAG | (class & 0x1FFF_FFFF), 8);
+            s.push('#');
             hex(s, data);
         }
     }
@@ -118,55 +164,189 @@ pub enum ParseError {
     },
 }
 
-/// A parsed candump line: time in microseconds, interface, frame (extended, remote, error and FD
-/// frames are reported as `None` frames: counted, not decoded).
-pub fn parse_line(
-    line_no: usize,
-    line: &str,
-) -> Result<(u64, String, Option<RawFrame>), ParseError> {
+/// The frame of a candump line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LineFrame {
+    /// A classic data frame with an 11-bit identifier: what the protocol uses, decoded by readers.
+    Classic(RawFrame),
+    /// Anything else candump writes — 29-bit identifiers, remote frames, error frames, CAN FD —
+    /// counted by readers, not decoded.
+    Other {
+        /// Identifier as written (an error frame's has [`ERROR_FLAG`] set).
+        id: u32,
+        /// Written with 8 hex digits (29-bit).
+        extended: bool,
+        /// An error frame.
+        error: bool,
+    },
+}
+
+/// A parsed candump line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Line<'a> {
+    /// Time, µs (since the epoch in a capture).
+    pub t_us: u64,
+    /// Interface name.
+    pub iface: &'a str,
+    /// The frame.
+    pub frame: LineFrame,
+}
+
+fn hex_digit(c: u8) -> Option<u8> {
+    match c {
+        b'0'..=b'9' => Some(c - b'0'),
+        b'A'..=b'F' => Some(c - b'A' + 10),
+        b'a'..=b'f' => Some(c - b'a' + 10),
+        _ => None,
+    }
+}
+
+fn hex_u32(s: &[u8]) -> Option<u32> {
+    if s.is_empty() || s.len() > 8 {
+        return None;
+    }
+    s.iter()
+        .try_fold(0u32, |v, &c| Some(v << 4 | u32::from(hex_digit(c)?)))
+}
+
+fn decimal(s: &[u8]) -> Option<u64> {
+    if s.is_empty() || s.len() > 19 {
+        return None;
+    }
+    s.iter().try_fold(0u64, |v, &c| {
+        c.is_ascii_digit()
+            .then(|| v.checked_mul(10)?.checked_add(u64::from(c - b'0')))
+            .flatten()
+    })
+}
+
+/// Parse one candump log line (its bytes, any bytes: it never panics and allocates nothing).
+pub fn parse_line(line_no: usize, line: &[u8]) -> Result<Line<'_>, ParseError> {
     let err = |why| ParseError::Format { line: line_no, why };
-    let line = line.trim_end();
-    let rest = line.strip_prefix('(').ok_or(err("no '(' timestamp"))?;
-    let (ts, rest) = rest
-        .split_once(')')
+    let line = line.trim_ascii_end();
+    let rest = line.strip_prefix(b"(").ok_or(err("no '(' timestamp"))?;
+    let close = rest
+        .iter()
+        .position(|&c| c == b')')
         .ok_or(err("no ')' after the timestamp"))?;
-    let (sec, usec) = ts.split_once('.').ok_or(err("timestamp without '.'"))?;
-    let sec: u64 = sec.parse().map_err(|_| err("bad seconds"))?;
-    if usec.len() != 6 || !usec.bytes().all(|b| b.is_ascii_digit()) {
+    let (ts, rest) = rest.split_at(close);
+    let rest = rest.get(1..).unwrap_or_default();
+    let dot = ts
+        .iter()
+        .position(|&c| c == b'.')
+        .ok_or(err("timestamp without '.'"))?;
+    let (sec, usec) = (&ts[..dot], &ts[dot + 1..]);
+    let sec = decimal(sec).ok_or(err("bad seconds"))?;
+    if usec.len() != 6 {
         return Err(err("microseconds need 6 digits"));
     }
-    let usec: u64 = usec.parse().map_err(|_| err("bad microseconds"))?;
-    let t = sec
+    let usec = decimal(usec).ok_or(err("microseconds need 6 digits"))?;
+    let t_us = sec
         .checked_mul(1_000_000)
         .and_then(|t| t.checked_add(usec))
         .ok_or(err("seconds out of range"))?;
-    let mut parts = rest.split_whitespace();
-    let iface = parts.next().ok_or(err("no interface"))?.to_string();
+    let mut parts = rest
+        .split(|&c| c == b' ' || c == b'\t')
+        .filter(|p| !p.is_empty());
+    let iface = parts.next().ok_or(err("no interface"))?;
+    let iface = std::str::from_utf8(iface).map_err(|_| err("interface name is not UTF-8"))?;
     let frame = parts.next().ok_or(err("no frame"))?;
-    let (id, data) = frame.split_once('#').ok_or(err("frame without '#'"))?;
-    if id.is_empty() || !id.bytes().all(|b| b.is_ascii_hexdigit()) {
-        return Err(err("bad identifier"));
-    }
-    if id.len() != 3 || data.starts_with('#') || data.starts_with('R') {
+    let hash = frame
+        .iter()
+        .position(|&c| c == b'#')
+        .ok_or(err("frame without '#'"))?;
+    let (id_s, data) = (&frame[..hash], &frame[hash + 1..]);
+    let id = hex_u32(id_s).ok_or(err("bad identifier"))?;
+    if id_s.len() != 3 || data.first().is_some_and(|&c| c == b'#' || c == b'R') {
         // extended ids (8 digits), error frames (CAN_ERR_FLAG ids), FD (##) and remote frames
-        u32::from_str_radix(id, 16).map_err(|_| err("bad identifier"))?;
-        return Ok((t, iface, None));
+        return Ok(Line {
+            t_us,
+            iface,
+            frame: LineFrame::Other {
+                id,
+                extended: id_s.len() == 8,
+                error: id_s.len() == 8 && id & ERROR_FLAG != 0,
+            },
+        });
     }
-    let id = u16::from_str_radix(id, 16).map_err(|_| err("bad identifier"))?;
-    if data.len() % 2 != 0 || data.len() > 16 || !data.bytes().all(|b| b.is_ascii_hexdigit()) {
+    if data.len() % 2 != 0 || data.len() > 16 {
         return Err(err("data must be 0 to 8 bytes of two hex digits"));
     }
     let mut bytes = [0u8; 8];
-    for (b, pair) in bytes.iter_mut().zip(data.as_bytes().chunks_exact(2)) {
-        let digit = |c: u8| char::from(c).to_digit(16).unwrap_or(0) as u8;
-        *b = digit(pair[0]) << 4 | digit(pair[1]);
+    for (b, pair) in bytes.iter_mut().zip(data.chunks_exact(2)) {
+        let (Some(h), Some(l)) = (hex_digit(pair[0]), hex_digit(pair[1])) else {
+            return Err(err("data must be 0 to 8 bytes of two hex digits"));
+        };
+        *b = h << 4 | l;
     }
     let n = data.len() / 2;
-    Ok((t, iface, RawFrame::new(id, &bytes[..n])))
+    let f = RawFrame::new(id as u16, &bytes[..n]).ok_or(err("bad identifier"))?;
+    Ok(Line {
+        t_us,
+        iface,
+        frame: LineFrame::Classic(f),
+    })
 }
 
-/// An incremental candump-format writer: buffered, flushed by [`TraceWriter::flush`] (once per
-/// control cycle by its users), so a crash loses at most the last cycle's frames; memory is bounded.
+/// What a recorder knows of its trace that the frames cannot say, kept beside it in
+/// [`info_path`]`(trace)` as `key = value` lines (the trace itself stays pure candump).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RecorderInfo {
+    /// Frames written.
+    pub frames: u64,
+    /// Frames the kernel dropped from the receive queue (SO_RXQ_OVFL); `None`: not reported.
+    pub kernel_drops: Option<u64>,
+    /// The socket's receive buffer, bytes.
+    pub receive_buffer: u64,
+    /// Timestamps taken by the kernel at arrival (else at read time).
+    pub kernel_timestamps: bool,
+}
+
+/// Where a trace's [`RecorderInfo`] is kept: `TRACE.info`.
+pub fn info_path(trace: &Path) -> std::path::PathBuf {
+    let mut s = trace.as_os_str().to_owned();
+    s.push(".info");
+    s.into()
+}
+
+impl RecorderInfo {
+    /// The file's text.
+    pub fn to_text(&self) -> String {
+        format!(
+            "# smart5 record: what the frames of the trace beside this file cannot say\nframes = {}\nkernel_drops = {}\nreceive_buffer = {}\nkernel_timestamps = {}\n",
+            self.frames,
+            self.kernel_drops
+                .map_or("unknown".to_string(), |d| d.to_string()),
+            self.receive_buffer,
+            self.kernel_timestamps
+        )
+    }
+    /// Read the file's text (unknown keys ignored); `None` if a known key has a bad value.
+    pub fn parse(text: &str) -> Option<Self> {
+        let mut r = Self::default();
+        for l in text.lines().filter(|l| !l.trim_start().starts_with('#')) {
+            let Some((k, v)) = l.split_once('=') else {
+                continue;
+            };
+            let v = v.trim();
+            match k.trim() {
+                "frames" => r.frames = v.parse().ok()?,
+                "kernel_drops" => {
+                    r.kernel_drops = (v != "unknown").then(|| v.parse()).transpose().ok()?
+                }
+                "receive_buffer" => r.receive_buffer = v.parse().ok()?,
+                "kernel_timestamps" => r.kernel_timestamps = v.parse().ok()?,
+                _ => {}
+            }
+        }
+        Some(r)
+    }
+}
+
+/// An incremental candump-format writer, buffered in 64 KiB blocks: it formats each line into its own
+/// buffer (no allocation per frame) and writes when [`TraceWriter::flush`] is called — once per
+/// control cycle by the SocketCAN runners (a crash loses at most that cycle's frames), at the end by
+/// the in-process runner. Memory is bounded.
 pub struct TraceWriter {
     out: BufWriter<Box<dyn Write + Send>>,
     iface: String,
@@ -216,14 +396,37 @@ mod tests {
     proptest! {
         #[test]
         fn arbitrary_lines_never_panic(line in "\\PC*") {
+            let _ = parse_line(1, line.as_bytes());
+        }
+
+        #[test]
+        fn arbitrary_bytes_never_panic(line in proptest::collection::vec(any::<u8>(), 0..64)) {
             let _ = parse_line(1, &line);
+        }
+
+        #[test]
+        fn written_lines_read_back(
+            t in any::<u64>().prop_map(|t| t % 10_000_000_000_000_000),
+            id in 0u16..0x800,
+            data in proptest::collection::vec(any::<u8>(), 0..=8),
+        ) {
+            let f = RawFrame::new(id, &data).expect("frame");
+            let l = format_line(t, "can0", &f);
+            // the same spelling as the standard formatter's
+            let want = format!("({}.{:06}) can0 {id:03X}#{}", t / 1_000_000, t % 1_000_000,
+                data.iter().map(|b| format!("{b:02X}")).collect::<String>());
+            prop_assert_eq!(&l, &want);
+            prop_assert_eq!(
+                parse_line(1, l.as_bytes()),
+                Ok(Line { t_us: t, iface: "can0", frame: LineFrame::Classic(f) })
+            );
         }
 
         #[test]
         fn near_candump_lines_never_panic(
             line in "\\([0-9é]{1,20}\\.[0-9é]{0,7}\\) [a-z0-9]{0,5} [0-9A-Fa-fé]{0,9}#{1,2}[0-9A-FRé#]{0,20}"
         ) {
-            let _ = parse_line(1, &line);
+            let _ = parse_line(1, line.as_bytes());
         }
     }
 
@@ -232,7 +435,14 @@ mod tests {
         let f = RawFrame::new(0x182, &[0xDE, 0xAD, 0x01]).expect("frame");
         let l = format_line(12_000_345, "vcan0", &f);
         assert_eq!(l, "(12.000345) vcan0 182#DEAD01");
-        assert_eq!(parse_line(1, &l), Ok((12_000_345, "vcan0".into(), Some(f))));
+        assert_eq!(
+            parse_line(1, l.as_bytes()),
+            Ok(Line {
+                t_us: 12_000_345,
+                iface: "vcan0",
+                frame: LineFrame::Classic(f)
+            })
+        );
     }
 
     #[test]
@@ -265,30 +475,34 @@ mod tests {
             data: &[0, 4, 0, 0, 0, 0, 0, 0],
         };
         assert_eq!(line(error), "(1.000000) can0 20000004#0004000000000000");
-        for f in [remote, remote_ext, ext, error] {
-            assert!(matches!(parse_line(1, &line(f)), Ok((_, _, None))));
+        for (f, error) in [
+            (remote, false),
+            (remote_ext, false),
+            (ext, false),
+            (error, true),
+        ] {
+            let l = line(f);
+            assert!(
+                matches!(parse_line(1, l.as_bytes()), Ok(Line { frame: LineFrame::Other { error: e, .. }, .. }) if e == error),
+                "{l}"
+            );
         }
     }
 
     #[test]
     fn when_foreign_forms_expect_counted_not_decoded_and_garbage_rejected() {
-        assert_eq!(
-            parse_line(1, "(1.000000) can0 12345678#00").map(|r| r.2),
-            Ok(None)
-        );
-        assert_eq!(
-            parse_line(1, "(1.000000) can0 20000080#0000000000000000").map(|r| r.2),
-            Ok(None)
-        );
-        assert_eq!(
-            parse_line(1, "(1.000000) can0 123##1DEADBEEF").map(|r| r.2),
-            Ok(None)
-        );
+        let other = |l: &str| {
+            parse_line(1, l.as_bytes()).map(|r| matches!(r.frame, LineFrame::Other { .. }))
+        };
+        assert_eq!(other("(1.000000) can0 12345678#00"), Ok(true));
+        assert_eq!(other("(1.000000) can0 20000080#0000000000000000"), Ok(true));
+        assert_eq!(other("(1.000000) can0 123##1DEADBEEF"), Ok(true));
         assert!(matches!(
-            parse_line(7, "(1.0000"),
+            parse_line(7, b"(1.0000"),
             Err(ParseError::Format { line: 7, .. })
         ));
-        assert!(parse_line(1, "(1.000000) can0 123#ABC").is_err());
+        assert!(parse_line(1, b"(1.000000) can0 123#ABC").is_err());
+        assert!(parse_line(1, b"(1.000000) can0 123#ABCDEF\xff").is_err());
     }
 
     #[test]
@@ -302,7 +516,7 @@ mod tests {
             "(1.000000) can0 1é2#00",
             "(1.000000) can0 #00",
         ] {
-            assert!(parse_line(1, l).is_err(), "{l}");
+            assert!(parse_line(1, l.as_bytes()).is_err(), "{l}");
         }
     }
 }

@@ -2,24 +2,36 @@
 //! comparisons. Unknown frames are counted and shown, never a crash; a truncated last line is
 //! reported and skipped; malformed lines are reported with their line numbers and skipped.
 //!
+//! A [`Reader`] streams: it reads one line at a time into a reused buffer and hands out each cycle's
+//! row when the next cycle starts, so `summary`, `decode` and `diff` run in bounded memory whatever
+//! the trace's size ([`read`] collects the rows, for the plots and the tests). Times stay integer
+//! microseconds until they are printed.
+//!
 //! A cycle starts with a setpoint A frame. Its row holds the setpoints (and each axis's limit code)
 //! of that cycle, the drive's actual positions from the feedback that follows them (one period later,
 //! since the drive integrates first), the latest velocities (sent every 10th period), the drive
 //! state, and the worst E2E status seen in it. Tracking error = setpoint - actual.
+//!
+//! Deadlines are judged only in the cyclic phase: a cyclic frame is late when more than the deadline
+//! passed since the previous frame of its identifier, and that previous frame came after the first
+//! setpoint (before it, the drive's feedback answers the start-up commands, not a period).
 
-use crate::candump::parse_line;
+use crate::candump::{LineFrame, RecorderInfo, parse_line};
 use can_protocol::e2e::Checker;
 use can_protocol::message::{AXES, DriveState, Group, RunPhase};
 use can_protocol::{DecodeError, Function, Message, NodeIds, RxKind, RxStats};
 use serde::Serialize;
 use smart5_robot::TABLE_I;
 use std::collections::BTreeMap;
+use std::io::{self, BufRead};
 
 /// One control cycle of a trace.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CycleRow {
     /// Time of the cycle's first setpoint frame, s.
     pub t: f64,
+    /// The same, µs as in the trace.
+    pub t_us: u64,
     /// Setpoints, rad.
     pub setpoint: [f64; AXES],
     /// Limit code per axis (0 none, 1 range, 2 speed/acceleration, 3 braking).
@@ -29,7 +41,7 @@ pub struct CycleRow {
     /// Latest reported velocities, rad/s.
     pub velocity: [f64; AXES],
     /// Drive state.
-    pub state: String,
+    pub state: &'static str,
     /// The last E2E event among the cycle's frames ([`RxKind::name`]; "ok" if none).
     pub e2e: &'static str,
     /// The controller's run phase, from its latest progress frame ("unknown" before one).
@@ -51,6 +63,20 @@ fn phase_name(p: RunPhase) -> &'static str {
     }
 }
 
+/// A drive state's name in rows and summaries.
+pub fn state_name(s: DriveState) -> &'static str {
+    match s {
+        DriveState::NotReadyToSwitchOn => "NotReadyToSwitchOn",
+        DriveState::SwitchOnDisabled => "SwitchOnDisabled",
+        DriveState::ReadyToSwitchOn => "ReadyToSwitchOn",
+        DriveState::SwitchedOn => "SwitchedOn",
+        DriveState::OperationEnabled => "OperationEnabled",
+        DriveState::QuickStopActive => "QuickStopActive",
+        DriveState::FaultReactionActive => "FaultReactionActive",
+        DriveState::Fault => "Fault",
+    }
+}
+
 impl CycleRow {
     /// Setpoint - actual.
     pub fn error(&self) -> [f64; AXES] {
@@ -68,40 +94,49 @@ pub struct FaultEvent {
     /// Axis (0: none).
     pub axis: u8,
     /// Drive state reported.
-    pub state: String,
+    pub state: &'static str,
 }
 
-/// Everything read from a trace.
+/// At most this many malformed lines and faults are kept with their details (all are counted).
+pub const MAX_KEPT: usize = 1000;
+
+/// What a trace says besides its rows: counts, events, timing.
 #[derive(Clone, Debug, Default, Serialize)]
-pub struct Trace {
-    /// Cycles with setpoints.
-    pub rows: Vec<CycleRow>,
+pub struct TraceStats {
     /// Frames read.
     pub frames: u64,
     /// Frames not of this protocol (foreign identifiers, extended, FD, remote), by identifier.
     pub unknown: BTreeMap<String, u64>,
     /// Error frames (CAN_ERR_FLAG identifiers).
     pub error_frames: u64,
-    /// Lines that could not be read: (line number, why).
+    /// Lines that could not be read: (line number, why), the first [`MAX_KEPT`].
     pub bad_lines: Vec<(usize, String)>,
+    /// How many lines could not be read.
+    pub bad_line_count: u64,
     /// The last line was cut short (reported, skipped).
     pub truncated_last_line: bool,
     /// What the frames were, as a receiver classifies them (E2E events: wrong CRC, repeated, lost,
     /// wrong sequence, malformed, late).
     #[serde(serialize_with = "e2e_map")]
     pub e2e: RxStats,
-    /// Faults.
+    /// Faults, the first [`MAX_KEPT`].
     pub faults: Vec<FaultEvent>,
-    /// Bits on the wire of the frames read (stuff bits counted).
+    /// Bits on the wire of the frames read (stuff bits counted; 0 unless asked for).
     pub bus_bits: u64,
-    /// First and last timestamps, s.
-    pub span: (f64, f64),
-    /// Intervals between successive setpoint A frames, s.
-    pub periods: Vec<f64>,
+    /// First and last timestamps, µs.
+    pub span_us: (u64, u64),
+    /// Intervals between successive setpoint A frames: µs -> how many.
+    #[serde(skip)]
+    pub periods_us: BTreeMap<u64, u64>,
 }
 
-fn state_name(s: DriveState) -> String {
-    format!("{s:?}")
+/// Everything read from a trace, its rows collected.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Trace {
+    /// Cycles with setpoints.
+    pub rows: Vec<CycleRow>,
+    /// Counts, events, timing.
+    pub stats: TraceStats,
 }
 
 /// The E2E events that happened, by name.
@@ -113,125 +148,246 @@ fn e2e_map<S: serde::Serializer>(s: &RxStats, ser: S) -> Result<S::Ok, S::Error>
     ser.collect_map(e2e_events(s))
 }
 
-/// Read a trace's text. `ids`: the bus's node IDs. Setpoint and feedback frames later than
-/// `deadline_s` after the previous one of the same identifier count as late (the clock is the trace's timestamps).
-pub fn read(text: &str, ids: &NodeIds, deadline_s: f64) -> Trace {
-    let mut tr = Trace::default();
-    let mut checkers: BTreeMap<u16, Checker> = BTreeMap::new();
-    let mut cur: Option<CycleRow> = None;
-    let mut state = String::from("unknown");
-    let mut velocity = [0.0; AXES];
-    let mut progress: (&'static str, f64, f64) = ("unknown", f64::NAN, f64::NAN);
-    let mut last_sp_a: Option<f64> = None;
-    let mut first_t = None;
-    let ends_with_newline = text.ends_with('\n');
-    let lines: Vec<&str> = text.lines().collect();
-    let bump =
-        |m: &mut BTreeMap<String, u64>, k: &str, n: u64| *m.entry(k.to_string()).or_insert(0) += n;
-    for (i, line) in lines.iter().enumerate() {
-        if line.trim().is_empty() {
-            continue;
+/// How to read a trace.
+#[derive(Clone, Copy, Debug)]
+pub struct ReadOptions {
+    /// The bus's node IDs.
+    pub ids: NodeIds,
+    /// Cyclic frames later than this after the previous one of the same identifier count as late, µs.
+    pub deadline_us: u64,
+    /// Count the frames' bits on the wire (for the bus load; decode and diff do not need it).
+    pub count_bits: bool,
+}
+
+impl ReadOptions {
+    /// Node IDs and deadline (s); bits counted.
+    pub fn new(ids: &NodeIds, deadline_s: f64) -> Self {
+        Self {
+            ids: *ids,
+            deadline_us: (deadline_s * 1e6) as u64,
+            count_bits: true,
         }
-        let (t_us, _iface, frame) = match parse_line(i + 1, line) {
-            Ok(x) => x,
+    }
+}
+
+/// The 11-bit identifier space: one E2E checker per identifier.
+const IDS: usize = 0x800;
+
+/// A streaming trace reader: [`Reader::next_row`] hands out one cycle at a time.
+pub struct Reader<R> {
+    src: R,
+    buf: Vec<u8>,
+    line_no: usize,
+    opts: ReadOptions,
+    stats: TraceStats,
+    checkers: Vec<Option<Checker>>,
+    cur: Option<CycleRow>,
+    state: &'static str,
+    velocity: [f64; AXES],
+    progress: (&'static str, f64, f64),
+    last_sp_a: Option<u64>,
+    cyclic_from: Option<u64>,
+    done: bool,
+}
+
+fn bump(m: &mut BTreeMap<String, u64>, key: &str) {
+    match m.get_mut(key) {
+        Some(n) => *n = n.saturating_add(1),
+        None => {
+            m.insert(key.to_string(), 1);
+        }
+    }
+}
+
+/// `id` in hex as candump spells it (3 digits, or 8 for a 29-bit one) into `buf`.
+fn id_text(buf: &mut [u8; 8], id: u32, extended: bool) -> &str {
+    let n = if extended { 8 } else { 3 };
+    for (i, b) in buf.iter_mut().take(n).enumerate() {
+        let nib = (id >> (4 * (n - 1 - i))) & 0xF;
+        *b = b"0123456789ABCDEF"[nib as usize];
+    }
+    std::str::from_utf8(&buf[..n]).unwrap_or("?")
+}
+
+impl<R: BufRead> Reader<R> {
+    /// Read from `src`.
+    pub fn new(src: R, opts: ReadOptions) -> Self {
+        Self {
+            src,
+            buf: Vec::with_capacity(128),
+            line_no: 0,
+            opts,
+            stats: TraceStats::default(),
+            checkers: vec![None; IDS],
+            cur: None,
+            state: "unknown",
+            velocity: [0.0; AXES],
+            progress: ("unknown", f64::NAN, f64::NAN),
+            last_sp_a: None,
+            cyclic_from: None,
+            done: false,
+        }
+    }
+
+    /// What has been read so far (all of it once [`Reader::next_row`] returned `None`).
+    pub fn stats(&self) -> &TraceStats {
+        &self.stats
+    }
+
+    /// The next cycle's row; `None` at the end. An I/O error of the source is returned as is; bad
+    /// lines never are (they are counted in the stats).
+    pub fn next_row(&mut self) -> io::Result<Option<CycleRow>> {
+        while !self.done {
+            self.buf.clear();
+            let n = self.src.read_until(b'\n', &mut self.buf)?;
+            if n == 0 {
+                self.done = true;
+                break;
+            }
+            self.line_no += 1;
+            let last_without_newline = self.buf.last() != Some(&b'\n');
+            if let Some(row) = self.line(last_without_newline) {
+                return Ok(Some(row));
+            }
+        }
+        Ok(self.cur.take())
+    }
+
+    /// One line; returns the row it completed, if it started a new cycle.
+    fn line(&mut self, last_without_newline: bool) -> Option<CycleRow> {
+        let line = std::mem::take(&mut self.buf);
+        let r = self.line_in(&line, last_without_newline);
+        self.buf = line;
+        r
+    }
+
+    fn line_in(&mut self, line: &[u8], last_without_newline: bool) -> Option<CycleRow> {
+        if line.trim_ascii().is_empty() {
+            return None;
+        }
+        let parsed = match parse_line(self.line_no, line) {
+            Ok(p) => p,
             Err(e) => {
-                if i + 1 == lines.len() && !ends_with_newline {
-                    tr.truncated_last_line = true;
+                if last_without_newline {
+                    self.stats.truncated_last_line = true;
                 } else {
-                    tr.bad_lines.push((i + 1, e.to_string()));
+                    self.stats.bad_line_count = self.stats.bad_line_count.saturating_add(1);
+                    if self.stats.bad_lines.len() < MAX_KEPT {
+                        self.stats.bad_lines.push((self.line_no, e.to_string()));
+                    }
                 }
-                continue;
+                return None;
             }
         };
-        let t = t_us as f64 * 1e-6;
-        first_t.get_or_insert(t);
-        tr.span = (first_t.unwrap_or(t), t);
-        tr.frames += 1;
-        let Some(f) = frame else {
-            let id = line
-                .split_whitespace()
-                .nth(2)
-                .and_then(|x| x.split('#').next())
-                .unwrap_or("?");
-            if u32::from_str_radix(id, 16).is_ok_and(|v| v & 0x2000_0000 != 0 && id.len() == 8) {
-                tr.error_frames += 1;
-            } else {
-                bump(&mut tr.unknown, id, 1);
+        let t_us = parsed.t_us;
+        if self.stats.frames == 0 {
+            self.stats.span_us.0 = t_us;
+        }
+        self.stats.span_us.1 = t_us;
+        self.stats.frames = self.stats.frames.saturating_add(1);
+        let f = match parsed.frame {
+            LineFrame::Classic(f) => f,
+            LineFrame::Other { error: true, .. } => {
+                self.stats.error_frames = self.stats.error_frames.saturating_add(1);
+                return None;
             }
-            continue;
+            LineFrame::Other { id, extended, .. } => {
+                let mut b = [0u8; 8];
+                bump(&mut self.stats.unknown, id_text(&mut b, id, extended));
+                return None;
+            }
         };
-        tr.bus_bits += u64::from(can_protocol::budget::classic_exact_bits(&f));
-        let msg = match Message::decode(ids, &f) {
+        if self.opts.count_bits {
+            self.stats.bus_bits = self
+                .stats
+                .bus_bits
+                .saturating_add(u64::from(can_protocol::budget::classic_exact_bits(&f)));
+        }
+        let msg = match Message::decode(&self.opts.ids, &f) {
             Ok((m, _)) => m,
             Err(DecodeError::UnknownId(id)) => {
-                bump(&mut tr.unknown, &format!("{id:03X}"), 1);
-                continue;
+                let mut b = [0u8; 8];
+                bump(
+                    &mut self.stats.unknown,
+                    id_text(&mut b, u32::from(id), false),
+                );
+                return None;
             }
             Err(e) => {
                 let k = RxKind::of_decode_error(&e);
-                tr.e2e.count(k);
-                if let (Some(r), RxKind::Crc) = (cur.as_mut(), k) {
+                self.stats.e2e.count(k);
+                if let (Some(r), RxKind::Crc) = (self.cur.as_mut(), k) {
                     r.e2e = k.name();
                 }
-                continue;
+                return None;
             }
         };
-        // only the cyclic frames have a deadline; status, velocities and heartbeats run slower
+        // only the cyclic frames have a deadline, and only in the cyclic phase
         let cyclic = msg.function().is_cyclic();
-        let ck = checkers
-            .entry(f.id)
-            .or_insert_with(|| Checker::new(2, cyclic.then_some((deadline_s * 1e6) as u64)));
+        let slot = self.checkers.get_mut(usize::from(f.id) % IDS)?;
+        let ck = slot.get_or_insert_with(|| Checker::new(2, None));
+        ck.deadline_us = match (cyclic, self.cyclic_from, ck.last_rx_us()) {
+            (true, Some(from), Some(last)) if last >= from => Some(self.opts.deadline_us),
+            _ => None,
+        };
         let k = RxKind::of_e2e(ck.check(f.id, f.payload(), Some(t_us)));
-        tr.e2e.count(k);
+        self.stats.e2e.count(k);
         if k != RxKind::Ok
-            && let Some(r) = cur.as_mut()
+            && let Some(r) = self.cur.as_mut()
         {
             r.e2e = k.name();
         }
         if !k.usable() {
-            continue;
+            return None;
         }
+        let mut done = None;
         match msg {
             Message::Setpoint { group, q, limited } => {
                 if group == Group::A {
-                    if let Some(r) = cur.take() {
-                        tr.rows.push(r);
+                    done = self.cur.take();
+                    if let Some(p) = self.last_sp_a {
+                        *self
+                            .stats
+                            .periods_us
+                            .entry(t_us.saturating_sub(p))
+                            .or_insert(0) += 1;
                     }
-                    if let Some(p) = last_sp_a {
-                        tr.periods.push(t - p);
-                    }
-                    last_sp_a = Some(t);
-                    cur = Some(CycleRow {
-                        t,
+                    self.last_sp_a = Some(t_us);
+                    self.cyclic_from.get_or_insert(t_us);
+                    self.cur = Some(CycleRow {
+                        t: t_us as f64 * 1e-6,
+                        t_us,
                         setpoint: [f64::NAN; AXES],
                         limited: [0; AXES],
                         actual: [f64::NAN; AXES],
-                        velocity,
-                        state: state.clone(),
+                        velocity: self.velocity,
+                        state: self.state,
                         e2e: RxKind::Ok.name(),
-                        phase: progress.0,
-                        s: progress.1,
-                        model_time: progress.2,
+                        phase: self.progress.0,
+                        s: self.progress.1,
+                        model_time: self.progress.2,
                     });
                 }
-                if let Some(r) = cur.as_mut() {
+                if let Some(r) = self.cur.as_mut() {
                     group.put(q.map(|p| p.rad()), &mut r.setpoint);
                     group.put(limited, &mut r.limited);
                 }
             }
             Message::Feedback { group, q, state: s } => {
-                state = state_name(s);
-                if let Some(r) = cur.as_mut() {
+                self.state = state_name(s);
+                if let Some(r) = self.cur.as_mut() {
                     group.put(q.map(|p| p.rad()), &mut r.actual);
-                    r.state = state.clone();
+                    r.state = self.state;
                 }
             }
             Message::Velocity { group, v } => {
                 for (i, x) in v.iter().enumerate() {
-                    velocity[3 * usize::from(group.min(1)) + i] = x.rad_s();
+                    if let Some(slot) = self.velocity.get_mut(3 * usize::from(group.min(1)) + i) {
+                        *slot = x.rad_s();
+                    }
                 }
-                if let Some(r) = cur.as_mut() {
-                    r.velocity = velocity;
+                if let Some(r) = self.cur.as_mut() {
+                    r.velocity = self.velocity;
                 }
             }
             Message::Progress {
@@ -240,35 +396,56 @@ pub fn read(text: &str, ids: &NodeIds, deadline_s: f64) -> Trace {
                 model_time_ms,
             } => {
                 // sent before the cycle's setpoints: it belongs to the row they start
-                progress = (
+                self.progress = (
                     phase_name(phase),
                     f64::from(scale) / 65535.0,
                     f64::from(model_time_ms) * 1e-3,
                 );
             }
             Message::Status(s) => {
-                state = state_name(s.state);
+                self.state = state_name(s.state);
+                let faults = &mut self.stats.faults;
                 if matches!(s.state, DriveState::Fault | DriveState::FaultReactionActive)
-                    && tr
-                        .faults
+                    && faults.len() < MAX_KEPT
+                    && faults
                         .last()
-                        .is_none_or(|f| f.code != s.fault_code || f.state != state)
+                        .is_none_or(|f| f.code != s.fault_code || f.state != self.state)
                 {
-                    tr.faults.push(FaultEvent {
-                        t,
+                    faults.push(FaultEvent {
+                        t: t_us as f64 * 1e-6,
                         code: s.fault_code,
                         axis: s.fault_axis,
-                        state: state.clone(),
+                        state: self.state,
                     });
                 }
             }
             _ => {}
         }
+        done
     }
-    if let Some(r) = cur.take() {
-        tr.rows.push(r);
+}
+
+/// Read a whole trace's text, its rows collected. `ids`: the bus's node IDs. Cyclic frames later
+/// than `deadline_s` after the previous one of the same identifier count as late (in the cyclic
+/// phase; the clock is the trace's timestamps).
+pub fn read(text: &str, ids: &NodeIds, deadline_s: f64) -> Trace {
+    collect(Reader::new(
+        text.as_bytes(),
+        ReadOptions::new(ids, deadline_s),
+    ))
+    .unwrap_or_default()
+}
+
+/// Collect a reader's rows.
+pub fn collect<R: BufRead>(mut r: Reader<R>) -> io::Result<Trace> {
+    let mut rows = Vec::new();
+    while let Some(row) = r.next_row()? {
+        rows.push(row);
     }
-    tr
+    Ok(Trace {
+        rows,
+        stats: r.stats,
+    })
 }
 
 /// Per-axis figures of a summary.
@@ -331,93 +508,171 @@ pub struct Summary {
     /// How the run was played, from the controller's progress frames (10-cycle resolution).
     pub run: RunTiming,
     /// Lines skipped.
-    pub bad_lines: usize,
+    pub bad_lines: u64,
     /// The last line was truncated.
     pub truncated_last_line: bool,
+    /// What the recorder knew of the trace (kernel drops), when its `TRACE.info` was given.
+    pub recorder: Option<RecorderInfo>,
 }
 
-/// Summarise a trace of a run with control period `nominal_dt` (s).
-pub fn summarize(tr: &Trace, bitrate: u32, nominal_dt: f64) -> Summary {
-    let mut axes = Vec::new();
-    for a in 0..AXES {
-        let mut s = AxisSummary {
-            axis: a + 1,
-            max_tracking_error: 0.0,
-            peak_speed: 0.0,
-            peak_setpoint_speed: 0.0,
-            speed_limit: f64::from(TABLE_I[a].v_max),
-            time_at_limit: 0.0,
-            clamps: 0,
-        };
-        let mut was = false;
-        for (i, r) in tr.rows.iter().enumerate() {
-            let e = r.error()[a];
-            if e.is_finite() {
-                s.max_tracking_error = s.max_tracking_error.max(e.abs());
+/// A summary built one row at a time (bounded memory).
+#[derive(Clone, Debug)]
+pub struct Summarizer {
+    nominal_dt: f64,
+    axes: Vec<AxisSummary>,
+    was_limited: [bool; AXES],
+    prev_setpoint: Option<[f64; AXES]>,
+    cycles: usize,
+    run: RunTiming,
+}
+
+impl Summarizer {
+    /// For a run with control period `nominal_dt` (s).
+    pub fn new(nominal_dt: f64) -> Self {
+        Self {
+            nominal_dt,
+            axes: (0..AXES)
+                .map(|a| AxisSummary {
+                    axis: a + 1,
+                    max_tracking_error: 0.0,
+                    peak_speed: 0.0,
+                    peak_setpoint_speed: 0.0,
+                    speed_limit: f64::from(TABLE_I[a].v_max),
+                    time_at_limit: 0.0,
+                    clamps: 0,
+                })
+                .collect(),
+            was_limited: [false; AXES],
+            prev_setpoint: None,
+            cycles: 0,
+            run: RunTiming {
+                min_s: f64::NAN,
+                model_time_s: f64::NAN,
+                ..Default::default()
+            },
+        }
+    }
+
+    /// Take in the next row.
+    pub fn push(&mut self, r: &CycleRow) {
+        let dt = self.nominal_dt;
+        let e = r.error();
+        for (a, s) in self.axes.iter_mut().enumerate() {
+            if e[a].is_finite() {
+                s.max_tracking_error = s.max_tracking_error.max(e[a].abs());
             }
             s.peak_speed = s.peak_speed.max(r.velocity[a].abs());
-            if i > 0 {
+            if let Some(p) = self.prev_setpoint {
                 // consecutive rows are consecutive cycles, one period apart whatever the
                 // timestamps' jitter says
-                let v = (r.setpoint[a] - tr.rows[i - 1].setpoint[a]) / nominal_dt;
+                let v = (r.setpoint[a] - p[a]) / dt;
                 if v.is_finite() {
                     s.peak_setpoint_speed = s.peak_setpoint_speed.max(v.abs());
                 }
             }
             let on = r.limited[a] != 0;
             if on {
-                s.time_at_limit += nominal_dt;
-                if !was {
+                s.time_at_limit += dt;
+                if !self.was_limited[a] {
                     s.clamps += 1;
                 }
             }
-            was = on;
+            self.was_limited[a] = on;
         }
-        axes.push(s);
+        self.prev_setpoint = Some(r.setpoint);
+        self.cycles += 1;
+        match r.phase {
+            "Approach" => self.run.approach_s += dt,
+            "Running" => {
+                self.run.trajectory_s += dt;
+                if r.s < 0.9995 {
+                    self.run.slowed_s += dt;
+                }
+                self.run.min_s = self.run.min_s.min(r.s);
+            }
+            _ => {}
+        }
+        if r.model_time.is_finite() {
+            self.run.model_time_s = r.model_time;
+        }
     }
-    let mut p: Vec<f64> = tr.periods.iter().map(|x| x * 1e6).collect();
-    p.sort_by(f64::total_cmp);
-    let at = |q: f64| {
-        p.get(((p.len().saturating_sub(1)) as f64 * q).round() as usize)
-            .copied()
-            .unwrap_or(0.0)
-    };
-    let mean = p.iter().sum::<f64>() / p.len().max(1) as f64;
-    let sd =
-        (p.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / p.len().max(1) as f64).sqrt();
-    let span = (tr.span.1 - tr.span.0)
-        .max(nominal_dt * tr.rows.len() as f64)
-        .max(1e-9);
-    let in_phase = |p: &str| tr.rows.iter().filter(|r| r.phase == p).count() as f64 * nominal_dt;
-    let on_path = || tr.rows.iter().filter(|r| r.phase == "Running");
-    let run = RunTiming {
-        approach_s: in_phase("Approach"),
-        trajectory_s: in_phase("Running"),
-        slowed_s: on_path().filter(|r| r.s < 0.9995).count() as f64 * nominal_dt,
-        min_s: on_path().map(|r| r.s).fold(f64::NAN, f64::min),
-        model_time_s: tr
-            .rows
-            .iter()
-            .rev()
-            .map(|r| r.model_time)
-            .find(|t| t.is_finite())
-            .unwrap_or(f64::NAN),
-    };
-    Summary {
-        axes,
-        run,
-        cycles: tr.rows.len(),
-        frames: tr.frames,
-        bus_load: tr.bus_bits as f64 / (f64::from(bitrate) * span),
-        bitrate,
-        e2e: e2e_events(&tr.e2e),
-        unknown: tr.unknown.clone(),
-        error_frames: tr.error_frames,
-        faults: tr.faults.clone(),
-        period_us: [at(0.5), at(0.99), p.last().copied().unwrap_or(0.0), sd],
-        bad_lines: tr.bad_lines.len(),
-        truncated_last_line: tr.truncated_last_line,
+
+    /// The summary, with the trace's `stats` and a bus of `bitrate`.
+    pub fn finish(self, st: &TraceStats, bitrate: u32) -> Summary {
+        let p = &st.periods_us;
+        let n: u64 = p.values().sum();
+        // the period at quantile q, from the histogram
+        let at = |q: f64| -> f64 {
+            if n == 0 {
+                return 0.0;
+            }
+            let rank = ((n - 1) as f64 * q).round() as u64;
+            let mut seen = 0;
+            for (v, c) in p {
+                seen += c;
+                if seen > rank {
+                    return *v as f64;
+                }
+            }
+            0.0
+        };
+        let (sum, sum2) = p.iter().fold((0u128, 0u128), |(s, s2), (v, c)| {
+            let (v, c) = (u128::from(*v), u128::from(*c));
+            (s + v * c, s2 + v * v * c)
+        });
+        let sd = if n > 0 {
+            let mean = sum as f64 / n as f64;
+            (sum2 as f64 / n as f64 - mean * mean).max(0.0).sqrt()
+        } else {
+            0.0
+        };
+        let span_s = (st.span_us.1.saturating_sub(st.span_us.0) as f64 * 1e-6)
+            .max(self.nominal_dt * self.cycles as f64)
+            .max(1e-9);
+        Summary {
+            axes: self.axes,
+            run: self.run,
+            cycles: self.cycles,
+            frames: st.frames,
+            bus_load: st.bus_bits as f64 / (f64::from(bitrate) * span_s),
+            bitrate,
+            e2e: e2e_events(&st.e2e),
+            unknown: st.unknown.clone(),
+            error_frames: st.error_frames,
+            faults: st.faults.clone(),
+            period_us: [
+                at(0.5),
+                at(0.99),
+                p.keys().next_back().map_or(0.0, |v| *v as f64),
+                sd,
+            ],
+            bad_lines: st.bad_line_count,
+            truncated_last_line: st.truncated_last_line,
+            recorder: None,
+        }
     }
+}
+
+/// Summarise a collected trace of a run with control period `nominal_dt` (s).
+pub fn summarize(tr: &Trace, bitrate: u32, nominal_dt: f64) -> Summary {
+    let mut s = Summarizer::new(nominal_dt);
+    for r in &tr.rows {
+        s.push(r);
+    }
+    s.finish(&tr.stats, bitrate)
+}
+
+/// Summarise a trace as it streams by.
+pub fn summarize_stream<R: BufRead>(
+    mut r: Reader<R>,
+    bitrate: u32,
+    nominal_dt: f64,
+) -> io::Result<Summary> {
+    let mut s = Summarizer::new(nominal_dt);
+    while let Some(row) = r.next_row()? {
+        s.push(&row);
+    }
+    Ok(s.finish(r.stats(), bitrate))
 }
 
 /// The summary as a terminal table.
@@ -482,6 +737,17 @@ pub fn summary_table(s: &Summary) -> String {
             f.t, f.code, f.axis, f.state
         );
     }
+    if let Some(r) = &s.recorder {
+        o += &format!(
+            "recorder: {} frames written; kernel drops (SO_RXQ_OVFL): {}; {} timestamps; receive buffer {} KiB
+",
+            r.frames,
+            r.kernel_drops
+                .map_or("not reported".to_string(), |d| d.to_string()),
+            if r.kernel_timestamps { "kernel" } else { "user-space" },
+            r.receive_buffer / 1024
+        );
+    }
     if s.bad_lines > 0 || s.truncated_last_line {
         o += &format!(
             "skipped: {} malformed lines{}\n",
@@ -496,8 +762,8 @@ pub fn summary_table(s: &Summary) -> String {
     o
 }
 
-/// CSV, one row per cycle.
-pub fn rows_csv(tr: &Trace) -> String {
+/// The CSV header of [`write_row`]'s rows.
+pub fn csv_header() -> String {
     let mut o = String::from("t");
     for k in ["setpoint", "actual", "velocity", "error", "limit"] {
         for a in 1..=AXES {
@@ -505,27 +771,54 @@ pub fn rows_csv(tr: &Trace) -> String {
         }
     }
     o += ",e2e,state,phase,s,model_time\n";
+    o
+}
+
+/// Append one CSV row to `o` (the time printed from integer µs, exactly).
+pub fn write_row(o: &mut String, r: &CycleRow) {
+    use std::fmt::Write as _;
+    let _ = write!(o, "{}.{:06}", r.t_us / 1_000_000, r.t_us % 1_000_000);
+    let e = r.error();
+    for v in r
+        .setpoint
+        .iter()
+        .chain(&r.actual)
+        .chain(&r.velocity)
+        .chain(&e)
+    {
+        let _ = write!(o, ",{v:.6}");
+    }
+    for l in r.limited {
+        let _ = write!(o, ",{l}");
+    }
+    let _ = writeln!(
+        o,
+        ",{},{},{},{:.5},{:.3}",
+        r.e2e, r.state, r.phase, r.s, r.model_time
+    );
+}
+
+/// CSV, one row per cycle, of a collected trace.
+pub fn rows_csv(tr: &Trace) -> String {
+    let mut o = csv_header();
     for r in &tr.rows {
-        o += &format!("{:.6}", r.t);
-        let e = r.error();
-        for v in r
-            .setpoint
-            .iter()
-            .chain(&r.actual)
-            .chain(&r.velocity)
-            .chain(&e)
-        {
-            o += &format!(",{v:.6}");
-        }
-        for l in r.limited {
-            o += &format!(",{l}");
-        }
-        o += &format!(
-            ",{},{},{},{:.5},{:.3}\n",
-            r.e2e, r.state, r.phase, r.s, r.model_time
-        );
+        write_row(&mut o, r);
     }
     o
+}
+
+/// Stream a trace's rows as CSV into `out`; returns the rows written.
+pub fn decode_stream<R: BufRead, W: io::Write>(mut r: Reader<R>, out: &mut W) -> io::Result<u64> {
+    out.write_all(csv_header().as_bytes())?;
+    let mut line = String::with_capacity(512);
+    let mut n = 0;
+    while let Some(row) = r.next_row()? {
+        line.clear();
+        write_row(&mut line, &row);
+        out.write_all(line.as_bytes())?;
+        n += 1;
+    }
+    Ok(n)
 }
 
 /// Where two traces diverge.
@@ -545,14 +838,63 @@ pub struct Divergence {
 
 /// Compare two traces cycle by cycle (by index: the cycles' times may differ).
 pub fn diff(a: &Trace, b: &Trace, tol: f64) -> Divergence {
-    let mut d = Divergence {
-        first_cycle: None,
-        first_time: None,
-        max_setpoint_diff: [0.0; AXES],
-        max_actual_diff: [0.0; AXES],
-        cycles: (a.rows.len(), b.rows.len()),
-    };
-    for (i, (ra, rb)) in a.rows.iter().zip(&b.rows).enumerate() {
+    let mut d = Differ::new(tol);
+    for (ra, rb) in a.rows.iter().zip(&b.rows) {
+        d.push(ra, rb);
+    }
+    let next = a.rows.get(d.cycles).or(b.rows.get(d.cycles)).map(|r| r.t);
+    d.finish(a.rows.len(), b.rows.len(), next)
+}
+
+/// Compare two traces as they stream by (bounded memory).
+pub fn diff_stream<A: BufRead, B: BufRead>(
+    mut a: Reader<A>,
+    mut b: Reader<B>,
+    tol: f64,
+) -> io::Result<(Divergence, TraceStats, TraceStats)> {
+    let mut d = Differ::new(tol);
+    let (mut na, mut nb) = (0, 0);
+    let mut next = None;
+    loop {
+        let (ra, rb) = (a.next_row()?, b.next_row()?);
+        na += usize::from(ra.is_some());
+        nb += usize::from(rb.is_some());
+        match (ra, rb) {
+            (Some(ra), Some(rb)) => d.push(&ra, &rb),
+            (Some(r), None) | (None, Some(r)) => {
+                next.get_or_insert(r.t);
+            }
+            (None, None) => break,
+        }
+    }
+    let div = d.finish(na, nb, next);
+    Ok((div, a.stats().clone(), b.stats().clone()))
+}
+
+/// A comparison built one pair of rows at a time.
+struct Differ {
+    tol: f64,
+    d: Divergence,
+    cycles: usize,
+}
+
+impl Differ {
+    fn new(tol: f64) -> Self {
+        Self {
+            tol,
+            d: Divergence {
+                first_cycle: None,
+                first_time: None,
+                max_setpoint_diff: [0.0; AXES],
+                max_actual_diff: [0.0; AXES],
+                cycles: (0, 0),
+            },
+            cycles: 0,
+        }
+    }
+
+    fn push(&mut self, ra: &CycleRow, rb: &CycleRow) {
+        let d = &mut self.d;
         let mut differs = false;
         for k in 0..AXES {
             let ds = (ra.setpoint[k] - rb.setpoint[k]).abs();
@@ -564,19 +906,24 @@ pub fn diff(a: &Trace, b: &Trace, tol: f64) -> Divergence {
             if da.is_finite() {
                 d.max_actual_diff[k] = d.max_actual_diff[k].max(da);
             }
-            differs |= ds > tol || da > tol || nan_mismatch;
+            differs |= ds > self.tol || da > self.tol || nan_mismatch;
         }
         if differs && d.first_cycle.is_none() {
-            d.first_cycle = Some(i);
+            d.first_cycle = Some(self.cycles);
             d.first_time = Some(ra.t);
         }
+        self.cycles += 1;
     }
-    if d.first_cycle.is_none() && a.rows.len() != b.rows.len() {
-        let n = a.rows.len().min(b.rows.len());
-        d.first_cycle = Some(n);
-        d.first_time = a.rows.get(n).or(b.rows.get(n)).map(|r| r.t);
+
+    /// With the row counts of A and B and the time of the first row only one of them has.
+    fn finish(mut self, na: usize, nb: usize, next: Option<f64>) -> Divergence {
+        self.d.cycles = (na, nb);
+        if self.d.first_cycle.is_none() && na != nb {
+            self.d.first_cycle = Some(na.min(nb));
+            self.d.first_time = next;
+        }
+        self.d
     }
-    d
 }
 
 /// The setpoint function of the cycle's first frame, for readers that need it.
@@ -666,15 +1013,17 @@ mod tests {
         );
         assert!((tr.rows[2].error()[1] + 0.01).abs() < 1e-9);
         assert_eq!(tr.rows[3].limited[0], 1);
-        assert_eq!(tr.unknown.get("123"), Some(&1));
-        assert_eq!(tr.unknown.get("12345678"), Some(&1));
-        assert_eq!(tr.error_frames, 1);
-        assert_eq!(tr.e2e.crc, 1);
-        assert_eq!(tr.faults.len(), 1);
-        assert_eq!(tr.faults[0].code, fault_code::PROTOCOL);
-        assert!(tr.truncated_last_line);
-        assert_eq!(tr.bad_lines.len(), 1);
-        assert_eq!(tr.bad_lines[0].0, 36);
+        let st = &tr.stats;
+        assert_eq!(st.unknown.get("123"), Some(&1));
+        assert_eq!(st.unknown.get("12345678"), Some(&1));
+        assert_eq!(st.error_frames, 1);
+        assert_eq!(st.e2e.crc, 1);
+        assert_eq!(st.faults.len(), 1);
+        assert_eq!(st.faults[0].code, fault_code::PROTOCOL);
+        assert!(st.truncated_last_line);
+        assert_eq!(st.bad_lines.len(), 1);
+        assert_eq!(st.bad_line_count, 1);
+        assert_eq!(st.bad_lines[0].0, 36);
         let s = summarize(&tr, 1_000_000, 1e-3);
         assert_eq!(s.axes[0].clamps, 1);
         assert!((s.axes[0].max_tracking_error - 0.01).abs() < 1e-9);
@@ -700,6 +1049,77 @@ mod tests {
         assert_eq!(d.first_cycle, Some(3));
         assert!((d.max_actual_diff[2] - 0.5).abs() < 1e-12);
         assert_eq!(diff(&a, &a, 0.0).first_cycle, None);
+    }
+
+    #[test]
+    fn when_times_are_epoch_and_startup_is_slow_expect_exact_periods_and_no_late_before_cycling() {
+        let ids = NodeIds::default();
+        let epoch = 1_765_000_000_000_000u64;
+        let q = [Position::default(); 2];
+        let fb = |c: u8| {
+            Message::Feedback {
+                group: Group::A,
+                q,
+                state: DriveState::SwitchedOn,
+            }
+            .encode(&ids, c)
+        };
+        let sp = |c: u8| {
+            Message::Setpoint {
+                group: Group::A,
+                q,
+                limited: [0, 0],
+            }
+            .encode(&ids, c)
+        };
+        let mut lines = Vec::new();
+        // start-up: feedback 20 ms apart, answering commands (no deadline yet)
+        for c in 0..5u8 {
+            lines.push(format_line(epoch + u64::from(c) * 20_000, "vcan0", &fb(c)));
+        }
+        // cyclic: setpoints and feedback every 1000 us, then one setpoint 5 ms late
+        let t0 = epoch + 200_000;
+        for c in 0..10u8 {
+            let extra = if c == 9 { 5_000 } else { 0 };
+            let t = t0 + u64::from(c) * 1000 + extra;
+            lines.push(format_line(t, "vcan0", &sp(c)));
+            lines.push(format_line(t + 500, "vcan0", &fb(5 + c)));
+        }
+        let tr = read(&(lines.join("\n") + "\n"), &ids, 0.003);
+        // the late setpoint and the feedback after it; none of the start-up feedback
+        assert_eq!(tr.stats.e2e.late, 2, "{:?}", tr.stats.e2e);
+        let s = summarize(&tr, 1_000_000, 1e-3);
+        assert_eq!(s.period_us[0], 1000.0, "{:?}", s.period_us);
+        assert_eq!(s.period_us[2], 6000.0);
+        assert_eq!(tr.rows[3].t_us, t0 + 3000);
+    }
+
+    #[test]
+    fn when_streamed_expect_the_same_as_collected() {
+        let text = hand_written();
+        let opts = ReadOptions::new(&NodeIds::default(), 0.003);
+        let s1 = summarize(&read(&text, &NodeIds::default(), 0.003), 1_000_000, 1e-3);
+        let s2 =
+            summarize_stream(Reader::new(text.as_bytes(), opts), 1_000_000, 1e-3).expect("read");
+        assert_eq!(
+            serde_json::to_string(&s1).ok(),
+            serde_json::to_string(&s2).ok()
+        );
+        let mut csv = Vec::new();
+        let n = decode_stream(Reader::new(text.as_bytes(), opts), &mut csv).expect("decode");
+        assert_eq!(n, 5);
+        assert_eq!(
+            String::from_utf8(csv).ok(),
+            Some(rows_csv(&read(&text, &NodeIds::default(), 0.003)))
+        );
+        let (d, _, _) = diff_stream(
+            Reader::new(text.as_bytes(), opts),
+            Reader::new(text.as_bytes(), opts),
+            0.0,
+        )
+        .expect("diff");
+        assert_eq!(d.first_cycle, None);
+        assert_eq!(d.cycles, (5, 5));
     }
 
     #[test]

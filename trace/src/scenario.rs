@@ -16,9 +16,15 @@ pub fn frames(text: &str) -> Vec<Timed> {
     text.lines()
         .enumerate()
         .filter_map(|(i, l)| {
-            crate::candump::parse_line(i + 1, l)
+            crate::candump::parse_line(i + 1, l.as_bytes())
                 .ok()
-                .map(|(t, _, f)| (t as f64 * 1e-6, f, l.to_string()))
+                .map(|r| {
+                    let f = match r.frame {
+                        crate::candump::LineFrame::Classic(f) => Some(f),
+                        crate::candump::LineFrame::Other { .. } => None,
+                    };
+                    (r.t_us as f64 * 1e-6, f, l.to_string())
+                })
         })
         .collect()
 }

@@ -10,20 +10,35 @@ const FIXTURE: &str = include_str!("data/handwritten.log");
 fn when_hand_edited_trace_expect_rows_unknowns_error_frames_and_skipped_lines_reported() {
     let tr = read(FIXTURE, &can_protocol::NodeIds::default(), 0.003);
     assert!(tr.rows.len() >= 20, "{} cycles", tr.rows.len());
-    assert_eq!(tr.unknown.get("123"), Some(&1), "{:?}", tr.unknown);
-    assert_eq!(tr.unknown.get("1ABCDE00"), Some(&1), "{:?}", tr.unknown);
-    assert_eq!(tr.unknown.get("301"), Some(&1), "{:?}", tr.unknown);
-    assert_eq!(tr.error_frames, 1);
+    assert_eq!(
+        tr.stats.unknown.get("123"),
+        Some(&1),
+        "{:?}",
+        tr.stats.unknown
+    );
+    assert_eq!(
+        tr.stats.unknown.get("1ABCDE00"),
+        Some(&1),
+        "{:?}",
+        tr.stats.unknown
+    );
+    assert_eq!(
+        tr.stats.unknown.get("301"),
+        Some(&1),
+        "{:?}",
+        tr.stats.unknown
+    );
+    assert_eq!(tr.stats.error_frames, 1);
     let bad_line = FIXTURE
         .lines()
         .position(|l| l == "this is not a candump line")
         .expect("fixture")
         + 1;
     assert_eq!(
-        tr.bad_lines.iter().map(|b| b.0).collect::<Vec<_>>(),
+        tr.stats.bad_lines.iter().map(|b| b.0).collect::<Vec<_>>(),
         vec![bad_line]
     );
-    assert!(tr.truncated_last_line);
+    assert!(tr.stats.truncated_last_line);
     // the real part decodes: setpoints and actual positions near the calibration pose on axis 3
     let r = &tr.rows[5];
     assert!(

@@ -255,11 +255,9 @@ pub fn demo(a: DemoArgs) -> Result {
         }
     };
     println!("[5/5] trace summary and plots");
+    let summary = super::trace::summarize_file(&trace_path, a.bitrate, dt)?;
+    print!("{}", smart5_trace::inspect::summary_table(&summary));
     let tr = super::trace::load(&trace_path)?;
-    print!(
-        "{}",
-        smart5_trace::inspect::summary_table(&smart5_trace::inspect::summarize(&tr, a.bitrate, dt))
-    );
     super::trace::figure(
         &tr,
         &[1, 2, 3],

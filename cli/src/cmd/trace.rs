@@ -98,47 +98,91 @@ pub struct RecordArgs {
     idle_exit: f64,
 }
 
-/// Read a trace file.
-pub fn load(p: &Path) -> Result<Trace> {
-    let text = std::fs::read(p)
+/// A streaming reader of a trace file (bits counted only when `count_bits`).
+pub fn open(
+    p: &Path,
+    count_bits: bool,
+) -> Result<inspect::Reader<std::io::BufReader<std::fs::File>>> {
+    let f = std::fs::File::open(p)
         .map_err(|e| Fail::input(format!("cannot read trace {}: {e}", p.display())))?;
-    let tr = inspect::read(
-        &String::from_utf8_lossy(&text),
-        &can_protocol::NodeIds::default(),
-        0.003,
-    );
-    for (line, why) in tr.bad_lines.iter().take(5) {
+    let mut o = inspect::ReadOptions::new(&can_protocol::NodeIds::default(), 0.003);
+    o.count_bits = count_bits;
+    Ok(inspect::Reader::new(
+        std::io::BufReader::with_capacity(1 << 20, f),
+        o,
+    ))
+}
+
+/// Say on standard error which lines of `p` were skipped.
+fn report_skipped(p: &Path, st: &inspect::TraceStats) {
+    for (line, why) in st.bad_lines.iter().take(5) {
         eprintln!("{}:{line}: skipped: {why}", p.display());
     }
-    if tr.bad_lines.len() > 5 {
+    if st.bad_line_count > 5 {
         eprintln!(
             "{}: {} more malformed lines skipped",
             p.display(),
-            tr.bad_lines.len() - 5
+            st.bad_line_count - 5
         );
     }
-    if tr.truncated_last_line {
+    if st.truncated_last_line {
         eprintln!("{}: the last line is truncated; skipped", p.display());
     }
-    Ok(tr)
 }
 
-/// Write `text` to `out` (staged: in place only once complete), or to standard output.
-fn emit(out: &Option<PathBuf>, inputs: &[PathBuf], text: &str) -> Result {
-    match out {
-        Some(p) => {
-            refuse_overwrite(p, inputs)?;
-            let mut outs = Outputs::new();
-            let tmp = outs.stage(p)?;
-            std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
-            outs.commit()
-        }
-        None => match std::io::stdout().write_all(text.as_bytes()) {
-            // a reader that stopped early (`| head`) is not an error
-            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-            r => r.map_err(|e| Fail::from(e.to_string())),
-        },
+fn io_fail(p: &Path) -> impl Fn(std::io::Error) -> Fail + '_ {
+    move |e| Fail::input(format!("cannot read trace {}: {e}", p.display()))
+}
+
+/// At most about this many rows are kept for a figure (far more than its 1000 pixels' width).
+pub const PLOT_ROWS: usize = 100_000;
+
+/// Read a trace file for a figure: every row if it has at most [`PLOT_ROWS`], else every k-th
+/// (k chosen so about that many remain) plus every row where an axis's limit code changes, so the
+/// clamps' marks stay where they are. Two streaming passes; memory bounded whatever the size.
+pub fn load(p: &Path) -> Result<Trace> {
+    let mut count = open(p, false)?;
+    let mut n = 0usize;
+    while count.next_row().map_err(io_fail(p))?.is_some() {
+        n += 1;
     }
+    let stride = n.div_ceil(PLOT_ROWS).max(1);
+    let mut r = open(p, false)?;
+    let mut rows = Vec::with_capacity(n.min(PLOT_ROWS * 2));
+    let mut prev_limited = None;
+    let mut i = 0usize;
+    while let Some(row) = r.next_row().map_err(io_fail(p))? {
+        if i.is_multiple_of(stride) || prev_limited != Some(row.limited) {
+            prev_limited = Some(row.limited);
+            rows.push(row);
+        }
+        i += 1;
+    }
+    report_skipped(p, r.stats());
+    Ok(Trace {
+        rows,
+        stats: r.stats().clone(),
+    })
+}
+
+/// Summarise a trace file as it streams by.
+pub fn summarize_file(p: &Path, bitrate: u32, nominal_dt: f64) -> Result<inspect::Summary> {
+    let s = inspect::summarize_stream(open(p, true)?, bitrate, nominal_dt).map_err(io_fail(p))?;
+    Ok(s)
+}
+
+/// Write `text` to standard output; a reader that stopped early (`| head`) is not an error.
+fn print_out(text: &str) -> Result {
+    match std::io::stdout().write_all(text.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => r.map_err(|e| Fail::from(e.to_string())),
+    }
+}
+
+/// The recorder's notes beside trace `p`, if it has them.
+fn recorder_info(p: &Path) -> Option<smart5_trace::candump::RecorderInfo> {
+    let text = std::fs::read_to_string(smart5_trace::candump::info_path(p)).ok()?;
+    smart5_trace::candump::RecorderInfo::parse(&text)
 }
 
 /// The trace figure.
@@ -146,6 +190,7 @@ pub fn figure(tr: &Trace, axes: &[usize], stem: &Path, title: &str) -> Result {
     let mut panels = Vec::new();
     let t0 = tr.rows.first().map_or(0.0, |r| r.t);
     let mut events: Vec<(f64, String)> = tr
+        .stats
         .faults
         .iter()
         .map(|f| (f.t - t0, format!("fault 0x{:04X}", f.code)))
@@ -216,20 +261,52 @@ pub fn figure(tr: &Trace, axes: &[usize], stem: &Path, title: &str) -> Result {
 pub fn trace_cmd(c: TraceCmd) -> Result {
     match c {
         TraceCmd::Decode(a) => {
-            let tr = load(&a.file)?;
-            emit(
-                &a.out,
-                std::slice::from_ref(&a.file),
-                &inspect::rows_csv(&tr),
-            )
+            let r = open(&a.file, false)?;
+            let mut outs = Outputs::new();
+            let sink: Box<dyn Write> = match &a.out {
+                Some(p) => {
+                    refuse_overwrite(p, std::slice::from_ref(&a.file))?;
+                    let tmp = outs.stage(p)?;
+                    Box::new(
+                        std::fs::File::create(&tmp)
+                            .map_err(|e| format!("{}: {e}", tmp.display()))?,
+                    )
+                }
+                None => Box::new(std::io::stdout().lock()),
+            };
+            let mut w = std::io::BufWriter::with_capacity(1 << 20, sink);
+            let mut r = r;
+            let res = decode_into(&mut r, &mut w).and_then(|()| w.flush());
+            match res {
+                // a reader that stopped early (`| head`) is not an error
+                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe && a.out.is_none() => {
+                    return Ok(());
+                }
+                Err(e) => return Err(Fail::from(format!("decode {}: {e}", a.file.display()))),
+                Ok(()) => {}
+            }
+            drop(w);
+            report_skipped(&a.file, r.stats());
+            outs.commit()
         }
         TraceCmd::Summary(a) => {
-            let tr = load(&a.file)?;
-            let s = inspect::summarize(&tr, a.bitrate, f64::from(a.period_us) / 1e6);
-            let deviation = match &a.model {
-                Some(m) => Some(path_deviation(&tr, m)?),
-                None => None,
-            };
+            let mut r = open(&a.file, true)?;
+            let mut sum = inspect::Summarizer::new(f64::from(a.period_us) / 1e6);
+            let mut dev = a
+                .model
+                .as_ref()
+                .map(|m| PathDeviation::new(m))
+                .transpose()?;
+            while let Some(row) = r.next_row().map_err(io_fail(&a.file))? {
+                sum.push(&row);
+                if let Some(d) = dev.as_mut() {
+                    d.push(&row);
+                }
+            }
+            report_skipped(&a.file, r.stats());
+            let mut s = sum.finish(r.stats(), a.bitrate);
+            s.recorder = recorder_info(&a.file);
+            let deviation = dev.map(|d| d.max);
             let text = if a.json {
                 let mut v = serde_json::to_value(&s).map_err(|e| Fail::from(e.to_string()))?;
                 if let (Some(d), Some(o)) = (deviation, v.as_object_mut()) {
@@ -245,7 +322,7 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
                 }
                 t
             };
-            emit(&None, &[], &text)
+            print_out(&text)
         }
         TraceCmd::Plot(a) => {
             let tr = load(&a.file)?;
@@ -288,18 +365,20 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
                     a.tol
                 )));
             }
-            let (ta, tb) = (load(&a.a)?, load(&a.b)?);
-            for (t, p) in [(&ta, &a.a), (&tb, &a.b)] {
-                if t.rows.is_empty() {
+            let (ra, rb) = (open(&a.a, false)?, open(&a.b, false)?);
+            let (d, sa, sb) = inspect::diff_stream(ra, rb, a.tol)
+                .map_err(|e| Fail::input(format!("cannot read a trace: {e}")))?;
+            for (st, p, n) in [(&sa, &a.a, d.cycles.0), (&sb, &a.b, d.cycles.1)] {
+                report_skipped(p, st);
+                if n == 0 {
                     return Err(Fail::input(format!(
                         "{}: no setpoint cycles to compare ({} frames, {} unreadable lines)",
                         p.display(),
-                        t.frames,
-                        t.bad_lines.len()
+                        st.frames,
+                        st.bad_line_count
                     )));
                 }
             }
-            let d = inspect::diff(&ta, &tb, a.tol);
             match d.first_cycle {
                 None => println!("identical within {} rad: {} cycles", a.tol, d.cycles.0),
                 Some(c) => println!(
@@ -325,57 +404,87 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
     }
 }
 
-/// The largest joint-space distance (axes 1-3) of a trajectory setpoint of `tr` from the path of
-/// the model in `model` (a polyline through 20,000 points of its time span).
-fn path_deviation(tr: &Trace, model: &Path) -> Result<f64> {
-    let bytes = std::fs::read(model)
-        .map_err(|e| Fail::input(format!("cannot read model file {}: {e}", model.display())))?;
-    let g = firmware_core::ControllerGmr::<3>::from_bytes(&bytes)
-        .map_err(|e| Fail::input(format!("{}: {e}", model.display())))?;
-    let (t0, t1) = g.time_span();
-    let n = 20_000;
-    let path: Vec<[f64; 3]> = (0..=n)
-        .filter_map(|i| {
-            let t = t0 + (t1 - t0) * i as f32 / n as f32;
-            let m = g.eval(&nalgebra::SVector::<f32, 1>::new(t)).ok()?.mean;
-            Some([f64::from(m[0]), f64::from(m[1]), f64::from(m[2])])
+fn decode_into<R: std::io::BufRead>(
+    r: &mut inspect::Reader<R>,
+    w: &mut impl Write,
+) -> std::io::Result<()> {
+    w.write_all(inspect::csv_header().as_bytes())?;
+    let mut line = String::with_capacity(512);
+    while let Some(row) = r.next_row()? {
+        line.clear();
+        inspect::write_row(&mut line, &row);
+        w.write_all(line.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// The largest joint-space distance (axes 1-3) of a trajectory setpoint from the path of a model
+/// (a polyline through 20,000 points of its time span), built one row at a time.
+struct PathDeviation {
+    path: Vec<[f64; 3]>,
+    t0: f64,
+    span: f64,
+    max: f64,
+}
+
+/// Points of the model's path polyline.
+const PATH_POINTS: usize = 20_000;
+
+impl PathDeviation {
+    fn new(model: &Path) -> Result<Self> {
+        let bytes = std::fs::read(model)
+            .map_err(|e| Fail::input(format!("cannot read model file {}: {e}", model.display())))?;
+        let g = firmware_core::ControllerGmr::<3>::from_bytes(&bytes)
+            .map_err(|e| Fail::input(format!("{}: {e}", model.display())))?;
+        let (t0, t1) = g.time_span();
+        let n = PATH_POINTS;
+        let path = (0..=n)
+            .filter_map(|i| {
+                let t = t0 + (t1 - t0) * i as f32 / n as f32;
+                let m = g.eval(&nalgebra::SVector::<f32, 1>::new(t)).ok()?.mean;
+                Some([f64::from(m[0]), f64::from(m[1]), f64::from(m[2])])
+            })
+            .collect();
+        Ok(Self {
+            path,
+            t0: f64::from(t0),
+            span: f64::from(t1 - t0).max(1e-9),
+            max: 0.0,
         })
-        .collect();
-    // distance from q to the segment a-b
-    let to_segment = |q: &[f64], a: &[f64; 3], b: &[f64; 3]| {
-        let ab: Vec<f64> = (0..3).map(|i| b[i] - a[i]).collect();
-        let len2: f64 = ab.iter().map(|x| x * x).sum();
-        let t = if len2 > 0.0 {
-            ((0..3).map(|i| (q[i] - a[i]) * ab[i]).sum::<f64>() / len2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        (0..3)
-            .map(|i| (q[i] - (a[i] + t * ab[i])).powi(2))
-            .sum::<f64>()
-            .sqrt()
-    };
-    let d = tr
-        .rows
-        .iter()
-        .filter(|r| r.phase == "Running")
-        .map(|r| {
-            // the row's model time (from a progress frame at most 10 cycles old) bounds the search
-            let (lo, hi) = if r.model_time.is_finite() {
-                let span = f64::from(t1 - t0).max(1e-9);
-                let at =
-                    |t: f64| (((t - f64::from(t0)) / span * n as f64).max(0.0) as usize).min(n);
-                (at(r.model_time - 0.05), at(r.model_time + 0.05).max(1))
+    }
+
+    fn push(&mut self, r: &inspect::CycleRow) {
+        if r.phase != "Running" || self.path.len() < 2 {
+            return;
+        }
+        // distance from q to the segment a-b
+        let to_segment = |q: &[f64], a: &[f64; 3], b: &[f64; 3]| {
+            let ab: Vec<f64> = (0..3).map(|i| b[i] - a[i]).collect();
+            let len2: f64 = ab.iter().map(|x| x * x).sum();
+            let t = if len2 > 0.0 {
+                ((0..3).map(|i| (q[i] - a[i]) * ab[i]).sum::<f64>() / len2).clamp(0.0, 1.0)
             } else {
-                (0, n)
+                0.0
             };
-            path[lo.min(n - 1)..=hi.min(n)]
-                .windows(2)
-                .map(|w| to_segment(&r.setpoint, &w[0], &w[1]))
-                .fold(f64::INFINITY, f64::min)
-        })
-        .fold(0.0, f64::max);
-    Ok(d)
+            (0..3)
+                .map(|i| (q[i] - (a[i] + t * ab[i])).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        let n = self.path.len() - 1;
+        // the row's model time (from a progress frame at most 10 cycles old) bounds the search
+        let (lo, hi) = if r.model_time.is_finite() {
+            let at = |t: f64| (((t - self.t0) / self.span * n as f64).max(0.0) as usize).min(n);
+            (at(r.model_time - 0.05), at(r.model_time + 0.05).max(1))
+        } else {
+            (0, n)
+        };
+        let d = self.path[lo.min(n - 1)..=hi.min(n)]
+            .windows(2)
+            .map(|w| to_segment(&r.setpoint, &w[0], &w[1]))
+            .fold(f64::INFINITY, f64::min);
+        self.max = self.max.max(d);
+    }
 }
 
 /// Set by Ctrl-C while `smart5 record` runs: the recording then ends normally.
@@ -409,11 +518,22 @@ pub fn record_cmd(a: RecordArgs) -> Result {
     let run =
         host_sim::runner::record(&s.bus.iface, &mut trace, until).map_err(|e| e.to_string())?;
     drop(trace);
+    let info = smart5_trace::candump::RecorderInfo {
+        frames: run.frames,
+        kernel_drops: run.kernel_drops,
+        receive_buffer: run.receive_buffer as u64,
+        kernel_timestamps: run.kernel_timestamps,
+    };
+    let info_tmp = outs.stage(&smart5_trace::candump::info_path(&a.out))?;
+    std::fs::write(&info_tmp, info.to_text())
+        .map_err(|e| format!("{}: {e}", info_tmp.display()))?;
     outs.commit()?;
     println!(
-        "record: {} frames in {} (receive buffer {} KiB, {} timestamps)",
+        "record: {} frames in {}; kernel drops (SO_RXQ_OVFL): {} (receive buffer {} KiB, {} timestamps)",
         run.frames,
         a.out.display(),
+        run.kernel_drops
+            .map_or("not reported".to_string(), |d| d.to_string()),
         run.receive_buffer / 1024,
         if run.kernel_timestamps {
             "kernel"
