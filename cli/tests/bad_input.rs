@@ -517,3 +517,28 @@ fn when_a_rerun_is_interrupted_expect_old_outputs_intact_and_the_new_marked_part
         before[&out.join("trace.log")]
     );
 }
+
+#[test]
+fn when_a_command_line_number_is_out_of_range_expect_a_usage_error_naming_the_option() {
+    let d = tempfile::tempdir().expect("tmp");
+    for (args, option) in [
+        (&["drive", "--idle-exit", "inf"][..], "--idle-exit"),
+        (&["gateway", "--idle-exit=-1"], "--idle-exit"),
+        (&["gateway", "--rate", "2"], "--rate"),
+        (&["gateway", "--rate", "NaN"], "--rate"),
+        (&["gateway", "--burst", "0"], "--burst"),
+        (&["demo", "--bitrate", "0"], "--bitrate"),
+        (&["demo", "--per-demonstrator", "0"], "--per-demonstrator"),
+        (&["train", "x", "--points", "0"], "--points"),
+        (&["train", "x", "--n-init", "0"], "--n-init"),
+        (&["record", "--duration", "nan"], "--duration"),
+        (&["record", "--rcvbuf-mib", "0"], "--rcvbuf-mib"),
+        (
+            &["trace", "summary", "x", "--period-us", "0"],
+            "--period-us",
+        ),
+        (&["train", "x", "--k-max", "13"], "1..=12"),
+    ] {
+        refused(d.path(), args, USAGE, &[option]);
+    }
+}

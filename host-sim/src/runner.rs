@@ -594,6 +594,8 @@ pub struct RecordUntil {
     pub idle: Option<Duration>,
     /// When this flag is set (a Ctrl-C handler sets it), within 50 ms.
     pub stop: Option<&'static std::sync::atomic::AtomicBool>,
+    /// The receive buffer to ask for, bytes (0: [`RECORD_RCVBUF`]).
+    pub receive_buffer: usize,
 }
 
 /// What [`record`] did.
@@ -610,14 +612,16 @@ pub struct RecordRun {
     pub kernel_drops: Option<u64>,
 }
 
-/// Receive buffer a recorder asks for: room for tens of thousands of queued frames.
-const RECORD_RCVBUF: usize = 32 << 20;
+/// Receive buffer a recorder asks for by default: room for tens of thousands of queued frames.
+pub const RECORD_RCVBUF: usize = 32 << 20;
 
 /// Frames are written in the order of their kernel timestamps, held back this long: on vcan with
 /// several CPUs a frame's delivery to one socket can overtake an earlier frame's (each receiver is
-/// served in the sender's context), so a socket's queue order is not the bus order; the timestamp,
-/// taken once per frame, is.
-pub const REORDER_WINDOW_US: u64 = 100_000;
+/// served in the sender's context, and a sender preempted between two receivers delays the second),
+/// so a socket's queue order is not the bus order; the timestamp, taken once per frame, is. 100 ms
+/// was not enough with both cores busy under emulation (a next cycle's setpoint recorded before the
+/// previous cycle's last feedback); 2 s is, and costs only the memory of 2 s of frames.
+pub const REORDER_WINDOW_US: u64 = 2_000_000;
 
 /// One received frame, owned, waiting in the reorder window.
 #[derive(Clone, Copy)]
@@ -707,15 +711,20 @@ pub fn record(
     let _ = sock.set_error_filter_accept_all();
     let raw = sock.as_raw_socket();
     // SO_RCVBUFFORCE (root) lifts rmem_max; without it the kernel caps SO_RCVBUF there
+    let want = if until.receive_buffer == 0 {
+        RECORD_RCVBUF
+    } else {
+        until.receive_buffer
+    };
     if sock
         .set_socket_option_int(
             libc::SOL_SOCKET,
             libc::SO_RCVBUFFORCE,
-            RECORD_RCVBUF as libc::c_int,
+            libc::c_int::try_from(want).unwrap_or(libc::c_int::MAX),
         )
         .is_err()
     {
-        let _ = raw.set_recv_buffer_size(RECORD_RCVBUF);
+        let _ = raw.set_recv_buffer_size(want);
     }
     let receive_buffer = raw.recv_buffer_size().unwrap_or(0);
     let kernel_timestamps = sock.set_recv_timestamp(true).is_ok();
@@ -814,8 +823,18 @@ pub fn record(
                     std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
                 ) =>
             {
-                // 50 ms of silence: everything held is older than anything still to come
-                emit_older_than(&mut held, trace, None)?;
+                // 50 ms of silence: what is older than the window on the wall clock (the
+                // timestamps' clock) can no longer be overtaken; a sender preempted mid-delivery
+                // may still bring an older frame than the rest
+                let now = std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .unwrap_or_default()
+                    .as_micros() as u64;
+                emit_older_than(
+                    &mut held,
+                    trace,
+                    Some(now.saturating_sub(REORDER_WINDOW_US)),
+                )?;
             }
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
             Err(e) => return Err(err(e)),

@@ -38,6 +38,13 @@ struct Outcome {
 
 /// Wait until the run is well under way: about 500 control cycles in the controller-side recording
 /// (it is flushed every 64 frames), whatever the machine's speed.
+/// How long the lockstep drive waits for a complete setpoint set before it advances anyway (and its
+/// watchdog counts a period without setpoints), ms. Long enough that a controller stalled by a busy
+/// machine (both cores taken, under emulation) is not taken for a lost one; a delayed frame is
+/// delayed longer than this, a restarted controller starts after two of these (the watchdog's
+/// periods) and the processes' idle exits are longer still.
+const LOCKSTEP_TIMEOUT_MS: &str = "1000";
+
 fn mid_run(dir: &Path) {
     let t0 = std::time::Instant::now();
     while t0.elapsed() < Duration::from_secs(60) {
@@ -95,7 +102,7 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         "--iface",
         "vcan0",
         "--idle-exit",
-        "4",
+        "8",
         "--out",
         &p("controller-side.log"),
     ]);
@@ -104,7 +111,7 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         "--iface",
         "vcan1",
         "--idle-exit",
-        "4",
+        "8",
         "--out",
         &p("drive-side.log"),
     ]);
@@ -115,11 +122,11 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         "vcan1",
         "--lockstep",
         "--lockstep-timeout-ms",
-        "60",
+        LOCKSTEP_TIMEOUT_MS,
         "--watchdog",
         "2",
         "--idle-exit",
-        "3",
+        "7",
     ];
     let mut drive = spawn(&drive_args);
     let mut gw_args = vec![
@@ -129,7 +136,7 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         "--drive-iface",
         "vcan1",
         "--idle-exit",
-        "3.5",
+        "7.5",
         "--log",
     ];
     let gw_log = p("gateway.log");
@@ -168,7 +175,7 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
             let _ = control.kill();
             control_out = finish(control).1;
             // the drive's watchdog stops it; a new controller brings it back (fault reset) and runs
-            std::thread::sleep(Duration::from_millis(800));
+            std::thread::sleep(Duration::from_millis(3500));
             control = spawn(&control_args);
         }
         Action::EStop => {
@@ -215,7 +222,7 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
     } else {
         (&csid, &feedback_ids)
     };
-    // the receiver's clock check: far beyond any cycle here, well under the 300 ms delay injected
+    // the receiver's clock check: beyond a normal cycle here, well under the 1.5 s delay injected
     let d: Detected = scenario::detect(received, &ids, of_interest, 0.25);
     let kind = inj.first().map_or(FaultKind::None, |i| i.kind);
     let n = inj.len() as u64;
@@ -225,7 +232,7 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         FaultKind::Duplicate => (d.repeated, d.repeated == n),
         FaultKind::Reorder => (d.out_of_order, d.out_of_order == n),
         // a delayed frame is missing at its due time (its successor shows the counter gap) and comes
-        // late or out of order after; a 300 ms delay spans more than the 4-bit counter's 15 cycles,
+        // late or out of order after; a 1.5 s delay spans more than the 4-bit counter's 15 cycles,
         // so its late arrival alone cannot always be told from a frame in sequence
         FaultKind::Delay => {
             let flagged = d.missing + d.out_of_order + d.late;
@@ -296,8 +303,8 @@ fn fault_scenarios_keep_the_robot_safe() {
             over_limit_model: false,
         },
         Scenario {
-            name: "delay 300 ms (rate 0.3%)",
-            gateway: with(&["--fault", "delay", "--rate", "0.003", "--delay-ms", "300"]),
+            name: "delay 1.5 s (rate 0.3%)",
+            gateway: with(&["--fault", "delay", "--rate", "0.003", "--delay-ms", "1500"]),
             action: Action::None,
             over_limit_model: false,
         },

@@ -32,8 +32,8 @@ pub struct SynthArgs {
     /// push, reach:centre-top, reach:right-bottom or reach:left-middle.
     #[arg(long, default_value = "reach:right-bottom", value_parser = parse_task)]
     task: Task,
-    /// Demonstrations per demonstrator (there are 3 demonstrators).
-    #[arg(long, default_value_t = 15)]
+    /// Demonstrations per demonstrator (there are 3 demonstrators), 1..=1000.
+    #[arg(long, default_value_t = 15, value_parser = super::per_demonstrator)]
     per_demonstrator: usize,
     /// Seed (the same seed gives the same files).
     #[arg(long, default_value_t = 1)]
@@ -63,8 +63,8 @@ pub struct TrainArgs {
     /// Model file to write.
     #[arg(long, default_value = "out/model.s5gm")]
     out: PathBuf,
-    /// Points per demonstration after resampling.
-    #[arg(long, default_value_t = lfd::resample::DEFAULT_T)]
+    /// Points per demonstration after resampling, 10..=100,000.
+    #[arg(long, default_value_t = lfd::resample::DEFAULT_T, value_parser = super::points)]
     points: usize,
     /// Smallest K tried.
     #[arg(long, default_value_t = 1)]
@@ -72,8 +72,8 @@ pub struct TrainArgs {
     /// Largest K tried (the controller runs up to 12).
     #[arg(long, default_value_t = 10)]
     k_max: usize,
-    /// EM restarts per K.
-    #[arg(long, default_value_t = 2)]
+    /// EM restarts per K, 1..=100.
+    #[arg(long, default_value_t = 2, value_parser = super::restarts)]
     n_init: usize,
     /// EM seed.
     #[arg(long, default_value_t = 0)]

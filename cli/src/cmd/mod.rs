@@ -60,6 +60,55 @@ impl BusArgs {
     }
 }
 
+/// A time in seconds on the command line: a finite number in 0..=1e6.
+pub fn seconds(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|_| format!("'{s}' is not a number of seconds"))?;
+    if v.is_finite() && (0.0..=1e6).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{s} s: must be a finite number in 0..=1e6"))
+    }
+}
+
+/// A probability on the command line: a finite number in 0..=1.
+pub fn probability(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("'{s}' is not a number"))?;
+    if v.is_finite() && (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{s}: a probability is in 0..=1"))
+    }
+}
+
+/// A count on the command line within `lo..=hi`.
+fn count_in(s: &str, lo: usize, hi: usize) -> std::result::Result<usize, String> {
+    let v: usize = s
+        .parse()
+        .map_err(|_| format!("'{s}' is not a whole number"))?;
+    if (lo..=hi).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v}: must be {lo}..={hi}"))
+    }
+}
+
+/// Demonstrations per demonstrator: 1..=1000.
+pub fn per_demonstrator(s: &str) -> std::result::Result<usize, String> {
+    count_in(s, 1, 1000)
+}
+
+/// Points per demonstration after resampling: 10..=100,000.
+pub fn points(s: &str) -> std::result::Result<usize, String> {
+    count_in(s, 10, 100_000)
+}
+
+/// EM restarts: 1..=100.
+pub fn restarts(s: &str) -> std::result::Result<usize, String> {
+    count_in(s, 1, 100)
+}
+
 /// Format six values.
 pub fn fmt6(v: &[f64; 6]) -> String {
     v.iter()

@@ -46,8 +46,8 @@ pub struct DemoArgs {
     /// Task to learn: push, reach:centre-top, reach:right-bottom, reach:left-middle.
     #[arg(long, default_value = "reach:right-bottom", value_parser = super::learn::parse_task)]
     task: lfd::synth::Task,
-    /// Demonstrations per demonstrator (3 demonstrators).
-    #[arg(long, default_value_t = 5)]
+    /// Demonstrations per demonstrator (3 demonstrators), 1..=1000.
+    #[arg(long, default_value_t = 5, value_parser = super::per_demonstrator)]
     per_demonstrator: usize,
     /// Seed of the synthetic demonstrations.
     #[arg(long, default_value_t = 1)]
@@ -64,8 +64,8 @@ pub struct DemoArgs {
     /// Output folder.
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
-    /// Bit rate of the in-process bus's timing model, bit/s.
-    #[arg(long, default_value_t = 1_000_000)]
+    /// Bit rate of the in-process bus's timing model, bit/s (10,000..=1,000,000: classic CAN).
+    #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
     bitrate: u32,
 }
 
@@ -75,7 +75,7 @@ pub struct DriveArgs {
     #[command(flatten)]
     bus: BusArgs,
     /// Exit after this long without a frame, s (0: never).
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = super::seconds)]
     idle_exit: f64,
     /// Record every frame the drive sends and receives (candump log format).
     #[arg(long)]
@@ -438,11 +438,11 @@ pub struct GatewayArgs {
     /// Which way: to-drive, to-controller, both.
     #[arg(long, default_value = "to-drive", value_parser = parse_direction)]
     direction: Direction,
-    /// Probability per cyclic frame of starting a fault event.
-    #[arg(long, default_value_t = 0.01)]
+    /// Probability per cyclic frame of starting a fault event, 0..=1.
+    #[arg(long, default_value_t = 0.01, value_parser = super::probability)]
     rate: f64,
-    /// Frames per event.
-    #[arg(long, default_value_t = 1)]
+    /// Frames per event, 1..=1000.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
     burst: u32,
     /// First controller cycle in which faults happen.
     #[arg(long, default_value_t = 0)]
@@ -450,8 +450,8 @@ pub struct GatewayArgs {
     /// Cycle from which no more faults happen.
     #[arg(long, default_value_t = u64::MAX)]
     to_cycle: u64,
-    /// Delay of a delayed frame, ms.
-    #[arg(long, default_value_t = 100)]
+    /// Delay of a delayed frame, ms (at most a minute).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(0..=60_000))]
     delay_ms: u64,
     /// Seed.
     #[arg(long, default_value_t = 1)]
@@ -460,7 +460,7 @@ pub struct GatewayArgs {
     #[arg(long, default_value = "out/gateway.log")]
     log: PathBuf,
     /// Exit after this long without a frame, s.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = super::seconds)]
     idle_exit: f64,
 }
 
@@ -480,7 +480,7 @@ pub fn gateway(a: GatewayArgs) -> Result {
         kind: a.fault,
         direction: a.direction,
         rate: a.rate,
-        burst: a.burst.max(1),
+        burst: a.burst,
         window: (a.from_cycle, a.to_cycle),
         delay_ms: a.delay_ms,
         seed: a.seed,

@@ -41,11 +41,11 @@ pub struct SummaryArgs {
     /// JSON instead of the table.
     #[arg(long)]
     pub json: bool,
-    /// Bit rate for the bus load, bit/s.
-    #[arg(long, default_value_t = 1_000_000)]
+    /// Bit rate for the bus load, bit/s (10,000..=1,000,000: classic CAN).
+    #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
     pub bitrate: u32,
-    /// The run's control period, µs [config bus.period_us].
-    #[arg(long, default_value_t = firmware_core::DEFAULT_PERIOD_US)]
+    /// The run's control period, µs, 100..=100,000 [config bus.period_us].
+    #[arg(long, default_value_t = firmware_core::DEFAULT_PERIOD_US, value_parser = clap::value_parser!(u32).range(100..=100_000))]
     pub period_us: u32,
     /// The model the run played: also report the path deviation, the largest joint-space distance
     /// (axes 1-3) of a trajectory setpoint from the model's path.
@@ -91,11 +91,15 @@ pub struct RecordArgs {
     #[arg(long, default_value = "out/record.log")]
     out: PathBuf,
     /// Stop after this many seconds (default: until no frame for --idle-exit, or Ctrl-C).
-    #[arg(long)]
+    #[arg(long, value_parser = super::seconds)]
     duration: Option<f64>,
     /// Stop after this long without a frame, s (0: never).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = super::seconds)]
     idle_exit: f64,
+    /// The socket's receive buffer, MiB (what a burst can queue before the kernel drops frames;
+    /// beyond the system's rmem_max only as root), 1..=1024.
+    #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    rcvbuf_mib: u32,
 }
 
 /// A streaming reader of a trace file (bits counted only when `count_bits`).
@@ -494,14 +498,6 @@ static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(
 /// until the recording ends (by --duration, --idle-exit or Ctrl-C).
 pub fn record_cmd(a: RecordArgs) -> Result {
     let s = a.bus.settings()?;
-    for (what, v) in [
-        ("--duration", a.duration),
-        ("--idle-exit", Some(a.idle_exit)),
-    ] {
-        if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0 && *v <= 1e6)) {
-            return Err(Fail::usage(format!("{what} {v} must be 0..=1e6 s")));
-        }
-    }
     let inputs: Vec<PathBuf> = a.bus.config.iter().cloned().collect();
     refuse_overwrite(&a.out, &inputs)?;
     let mut outs = Outputs::new();
@@ -513,6 +509,7 @@ pub fn record_cmd(a: RecordArgs) -> Result {
         duration: a.duration.map(Duration::from_secs_f64),
         idle: (a.idle_exit > 0.0).then(|| Duration::from_secs_f64(a.idle_exit)),
         stop: Some(&STOP),
+        receive_buffer: a.rcvbuf_mib as usize * (1 << 20),
     };
     eprintln!("smart5 record: {} -> {}", s.bus.iface, a.out.display());
     let run =
