@@ -752,7 +752,9 @@ pub fn record(
     };
     let fd = std::os::fd::AsRawFd::as_raw_fd(&sock);
     let mut drops: Option<u64> = overflow_counter.then_some(0);
-    let mut cmsg = nix::cmsg_space!(nix::sys::time::TimeVal, u32);
+    // SO_TIMESTAMPNS (what socketcan's set_recv_timestamp enables) arrives as a timespec
+    let mut cmsg = nix::cmsg_space!(nix::sys::time::TimeSpec, u32);
+    let mut unstamped = 0u64;
     // CANFD_MTU: a larger frame than can_frame arrives only with CAN_RAW_FD_FRAMES, never set here
     let mut buf = [0u8; 72];
     loop {
@@ -769,6 +771,12 @@ pub fn record(
                     if let Ok(cs) = m.cmsgs() {
                         for c in cs {
                             match c {
+                                nix::sys::socket::ControlMessageOwned::ScmTimestampns(ts) => {
+                                    stamp = Some(
+                                        u64::try_from(ts.tv_sec()).unwrap_or(0) * 1_000_000
+                                            + u64::try_from(ts.tv_nsec()).unwrap_or(0) / 1000,
+                                    );
+                                }
                                 nix::sys::socket::ControlMessageOwned::ScmTimestamp(tv) => {
                                     stamp = Some(
                                         u64::try_from(tv.tv_sec()).unwrap_or(0) * 1_000_000
@@ -790,6 +798,9 @@ pub fn record(
         match got {
             Ok((n, stamp)) => {
                 last_rx = Instant::now();
+                if stamp.is_none() {
+                    unstamped = unstamped.saturating_add(1);
+                }
                 let t_us = stamp.filter(|_| kernel_timestamps).unwrap_or_else(|| {
                     std::time::SystemTime::now()
                         .duration_since(std::time::UNIX_EPOCH)
@@ -852,7 +863,8 @@ pub fn record(
     Ok(RecordRun {
         frames: trace.frames,
         receive_buffer,
-        kernel_timestamps,
+        // only if every frame carried the kernel's stamp
+        kernel_timestamps: kernel_timestamps && unstamped == 0,
         kernel_drops: drops,
     })
 }

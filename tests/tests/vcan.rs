@@ -313,6 +313,8 @@ fn recorder_keeps_every_frame_of_a_burst_replay_or_reports_each_loss() {
         out.contains(&format!("kernel drops (SO_RXQ_OVFL): {drops}")),
         "{out}"
     );
+    // every frame carried the kernel's arrival stamp (what orders the frames of two senders)
+    assert!(out.contains("kernel timestamps"), "{out}");
     // and what was kept is what was sent, in order
     if drops == 0 {
         let a = frames_of(&dir.join("demo/trace.log"));
