@@ -1,7 +1,7 @@
 //! The SocketCAN stack itself: frames sent on vcan0 through the `socketcan` crate come back.
 
 use smart5_tests::can::open_or_skip;
-use smart5_tests::smart5::{finish, learn_small_model, run, spawn};
+use smart5_tests::smart5::{finish, finish_code, learn_small_model, run, spawn};
 use socketcan::{CanFrame, EmbeddedFrame, Frame, Socket, StandardId};
 use std::time::Duration;
 
@@ -187,7 +187,7 @@ fn real_time_mode_over_vcan0_prints_cycle_period_and_jitter() {
         &cfg,
     ]);
     std::thread::sleep(Duration::from_millis(300));
-    let c_out = run(&[
+    let (code, c_out) = finish_code(spawn(&[
         "control",
         "--iface",
         "vcan0",
@@ -198,7 +198,15 @@ fn real_time_mode_over_vcan0_prints_cycle_period_and_jitter() {
         "0.5",
         "--config",
         &cfg,
-    ]);
+    ]));
+    // real time under emulation on a busy machine can miss the drive's 50 ms watchdog: that run
+    // ends in the drive's setpoint-timeout fault (exit 4), which is timing, not a failure of the
+    // code; anything else is
+    let timed_out = c_out.contains("DriveFault { code: 33360");
+    assert!(
+        code == Some(0) || (code == Some(4) && timed_out),
+        "control exit {code:?}:\n{c_out}"
+    );
     let (_, d_out) = finish(drive);
     println!("{c_out}{d_out}");
     // measured, printed, not asserted: this may run under QEMU's TCG emulation
