@@ -89,11 +89,9 @@ fn gmr(c: &mut Criterion) {
     group.finish();
 }
 
-/// GMR on models EM trained (K = 1..=12 fixed, on 6 synthetic reach demonstrations x 400 points): a
-/// trained model's components rarely overlap, so most of their weights underflow at any time — which
-/// the idealised models above never show. One evaluation, mean only and with covariances, the time
-/// swept over the model's span.
-fn gmr_trained(c: &mut Criterion) {
+/// 6 synthetic reach demonstrations (2 per demonstrator), retargeted, 400 points each, D = 4; and
+/// their time span, s. What the trained-model GMR and the EM benchmarks learn from.
+fn reach_data() -> (Data, f64) {
     let robot = smart5_urdf::RobotModel::smart5();
     let demos: Vec<_> = lfd::synth::demonstrations(
         &robot,
@@ -104,7 +102,15 @@ fn gmr_trained(c: &mut Criterion) {
     .into_iter()
     .map(|(_, d)| lfd::retarget::retarget(&d, &lfd::skeleton::SensorToRobot::default(), &robot))
     .collect();
-    let (data, span) = lfd::train::dataset(&demos, 400);
+    lfd::train::dataset(&demos, 400)
+}
+
+/// GMR on models EM trained (K = 1..=12 fixed, on 6 synthetic reach demonstrations x 400 points): a
+/// trained model's components rarely overlap, so most of their weights underflow at any time — which
+/// the idealised models above never show. One evaluation, mean only and with covariances, the time
+/// swept over the model's span.
+fn gmr_trained(c: &mut Criterion) {
+    let (data, span) = reach_data();
     let mut group = c.benchmark_group("gmr_trained");
     for k in 1..=MAX_COMPONENTS {
         let fit = lfd::gmm::fit(&data, k, &EmConfig::default()).expect("EM");
@@ -245,18 +251,7 @@ fn steps(c: &mut Criterion) {
 }
 
 fn em(c: &mut Criterion) {
-    // 5 demonstrations x 400 points x D = 4 from the synthetic demonstrator
-    let robot = smart5_urdf::RobotModel::smart5();
-    let demos: Vec<_> = lfd::synth::demonstrations(
-        &robot,
-        lfd::synth::Task::Reach(lfd::task::ReachTarget::RightBottom),
-        2,
-        1,
-    )
-    .into_iter()
-    .map(|(_, d)| lfd::retarget::retarget(&d, &lfd::skeleton::SensorToRobot::default(), &robot))
-    .collect();
-    let (data, _): (Data, f64) = lfd::train::dataset(&demos, 400);
+    let (data, _): (Data, f64) = reach_data();
     let mut group = c.benchmark_group("em");
     group.sample_size(10);
     for k in [1usize, 4, 8] {
