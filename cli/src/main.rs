@@ -37,8 +37,12 @@ enum Cmd {
     Gateway(cmd::run::GatewayArgs),
     /// Synthesize skeleton demonstrations (SYNTHETIC data: no recordings ship with smart5).
     Synth(cmd::learn::SynthArgs),
+    /// Import tracker recordings (Kinect v1/v2, Azure Kinect, OpenNI, BVH) as skeleton demonstrations.
+    Import(cmd::import::ImportArgs),
     /// Retarget skeleton demonstrations onto the robot's axes 1-3.
     Retarget(cmd::learn::RetargetArgs),
+    /// Report on skeleton demonstrations: timing, clamps, jumps, singular share, mirroring, verdict.
+    Check(cmd::learn::CheckArgs),
     /// Train the GMM (EM, K by BIC) on joint demonstrations and export the controller's model file.
     Train(cmd::learn::TrainArgs),
     /// Reproduce the seed paper's experiments in simulation (reach three boxes; push a box 45 cm).
@@ -60,7 +64,9 @@ fn main() -> ExitCode {
         Cmd::Control(a) => cmd::run::control(a),
         Cmd::Gateway(a) => cmd::run::gateway(a),
         Cmd::Synth(a) => cmd::learn::synth_cmd(a),
+        Cmd::Import(a) => cmd::import::import_cmd(a),
         Cmd::Retarget(a) => cmd::learn::retarget_cmd(a),
+        Cmd::Check(a) => cmd::learn::check_cmd(a),
         Cmd::Train(a) => cmd::learn::train_cmd(a),
         Cmd::Experiment(a) => cmd::experiment::experiment_cmd(a),
         Cmd::Trace(c) => cmd::trace::trace_cmd(c),

@@ -7,10 +7,12 @@
 
 pub mod gmm;
 pub mod gmr;
+pub mod import;
 pub mod resample;
 pub mod retarget;
 pub mod skeleton;
 pub mod synth;
 pub mod task;
 pub mod text;
+pub mod tracker;
 pub mod train;

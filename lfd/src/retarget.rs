@@ -12,14 +12,22 @@
 //!   robot's upper arm forward.
 //! - **Axis 3 (Eq. 6, reconstructed)**: the text lost the formula. Comau's axis 3 is relative to the
 //!   upper arm and the forearm's direction from the vertical is `A2 - A3` (the facts file's planar
-//!   formula). We make the robot's forearm take the human arm's direction: with `theta` the angle of
-//!   `v` from the upward vertical, signed negative when `v` points behind the frontal plane through `w`
-//!   (normal `z x w`), `A2 - A3 = theta`, so `q3 = q2 - theta`. An arm stretched forward gives a
-//!   horizontal forearm (`A2 - A3 = 90 deg`), an arm raised overhead a forearm in line with the upper
-//!   arm (`A3 = A2`) — the behaviour the paper describes, from the same two vectors `v` and `w`.
+//!   formula). We make the robot's forearm take the human arm's direction: with `theta` in `0..=pi`
+//!   the angle of `v` from the upward vertical (its polar angle), `A2 - A3 = theta`, so
+//!   `q3 = q2 - theta`. An arm stretched forward gives a horizontal forearm (`A2 - A3 = 90 deg`), an
+//!   arm raised overhead a forearm in line with the upper arm (`A3 = A2`). `theta` is unsigned: which
+//!   way the arm points horizontally is axis 1's job (an earlier version also signed `theta` by the
+//!   frontal plane, which counted a hand behind the body twice and flipped axis 3 by about 320 deg
+//!   when a hanging hand crossed the plane).
 //!
-//! Tracker spikes are removed first by a 5-frame median filter on every joint coordinate. Angles
-//! outside Table I are clamped to it, and counted.
+//! Near the singular configurations (the hand on the neck's vertical, the arm hanging along the
+//! shoulder's vertical) Eq. 3's azimuth is undefined and a few centimetres turn it by tens of
+//! degrees; axis 1 then holds its last well-conditioned value ([`conditioning`], [`follow_weight`]),
+//! continuously. docs/retargeting.md writes all of this out.
+//!
+//! Before Eq. 3-6, frames whose left and right joints the tracker swapped are swapped back, and
+//! tracker spikes are removed by a 5-frame median filter on every joint coordinate
+//! ([`retarget_checked`]). Angles outside Table I are clamped to it, and counted per axis.
 
 use crate::skeleton::{Demonstration, SensorToRobot, joint};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -176,7 +184,40 @@ pub fn despike(d: &Demonstration) -> Demonstration {
     out
 }
 
-/// Eq. 3-6 for one frame in the robot frame, given the first frame's `w` and shoulder mid point.
+/// Below this conditioning ([`conditioning`]) axis 1 holds its last well-conditioned value.
+pub const HOLD_BELOW: f64 = 0.2;
+/// From this conditioning up axis 1 follows Eq. 3 exactly; between the two it blends (smoothstep).
+pub const FOLLOW_ABOVE: f64 = 0.4;
+
+/// How well Eq. 3's azimuth is defined for this frame, 0..=1: the smaller of the horizontal shares
+/// of `hand - neck` and of `hand - right shoulder` (each its horizontal length over its length).
+/// Small when the hand is near the neck's vertical (overhead or straight below) or the arm hangs
+/// (or points up) along the shoulder's vertical: there a few centimetres of the hand turn the
+/// azimuth by tens of degrees.
+pub fn conditioning(neck: &Vector3<f64>, hand: &Vector3<f64>, r_shoulder: &Vector3<f64>) -> f64 {
+    let share = |x: Vector3<f64>| {
+        let n = x.norm();
+        if n > 1e-9 { x.x.hypot(x.y) / n } else { 0.0 }
+    };
+    share(hand - neck).min(share(hand - r_shoulder))
+}
+
+/// Axis 1's weight on Eq. 3 for a conditioning `c`: 0 below [`HOLD_BELOW`], 1 from
+/// [`FOLLOW_ABOVE`], a smoothstep between.
+pub fn follow_weight(c: f64) -> f64 {
+    let x = ((c - HOLD_BELOW) / (FOLLOW_ABOVE - HOLD_BELOW)).clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// Angle `a - b` wrapped into (-pi, pi].
+fn wrap(x: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let r = (x + PI).rem_euclid(TAU) - PI;
+    if r <= -PI { r + TAU } else { r }
+}
+
+/// Eq. 3-6 for one frame in the robot frame, given the first frame's `w` and shoulder mid point:
+/// axis 1 as Eq. 3 measures it (no holding: see [`retarget`]), axes 2 and 3.
 pub fn angles(
     neck: &Vector3<f64>,
     hand: &Vector3<f64>,
@@ -192,53 +233,344 @@ pub fn angles(
     let d_w = (ls + rs) / 2.0 - mid0;
     let px = (mr.inverse() * d_w).x;
     let q2 = std::f64::consts::FRAC_PI_2 - (px / L_AXIS2).clamp(-1.0, 1.0).acos();
-    let front = Vector3::z().cross(&w);
-    let vh = Vector3::new(v.x, v.y, 0.0);
-    let mut theta = vh.norm().atan2(v.z);
-    if front.norm() > 1e-9 && vh.dot(&front) < 0.0 {
-        theta = -theta;
-    }
+    // the polar angle of v from the upward vertical, 0..=pi: the direction axis 1 already takes
+    let theta = v.x.hypot(v.y).atan2(v.z);
     [q1, q2, q2 - theta]
 }
 
-/// Retarget a demonstration (sensor frame, mm) onto axes 1-3, clamped to the robot's Table I limits,
-/// after [`despike`].
-pub fn retarget(d: &Demonstration, sensor: &SensorToRobot, robot: &RobotModel) -> JointTrajectory {
-    retarget_unfiltered(&despike(d), sensor, robot)
+/// What retargeting found in one demonstration (see [`Report::verdict`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Report {
+    /// Frames.
+    pub frames: usize,
+    /// First to last frame, s.
+    pub duration_s: f64,
+    /// Frames per second over the duration.
+    pub rate_hz: f64,
+    /// The median time between frames, s.
+    pub median_step_s: f64,
+    /// Gaps longer than [`DROPOUT_STEPS`] median steps (and 100 ms).
+    pub dropouts: usize,
+    /// The longest gap, s.
+    pub longest_gap_s: f64,
+    /// Samples clamped to Table I, per axis.
+    pub clamped: [usize; 3],
+    /// Steps faster than Table I speed that the person's own motion explains, per axis.
+    pub fast: [usize; 3],
+    /// Steps that would have been faster than Table I speed and more than [`JUMP_GAIN`] times the
+    /// person's own motion ([`own_motion`]), and were slowed to that, per axis.
+    pub limited: [usize; 3],
+    /// The largest step between consecutive samples, per axis, rad.
+    pub max_step: [f64; 3],
+    /// Share of frames near a singular configuration (axis 1 partly or wholly held).
+    pub singular_share: f64,
+    /// Frames facing away from the tracker (before any swap was undone).
+    pub facing_away: usize,
+    /// Frames whose left and right joints were swapped back (a tracker's limb swap).
+    pub swapped: usize,
+    /// Most frames face away: a mirrored recording, swapped labels or a wrong tracker pose.
+    pub mirrored: bool,
 }
 
-/// Eq. 3-6 frame by frame, with no filtering.
+/// A gap is a dropout when it is this many median frame intervals long (and at least 100 ms).
+pub const DROPOUT_STEPS: f64 = 2.5;
+
+impl Report {
+    /// Why the demonstration is suspect; empty: usable.
+    pub fn verdict(&self) -> Vec<String> {
+        let mut why = Vec::new();
+        if self.mirrored {
+            why.push(format!(
+                "mirrored: {} of {} frames face away from the tracker",
+                self.facing_away, self.frames
+            ));
+        }
+        if self.frames < 5 || self.duration_s < 0.3 {
+            why.push(format!(
+                "too short: {} frames over {:.2} s",
+                self.frames, self.duration_s
+            ));
+        }
+        if self.rate_hz < 5.0 {
+            why.push(format!("{:.1} frames/s (under 5)", self.rate_hz));
+        }
+        if self.longest_gap_s > 0.5 {
+            why.push(format!("a {:.2} s gap in the tracking", self.longest_gap_s));
+        }
+        for k in 0..3 {
+            let limited = self.limited[k] as f64 / self.frames.max(1) as f64;
+            if limited > 0.05 {
+                why.push(format!(
+                    "axis {}: {:.0} % of steps slowed (faster than Table I and than the person moved)",
+                    k + 1,
+                    100.0 * limited
+                ));
+            }
+            let share = self.clamped[k] as f64 / self.frames.max(1) as f64;
+            if share > 0.25 {
+                why.push(format!(
+                    "axis {}: {:.0} % of samples clamped to Table I",
+                    k + 1,
+                    100.0 * share
+                ));
+            }
+        }
+        if self.singular_share > 0.5 {
+            why.push(format!(
+                "{:.0} % of frames near a singular configuration (arm hanging or hand on the neck's vertical)",
+                100.0 * self.singular_share
+            ));
+        }
+        why
+    }
+}
+
+/// No step is faster than Table I speed unless the person's own motion ([`own_motion`]) in the
+/// same interval was: a step is at most the larger of the two, the person's times this gain.
+pub const JUMP_GAIN: f64 = 2.0;
+
+/// The person's own motion between two frames, as an angle per axis, rad: for axes 1 and 3 the
+/// angle the hand's direction from the neck turned; for axis 2 the shoulders' mid point's
+/// displacement over `l_Axis2`, through Eq. 4's slope at the larger of the two `q2`.
+pub fn own_motion(
+    f0: &crate::skeleton::Frame,
+    f1: &crate::skeleton::Frame,
+    sensor: &SensorToRobot,
+    q2: [f64; 2],
+) -> [f64; 3] {
+    let p = |f: &crate::skeleton::Frame, j: usize| sensor.apply(&f.joints[j]);
+    let v = |f| p(f, joint::R_HAND) - p(f, joint::NECK);
+    let hand = v(f0).angle(&v(f1));
+    let mid = |f| (p(f, joint::R_SHOULDER) + p(f, joint::L_SHOULDER)) / 2.0;
+    let slope = q2[0].abs().max(q2[1].abs()).cos().max(0.05);
+    let lean = (mid(f1) - mid(f0)).norm() / (L_AXIS2 * slope);
+    [hand, lean, hand]
+}
+
+/// Retargeting refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RetargetError {
+    /// Most frames face away from the tracker.
+    #[error(
+        "the skeleton faces away from the tracker in {facing_away} of {frames} frames: a mirrored recording \
+         (x flipped), left and right joints swapped, or a wrong tracker pose (yaw); check the import and the \
+         tracker pose, or override the check"
+    )]
+    Mirrored {
+        /// Frames facing away.
+        facing_away: usize,
+        /// Frames.
+        frames: usize,
+    },
+}
+
+/// Options of [`retarget_checked`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RetargetOptions {
+    /// Retarget a recording that faces away instead of refusing it.
+    pub allow_mirrored: bool,
+}
+
+/// Which way a frame faces, -1..=1: the person's forward (from the shoulders' and hips' left-right
+/// lines) against the direction toward the tracker, horizontally.
+fn facing(f: &crate::skeleton::Frame, sensor: &SensorToRobot) -> f64 {
+    let p = |j: usize| sensor.apply(&f.joints[j]);
+    let across =
+        (p(joint::R_SHOULDER) - p(joint::L_SHOULDER)) + (p(joint::R_HIP) - p(joint::L_HIP));
+    // forward = Z x across; toward the tracker is -(optical axis), horizontally
+    let fwd = Vector3::new(-across.y, across.x, 0.0);
+    let toward = -(sensor.rotation * Vector3::z());
+    let toward = Vector3::new(toward.x, toward.y, 0.0);
+    let n = fwd.norm() * toward.norm();
+    if n > 1e-12 { fwd.dot(&toward) / n } else { 0.0 }
+}
+
+/// Each left joint with its right partner.
+const PAIRS: [(usize, usize); 6] = [
+    (joint::L_SHOULDER, joint::R_SHOULDER),
+    (joint::L_ELBOW, joint::R_ELBOW),
+    (joint::L_HAND, joint::R_HAND),
+    (joint::L_HIP, joint::R_HIP),
+    (joint::L_KNEE, joint::R_KNEE),
+    (joint::L_FOOT, joint::R_FOOT),
+];
+
+/// A frame counts as facing away below this [`facing`] value (about 120 degrees off).
+const AWAY: f64 = -0.5;
+
+/// Retarget a demonstration (sensor frame, mm) onto axes 1-3, clamped to Table I: see
+/// [`retarget_checked`]; a mirrored recording is retargeted as it is.
+pub fn retarget(d: &Demonstration, sensor: &SensorToRobot, robot: &RobotModel) -> JointTrajectory {
+    let opts = RetargetOptions {
+        allow_mirrored: true,
+    };
+    match retarget_checked(d, sensor, robot, opts) {
+        Ok((j, _)) => j,
+        Err(_) => JointTrajectory::default(),
+    }
+}
+
+/// Retarget with the checks and the report: frames facing away are counted; if most do, the
+/// recording is refused (unless `opts.allow_mirrored`), otherwise each one is a limb swap and its
+/// left and right joints are swapped back. Then [`despike`], Eq. 3-6 ([`retarget_unfiltered`]),
+/// Table I.
+pub fn retarget_checked(
+    d: &Demonstration,
+    sensor: &SensorToRobot,
+    robot: &RobotModel,
+    opts: RetargetOptions,
+) -> Result<(JointTrajectory, Report), RetargetError> {
+    let faces: Vec<f64> = d.frames.iter().map(|f| facing(f, sensor)).collect();
+    let away = faces.iter().filter(|&&f| f < AWAY).count();
+    let mirrored = 2 * away > d.frames.len();
+    if mirrored && !opts.allow_mirrored {
+        return Err(RetargetError::Mirrored {
+            facing_away: away,
+            frames: d.frames.len(),
+        });
+    }
+    let mut fixed = d.clone();
+    let mut swapped = 0;
+    if !mirrored {
+        for (f, face) in fixed.frames.iter_mut().zip(&faces) {
+            if *face < AWAY {
+                for (l, r) in PAIRS {
+                    f.joints.swap(l, r);
+                }
+                swapped += 1;
+            }
+        }
+    }
+    let (j, mut report) = retarget_unfiltered(&despike(&fixed), sensor, robot);
+    report.facing_away = away;
+    report.swapped = swapped;
+    report.mirrored = mirrored;
+    Ok((j, report))
+}
+
+/// Eq. 3-6 frame by frame with no filtering, axis 1 held near singular configurations, Table I
+/// clamps, steps limited to what Table I or the person's own motion explains ([`JUMP_GAIN`]); and
+/// the report's measurements.
+///
+/// Axis 1 is `held + weight * wrap(eq3 - held)`, with `weight` from [`follow_weight`] and `held`
+/// the value of the last frame whose weight was 1 (for frames before the first such frame, that
+/// frame's value; if no frame is well conditioned, 0). It is continuous wherever Eq. 3 is, exactly
+/// Eq. 3 wherever the frame is well conditioned, and unwrapped (it may pass +-180 deg, where
+/// Table I clamps it).
 pub fn retarget_unfiltered(
     d: &Demonstration,
     sensor: &SensorToRobot,
     robot: &RobotModel,
-) -> JointTrajectory {
+) -> (JointTrajectory, Report) {
     let lim = crate::task::axis_ranges(robot);
+    let speed = robot
+        .limits()
+        .iter()
+        .take(3)
+        .map(|(_, l)| l.velocity)
+        .collect::<Vec<_>>();
     let mut out = JointTrajectory::default();
+    let mut report = Report {
+        frames: d.frames.len(),
+        ..Report::default()
+    };
     let Some(first) = d.frames.first() else {
-        return out;
+        return (out, report);
     };
     let p = |f: &crate::skeleton::Frame, j: usize| sensor.apply(&f.joints[j]);
     let w0 = p(first, joint::R_SHOULDER) - p(first, joint::L_SHOULDER);
     let mid0 = (p(first, joint::R_SHOULDER) + p(first, joint::L_SHOULDER)) / 2.0;
-    for f in &d.frames {
-        let a = angles(
-            &p(f, joint::NECK),
-            &p(f, joint::R_HAND),
-            &p(f, joint::L_SHOULDER),
-            &p(f, joint::R_SHOULDER),
-            &w0,
-            &mid0,
-        );
-        let mut q = [0.0; 3];
-        for k in 0..3 {
-            q[k] = a[k].clamp(lim[k].0, lim[k].1);
-            if q[k] != a[k] {
-                out.clamped += 1;
+    let raw: Vec<[f64; 3]> = d
+        .frames
+        .iter()
+        .map(|f| {
+            angles(
+                &p(f, joint::NECK),
+                &p(f, joint::R_HAND),
+                &p(f, joint::L_SHOULDER),
+                &p(f, joint::R_SHOULDER),
+                &w0,
+                &mid0,
+            )
+        })
+        .collect();
+    let weight: Vec<f64> = d
+        .frames
+        .iter()
+        .map(|f| {
+            follow_weight(conditioning(
+                &p(f, joint::NECK),
+                &p(f, joint::R_HAND),
+                &p(f, joint::R_SHOULDER),
+            ))
+        })
+        .collect();
+    // axis 1: held through singular configurations, unwrapped where followed
+    let mut held = weight
+        .iter()
+        .position(|&w| w >= 1.0)
+        .map_or(0.0, |i| raw[i][0]);
+    let mut q1 = Vec::with_capacity(raw.len());
+    for (a, &w) in raw.iter().zip(&weight) {
+        let v = held + w * wrap(a[0] - held);
+        if w >= 1.0 {
+            held = v;
+        }
+        q1.push(v);
+    }
+    report.singular_share =
+        weight.iter().filter(|&&w| w < 1.0).count() as f64 / weight.len() as f64;
+    let t0 = first.t;
+    for (i, (f, a)) in d.frames.iter().zip(&raw).enumerate() {
+        let target: [f64; 3] = core::array::from_fn(|k| {
+            let v = if k == 0 { q1[i] } else { a[k] };
+            let c = v.clamp(lim[k].0, lim[k].1);
+            if c != v {
+                report.clamped[k] += 1;
+            }
+            c
+        });
+        let q = match out.q.last() {
+            None => target,
+            Some(prev) => {
+                // no step faster than Table I unless the person's own motion was that fast
+                let dt = f.t - d.frames[i - 1].t;
+                let own = own_motion(&d.frames[i - 1], f, sensor, [prev[1], target[1]]);
+                core::array::from_fn(|k| {
+                    let step = target[k] - prev[k];
+                    let bound = speed[k] * dt;
+                    let allowed = bound.max(JUMP_GAIN * own[k]);
+                    if step.abs() > allowed {
+                        report.limited[k] += 1;
+                    } else if step.abs() > bound {
+                        report.fast[k] += 1;
+                    }
+                    prev[k] + step.clamp(-allowed, allowed)
+                })
+            }
+        };
+        if let Some(prev) = out.q.last() {
+            for k in 0..3 {
+                report.max_step[k] = report.max_step[k].max((q[k] - prev[k]).abs());
             }
         }
-        out.t.push(f.t - first.t);
+        out.t.push(f.t - t0);
         out.q.push(q);
     }
-    out
+    out.clamped = report.clamped.iter().sum();
+    // timing
+    let steps: Vec<f64> = out.t.windows(2).map(|w| w[1] - w[0]).collect();
+    report.duration_s = out.t.last().copied().unwrap_or(0.0);
+    if report.duration_s > 0.0 {
+        report.rate_hz = (out.t.len() - 1) as f64 / report.duration_s;
+    }
+    if !steps.is_empty() {
+        let mut s = steps.clone();
+        s.sort_by(f64::total_cmp);
+        report.median_step_s = s[s.len() / 2];
+        report.longest_gap_s = s[s.len() - 1];
+        let gap = (DROPOUT_STEPS * report.median_step_s).max(0.1);
+        report.dropouts = steps.iter().filter(|&&x| x > gap).count();
+    }
+    (out, report)
 }

@@ -302,7 +302,7 @@ mod tests {
                         .fold(0.0, f64::max)
                 };
                 // Eq. 3-6 invert the synthesis exactly
-                let exact = max_err(&retarget_unfiltered(&d, &SensorToRobot::default(), &robot));
+                let exact = max_err(&retarget_unfiltered(&d, &SensorToRobot::default(), &robot).0);
                 assert!(exact < 1e-9, "{task:?} {who:?}: max error {exact} rad");
                 // the median filter flattens turning points by at most about a frame's motion
                 let filtered = max_err(&retarget(&d, &SensorToRobot::default(), &robot));

@@ -5,10 +5,11 @@ use crate::out::{Outputs, refuse_overwrite};
 use crate::plot::{self, Panel};
 use indicatif::{ProgressBar, ProgressStyle};
 use lfd::gmm::BicRow;
-use lfd::retarget::{JointTrajectory, retarget};
+use lfd::retarget::{JointTrajectory, Report, RetargetOptions, retarget_checked};
 use lfd::skeleton::{Demonstration, SensorToRobot};
 use lfd::synth::{self, Task};
 use lfd::task::ReachTarget;
+use lfd::tracker::TrackerPose;
 use lfd::train::{TrainConfig, Trained};
 use smart5_urdf::RobotModel;
 use std::path::{Path, PathBuf};
@@ -43,6 +44,97 @@ pub struct SynthArgs {
     out: PathBuf,
 }
 
+fn degrees(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|_| format!("'{s}' is not a number of degrees"))?;
+    if v.is_finite() && v.abs() <= 360.0 {
+        Ok(v)
+    } else {
+        Err(format!("{s}: degrees must be in -360..=360"))
+    }
+}
+
+fn position(s: &str) -> std::result::Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| format!("'{s}': expected X,Y,Z in metres"))?;
+    match v.as_slice() {
+        [x, y, z] => Ok([*x, *y, *z]),
+        _ => Err(format!("'{s}': expected three numbers X,Y,Z")),
+    }
+}
+
+/// Where the tracker stands (docs/retargeting.md): a TOML file's `[tracker]` table, then these
+/// options over it.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct TrackerArgs {
+    /// TOML file with a [tracker] table (position_m, yaw_deg, tilt_deg, roll_deg).
+    #[arg(long)]
+    tracker: Option<PathBuf>,
+    /// Direction the tracker looks, degrees about Z from the robot's X [default 180: facing the person].
+    #[arg(long, value_parser = degrees, allow_hyphen_values = true)]
+    tracker_yaw: Option<f64>,
+    /// Tracker tilted down, degrees [default 0].
+    #[arg(long, value_parser = degrees, allow_hyphen_values = true)]
+    tracker_tilt: Option<f64>,
+    /// Tracker rolled about its optical axis, degrees [default 0].
+    #[arg(long, value_parser = degrees, allow_hyphen_values = true)]
+    tracker_roll: Option<f64>,
+    /// Tracker position X,Y,Z in metres [default 2.6,0,0.9] (changes no angle: figures only).
+    #[arg(long, value_parser = position, allow_hyphen_values = true)]
+    tracker_position: Option<[f64; 3]>,
+    /// Retarget a recording that faces away from the tracker (mirrored, or left and right swapped)
+    /// instead of refusing it.
+    #[arg(long)]
+    allow_mirrored: bool,
+}
+
+impl TrackerArgs {
+    /// The pose: the file's, with the options over it; checked.
+    pub fn pose(&self) -> Result<TrackerPose> {
+        let mut p = match &self.tracker {
+            Some(f) => {
+                let bytes =
+                    std::fs::read(f).map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
+                let text = lfd::text::decode(&bytes).map_err(|e| {
+                    Fail::input(format!(
+                        "{}:{}:{}: {}",
+                        f.display(),
+                        e.line,
+                        e.column,
+                        e.message
+                    ))
+                })?;
+                TrackerPose::from_toml(text, &f.display().to_string()).map_err(Fail::input)?
+            }
+            None => TrackerPose::default(),
+        };
+        if let Some(v) = self.tracker_yaw {
+            p.yaw_deg = v;
+        }
+        if let Some(v) = self.tracker_tilt {
+            p.tilt_deg = v;
+        }
+        if let Some(v) = self.tracker_roll {
+            p.roll_deg = v;
+        }
+        if let Some(v) = self.tracker_position {
+            p.position_m = v;
+        }
+        p.validate().map_err(Fail::usage)?;
+        Ok(p)
+    }
+
+    fn options(&self) -> RetargetOptions {
+        RetargetOptions {
+            allow_mirrored: self.allow_mirrored,
+        }
+    }
+}
+
 /// `smart5 retarget`.
 #[derive(clap::Args)]
 pub struct RetargetArgs {
@@ -52,6 +144,24 @@ pub struct RetargetArgs {
     /// Output folder for the joint CSV files (t,q1,q2,q3).
     #[arg(long, default_value = "out/joints")]
     out: PathBuf,
+    #[command(flatten)]
+    tracker: TrackerArgs,
+    /// Print each demonstration's report (as `smart5 check` does).
+    #[arg(long)]
+    report: bool,
+}
+
+/// `smart5 check`.
+#[derive(clap::Args)]
+pub struct CheckArgs {
+    /// Skeleton CSV files (or folders of them).
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    #[command(flatten)]
+    tracker: TrackerArgs,
+    /// Write each demonstration's figure (its three angles against Table I) into this folder.
+    #[arg(long)]
+    plot_dir: Option<PathBuf>,
 }
 
 /// `smart5 train`.
@@ -141,32 +251,131 @@ pub fn synth_to(task: Task, per: usize, seed: u64, out: &Path) -> Result<Vec<Pat
     Ok(files)
 }
 
-/// Retarget skeleton files (or folders of them) into joint files in `out`, named as their inputs.
+/// Retarget skeleton files (or folders of them) into joint files in `out`, named as their inputs,
+/// with the default tracker pose.
 pub fn retarget_to(inputs: &[PathBuf], out: &Path) -> Result<Vec<(PathBuf, JointTrajectory)>> {
     let files = files_in(inputs, "csv")?;
-    retarget_files(&files, out)
-}
-
-fn retarget_files(files: &[PathBuf], out: &Path) -> Result<Vec<(PathBuf, JointTrajectory)>> {
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    let robot = RobotModel::smart5();
-    let b = bar(files.len(), "retarget");
-    let mut res = Vec::new();
-    let mut clamped = 0;
-    for f in files {
-        let d = Demonstration::read(f).map_err(Fail::input)?;
-        let j = retarget(&d, &SensorToRobot::default(), &robot);
-        clamped += j.clamped;
-        let o = out.join(f.file_name().unwrap_or_default());
-        std::fs::write(&o, j.to_csv()).map_err(|e| format!("{}: {e}", o.display()))?;
-        res.push((o, j));
-        b.inc(1);
-    }
-    b.finish_and_clear();
+    let r = retarget_files(&files, out, &TrackerArgs::default())?;
+    let clamped: usize = r.iter().map(|(_, j, _)| j.clamped).sum();
     if clamped > 0 {
         println!("retarget: {clamped} angle samples clamped to Table I");
     }
+    Ok(r.into_iter().map(|(p, j, _)| (p, j)).collect())
+}
+
+/// Retarget one skeleton file; a refusal names the file.
+fn retarget_file(
+    f: &Path,
+    sensor: &SensorToRobot,
+    robot: &RobotModel,
+    tracker: &TrackerArgs,
+) -> Result<(JointTrajectory, Report)> {
+    let d = Demonstration::read(f).map_err(Fail::input)?;
+    retarget_checked(&d, sensor, robot, tracker.options())
+        .map_err(|e| Fail::input(format!("{}: {e} (--allow-mirrored)", f.display())))
+}
+
+fn retarget_files(
+    files: &[PathBuf],
+    out: &Path,
+    tracker: &TrackerArgs,
+) -> Result<Vec<(PathBuf, JointTrajectory, Report)>> {
+    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let robot = RobotModel::smart5();
+    let sensor = SensorToRobot::from(tracker.pose()?);
+    let b = bar(files.len(), "retarget");
+    let mut res = Vec::new();
+    for f in files {
+        let (j, r) = retarget_file(f, &sensor, &robot, tracker)?;
+        let o = out.join(f.file_name().unwrap_or_default());
+        std::fs::write(&o, j.to_csv()).map_err(|e| format!("{}: {e}", o.display()))?;
+        res.push((o, j, r));
+        b.inc(1);
+    }
+    b.finish_and_clear();
     Ok(res)
+}
+
+/// The report table's header.
+pub fn report_header() -> String {
+    format!(
+        "{:<30} {:>6} {:>6} {:>5} {:>4} {:>14} {:>8} {:>8} {:>5} {:>5}  verdict",
+        "demonstration",
+        "frames",
+        "s",
+        "fps",
+        "gaps",
+        "clamped q1/2/3",
+        "fast",
+        "slowed",
+        "sing",
+        "swap"
+    )
+}
+
+/// One demonstration's report line.
+pub fn report_line(name: &str, r: &Report) -> String {
+    let three = |v: [usize; 3]| format!("{}/{}/{}", v[0], v[1], v[2]);
+    let why = r.verdict();
+    format!(
+        "{:<30} {:>6} {:>6.2} {:>5.1} {:>4} {:>14} {:>8} {:>8} {:>4.0}% {:>5}  {}",
+        name,
+        r.frames,
+        r.duration_s,
+        r.rate_hz,
+        r.dropouts,
+        three(r.clamped),
+        three(r.fast),
+        three(r.limited),
+        100.0 * r.singular_share,
+        r.swapped,
+        if why.is_empty() {
+            "usable".to_string()
+        } else {
+            format!("SUSPECT: {}", why.join("; "))
+        }
+    )
+}
+
+fn print_reports<'a>(rows: impl IntoIterator<Item = (&'a Path, &'a Report)>) {
+    println!("{}", report_header());
+    for (f, r) in rows {
+        let name = f
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or_default();
+        println!("{}", report_line(&name, r));
+    }
+}
+
+/// A demonstration's figure: its three angles against Table I, with a marker at each jump.
+fn demonstration_figure(j: &JointTrajectory, r: &Report, name: &str, stem: &Path) -> Result {
+    let robot = RobotModel::smart5();
+    let limits = robot.limits();
+    let mut panels = Vec::new();
+    for a in 0..3 {
+        let mut p = Panel::new(format!("axis {}", a + 1), "rad");
+        p.lines.push((
+            0,
+            format!("axis {}", a + 1),
+            j.t.iter().zip(&j.q).map(|(t, q)| (*t, q[a])).collect(),
+        ));
+        p.limits = limits.get(a).map(|(_, l)| (l.lower, l.upper));
+        panels.push(p);
+    }
+    let why = r.verdict();
+    plot::write(
+        stem,
+        &format!(
+            "{name}: {} frames, {:.2} s, {}",
+            r.frames,
+            r.duration_s,
+            if why.is_empty() { "usable" } else { "SUSPECT" }
+        ),
+        &panels,
+        "t (s)",
+    )?;
+    Ok(())
 }
 
 /// Read joint files.
@@ -215,6 +424,12 @@ pub fn train_to(
         std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
     }
     std::fs::write(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))?;
+    if trained.clamped > 0 {
+        println!(
+            "train: {} resampled coordinates clamped back into Table I (spline overshoot at clamped samples)",
+            trained.clamped
+        );
+    }
     println!(
         "model: {} (K = {chosen}, {} demonstrations x {} points, {} bytes)",
         name.display(),
@@ -308,13 +523,63 @@ pub fn retarget_cmd(a: RetargetArgs) -> Result {
     refuse_overwrite(&a.out, &files)?;
     let mut outs = Outputs::new();
     let tmp = outs.stage_files_in(&a.out)?;
-    let r = retarget_files(&files, &tmp)?;
+    let r = retarget_files(&files, &tmp, &a.tracker)?;
     outs.commit()?;
+    if a.report {
+        print_reports(r.iter().map(|(p, _, rep)| (p.as_path(), rep)));
+    }
+    let clamped: usize = r.iter().map(|(_, j, _)| j.clamped).sum();
+    let suspect = r
+        .iter()
+        .filter(|(_, _, rep)| !rep.verdict().is_empty())
+        .count();
+    println!(
+        "retarget: {clamped} angle samples clamped to Table I; {suspect} of {} demonstrations suspect{}",
+        r.len(),
+        if suspect > 0 && !a.report {
+            " (--report, or smart5 check, says why)"
+        } else {
+            ""
+        }
+    );
     println!(
         "retarget: {} demonstrations onto axes 1-3 in {}",
         r.len(),
         a.out.display()
     );
+    Ok(())
+}
+
+/// `smart5 check`.
+pub fn check_cmd(a: CheckArgs) -> Result {
+    let files = files_in(&a.inputs, "csv")?;
+    let robot = RobotModel::smart5();
+    let sensor = SensorToRobot::from(a.tracker.pose()?);
+    let mut outs = Outputs::new();
+    let dir = a
+        .plot_dir
+        .as_ref()
+        .map(|d| outs.stage_files_in(d))
+        .transpose()?;
+    println!("{}", report_header());
+    let mut suspect = 0;
+    for f in &files {
+        let (j, r) = retarget_file(f, &sensor, &robot, &a.tracker)?;
+        let name = f
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or_default();
+        println!("{}", report_line(&name, &r));
+        suspect += usize::from(!r.verdict().is_empty());
+        if let Some(d) = &dir {
+            demonstration_figure(&j, &r, &name, &d.join(&name))?;
+        }
+    }
+    outs.commit()?;
+    println!("check: {} demonstrations, {suspect} suspect", files.len());
+    if let Some(d) = &a.plot_dir {
+        println!("figures: {}/*.png / .svg", d.display());
+    }
     Ok(())
 }
 

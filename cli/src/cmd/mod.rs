@@ -1,6 +1,7 @@
 //! The subcommands of `smart5`.
 
 pub mod experiment;
+pub mod import;
 pub mod learn;
 pub mod model;
 pub mod run;

@@ -1,0 +1,641 @@
+//! Importing what real trackers write into the skeleton file format ([`crate::skeleton`]): the
+//! first step of the data flow for recorded people.
+//!
+//! Each format is a joint map kept as data, one TOML table per format in `lfd/formats/` (compiled
+//! in): the format's joints in file order, its unit, its axes against the skeleton file's, and which
+//! of its joints (or the mean of several) stands for each of the 15. docs/import.md documents them.
+//!
+//! - Text layouts ([`Format::KinectV1`], [`Format::KinectV2`], [`Format::Azure`],
+//!   [`Format::OpenNi`]): one line per tracked frame, the frame number (or a time stamp) and then
+//!   x y z of every joint, separated by spaces, tabs or commas ([`read_text`]).
+//! - BVH motion capture ([`Format::Bvh`]): forward kinematics over the hierarchy ([`bvh`]).
+//!
+//! Frames the tracker lost (a mapped joint at exactly 0 0 0, as the Kinect SDKs write it), repeated
+//! frame numbers and frames out of order are dropped and counted ([`ImportStats`]). Segments are
+//! cut from action labels ([`labels`]) or by the hand's motion onset and offset ([`segment`]).
+
+pub mod bvh;
+pub mod labels;
+pub mod segment;
+
+use crate::skeleton::{Demonstration, Frame, JOINTS};
+use nalgebra::Vector3;
+use std::collections::BTreeMap;
+
+/// A tracker's file format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// Kinect for Windows SDK 1.x, 20 joints, metres.
+    KinectV1,
+    /// Kinect for Windows SDK 2.0, 25 joints, metres.
+    KinectV2,
+    /// Azure Kinect Body Tracking, 32 joints, millimetres.
+    Azure,
+    /// OpenNI/NiTE, 15 joints, millimetres (the skeleton file's own layout).
+    OpenNi,
+    /// BVH motion capture.
+    Bvh,
+}
+
+impl Format {
+    /// Every format.
+    pub const ALL: [Format; 5] = [
+        Format::KinectV1,
+        Format::KinectV2,
+        Format::Azure,
+        Format::OpenNi,
+        Format::Bvh,
+    ];
+
+    /// The name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::KinectV1 => "kinect1",
+            Format::KinectV2 => "kinect2",
+            Format::Azure => "azure",
+            Format::OpenNi => "openni",
+            Format::Bvh => "bvh",
+        }
+    }
+
+    /// The format named `s` on the command line.
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|f| f.name() == s)
+    }
+
+    fn table(self) -> &'static str {
+        match self {
+            Format::KinectV1 => include_str!("../../formats/kinect-v1.toml"),
+            Format::KinectV2 => include_str!("../../formats/kinect-v2.toml"),
+            Format::Azure => include_str!("../../formats/azure-kinect.toml"),
+            Format::OpenNi => include_str!("../../formats/openni.toml"),
+            Format::Bvh => include_str!("../../formats/bvh.toml"),
+        }
+    }
+
+    /// The format's joint map.
+    pub fn layout(self) -> Layout {
+        // the tables are compiled in and checked by this module's tests
+        Layout::from_toml(self.table()).unwrap_or_else(|e| panic!("{}: {e}", self.name()))
+    }
+
+    /// The text format whose lines have `fields` numbers (a time and 3 per joint).
+    pub fn by_fields(fields: usize) -> Option<Self> {
+        [
+            Format::KinectV1,
+            Format::KinectV2,
+            Format::Azure,
+            Format::OpenNi,
+        ]
+        .into_iter()
+        .find(|f| 1 + 3 * f.layout().joints.len() == fields)
+    }
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Table {
+    name: String,
+    unit_mm: f64,
+    axes: [String; 3],
+    joints: Vec<String>,
+    map: BTreeMap<String, Vec<String>>,
+}
+
+/// A format's joint map.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layout {
+    /// What the format is.
+    pub name: String,
+    /// Millimetres per file unit.
+    pub unit_mm: f64,
+    /// For the skeleton file's x, y, z: the format's axis (0..3) and sign.
+    pub axes: [(usize, f64); 3],
+    /// The format's joints in file order (empty for BVH, whose names are in the file).
+    pub joints: Vec<String>,
+    /// For each of the 15 skeleton joints, the format's joint names it is the mean of (for BVH,
+    /// the names to try in turn).
+    pub map: [Vec<String>; 15],
+}
+
+impl Layout {
+    /// Read a format table.
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        let t: Table = toml::from_str(text).map_err(|e| e.to_string())?;
+        let mut axes = [(0, 1.0); 3];
+        for (a, s) in axes.iter_mut().zip(&t.axes) {
+            let (sign, name) = match s.strip_prefix('-') {
+                Some(n) => (-1.0, n),
+                None => (1.0, s.as_str()),
+            };
+            let i = ["x", "y", "z"]
+                .iter()
+                .position(|x| *x == name)
+                .ok_or_else(|| format!("axis '{s}': x, y or z with an optional '-'"))?;
+            *a = (i, sign);
+        }
+        let mut map: [Vec<String>; 15] = Default::default();
+        for (j, m) in JOINTS.iter().zip(map.iter_mut()) {
+            let src = t
+                .map
+                .get(*j)
+                .ok_or_else(|| format!("map has no entry for '{j}'"))?;
+            if src.is_empty() {
+                return Err(format!("map.{j} is empty"));
+            }
+            for s in src {
+                if !t.joints.is_empty() && !t.joints.contains(s) {
+                    return Err(format!("map.{j}: '{s}' is not one of the format's joints"));
+                }
+            }
+            *m = src.clone();
+        }
+        if let Some(k) = t.map.keys().find(|k| !JOINTS.contains(&k.as_str())) {
+            return Err(format!("map.{k}: not one of the 15 skeleton joints"));
+        }
+        if !(t.unit_mm.is_finite() && t.unit_mm > 0.0) {
+            return Err(format!("unit_mm = {}: must be positive", t.unit_mm));
+        }
+        Ok(Self {
+            name: t.name,
+            unit_mm: t.unit_mm,
+            axes,
+            joints: t.joints,
+            map,
+        })
+    }
+
+    /// A point of the format (file units, its axes) in the skeleton file's frame, mm.
+    pub fn to_skeleton(&self, p: [f64; 3]) -> Vector3<f64> {
+        Vector3::from_fn(|c, _| {
+            let (a, s) = self.axes[c];
+            s * p[a] * self.unit_mm
+        })
+    }
+}
+
+/// How the first column of a text layout becomes time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TimeBase {
+    /// Frame numbers of a camera running at this rate, frames/s.
+    Frames(f64),
+    /// Time stamps in seconds times this factor (1: s, 1e-3: ms, 1e-6: µs).
+    Stamps(f64),
+}
+
+impl Default for TimeBase {
+    /// Frame numbers at 30 frames/s, the Kinect cameras' rate.
+    fn default() -> Self {
+        TimeBase::Frames(30.0)
+    }
+}
+
+impl TimeBase {
+    /// `frame:RATE`, `s`, `ms` or `us`.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        match s {
+            "s" => Ok(TimeBase::Stamps(1.0)),
+            "ms" => Ok(TimeBase::Stamps(1e-3)),
+            "us" => Ok(TimeBase::Stamps(1e-6)),
+            _ => {
+                let rate = s
+                    .strip_prefix("frame:")
+                    .and_then(|r| r.parse::<f64>().ok())
+                    .ok_or_else(|| {
+                        format!("time base '{s}': frame:RATE (frame numbers at RATE frames/s), s, ms or us")
+                    })?;
+                if rate.is_finite() && (1.0..=1000.0).contains(&rate) {
+                    Ok(TimeBase::Frames(rate))
+                } else {
+                    Err(format!("frame rate {rate}: must be 1..=1000 frames/s"))
+                }
+            }
+        }
+    }
+
+    /// Seconds for a first-column value.
+    pub fn seconds(self, v: f64) -> f64 {
+        match self {
+            TimeBase::Frames(r) => v / r,
+            TimeBase::Stamps(k) => v * k,
+        }
+    }
+}
+
+/// What an import dropped and saw.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ImportStats {
+    /// Data lines read.
+    pub lines: usize,
+    /// Frames kept.
+    pub frames: usize,
+    /// Frames whose time repeated the previous one's (the first kept).
+    pub duplicates: usize,
+    /// Frames with a time before the previous one's.
+    pub out_of_order: usize,
+    /// Frames where a joint the map needs was not tracked (0 0 0).
+    pub untracked: usize,
+    /// For frame-number time bases: frame numbers skipped between kept frames.
+    pub missing: usize,
+}
+
+/// A recording in the skeleton file's frame, with the first column of each kept frame.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Recording {
+    /// Frames, time from the file's first column (s).
+    pub demo: Demonstration,
+    /// The first-column value of each frame (frame number or time stamp).
+    pub ids: Vec<f64>,
+    /// What was dropped.
+    pub stats: ImportStats,
+}
+
+/// An import that cannot go on, with where (line and column 1-based; 0: the whole file).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{path}:{line}:{column}: {message}")]
+pub struct ImportError {
+    /// File.
+    pub path: String,
+    /// Line.
+    pub line: usize,
+    /// Column (field).
+    pub column: usize,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// The most joints and frames an import reads: far beyond any tracker, bounds for bad files.
+pub const MAX_FRAMES: usize = 10_000_000;
+
+/// Accumulates frames in time order, dropping repeats, frames out of order and untracked frames.
+pub(crate) struct Builder {
+    rec: Recording,
+    time: TimeBase,
+}
+
+impl Builder {
+    pub(crate) fn new(time: TimeBase) -> Self {
+        Self {
+            rec: Recording::default(),
+            time,
+        }
+    }
+
+    /// One frame: its first-column value and the 15 joints (None: one was not tracked).
+    pub(crate) fn push(&mut self, id: f64, joints: Option<[Vector3<f64>; 15]>) {
+        self.rec.stats.lines += 1;
+        if let Some(&last) = self.rec.ids.last() {
+            if id == last {
+                self.rec.stats.duplicates += 1;
+                return;
+            }
+            if id < last {
+                self.rec.stats.out_of_order += 1;
+                return;
+            }
+        }
+        let Some(joints) = joints else {
+            self.rec.stats.untracked += 1;
+            return;
+        };
+        if let (TimeBase::Frames(_), Some(&last)) = (self.time, self.rec.ids.last()) {
+            let gap = (id - last).round() - 1.0;
+            if gap > 0.0 {
+                self.rec.stats.missing += gap as usize;
+            }
+        }
+        self.rec.ids.push(id);
+        self.rec.demo.frames.push(Frame {
+            t: self.time.seconds(id),
+            joints,
+        });
+        self.rec.stats.frames += 1;
+    }
+
+    pub(crate) fn finish(self) -> Recording {
+        self.rec
+    }
+}
+
+/// Read a text layout: `path` names the file in errors.
+pub fn read_text(
+    bytes: &[u8],
+    path: &str,
+    format: Format,
+    time: TimeBase,
+) -> Result<Recording, ImportError> {
+    let at = |line: usize, column: usize, message: String| ImportError {
+        path: path.to_string(),
+        line,
+        column,
+        message,
+    };
+    let text = crate::text::decode(bytes).map_err(|e| at(e.line, e.column, e.message))?;
+    let layout = format.layout();
+    let n = layout.joints.len();
+    if n == 0 {
+        return Err(at(0, 0, format!("{} is not a text layout", format.name())));
+    }
+    let index: Vec<Vec<usize>> = layout
+        .map
+        .iter()
+        .map(|names| {
+            names
+                .iter()
+                .filter_map(|s| layout.joints.iter().position(|j| j == s))
+                .collect()
+        })
+        .collect();
+    let mut b = Builder::new(time);
+    let mut v = vec![0.0f64; 1 + 3 * n];
+    for (i, line) in text.lines().enumerate() {
+        let l = line.trim();
+        if l.is_empty() || l.starts_with('#') {
+            continue;
+        }
+        let fields = l
+            .split(|c: char| c.is_whitespace() || c == ',')
+            .filter(|f| !f.is_empty());
+        let mut count = 0;
+        for (c, f) in fields.enumerate() {
+            count = c + 1;
+            if c >= v.len() {
+                continue;
+            }
+            match f.parse::<f64>() {
+                Ok(x) if x.is_finite() => v[c] = x,
+                _ if c == 0 && b.rec.stats.lines == 0 && i == 0 => break, // a header line
+                _ => {
+                    return Err(at(i + 1, c + 1, format!("'{f}' is not a finite number")));
+                }
+            }
+        }
+        if count == 0 || (count == 1 && b.rec.stats.lines == 0 && i == 0) {
+            continue;
+        }
+        if count != v.len() {
+            let guess = Format::by_fields(count)
+                .map(|f| {
+                    format!(
+                        " (that is the {} layout: --format {})",
+                        f.layout().name,
+                        f.name()
+                    )
+                })
+                .unwrap_or_default();
+            return Err(at(
+                i + 1,
+                1,
+                format!(
+                    "{count} fields, expected {} (a time and x y z of {n} joints, {}){guess}",
+                    v.len(),
+                    layout.name
+                ),
+            ));
+        }
+        if b.rec.stats.lines >= MAX_FRAMES {
+            return Err(at(i + 1, 1, format!("more than {MAX_FRAMES} frames")));
+        }
+        let point = |j: usize| [v[1 + 3 * j], v[2 + 3 * j], v[3 + 3 * j]];
+        let tracked = index
+            .iter()
+            .flatten()
+            .all(|&j| point(j).iter().any(|x| *x != 0.0));
+        let joints = tracked.then(|| {
+            core::array::from_fn(|k| {
+                let src = &index[k];
+                let sum = src
+                    .iter()
+                    .fold(Vector3::zeros(), |s, &j| s + layout.to_skeleton(point(j)));
+                sum / src.len() as f64
+            })
+        });
+        crate::text::check_time(time.seconds(v[0]), None, None).map_err(|m| at(i + 1, 1, m))?;
+        b.push(v[0], joints);
+    }
+    let rec = b.finish();
+    if rec.demo.frames.is_empty() {
+        return Err(at(
+            0,
+            0,
+            format!(
+                "no tracked frame in {} lines ({} untracked)",
+                rec.stats.lines, rec.stats.untracked
+            ),
+        ));
+    }
+    Ok(rec)
+}
+
+/// Frames `from..=to` (by first-column value) of a recording, time from the segment's start.
+pub fn cut(rec: &Recording, from: f64, to: f64) -> Demonstration {
+    let mut frames: Vec<Frame> = rec
+        .ids
+        .iter()
+        .zip(&rec.demo.frames)
+        .filter(|(id, _)| (from..=to).contains(*id))
+        .map(|(_, f)| f.clone())
+        .collect();
+    if let Some(t0) = frames.first().map(|f| f.t) {
+        for f in &mut frames {
+            f.t -= t0;
+        }
+    }
+    Demonstration { frames }
+}
+
+/// Write a demonstration in a text layout (the inverse of [`read_text`]): for tests, examples and
+/// the synthetic demonstrator. Each format joint takes the skeleton joint whose map names it (the
+/// format's joints no skeleton joint uses take the nearest one in the table's order: the hand for a
+/// wrist or thumb, the torso otherwise). Times are written in `time`'s unit, frame numbers rounded.
+pub fn write_text(d: &Demonstration, format: Format, time: TimeBase) -> String {
+    use std::fmt::Write as _;
+    let layout = format.layout();
+    let source: Vec<usize> = layout
+        .joints
+        .iter()
+        .map(|name| {
+            let owner = |n: &str| layout.map.iter().position(|m| m.iter().any(|s| s == n));
+            owner(name)
+                .or_else(|| {
+                    let side = if name.contains("left") {
+                        "left"
+                    } else {
+                        "right"
+                    };
+                    let hand = layout
+                        .joints
+                        .iter()
+                        .find(|j| j.contains("hand") && j.contains(side))?;
+                    (name.contains("hand") || name.contains("thumb") || name.contains("wrist"))
+                        .then(|| owner(hand))
+                        .flatten()
+                })
+                .unwrap_or(crate::skeleton::joint::TORSO)
+        })
+        .collect();
+    let mut s = format!("# {} (written by smart5)\n", layout.name);
+    for f in &d.frames {
+        match time {
+            TimeBase::Frames(r) => {
+                let _ = write!(s, "{}", (f.t * r).round() as i64);
+            }
+            TimeBase::Stamps(k) => {
+                let _ = write!(s, "{:.6}", f.t / k);
+            }
+        }
+        for &j in &source {
+            let p = f.joints[j];
+            let mut out = [0.0; 3];
+            for (c, (a, sign)) in layout.axes.iter().enumerate() {
+                out[*a] = sign * p[c] / layout.unit_mm;
+            }
+            let _ = write!(s, " {:.6} {:.6} {:.6}", out[0], out[1], out[2]);
+        }
+        s.push('\n');
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn when_tables_are_read_expect_every_format_to_map_all_15_joints() {
+        for f in Format::ALL {
+            let l = f.layout();
+            assert!(l.map.iter().all(|m| !m.is_empty()), "{}", f.name());
+            assert_eq!(Format::parse(f.name()), Some(f));
+        }
+        assert_eq!(Format::by_fields(61), Some(Format::KinectV1));
+        assert_eq!(Format::by_fields(76), Some(Format::KinectV2));
+        assert_eq!(Format::by_fields(97), Some(Format::Azure));
+        assert_eq!(Format::by_fields(46), Some(Format::OpenNi));
+    }
+
+    #[test]
+    fn when_a_table_is_wrong_expect_what_is_wrong() {
+        let t = Format::OpenNi
+            .table()
+            .replace("right_foot = [\"right_foot\"]", "");
+        assert!(
+            Layout::from_toml(&t)
+                .expect_err("missing")
+                .contains("right_foot")
+        );
+        let t = Format::OpenNi
+            .table()
+            .replace("head = [\"head\"]", "head = [\"nose\"]");
+        assert!(Layout::from_toml(&t).expect_err("unknown").contains("nose"));
+    }
+
+    fn person() -> Demonstration {
+        let robot = smart5_urdf::RobotModel::smart5();
+        let who = &crate::synth::DEMONSTRATORS[1];
+        let quiet = crate::synth::TrackerNoise {
+            jitter_mm: 0.0,
+            spike_rate: 0.0,
+            spike_mm: 0.0,
+            drop_rate: 0.0,
+        };
+        crate::synth::demonstrate(&robot, crate::synth::Task::Push, who, &quiet, 3).0
+    }
+
+    #[test]
+    fn when_each_text_layout_is_written_and_read_expect_the_same_skeleton() {
+        let d = person();
+        for f in [
+            Format::KinectV1,
+            Format::KinectV2,
+            Format::Azure,
+            Format::OpenNi,
+        ] {
+            let text = write_text(&d, f, TimeBase::Frames(30.0));
+            let r = read_text(text.as_bytes(), "x.txt", f, TimeBase::Frames(30.0))
+                .unwrap_or_else(|e| panic!("{}: {e}", f.name()));
+            assert_eq!(r.demo.frames.len(), d.frames.len(), "{}", f.name());
+            for (a, b) in r.demo.frames.iter().zip(&d.frames) {
+                assert!((a.t - b.t).abs() < 1.0 / 30.0, "{}", f.name());
+                for (p, q) in a.joints.iter().zip(&b.joints) {
+                    assert!((p - q).norm() < 0.01, "{}: {p} vs {q}", f.name());
+                }
+            }
+            // and the skeleton file reads it back
+            Demonstration::parse(&r.demo.to_csv(), "x.csv").expect("valid skeleton");
+        }
+    }
+
+    #[test]
+    fn when_frames_repeat_go_back_or_are_untracked_expect_them_dropped_and_counted() {
+        let d = person();
+        let text = write_text(&d, Format::KinectV1, TimeBase::Frames(30.0));
+        let lines: Vec<&str> = text.lines().collect();
+        let mut t = String::new();
+        for l in &lines[1..6] {
+            t += l;
+            t.push('\n');
+        }
+        t += lines[5]; // a repeat
+        t.push('\n');
+        t += lines[3]; // out of order
+        t.push('\n');
+        // a frame whose right hand (Kinect joint 12) was lost
+        let mut f: Vec<String> = lines[8].split(' ').map(str::to_string).collect();
+        for c in 0..3 {
+            f[1 + 3 * 11 + c] = "0".into();
+        }
+        t += &f.join(" ");
+        t.push('\n');
+        t += lines[10];
+        t.push('\n');
+        let r = read_text(
+            t.as_bytes(),
+            "k.txt",
+            Format::KinectV1,
+            TimeBase::Frames(30.0),
+        )
+        .expect("import");
+        assert_eq!(r.stats.lines, 9);
+        assert_eq!(r.stats.frames, 6);
+        assert_eq!(r.stats.duplicates, 1);
+        assert_eq!(r.stats.out_of_order, 1);
+        assert_eq!(r.stats.untracked, 1);
+        let gap = (r.ids[5] - r.ids[4]).round() as usize - 1;
+        assert_eq!(
+            r.stats.missing,
+            gap + (0..4)
+                .map(|i| (r.ids[i + 1] - r.ids[i]).round() as usize - 1)
+                .sum::<usize>()
+        );
+    }
+
+    #[test]
+    fn when_a_line_has_the_wrong_count_expect_the_layout_it_looks_like() {
+        let text = write_text(&person(), Format::KinectV1, TimeBase::Frames(30.0));
+        let e = read_text(
+            text.as_bytes(),
+            "k.txt",
+            Format::KinectV2,
+            TimeBase::default(),
+        )
+        .expect_err("wrong layout")
+        .to_string();
+        assert!(
+            e.starts_with("k.txt:2:1:") && e.contains("--format kinect1"),
+            "{e}"
+        );
+        let e = read_text(b"1 2 x", "k.txt", Format::KinectV1, TimeBase::default())
+            .expect_err("bad number")
+            .to_string();
+        assert!(e.starts_with("k.txt:1:3:"), "{e}");
+    }
+
+    #[test]
+    fn when_time_base_is_named_expect_it_parsed() {
+        assert_eq!(TimeBase::parse("frame:15"), Ok(TimeBase::Frames(15.0)));
+        assert_eq!(TimeBase::parse("us"), Ok(TimeBase::Stamps(1e-6)));
+        assert!(TimeBase::parse("frame:0").is_err());
+        assert!(TimeBase::parse("fps").is_err());
+    }
+}
