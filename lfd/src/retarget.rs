@@ -264,8 +264,12 @@ pub struct Report {
     pub max_step: [f64; 3],
     /// Share of frames near a singular configuration (axis 1 partly or wholly held).
     pub singular_share: f64,
-    /// Frames facing away from the tracker (before any swap was undone).
+    /// Frames whose skeleton is mirrored: left and right the wrong way round for a person facing
+    /// the tracker (before any swap was undone).
     pub facing_away: usize,
+    /// Frames where the person faces away from the robot's forward (X): a wrong tracker yaw, or a
+    /// person turned round.
+    pub backward: usize,
     /// Frames whose left and right joints were swapped back (a tracker's limb swap).
     pub swapped: usize,
     /// Most frames face away: a mirrored recording, swapped labels or a wrong tracker pose.
@@ -285,6 +289,12 @@ impl Report {
                 self.facing_away, self.frames
             ));
         }
+        if 2 * self.backward > self.frames {
+            why.push(format!(
+                "the person faces away from the robot's forward in {} of {} frames (tracker yaw?)",
+                self.backward, self.frames
+            ));
+        }
         if self.frames < 5 || self.duration_s < 0.3 {
             why.push(format!(
                 "too short: {} frames over {:.2} s",
@@ -299,7 +309,7 @@ impl Report {
         }
         for k in 0..3 {
             let limited = self.limited[k] as f64 / self.frames.max(1) as f64;
-            if limited > 0.05 {
+            if limited > 0.1 {
                 why.push(format!(
                     "axis {}: {:.0} % of steps slowed (faster than Table I and than the person moved)",
                     k + 1,
@@ -352,9 +362,10 @@ pub fn own_motion(
 pub enum RetargetError {
     /// Most frames face away from the tracker.
     #[error(
-        "the skeleton faces away from the tracker in {facing_away} of {frames} frames: a mirrored recording \
-         (x flipped), left and right joints swapped, or a wrong tracker pose (yaw); check the import and the \
-         tracker pose, or override the check"
+        "the skeleton faces away from the tracker in {facing_away} of {frames} frames: its left and right are \
+         the wrong way round for a person facing the sensor, so the recording is mirrored (x flipped by the \
+         export or the import) or its left and right joints are swapped; no tracker pose undoes that; fix the \
+         export, or override the check"
     )]
     Mirrored {
         /// Frames facing away.
@@ -371,18 +382,36 @@ pub struct RetargetOptions {
     pub allow_mirrored: bool,
 }
 
-/// Which way a frame faces, -1..=1: the person's forward (from the shoulders' and hips' left-right
-/// lines) against the direction toward the tracker, horizontally.
-fn facing(f: &crate::skeleton::Frame, sensor: &SensorToRobot) -> f64 {
+/// Whether a frame's skeleton has a person's handedness, -1..=1: its left-to-right line (shoulders
+/// and hips) against `toward x up`, with `up` the body's own (torso to neck) and `toward` the
+/// direction to the tracker. A person facing the tracker scores near 1, one turned sideways near 0;
+/// a mirrored recording or one with left and right swapped scores near -1 whatever the tracker
+/// pose (a rotation of the whole scene changes nothing here).
+fn handedness(f: &crate::skeleton::Frame, sensor: &SensorToRobot) -> f64 {
     let p = |j: usize| sensor.apply(&f.joints[j]);
     let across =
         (p(joint::R_SHOULDER) - p(joint::L_SHOULDER)) + (p(joint::R_HIP) - p(joint::L_HIP));
-    // forward = Z x across; toward the tracker is -(optical axis), horizontally
-    let fwd = Vector3::new(-across.y, across.x, 0.0);
+    let up = p(joint::NECK) - p(joint::TORSO);
     let toward = -(sensor.rotation * Vector3::z());
-    let toward = Vector3::new(toward.x, toward.y, 0.0);
-    let n = fwd.norm() * toward.norm();
-    if n > 1e-12 { fwd.dot(&toward) / n } else { 0.0 }
+    let right = toward.cross(&up);
+    let n = across.norm() * right.norm();
+    if n > 1e-12 {
+        across.dot(&right) / n
+    } else {
+        0.0
+    }
+}
+
+/// How far a frame's person faces the robot's forward (X), -1..=1, horizontally: a wrong tracker
+/// yaw puts most frames below 0.
+fn forwardness(f: &crate::skeleton::Frame, sensor: &SensorToRobot) -> f64 {
+    let p = |j: usize| sensor.apply(&f.joints[j]);
+    let across =
+        (p(joint::R_SHOULDER) - p(joint::L_SHOULDER)) + (p(joint::R_HIP) - p(joint::L_HIP));
+    // the person's forward, horizontally: Z x across, with across pointing to their right
+    let fwd = Vector3::new(-across.y, across.x, 0.0);
+    let n = fwd.norm();
+    if n > 1e-12 { fwd.x / n } else { 0.0 }
 }
 
 /// Each left joint with its right partner.
@@ -395,7 +424,7 @@ const PAIRS: [(usize, usize); 6] = [
     (joint::L_FOOT, joint::R_FOOT),
 ];
 
-/// A frame counts as facing away below this [`facing`] value (about 120 degrees off).
+/// A frame counts as mirrored below this [`handedness`] value.
 const AWAY: f64 = -0.5;
 
 /// Retarget a demonstration (sensor frame, mm) onto axes 1-3, clamped to Table I: see
@@ -420,7 +449,7 @@ pub fn retarget_checked(
     robot: &RobotModel,
     opts: RetargetOptions,
 ) -> Result<(JointTrajectory, Report), RetargetError> {
-    let faces: Vec<f64> = d.frames.iter().map(|f| facing(f, sensor)).collect();
+    let faces: Vec<f64> = d.frames.iter().map(|f| handedness(f, sensor)).collect();
     let away = faces.iter().filter(|&&f| f < AWAY).count();
     let mirrored = 2 * away > d.frames.len();
     if mirrored && !opts.allow_mirrored {
@@ -442,6 +471,11 @@ pub fn retarget_checked(
         }
     }
     let (j, mut report) = retarget_unfiltered(&despike(&fixed), sensor, robot);
+    report.backward = fixed
+        .frames
+        .iter()
+        .filter(|f| forwardness(f, sensor) < AWAY)
+        .count();
     report.facing_away = away;
     report.swapped = swapped;
     report.mirrored = mirrored;

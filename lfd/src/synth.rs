@@ -84,6 +84,31 @@ impl Default for TrackerNoise {
     }
 }
 
+/// What real recordings do that a clean demonstrator does not (all off in [`Quirks::default`]; the
+/// real-recordings tests turn them on, see docs/real-recordings.md).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Quirks {
+    /// The right arm hangs at the side before the motion (and rises into it), swaying this far in
+    /// front of and behind the shoulders' plane, m (0: the hand rests in front of the belly).
+    pub hanging_sway_m: f64,
+    /// Probability that a frame has its left and right joints swapped (a tracker's limb swap).
+    pub swap_rate: f64,
+    /// Frames written when the tracker has a skeleton, of a 30 frame/s camera: 1 to 4 camera frames
+    /// apart (about 15 frame/s, as in the Kinect v1 recordings), instead of every camera frame.
+    pub uneven_15fps: bool,
+}
+
+impl Quirks {
+    /// All of them, at the sizes seen in the Kinect v1 recordings.
+    pub fn real() -> Self {
+        Self {
+            hanging_sway_m: 0.02,
+            swap_rate: 0.02,
+            uneven_15fps: true,
+        }
+    }
+}
+
 /// The rest pose every demonstration starts from (axes 1-3): upright, hand in front of the belly.
 pub const REST: [f64; 3] = [0.0, 0.0, -2.6];
 
@@ -213,6 +238,19 @@ pub fn demonstrate(
     noise: &TrackerNoise,
     seed: u64,
 ) -> (Demonstration, Vec<(f64, [f64; 3])>) {
+    demonstrate_with(robot, task, who, noise, &Quirks::default(), seed)
+}
+
+/// [`demonstrate`] with the failure modes of real recordings ([`Quirks`]). The returned path is the
+/// plan's, at the written frames' camera times; where the arm hangs it is not what Eq. 3-6 give.
+pub fn demonstrate_with(
+    robot: &RobotModel,
+    task: Task,
+    who: &Demonstrator,
+    noise: &TrackerNoise,
+    quirks: &Quirks,
+    seed: u64,
+) -> (Demonstration, Vec<(f64, [f64; 3])>) {
     let mut rng = StdRng::seed_from_u64(seed);
     let path = plan(robot, task, who, &mut rng);
     let sensor = SensorToRobot::default();
@@ -222,13 +260,48 @@ pub fn demonstrate(
         .unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("zero sd"));
     let timing =
         Normal::new(0.0, 0.002).unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("zero sd"));
+    // when the motion starts (the plan's first change) and how long the arm takes to rise into it
+    let onset = path
+        .iter()
+        .position(|(_, q)| (q[2] - REST[2]).abs() > 1e-9 || (q[0] - REST[0]).abs() > 1e-9)
+        .map_or(0.0, |i| path[i.saturating_sub(1)].0);
+    let rise = 0.5;
     let mut frames = Vec::with_capacity(path.len());
+    let mut planned = Vec::with_capacity(path.len());
     let mut last_t = f64::NEG_INFINITY;
-    for (t, q) in &path {
+    let mut i = 0;
+    while i < path.len() {
+        let (t, q) = path[i];
+        i += if quirks.uneven_15fps {
+            [1, 1, 2, 2, 2, 3, 3, 4][rng.random_range(0..8)]
+        } else {
+            1
+        };
         if rng.random::<f64>() < noise.drop_rate && !frames.is_empty() {
             continue;
         }
-        let b = body(*q, who);
+        let mut b = body(q, who);
+        if quirks.hanging_sway_m > 0.0 && t < onset + rise {
+            // the right arm hangs beside the hip, swaying across the shoulders' plane, then rises
+            let sway = quirks.hanging_sway_m * (std::f64::consts::TAU * 0.5 * t).sin();
+            let rs = b[joint::R_SHOULDER];
+            let hang = rs + Vector3::new(sway, -0.03, -0.34 * who.height);
+            let s = min_jerk(((t - onset) / rise).clamp(0.0, 1.0));
+            b[joint::R_HAND] = hang + (b[joint::R_HAND] - hang) * s;
+            b[joint::R_ELBOW] = rs + (b[joint::R_HAND] - rs) * 0.5;
+        }
+        if quirks.swap_rate > 0.0 && rng.random::<f64>() < quirks.swap_rate {
+            for (l, r) in [
+                (joint::L_SHOULDER, joint::R_SHOULDER),
+                (joint::L_ELBOW, joint::R_ELBOW),
+                (joint::L_HAND, joint::R_HAND),
+                (joint::L_HIP, joint::R_HIP),
+                (joint::L_KNEE, joint::R_KNEE),
+                (joint::L_FOOT, joint::R_FOOT),
+            ] {
+                b.swap(l, r);
+            }
+        }
         let joints = b.map(|p| {
             let mut s = sensor.rotation.transpose() * (p - sensor_pos) * 1000.0;
             for c in 0..3 {
@@ -244,11 +317,12 @@ pub fn demonstrate(
             }
             s
         });
-        let t = (t + timing.sample(&mut rng)).max(last_t + 0.005);
-        last_t = t;
-        frames.push(Frame { t, joints });
+        let t_obs = (t + timing.sample(&mut rng)).max(last_t + 0.005);
+        last_t = t_obs;
+        frames.push(Frame { t: t_obs, joints });
+        planned.push((t, q));
     }
-    (Demonstration { frames }, path)
+    (Demonstration { frames }, planned)
 }
 
 /// The demonstration set of an experiment: `per_demonstrator` demonstrations of `task` by each of the

@@ -561,7 +561,7 @@ pub fn check_cmd(a: CheckArgs) -> Result {
         .as_ref()
         .map(|d| outs.stage_files_in(d))
         .transpose()?;
-    println!("{}", report_header());
+    let mut rows = Vec::new();
     let mut suspect = 0;
     for f in &files {
         let (j, r) = retarget_file(f, &sensor, &robot, &a.tracker)?;
@@ -569,13 +569,17 @@ pub fn check_cmd(a: CheckArgs) -> Result {
             .file_stem()
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default();
-        println!("{}", report_line(&name, &r));
+        rows.push(report_line(&name, &r));
         suspect += usize::from(!r.verdict().is_empty());
         if let Some(d) = &dir {
             demonstration_figure(&j, &r, &name, &d.join(&name))?;
         }
     }
     outs.commit()?;
+    println!("{}", report_header());
+    for r in rows {
+        println!("{r}");
+    }
     println!("check: {} demonstrations, {suspect} suspect", files.len());
     if let Some(d) = &a.plot_dir {
         println!("figures: {}/*.png / .svg", d.display());

@@ -411,50 +411,51 @@ pub fn read(bytes: &[u8], path: &str, unit_mm: Option<f64>) -> Result<Recording,
     Ok(b.finish())
 }
 
+/// A small BVH file (16 joints, centimetres, the performer facing +z) whose right arm rises from
+/// hanging to pointing forward over `frames` frames at 30 frame/s: for tests and examples.
+pub fn example(frames: usize) -> String {
+    let mut s = String::from(
+        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 95 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n\
+         JOINT Spine\n {\n  OFFSET 0 20 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n\
+           JOINT Neck\n  {\n   OFFSET 0 30 0\n   CHANNELS 3 Zrotation Xrotation Yrotation\n\
+             JOINT Head\n   {\n    OFFSET 0 15 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n    End Site\n    {\n     OFFSET 0 10 0\n    }\n   }\n\
+             JOINT LeftArm\n   {\n    OFFSET 18 -3 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n\
+               JOINT LeftForeArm\n    {\n     OFFSET 0 -28 0\n     CHANNELS 3 Zrotation Xrotation Yrotation\n\
+                 JOINT LeftHand\n     {\n      OFFSET 0 -25 0\n      CHANNELS 3 Zrotation Xrotation Yrotation\n      End Site\n      {\n       OFFSET 0 -8 0\n      }\n     }\n    }\n   }\n\
+             JOINT RightArm\n   {\n    OFFSET -18 -3 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n\
+               JOINT RightForeArm\n    {\n     OFFSET 0 -28 0\n     CHANNELS 3 Zrotation Xrotation Yrotation\n\
+                 JOINT RightHand\n     {\n      OFFSET 0 -25 0\n      CHANNELS 3 Zrotation Xrotation Yrotation\n      End Site\n      {\n       OFFSET 0 -8 0\n      }\n     }\n    }\n   }\n  }\n }\n\
+         JOINT LeftUpLeg\n {\n  OFFSET 9 0 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n\
+           JOINT LeftLeg\n  {\n   OFFSET 0 -45 0\n   CHANNELS 3 Zrotation Xrotation Yrotation\n\
+             JOINT LeftFoot\n   {\n    OFFSET 0 -42 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n    End Site\n    {\n     OFFSET 0 -5 12\n    }\n   }\n  }\n }\n\
+         JOINT RightUpLeg\n {\n  OFFSET -9 0 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n\
+           JOINT RightLeg\n  {\n   OFFSET 0 -45 0\n   CHANNELS 3 Zrotation Xrotation Yrotation\n\
+             JOINT RightFoot\n   {\n    OFFSET 0 -42 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n    End Site\n    {\n     OFFSET 0 -5 12\n    }\n   }\n  }\n }\n}\n",
+    );
+    // Hips has 6 channels, the 15 other joints 3 each
+    s += &format!("MOTION\nFrames: {frames}\nFrame Time: 0.033333\n");
+    for f in 0..frames {
+        let lift = -90.0 * f as f64 / (frames.max(2) - 1) as f64; // right shoulder: arm forward
+        let mut v = vec![0.0; 6 + 15 * 3];
+        // RightArm is the 8th joint (Hips, Spine, Neck, Head, LeftArm, LeftForeArm, LeftHand, RightArm)
+        v[6 + 6 * 3 + 1] = lift; // its X rotation
+        s += &v
+            .iter()
+            .map(|x| format!("{x}"))
+            .collect::<Vec<_>>()
+            .join(" ");
+        s.push('\n');
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// A small BVH skeleton in centimetres, facing +z, right arm raised forward over the frames.
-    pub(crate) fn small_bvh(frames: usize) -> String {
-        let mut s = String::from(
-            "HIERARCHY\nROOT Hips\n{\n OFFSET 0 95 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n\
-             JOINT Spine\n {\n  OFFSET 0 20 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n\
-               JOINT Neck\n  {\n   OFFSET 0 30 0\n   CHANNELS 3 Zrotation Xrotation Yrotation\n\
-                 JOINT Head\n   {\n    OFFSET 0 15 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n    End Site\n    {\n     OFFSET 0 10 0\n    }\n   }\n\
-                 JOINT LeftArm\n   {\n    OFFSET 18 -3 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n\
-                   JOINT LeftForeArm\n    {\n     OFFSET 0 -28 0\n     CHANNELS 3 Zrotation Xrotation Yrotation\n\
-                     JOINT LeftHand\n     {\n      OFFSET 0 -25 0\n      CHANNELS 3 Zrotation Xrotation Yrotation\n      End Site\n      {\n       OFFSET 0 -8 0\n      }\n     }\n    }\n   }\n\
-                 JOINT RightArm\n   {\n    OFFSET -18 -3 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n\
-                   JOINT RightForeArm\n    {\n     OFFSET 0 -28 0\n     CHANNELS 3 Zrotation Xrotation Yrotation\n\
-                     JOINT RightHand\n     {\n      OFFSET 0 -25 0\n      CHANNELS 3 Zrotation Xrotation Yrotation\n      End Site\n      {\n       OFFSET 0 -8 0\n      }\n     }\n    }\n   }\n  }\n }\n\
-             JOINT LeftUpLeg\n {\n  OFFSET 9 0 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n\
-               JOINT LeftLeg\n  {\n   OFFSET 0 -45 0\n   CHANNELS 3 Zrotation Xrotation Yrotation\n\
-                 JOINT LeftFoot\n   {\n    OFFSET 0 -42 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n    End Site\n    {\n     OFFSET 0 -5 12\n    }\n   }\n  }\n }\n\
-             JOINT RightUpLeg\n {\n  OFFSET -9 0 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n\
-               JOINT RightLeg\n  {\n   OFFSET 0 -45 0\n   CHANNELS 3 Zrotation Xrotation Yrotation\n\
-                 JOINT RightFoot\n   {\n    OFFSET 0 -42 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n    End Site\n    {\n     OFFSET 0 -5 12\n    }\n   }\n  }\n }\n}\n",
-        );
-        // Hips has 6 channels, the 15 other joints 3 each
-        s += &format!("MOTION\nFrames: {frames}\nFrame Time: 0.033333\n");
-        for f in 0..frames {
-            let lift = -90.0 * f as f64 / (frames.max(2) - 1) as f64; // right shoulder: arm forward
-            let mut v = vec![0.0; 6 + 15 * 3];
-            // RightArm is the 8th joint (Hips, Spine, Neck, Head, LeftArm, LeftForeArm, LeftHand, RightArm)
-            v[6 + 6 * 3 + 1] = lift; // its X rotation
-            s += &v
-                .iter()
-                .map(|x| format!("{x}"))
-                .collect::<Vec<_>>()
-                .join(" ");
-            s.push('\n');
-        }
-        s
-    }
-
     #[test]
     fn when_a_bvh_is_read_expect_forward_kinematics_in_the_skeleton_frame() {
-        let text = small_bvh(31);
+        let text = example(31);
         let bvh = parse(&text, "s.bvh").expect("parse");
         assert_eq!(bvh.joints.len(), 16);
         assert_eq!(bvh.channels, 6 + 15 * 3);
@@ -487,7 +488,7 @@ mod tests {
 
     #[test]
     fn when_a_bvh_is_broken_expect_an_error_with_its_line() {
-        let text = small_bvh(3);
+        let text = example(3);
         let cut = &text[..text.len() - 20];
         let e = parse(cut, "s.bvh").expect_err("short").to_string();
         assert!(e.contains("frame 3 of 3"), "{e}");
