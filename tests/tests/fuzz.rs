@@ -1,5 +1,5 @@
 //! Seeded fuzzing of every decoder: CAN frames, candump lines and files, model files, skeleton and
-//! joint CSV, configuration. Each gets `SMART5_FUZZ_CASES` inputs (default 100,000; CI runs the
+//! joint CSV, tracker recordings (text layouts, BVH), action labels, tracker poses, configuration. Each gets `SMART5_FUZZ_CASES` inputs (default 100,000; CI runs the
 //! default) mutated from valid seeds with `SMART5_FUZZ_SEED` (default 1): bit flips, random bytes,
 //! interesting tokens ("nan", "1e308", "-0", separators, a BOM, non-UTF-8 bytes), deletions,
 //! duplications, truncations and splices. A decoder passes when no input panics, and when every input
@@ -438,6 +438,101 @@ fn joint_files() {
         true
     });
     often("joint CSV", n);
+}
+
+/// What an import accepted: a recording whose demonstrations are valid skeleton files that
+/// retarget to finite angles.
+fn imported_downstream(rec: &lfd::import::Recording) {
+    let robot = smart5_urdf::RobotModel::smart5();
+    let d = lfd::import::cut(rec, f64::NEG_INFINITY, f64::INFINITY);
+    assert!(d.frames.iter().all(|f| f.t.is_finite()));
+    if let Ok(d) = lfd::skeleton::Demonstration::parse(&d.to_csv(), "imported.csv") {
+        let opts = lfd::retarget::RetargetOptions {
+            allow_mirrored: true,
+        };
+        let sensor = lfd::skeleton::SensorToRobot::default();
+        let (j, _) = lfd::retarget::retarget_checked(&d, &sensor, &robot, opts).expect("allowed");
+        assert!(j.q.iter().flatten().all(|x| x.is_finite()));
+    }
+}
+
+#[test]
+fn tracker_recordings() {
+    use lfd::import::{Format, TimeBase};
+    let robot = smart5_urdf::RobotModel::smart5();
+    let (d, _) = lfd::synth::demonstrate(
+        &robot,
+        lfd::synth::Task::Push,
+        &lfd::synth::DEMONSTRATORS[2],
+        &lfd::synth::TrackerNoise::default(),
+        3,
+    );
+    let short = lfd::skeleton::Demonstration {
+        frames: d.frames.into_iter().take(6).collect(),
+    };
+    let formats = [
+        Format::KinectV1,
+        Format::KinectV2,
+        Format::Azure,
+        Format::OpenNi,
+    ];
+    let seeds: Vec<Vec<u8>> = formats
+        .iter()
+        .map(|f| lfd::import::write_text(&short, *f, TimeBase::Frames(30.0)).into_bytes())
+        .collect();
+    let n = fuzz("tracker text layouts", 9, &seeds, |b| {
+        let mut ok = false;
+        for f in formats {
+            if let Ok(rec) = lfd::import::read_text(b, "fuzz.txt", f, TimeBase::Frames(30.0)) {
+                imported_downstream(&rec);
+                ok = true;
+            }
+        }
+        ok
+    });
+    often("tracker text layouts", n);
+}
+
+#[test]
+fn bvh_files() {
+    let seeds = vec![lfd::import::bvh::example(4).into_bytes()];
+    let n = fuzz("BVH", 10, &seeds, |b| {
+        let Ok(rec) = lfd::import::bvh::read(b, "fuzz.bvh", None) else {
+            return false;
+        };
+        imported_downstream(&rec);
+        true
+    });
+    often("BVH", n);
+}
+
+#[test]
+fn action_labels_and_tracker_poses() {
+    let seeds = vec![
+        b"s01_e01\nwalk: 252 390\npush: 1686 1748\ncarry: NaN NaN\ns02_e01\npush: 40 90\n".to_vec(),
+        b"[tracker]\nposition_m = [2.6, 0.0, 0.9]\nyaw_deg = 180.0\ntilt_deg = 10.0\nroll_deg = 0.0\n".to_vec(),
+    ];
+    let n = fuzz("labels and tracker poses", 11, &seeds, |b| {
+        let Ok(text) = std::str::from_utf8(b) else {
+            return false;
+        };
+        let mut ok = false;
+        if let Ok(all) = lfd::import::labels::parse(text, "fuzz.txt") {
+            for s in &all {
+                for l in &s.labels {
+                    let _ = lfd::import::labels::problems(l, s, &all, |f| f / 30.0);
+                }
+            }
+            ok = true;
+        }
+        if let Ok(p) = lfd::tracker::TrackerPose::from_toml(text, "fuzz.toml") {
+            let s = lfd::skeleton::SensorToRobot::from(p);
+            assert!(s.rotation.iter().all(|x| x.is_finite()));
+            ok = true;
+        }
+        ok
+    });
+    often("labels and tracker poses", n);
 }
 
 #[test]

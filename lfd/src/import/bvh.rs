@@ -204,7 +204,7 @@ pub fn parse(text: &str, path: &str) -> Result<Bvh, ImportError> {
                             _ => None,
                         };
                         let lower = c.to_ascii_lowercase();
-                        let ch = match (axis(c), &lower[1.min(lower.len())..]) {
+                        let ch = match (axis(c), lower.get(1..).unwrap_or("")) {
                             (Some(a), "position") => Channel::Position(a),
                             (Some(a), "rotation") => Channel::Rotation(a),
                             _ => {
@@ -405,7 +405,26 @@ pub fn read(bytes: &[u8], path: &str, unit_mm: Option<f64>) -> Result<Recording,
     let mut b = Builder::new(TimeBase::Stamps(bvh.frame_time));
     for f in 0..bvh.frames() {
         let p = bvh.positions(f);
-        let joints = core::array::from_fn(|k| layout.to_skeleton(p[map[k]].into()));
+        let joints: [Vector3<f64>; 15] =
+            core::array::from_fn(|k| layout.to_skeleton(p[map[k]].into()));
+        if let Some(k) = joints
+            .iter()
+            .position(|q| !q.iter().all(|c| c.abs() <= crate::skeleton::MAX_COORD_MM))
+        {
+            return Err(ImportError {
+                path: path.to_string(),
+                line: 0,
+                column: 0,
+                message: format!(
+                    "frame {}: the {} is {:.0} mm from the origin, beyond {} m (units: --bvh-unit-mm {})",
+                    f + 1,
+                    crate::skeleton::JOINTS[k],
+                    joints[k].norm(),
+                    crate::skeleton::MAX_COORD_MM / 1000.0,
+                    layout.unit_mm
+                ),
+            });
+        }
         b.push(f as f64, Some(joints));
     }
     Ok(b.finish())

@@ -397,6 +397,19 @@ pub fn read_text(
             return Err(at(i + 1, 1, format!("more than {MAX_FRAMES} frames")));
         }
         let point = |j: usize| [v[1 + 3 * j], v[2 + 3 * j], v[3 + 3 * j]];
+        let limit = crate::skeleton::MAX_COORD_MM / layout.unit_mm;
+        if let Some(c) = v[1..].iter().position(|x| x.abs() > limit) {
+            return Err(at(
+                i + 1,
+                c + 2,
+                format!(
+                    "{} is beyond {} m from the sensor (units: {} mm each)",
+                    v[c + 1],
+                    crate::skeleton::MAX_COORD_MM / 1000.0,
+                    layout.unit_mm
+                ),
+            ));
+        }
         let tracked = index
             .iter()
             .flatten()
