@@ -289,15 +289,15 @@ pub fn import_cmd(a: ImportArgs) -> Result {
     let tmp = outs.stage_files_in(&a.out)?;
     let (mut written, mut skipped) = (0, 0);
     println!(
-        "{:<28} {:>6} {:>6} {:>6} {:>6} {:>6}  format",
-        "recording", "lines", "frames", "dup", "order", "lost"
+        "{:<28} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7}  format",
+        "recording", "lines", "frames", "dup", "order", "lost", "skipped"
     );
     let mut all_cuts = Vec::new();
     for f in &files {
         let (format, rec) = read(f, a.format.0, a.time_base, a.bvh_unit_mm)?;
         let s = &rec.stats;
         println!(
-            "{:<28} {:>6} {:>6} {:>6} {:>6} {:>6}  {}",
+            "{:<28} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7}  {}",
             f.file_name()
                 .map(|n| n.to_string_lossy().to_string())
                 .unwrap_or_default(),
@@ -306,6 +306,7 @@ pub fn import_cmd(a: ImportArgs) -> Result {
             s.duplicates,
             s.out_of_order,
             s.untracked,
+            s.missing,
             format.name()
         );
         for c in cuts(&a, f, &rec, label_seqs.as_deref(), a.time_base)? {

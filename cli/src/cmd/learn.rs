@@ -71,7 +71,7 @@ fn position(s: &str) -> std::result::Result<[f64; 3], String> {
 /// options over it.
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct TrackerArgs {
-    /// TOML file with a [tracker] table (position_m, yaw_deg, tilt_deg, roll_deg).
+    /// TOML file with a `[tracker]` table (position_m, yaw_deg, tilt_deg, roll_deg).
     #[arg(long)]
     tracker: Option<PathBuf>,
     /// Direction the tracker looks, degrees about Z from the robot's X [default 180: facing the person].
@@ -299,7 +299,7 @@ fn retarget_files(
 /// The report table's header.
 pub fn report_header() -> String {
     format!(
-        "{:<30} {:>6} {:>6} {:>5} {:>4} {:>14} {:>8} {:>8} {:>5} {:>5}  verdict",
+        "{:<30} {:>6} {:>6} {:>5} {:>4} {:>14} {:>8} {:>8} {:>14} {:>5} {:>5}  verdict",
         "demonstration",
         "frames",
         "s",
@@ -308,6 +308,7 @@ pub fn report_header() -> String {
         "clamped q1/2/3",
         "fast",
         "slowed",
+        "max step (deg)",
         "sing",
         "swap"
     )
@@ -318,7 +319,7 @@ pub fn report_line(name: &str, r: &Report) -> String {
     let three = |v: [usize; 3]| format!("{}/{}/{}", v[0], v[1], v[2]);
     let why = r.verdict();
     format!(
-        "{:<30} {:>6} {:>6.2} {:>5.1} {:>4} {:>14} {:>8} {:>8} {:>4.0}% {:>5}  {}",
+        "{:<30} {:>6} {:>6.2} {:>5.1} {:>4} {:>14} {:>8} {:>8} {:>14} {:>4.0}% {:>5}  {}",
         name,
         r.frames,
         r.duration_s,
@@ -327,6 +328,12 @@ pub fn report_line(name: &str, r: &Report) -> String {
         three(r.clamped),
         three(r.fast),
         three(r.limited),
+        format!(
+            "{:.0}/{:.0}/{:.0}",
+            r.max_step[0].to_degrees(),
+            r.max_step[1].to_degrees(),
+            r.max_step[2].to_degrees()
+        ),
         100.0 * r.singular_share,
         r.swapped,
         if why.is_empty() {
