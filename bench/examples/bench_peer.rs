@@ -2,8 +2,9 @@
 //!
 //! - `dataset OUT.csv`: 45 synthetic demonstrations (3 demonstrators x 15, reach right-bottom),
 //!   retargeted and resampled to 1750 points: 78750 rows of t,q1,q2,q3.
-//! - `em DATA.csv KMAX TOL MAX_ITER N_INIT`: EM for K = 1..KMAX; JSON with each K's seconds, mean
-//!   log-likelihood and BIC, and the chosen K.
+//! - `em DATA.csv KMAX TOL MAX_ITER N_INIT`: the EM sweep `train` runs for K = 1..KMAX (k-means++
+//!   starts and the warm start from K-1); JSON with each K's seconds, mean log-likelihood and BIC,
+//!   and the chosen K.
 //! - `gmr MODEL.json QUERIES N`: the model (weights, means, covariances), GMR at the queries N times
 //!   over in f64 (lfd) and f32 (firmware-core, K up to 12): JSON with ns per query and the means.
 
@@ -61,17 +62,19 @@ fn main() {
             let mut rows = Vec::new();
             let t_all = Instant::now();
             let mut best = (f64::INFINITY, 0);
-            for k in 1..=kmax {
-                let t = Instant::now();
-                let f = gmm::fit(&data, k, &cfg).expect("fit");
+            // the sweep train runs: each K from k-means++ and from the K-1 fit split
+            let mut t = Instant::now();
+            gmm::sweep(&data, 1..=kmax, &cfg, |k, f| {
                 let secs = t.elapsed().as_secs_f64();
-                let ll = *f.history.last().expect("history");
+                let ll = f.mean_ll();
                 let b = gmm::bic(ll, data.n(), k, 4);
                 if b < best.0 {
                     best = (b, k);
                 }
                 rows.push(json!({"k": k, "seconds": secs, "mean_ll": ll, "bic": b, "iterations": f.history.len()}));
-            }
+                t = Instant::now();
+            })
+            .expect("sweep");
             println!(
                 "{}",
                 json!({"total_seconds": t_all.elapsed().as_secs_f64(), "chosen_k": best.1, "rows": rows, "threads": rayon::current_num_threads()})

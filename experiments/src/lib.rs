@@ -181,7 +181,7 @@ fn learn(
     demos: &[JointTrajectory],
     cfg: &TrainConfig,
 ) -> Result<(Vec<u8>, f32, usize), ExperimentError> {
-    let t = train(demos, cfg, |_| {})?;
+    let t = train(demos, cfg, || {})?;
     let bytes = lfd::gmr::export(&t.fit.gmm, t.span.0, t.span.1)?;
     Ok((bytes, (t.span.1 - t.span.0) as f32, t.fit.gmm.weights.len()))
 }

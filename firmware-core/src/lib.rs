@@ -37,8 +37,9 @@ pub const DEFAULT_PERIOD_US: u32 = 1000;
 pub const DEFAULT_DT: f32 = DEFAULT_PERIOD_US as f32 / 1e6;
 
 /// Most GMM components the controller holds: its model's `K` is read at run time, up to this.
-/// Worst-case evaluation time and the controller's memory are those of this capacity.
-pub const MAX_COMPONENTS: usize = 12;
+/// Worst-case evaluation time and the controller's memory are those of this capacity. Defined in
+/// the model format crate, so that training (`lfd`) sweeps up to it without depending on the core.
+pub const MAX_COMPONENTS: usize = smart5_model::CONTROLLER_COMPONENTS;
 
 /// The GMR the controller runs: time in, `O` axes out, up to [`MAX_COMPONENTS`] components.
 pub type ControllerGmr<const O: usize> = Gmr<MAX_COMPONENTS, 1, O>;

@@ -1,8 +1,10 @@
 //! Gaussian mixture models with full covariances, fitted by EM; K chosen by BIC (the seed's Eq. 8).
 //!
-//! - Initialisation: k-means++ (each next centre drawn with probability proportional to the squared
-//!   distance to the nearest centre already chosen), 10 Lloyd iterations, then one M-step from the
-//!   hard assignment. `n_init` restarts; the best final log-likelihood wins.
+//! - Initialisation: greedy k-means++ (scikit-learn's: the best of `2 + ln k` candidates, each
+//!   drawn with probability proportional to the squared distance to the nearest centre already
+//!   chosen), Lloyd iterations until no label changes, then one M-step from the hard assignment. `n_init` restarts; the best final log-likelihood wins. In a sweep over K
+//!   ([`sweep`]) each K also starts from the K-1 fit with its worst component split
+//!   ([`split_candidates`]), so the likelihood does not fall as K grows.
 //! - E-step in log space: `log r_nk = log pi_k + log N(x_n; mu_k, Sigma_k) - logsumexp_j(...)`, with
 //!   Cholesky factors, never forming an inverse. Parallel over blocks of samples (rayon), summing the
 //!   sufficient statistics as it goes.
@@ -121,51 +123,82 @@ impl Data {
     }
 }
 
-/// Per-component quantities for the E-step.
+/// Per-component quantities for the E-step, flat: the inverse Cholesky factor (lower triangle,
+/// row-major `d x d`), the mean, and `log pi_k - (d log 2pi + log det Sigma_k) / 2`.
 struct Prepared {
-    log_w: Vec<f64>,
-    log_norm: Vec<f64>,
-    means: Vec<DVector<f64>>,
-    chol_l: Vec<DMatrix<f64>>,
+    d: usize,
+    k: usize,
+    offset: Vec<f64>,
+    means: Vec<f64>,
+    inv_l: Vec<f64>,
 }
 
 fn prepare(g: &Gmm) -> Result<Prepared, GmmError> {
     let d = g.means.first().map_or(0, |m| m.len());
+    let k = g.weights.len();
     let mut p = Prepared {
-        log_w: Vec::new(),
-        log_norm: Vec::new(),
-        means: g.means.clone(),
-        chol_l: Vec::new(),
+        d,
+        k,
+        offset: Vec::with_capacity(k),
+        means: g.means.iter().flat_map(|m| m.iter().copied()).collect(),
+        inv_l: vec![0.0; k * d * d],
     };
-    for (k, c) in g.covs.iter().enumerate() {
-        let ch = c.clone().cholesky().ok_or(GmmError::Degenerate(k))?;
+    for (c, cov) in g.covs.iter().enumerate() {
+        let ch = cov.clone().cholesky().ok_or(GmmError::Degenerate(c))?;
         let l = ch.l();
         let log_det: f64 = (0..d).map(|i| 2.0 * l[(i, i)].ln()).sum();
-        p.log_norm.push(-0.5 * (d as f64 * LN_2PI + log_det));
-        p.chol_l.push(l);
-        p.log_w.push(g.weights[k].ln());
+        // L^-1 by forward substitution on the identity's columns
+        let inv = &mut p.inv_l[c * d * d..(c + 1) * d * d];
+        for col in 0..d {
+            for i in col..d {
+                let mut s = if i == col { 1.0 } else { 0.0 };
+                for j in col..i {
+                    s -= l[(i, j)] * inv[j * d + col];
+                }
+                inv[i * d + col] = s / l[(i, i)];
+            }
+        }
+        p.offset
+            .push(g.weights[c].ln() - 0.5 * (d as f64 * LN_2PI + log_det));
     }
     Ok(p)
 }
 
-/// log N(x; mu_k, Sigma_k) + log pi_k for every k, into `out`.
-fn log_joint(p: &Prepared, x: &[f64], out: &mut [f64], z: &mut [f64]) {
-    let d = x.len();
-    for k in 0..p.means.len() {
-        let l = &p.chol_l[k];
-        let m = &p.means[k];
-        // forward substitution L z = x - mu
-        let mut maha = 0.0;
-        for i in 0..d {
-            let mut s = x[i] - m[i];
-            for j in 0..i {
-                s -= l[(i, j)] * z[j];
-            }
-            z[i] = s / l[(i, i)];
-            maha += z[i] * z[i];
+/// log N(x; mu_k, Sigma_k) + log pi_k for every k, into `out` (`diff`: scratch of length d).
+fn log_joint(p: &Prepared, x: &[f64], out: &mut [f64], diff: &mut [f64]) {
+    match p.d {
+        4 => log_joint_d::<4>(p, x, out, diff),
+        3 => log_joint_d::<3>(p, x, out, diff),
+        2 => log_joint_d::<2>(p, x, out, diff),
+        _ => log_joint_d::<0>(p, x, out, diff),
+    };
+}
+
+/// [`log_joint`] for `D` dimensions known at compile time (0: `p.d`, at run time), so that the
+/// loops over D unroll for the product's D = 4. Returns the largest value.
+#[inline(always)]
+fn log_joint_d<const D: usize>(p: &Prepared, x: &[f64], out: &mut [f64], diff: &mut [f64]) -> f64 {
+    let d = if D > 0 { D } else { p.d };
+    let (x, diff) = (&x[..d], &mut diff[..d]);
+    let mut max = f64::NEG_INFINITY;
+    for (((o, m), inv), off) in out
+        .iter_mut()
+        .zip(p.means.chunks_exact(d))
+        .zip(p.inv_l.chunks_exact(d * d))
+        .zip(&p.offset)
+    {
+        for ((df, xi), mi) in diff.iter_mut().zip(x).zip(m) {
+            *df = xi - mi;
         }
-        out[k] = p.log_w[k] + p.log_norm[k] - 0.5 * maha;
+        let mut maha = 0.0;
+        for (i, row) in inv.chunks_exact(d).enumerate() {
+            let z: f64 = row[..=i].iter().zip(&diff[..=i]).map(|(a, b)| a * b).sum();
+            maha += z * z;
+        }
+        *o = off - 0.5 * maha;
+        max = max.max(*o);
     }
+    max
 }
 
 fn logsumexp(v: &[f64]) -> f64 {
@@ -176,33 +209,103 @@ fn logsumexp(v: &[f64]) -> f64 {
     m + v.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
 }
 
-/// Sufficient statistics of one E-step.
+/// Sufficient statistics of one E-step, flat: per component its weight sum, `sum r x` (d) and
+/// `sum r x x^T` (d x d, lower triangle).
 #[derive(Clone)]
 struct Stats {
+    d: usize,
     ll: f64,
     nk: Vec<f64>,
-    sx: Vec<DVector<f64>>,
-    sxx: Vec<DMatrix<f64>>,
+    sx: Vec<f64>,
+    sxx: Vec<f64>,
 }
 
 impl Stats {
     fn zero(k: usize, d: usize) -> Self {
         Self {
+            d,
             ll: 0.0,
             nk: vec![0.0; k],
-            sx: vec![DVector::zeros(d); k],
-            sxx: vec![DMatrix::zeros(d, d); k],
+            sx: vec![0.0; k * d],
+            sxx: vec![0.0; k * d * d],
         }
     }
     fn add(mut self, o: &Stats) -> Self {
         self.ll += o.ll;
-        for k in 0..self.nk.len() {
-            self.nk[k] += o.nk[k];
-            self.sx[k] += &o.sx[k];
-            self.sxx[k] += &o.sxx[k];
-        }
+        let sum = |a: &mut [f64], b: &[f64]| a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+        sum(&mut self.nk, &o.nk);
+        sum(&mut self.sx, &o.sx);
+        sum(&mut self.sxx, &o.sxx);
         self
     }
+    /// Add sample `x` to component `c` with weight `r`.
+    fn push(&mut self, c: usize, r: f64, x: &[f64]) {
+        match self.d {
+            4 => self.push_d::<4>(c, r, x),
+            3 => self.push_d::<3>(c, r, x),
+            2 => self.push_d::<2>(c, r, x),
+            _ => self.push_d::<0>(c, r, x),
+        }
+    }
+
+    /// [`Stats::push`] for `D` known at compile time (0: at run time).
+    #[inline(always)]
+    fn push_d<const D: usize>(&mut self, c: usize, r: f64, x: &[f64]) {
+        let d = if D > 0 { D } else { self.d };
+        let x = &x[..d];
+        self.nk[c] += r;
+        let sx = &mut self.sx[c * d..(c + 1) * d];
+        let sxx = &mut self.sxx[c * d * d..(c + 1) * d * d];
+        for a in 0..d {
+            let rx = r * x[a];
+            sx[a] += rx;
+            for (b, xb) in x.iter().enumerate().take(a + 1) {
+                sxx[a * d + b] += rx * xb;
+            }
+        }
+    }
+}
+
+/// One block of the E-step for `D` dimensions known at compile time (0: at run time): the
+/// per-component slices are walked with `chunks_exact`, so the loops over D unroll without bounds
+/// checks for the product's D = 4.
+fn block_stats<const D: usize>(p: &Prepared, data: &Data, rows: std::ops::Range<usize>) -> Stats {
+    let (k, d) = (p.k, if D > 0 { D } else { data.d });
+    let mut s = Stats::zero(k, d);
+    let mut lj = vec![0.0; k];
+    let mut diff = vec![0.0; d];
+    for x in data.x[rows.start * d..rows.end * d].chunks_exact(d) {
+        let m = log_joint_d::<D>(p, x, &mut lj, &mut diff);
+        // one exp per component: the responsibilities are exp(lj - max) / their sum
+        let mut sum = 0.0;
+        for v in lj.iter_mut() {
+            *v = (*v - m).exp();
+            sum += *v;
+        }
+        s.ll += m + sum.ln();
+        let inv = 1.0 / sum;
+        for (((e, nk), sx), sxx) in lj
+            .iter()
+            .zip(s.nk.iter_mut())
+            .zip(s.sx.chunks_exact_mut(d))
+            .zip(s.sxx.chunks_exact_mut(d * d))
+        {
+            let r = e * inv;
+            if r == 0.0 {
+                continue;
+            }
+            *nk += r;
+            for a in 0..d {
+                let rx = r * x[a];
+                sx[a] += rx;
+                let row = &mut sxx[a * d..a * d + a + 1];
+                for (v, xb) in row.iter_mut().zip(x) {
+                    *v += rx * xb;
+                }
+            }
+        }
+    }
+    s
 }
 
 /// The E-step: mean log-likelihood and the statistics for the M-step. Blocks in parallel, summed in
@@ -213,29 +316,13 @@ fn e_step(g: &Gmm, data: &Data) -> Result<Stats, GmmError> {
     let blocks: Vec<Stats> = (0..data.n().div_ceil(BLOCK))
         .into_par_iter()
         .map(|b| {
-            let mut s = Stats::zero(k, d);
-            let mut lj = vec![0.0; k];
-            let mut z = vec![0.0; d];
-            for i in b * BLOCK..((b + 1) * BLOCK).min(data.n()) {
-                let x = data.row(i);
-                log_joint(&p, x, &mut lj, &mut z);
-                let lse = logsumexp(&lj);
-                s.ll += lse;
-                for c in 0..k {
-                    let r = (lj[c] - lse).exp();
-                    if r == 0.0 {
-                        continue;
-                    }
-                    s.nk[c] += r;
-                    for a in 0..d {
-                        s.sx[c][a] += r * x[a];
-                        for bb in 0..=a {
-                            s.sxx[c][(a, bb)] += r * x[a] * x[bb];
-                        }
-                    }
-                }
+            let rows = b * BLOCK..((b + 1) * BLOCK).min(data.n());
+            match d {
+                4 => block_stats::<4>(&p, data, rows),
+                3 => block_stats::<3>(&p, data, rows),
+                2 => block_stats::<2>(&p, data, rows),
+                _ => block_stats::<0>(&p, data, rows),
             }
-            s
         })
         .collect();
     let mut total = blocks.iter().fold(Stats::zero(k, d), |a, b| a.add(b));
@@ -245,7 +332,7 @@ fn e_step(g: &Gmm, data: &Data) -> Result<Stats, GmmError> {
 
 fn m_step(s: &Stats, n: usize, reg: f64) -> Gmm {
     let k = s.nk.len();
-    let d = s.sx.first().map_or(0, |v| v.len());
+    let d = s.d;
     let mut g = Gmm {
         weights: Vec::with_capacity(k),
         means: Vec::with_capacity(k),
@@ -253,11 +340,11 @@ fn m_step(s: &Stats, n: usize, reg: f64) -> Gmm {
     };
     for c in 0..k {
         let nk = s.nk[c].max(10.0 * f64::EPSILON);
-        let mu = &s.sx[c] / nk;
+        let mu = DVector::from_fn(d, |a, _| s.sx[c * d + a] / nk);
         let mut cov = DMatrix::zeros(d, d);
         for a in 0..d {
             for b in 0..=a {
-                let v = s.sxx[c][(a, b)] / nk - mu[a] * mu[b];
+                let v = s.sxx[c * d * d + a * d + b] / nk - mu[a] * mu[b];
                 cov[(a, b)] = v;
                 cov[(b, a)] = v;
             }
@@ -272,82 +359,174 @@ fn m_step(s: &Stats, n: usize, reg: f64) -> Gmm {
     g
 }
 
-/// k-means++ seeding and Lloyd iterations, then the hard-assignment M-step.
+/// The most Lloyd iterations of the initialisation; it stops earlier when no label changes.
+const LLOYD_MAX: usize = 50;
+
+/// Squared distance.
+fn dist2(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// Greedy k-means++ seeding (scikit-learn's): each next centre is the best, by the potential it
+/// leaves, of `2 + ln k` candidates drawn with probability proportional to the squared distance to
+/// the nearest centre already chosen. Then Lloyd iterations (until no label changes, at most
+/// [`LLOYD_MAX`]), then the hard-assignment M-step.
 fn init(data: &Data, k: usize, reg: f64, rng: &mut StdRng) -> Gmm {
     let (n, d) = (data.n(), data.d);
-    let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
-    let mut centres: Vec<Vec<f64>> = vec![data.row(rng.random_range(0..n)).to_vec()];
-    let mut near: Vec<f64> = (0..n).map(|i| dist2(data.row(i), &centres[0])).collect();
-    while centres.len() < k {
+    let trials = 2 + (k as f64).ln() as usize;
+    let mut centres: Vec<f64> = data.row(rng.random_range(0..n)).to_vec();
+    let mut near: Vec<f64> = (0..n).map(|i| dist2(data.row(i), &centres[..d])).collect();
+    let mut cand_near = vec![0.0; n];
+    let mut best_near = vec![0.0; n];
+    while centres.len() < k * d {
         let total: f64 = near.iter().sum();
-        let mut pick = rng.random::<f64>() * total;
-        let mut idx = n - 1;
-        for (i, w) in near.iter().enumerate() {
-            if pick < *w {
-                idx = i;
-                break;
+        let mut best: Option<(f64, usize)> = None;
+        for _ in 0..trials {
+            let mut pick = rng.random::<f64>() * total;
+            let mut idx = n - 1;
+            for (i, w) in near.iter().enumerate() {
+                if pick < *w {
+                    idx = i;
+                    break;
+                }
+                pick -= w;
             }
-            pick -= w;
+            let c = data.row(idx);
+            let mut pot = 0.0;
+            for i in 0..n {
+                let v = near[i].min(dist2(data.row(i), c));
+                cand_near[i] = v;
+                pot += v;
+            }
+            if best.is_none_or(|(p, _)| pot < p) {
+                best = Some((pot, idx));
+                std::mem::swap(&mut best_near, &mut cand_near);
+            }
         }
-        let c = data.row(idx).to_vec();
-        for i in 0..n {
-            near[i] = near[i].min(dist2(data.row(i), &c));
-        }
-        centres.push(c);
+        let idx = best.map_or(0, |b| b.1);
+        centres.extend_from_slice(data.row(idx));
+        std::mem::swap(&mut near, &mut best_near);
     }
-    let mut label = vec![0usize; n];
-    for _ in 0..10 {
-        for i in 0..n {
-            let x = data.row(i);
-            label[i] = (0..k)
-                .min_by(|&a, &b| dist2(x, &centres[a]).total_cmp(&dist2(x, &centres[b])))
-                .unwrap_or(0);
+    let mut label = vec![usize::MAX; n];
+    let mut sums = vec![0.0; k * d];
+    let mut counts = vec![0usize; k];
+    for _ in 0..LLOYD_MAX {
+        let changed = label
+            .par_chunks_mut(BLOCK)
+            .zip(data.x.par_chunks(BLOCK * d))
+            .map(|(labels, xs)| {
+                let mut changed = false;
+                for (l, x) in labels.iter_mut().zip(xs.chunks_exact(d)) {
+                    let mut best = (f64::INFINITY, 0);
+                    for (c, centre) in centres.chunks_exact(d).enumerate() {
+                        let v = dist2(x, centre);
+                        if v < best.0 {
+                            best = (v, c);
+                        }
+                    }
+                    changed |= best.1 != *l;
+                    *l = best.1;
+                }
+                changed
+            })
+            .reduce(|| false, |a, b| a | b);
+        if !changed {
+            break;
         }
-        let mut sums = vec![vec![0.0; d]; k];
-        let mut counts = vec![0usize; k];
-        for i in 0..n {
-            counts[label[i]] += 1;
-            for a in 0..d {
-                sums[label[i]][a] += data.row(i)[a];
+        sums.iter_mut().for_each(|v| *v = 0.0);
+        counts.iter_mut().for_each(|v| *v = 0);
+        for (i, &l) in label.iter().enumerate() {
+            counts[l] += 1;
+            for (s, x) in sums[l * d..(l + 1) * d].iter_mut().zip(data.row(i)) {
+                *s += x;
             }
         }
         for c in 0..k {
             if counts[c] > 0 {
-                centres[c] = sums[c].iter().map(|s| s / counts[c] as f64).collect();
+                for a in 0..d {
+                    centres[c * d + a] = sums[c * d + a] / counts[c] as f64;
+                }
             }
         }
     }
     let mut s = Stats::zero(k, d);
     for i in 0..n {
-        let (c, x) = (label[i], data.row(i));
-        s.nk[c] += 1.0;
-        for a in 0..d {
-            s.sx[c][a] += x[a];
-            for b in 0..=a {
-                s.sxx[c][(a, b)] += x[a] * x[b];
-            }
-        }
+        s.push(label[i], 1.0, data.row(i));
     }
     // an empty cluster gets the data's overall moments, so its covariance stays SPD
-    let all = s.clone();
-    let all_sum = (0..k).fold(Stats::zero(1, d), |mut t, c| {
-        t.nk[0] += all.nk[c];
-        t.sx[0] += &all.sx[c];
-        t.sxx[0] += &all.sxx[c];
-        t
-    });
+    let mut all = Stats::zero(1, d);
+    for c in 0..k {
+        all.nk[0] += s.nk[c];
+        for a in 0..d {
+            all.sx[a] += s.sx[c * d + a];
+        }
+        for a in 0..d * d {
+            all.sxx[a] += s.sxx[c * d * d + a];
+        }
+    }
     for c in 0..k {
         if s.nk[c] < 2.0 {
             s.nk[c] = 1.0;
-            s.sx[c] = &all_sum.sx[0] / all_sum.nk[0];
-            s.sxx[c] = &all_sum.sxx[0] / all_sum.nk[0];
+            for a in 0..d {
+                s.sx[c * d + a] = all.sx[a] / all.nk[0];
+            }
+            for a in 0..d * d {
+                s.sxx[c * d * d + a] = all.sxx[a] / all.nk[0];
+            }
         }
     }
     m_step(&s, n, reg)
 }
 
-/// Fit a K-component mixture by EM.
+/// EM from `g` until convergence or `cfg.max_iter`.
+fn run_em(mut g: Gmm, data: &Data, cfg: &EmConfig) -> Result<Fit, GmmError> {
+    let n = data.n();
+    let mut history = Vec::new();
+    let mut converged = false;
+    for _ in 0..cfg.max_iter {
+        let s = e_step(&g, data)?;
+        let prev = history.last().copied();
+        history.push(s.ll);
+        if prev.is_some_and(|p: f64| (s.ll - p).abs() < cfg.tol) {
+            converged = true;
+            break;
+        }
+        g = m_step(&s, n, cfg.reg_covar);
+    }
+    Ok(Fit {
+        gmm: g,
+        history,
+        converged,
+    })
+}
+
+impl Fit {
+    /// The final mean log-likelihood.
+    pub fn mean_ll(&self) -> f64 {
+        self.history.last().copied().unwrap_or(f64::NEG_INFINITY)
+    }
+}
+
+fn better(a: Fit, b: Option<Fit>) -> Option<Fit> {
+    match b {
+        Some(b) if b.mean_ll() >= a.mean_ll() => Some(b),
+        _ => Some(a),
+    }
+}
+
+/// Fit a K-component mixture by EM from `cfg.n_init` k-means++ starts; the best wins.
 pub fn fit(data: &Data, k: usize, cfg: &EmConfig) -> Result<Fit, GmmError> {
+    fit_from(data, k, cfg, None)
+}
+
+/// [`fit`], with more starts: `warm` (a K-1 fit) with each of its worst components split in two
+/// ([`split_candidates`]); each split runs [`SPLIT_PROBE_ITERATIONS`], the best goes on.
+pub fn fit_from(
+    data: &Data,
+    k: usize,
+    cfg: &EmConfig,
+    warm: Option<&Gmm>,
+) -> Result<Fit, GmmError> {
     let n = data.n();
     if n < k.max(1) || k == 0 {
         return Err(GmmError::TooFewSamples { n, k });
@@ -356,36 +535,130 @@ pub fn fit(data: &Data, k: usize, cfg: &EmConfig) -> Result<Fit, GmmError> {
     for r in 0..cfg.n_init.max(1) {
         let mut rng =
             StdRng::seed_from_u64(cfg.seed.wrapping_mul(0x9E37_79B9).wrapping_add(r as u64));
-        let mut g = init(data, k, cfg.reg_covar, &mut rng);
-        let mut history = Vec::new();
-        let mut converged = false;
-        for _ in 0..cfg.max_iter {
-            let s = e_step(&g, data)?;
-            let prev = history.last().copied();
-            history.push(s.ll);
-            if prev.is_some_and(|p: f64| (s.ll - p).abs() < cfg.tol) {
-                converged = true;
-                break;
+        let g = init(data, k, cfg.reg_covar, &mut rng);
+        best = better(run_em(g, data, cfg)?, best);
+    }
+    if let Some(w) = warm.filter(|w| w.weights.len() + 1 == k) {
+        // each candidate split runs a few EM iterations; the most promising runs on to convergence
+        let probe = EmConfig {
+            max_iter: SPLIT_PROBE_ITERATIONS,
+            ..*cfg
+        };
+        let mut lead: Option<Fit> = None;
+        for g in split_candidates(w, data, SPLIT_CANDIDATES) {
+            // a split that loses positive definiteness is simply not a candidate
+            if let Ok(f) = run_em(g, data, &probe) {
+                lead = better(f, lead);
             }
-            g = m_step(&s, n, cfg.reg_covar);
         }
-        let fit = Fit {
-            gmm: g,
-            history,
-            converged,
-        };
-        let better = match &best {
-            None => true,
-            Some(b) => {
-                fit.history.last().copied().unwrap_or(f64::NEG_INFINITY)
-                    > b.history.last().copied().unwrap_or(f64::NEG_INFINITY)
+        if let Some(l) = lead {
+            let rest = EmConfig {
+                max_iter: cfg.max_iter.saturating_sub(l.history.len()).max(1),
+                ..*cfg
+            };
+            if let Ok(mut f) = run_em(l.gmm, data, &rest) {
+                let mut h = l.history;
+                h.append(&mut f.history);
+                f.history = h;
+                best = better(f, best);
             }
-        };
-        if better {
-            best = Some(fit);
         }
     }
-    best.ok_or(GmmError::TooFewSamples { n, k })
+    let best = best.ok_or(GmmError::TooFewSamples { n, k })?;
+    polish(best, data, cfg)
+}
+
+/// Most EM iterations [`polish`] adds.
+pub const POLISH_ITERATIONS: usize = 10;
+
+/// The winning start, run on until its mean log-likelihood changes by less than `tol / 10` per
+/// iteration, for at most [`POLISH_ITERATIONS`] more (the starts were compared at `tol`).
+fn polish(f: Fit, data: &Data, cfg: &EmConfig) -> Result<Fit, GmmError> {
+    if !f.converged {
+        return Ok(f);
+    }
+    let tight = EmConfig {
+        tol: cfg.tol / 10.0,
+        max_iter: POLISH_ITERATIONS,
+        ..*cfg
+    };
+    let mut more = run_em(f.gmm.clone(), data, &tight)?;
+    if more.mean_ll() < f.mean_ll() {
+        return Ok(f);
+    }
+    let mut h = f.history;
+    h.append(&mut more.history);
+    more.history = h;
+    Ok(more)
+}
+
+/// Split candidates tried per K in a sweep ([`split_candidates`]).
+pub const SPLIT_CANDIDATES: usize = 2;
+/// EM iterations each split candidate runs before the best goes on.
+pub const SPLIT_PROBE_ITERATIONS: usize = 3;
+
+/// `g` with one more component, for each of the `m` components that explain the data worst (the
+/// largest shares of the negative log-likelihood, `sum_n r_nk (-log p(x_n))`), worst first: that
+/// component split in two along its principal axis. The halves sit at `mu +- sqrt(lambda)/2 e`
+/// with half the weight each and covariance `Sigma - lambda/4 e e^T`, so the pair has the
+/// parent's mean and covariance.
+pub fn split_candidates(g: &Gmm, data: &Data, m: usize) -> Vec<Gmm> {
+    let Ok(p) = prepare(g) else {
+        return Vec::new();
+    };
+    let (k, d) = (g.weights.len(), data.d);
+    let mut bad = vec![0.0; k];
+    let mut lj = vec![0.0; k];
+    let mut diff = vec![0.0; d];
+    for i in 0..data.n() {
+        log_joint(&p, data.row(i), &mut lj, &mut diff);
+        let lse = logsumexp(&lj);
+        for c in 0..k {
+            bad[c] += (lj[c] - lse).exp() * (-lse);
+        }
+    }
+    let mut order: Vec<usize> = (0..k).collect();
+    order.sort_by(|&a, &b| bad[b].total_cmp(&bad[a]));
+    order
+        .into_iter()
+        .take(m)
+        .filter_map(|worst| {
+            let eig = g.covs[worst].clone().symmetric_eigen();
+            let (i, &lambda) = eig
+                .eigenvalues
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))?;
+            let e = eig.eigenvectors.column(i).into_owned();
+            let delta = 0.5 * lambda.max(0.0).sqrt();
+            let cov = &g.covs[worst] - (&e * e.transpose()) * (delta * delta);
+            let mut out = g.clone();
+            out.weights[worst] /= 2.0;
+            out.weights.push(out.weights[worst]);
+            out.means[worst] = &g.means[worst] + &e * delta;
+            out.means.push(&g.means[worst] - &e * delta);
+            out.covs[worst] = cov.clone();
+            out.covs.push(cov);
+            Some(out)
+        })
+        .collect()
+}
+
+/// Fit every K in `ks` in turn, each from `cfg.n_init` k-means++ starts and a warm start from the
+/// previous K's fit with its worst components split ([`fit_from`]). `progress` sees each fit.
+pub fn sweep(
+    data: &Data,
+    ks: std::ops::RangeInclusive<usize>,
+    cfg: &EmConfig,
+    mut progress: impl FnMut(usize, &Fit),
+) -> Result<Vec<Fit>, GmmError> {
+    let mut out: Vec<Fit> = Vec::new();
+    for k in ks {
+        let f = fit_from(data, k, cfg, out.last().map(|f| &f.gmm))?;
+        progress(k, &f);
+        out.push(f);
+    }
+    Ok(out)
 }
 
 /// One row of the BIC table.
@@ -403,33 +676,39 @@ pub struct BicRow {
     pub iterations: usize,
 }
 
-/// Fit K = `ks` and pick the lowest BIC. `progress` is called after each K.
+/// Fit K = `ks` ([`sweep`]) and pick the lowest BIC on `n_eff` samples (the data's row count in the
+/// seed's Eq. 8; see [`crate::train`] for the effective count). `progress` is called after each K.
 pub fn select_by_bic(
     data: &Data,
     ks: std::ops::RangeInclusive<usize>,
     cfg: &EmConfig,
     mut progress: impl FnMut(&BicRow),
 ) -> Result<(Fit, Vec<BicRow>), GmmError> {
-    let mut table = Vec::new();
-    let mut best: Option<(f64, Fit)> = None;
-    for k in ks {
-        let f = fit(data, k, cfg)?;
-        let ll = f.history.last().copied().unwrap_or(f64::NEG_INFINITY);
-        let row = BicRow {
-            k,
-            mean_ll: ll,
-            params: free_parameters(k, data.d),
-            bic: bic(ll, data.n(), k, data.d),
-            iterations: f.history.len(),
-        };
-        progress(&row);
-        if best.as_ref().is_none_or(|(b, _)| row.bic < *b) {
-            best = Some((row.bic, f));
-        }
-        table.push(row);
+    let n = data.n();
+    let k0 = *ks.start();
+    let fits = sweep(data, ks, cfg, |k, f| {
+        progress(&bic_row(k, f, n, data.d));
+    })?;
+    let table: Vec<BicRow> = fits
+        .iter()
+        .enumerate()
+        .map(|(i, f)| bic_row(k0 + i, f, n, data.d))
+        .collect();
+    let best = (0..fits.len())
+        .min_by(|&a, &b| table[a].bic.total_cmp(&table[b].bic))
+        .ok_or(GmmError::TooFewSamples { n, k: 0 })?;
+    Ok((fits[best].clone(), table))
+}
+
+/// A BIC row for the K-component fit `f` on `n` samples.
+pub fn bic_row(k: usize, f: &Fit, n: usize, d: usize) -> BicRow {
+    BicRow {
+        k,
+        mean_ll: f.mean_ll(),
+        params: free_parameters(k, d),
+        bic: bic(f.mean_ll(), n, k, d),
+        iterations: f.history.len(),
     }
-    best.map(|(_, f)| (f, table))
-        .ok_or(GmmError::TooFewSamples { n: data.n(), k: 0 })
 }
 
 /// The mean log-likelihood of `data` under `g`.
@@ -512,6 +791,47 @@ mod tests {
         }
         for w in &f.gmm.weights {
             assert!((w - 1.0 / 3.0).abs() < 0.02);
+        }
+    }
+
+    #[test]
+    fn when_a_component_is_split_expect_the_pair_to_keep_its_mean_and_covariance() {
+        let (data, _) = mixture(3000, 4);
+        let g = fit(&data, 2, &EmConfig::default()).expect("fit").gmm;
+        let splits = split_candidates(&g, &data, 2);
+        assert_eq!(splits.len(), 2);
+        for s in &splits {
+            assert_eq!(s.weights.len(), 3);
+            assert!((s.weights.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+            // the split component and the new last one, combined, are the parent
+            let c = (0..2)
+                .find(|&c| (s.weights[c] - g.weights[c]).abs() > 1e-12)
+                .expect("one component halved");
+            let (w1, w2) = (s.weights[c], s.weights[2]);
+            let mean = (&s.means[c] * w1 + &s.means[2] * w2) / (w1 + w2);
+            assert!((&mean - &g.means[c]).amax() < 1e-9);
+            let second = |m: &DVector<f64>, cv: &DMatrix<f64>| cv + m * m.transpose();
+            let mix = (second(&s.means[c], &s.covs[c]) * w1 + second(&s.means[2], &s.covs[2]) * w2)
+                / (w1 + w2)
+                - &mean * mean.transpose();
+            assert!((mix - &g.covs[c]).amax() < 1e-9);
+            assert!(s.covs[c].clone().cholesky().is_some());
+        }
+    }
+
+    #[test]
+    fn when_sweeping_k_expect_the_log_likelihood_never_to_fall() {
+        let (data, _) = mixture(3000, 5);
+        let fits = sweep(&data, 1..=7, &EmConfig::default(), |_, _| {}).expect("sweep");
+        for (k, w) in fits.windows(2).enumerate() {
+            assert!(
+                w[1].mean_ll() >= w[0].mean_ll() - 1e-6,
+                "K={} {} then K={} {}",
+                k + 1,
+                w[0].mean_ll(),
+                k + 2,
+                w[1].mean_ll()
+            );
         }
     }
 

@@ -1,6 +1,21 @@
-//! The training pipeline: joint-space demonstrations -> resample -> GMM by EM with K by BIC -> model.
+//! The training pipeline: joint-space demonstrations -> resample -> GMM by EM over a sweep of K ->
+//! K chosen by BIC on the demonstrations' own sample count, or by cross-validation over held-out
+//! demonstrations -> model.
+//!
+//! **BIC's sample count.** Resampling turns each demonstration's tracker frames (6 to 100 or so)
+//! into `points` samples (1750). Those are interpolated, not observed: they carry no more
+//! information than the frames. Counted as 1750 independent samples, the likelihood term of Eq. 8
+//! grows `points / frames` times faster than its `log N` penalty, and BIC keeps choosing the largest K
+//! tried. So BIC here is `-L_eff + n_p/2 log N_eff`, with `N_eff` the demonstrations' frames and
+//! `L_eff = N_eff x` the mean log-likelihood per point. The seed's Eq. 8 on all points is printed
+//! beside it.
+//!
+//! **Cross-validation.** The demonstrations are dealt into `folds` folds (demonstration `i` into
+//! fold `i mod folds`). For each fold a sweep is fitted on the others, and the mean
+//! log-likelihood per point of the held-out demonstrations is scored. The chosen K is the smallest
+//! whose mean over folds is within one standard error of the best ([`cv_choice`]).
 
-use crate::gmm::{self, BicRow, Data, EmConfig, Fit, GmmError};
+use crate::gmm::{self, Data, EmConfig, Fit, GmmError};
 use crate::resample::resample;
 use crate::retarget::JointTrajectory;
 
@@ -11,10 +26,24 @@ pub struct TrainConfig {
     pub points: usize,
     /// Range of K tried.
     pub k_min: usize,
-    /// Largest K tried (the controller runs up to 12).
+    /// Largest K tried (default: the controller's capacity, 12).
     pub k_max: usize,
     /// EM settings.
     pub em: EmConfig,
+    /// How K is chosen.
+    pub select: Select,
+    /// Cross-validation folds over demonstrations (0: no cross-validation unless `select` is
+    /// [`Select::Cv`], which then uses 5).
+    pub folds: usize,
+}
+
+/// How K is chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Select {
+    /// The lowest BIC on the demonstrations' own sample count.
+    Bic,
+    /// The best held-out log-likelihood.
+    Cv,
 }
 
 impl Default for TrainConfig {
@@ -22,13 +51,36 @@ impl Default for TrainConfig {
         Self {
             points: crate::resample::DEFAULT_T,
             k_min: 1,
-            k_max: 10,
+            k_max: smart5_model::CONTROLLER_COMPONENTS,
             em: EmConfig {
                 n_init: 2,
                 ..EmConfig::default()
             },
+            select: Select::Bic,
+            folds: 0,
         }
     }
+}
+
+/// One K of the sweep.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// Components.
+    pub k: usize,
+    /// Mean log-likelihood per point on all the data.
+    pub mean_ll: f64,
+    /// Free parameters.
+    pub params: usize,
+    /// The seed's Eq. 8 with N = every resampled point.
+    pub bic_points: f64,
+    /// BIC with N = the demonstrations' frames (what selects).
+    pub bic: f64,
+    /// Held-out mean log-likelihood per point, mean over folds.
+    pub cv_ll: Option<f64>,
+    /// Its standard deviation over folds.
+    pub cv_sd: Option<f64>,
+    /// EM iterations of the chosen start.
+    pub iterations: usize,
 }
 
 /// A trained model.
@@ -36,8 +88,14 @@ impl Default for TrainConfig {
 pub struct Trained {
     /// The fit of the chosen K.
     pub fit: Fit,
-    /// The BIC table.
-    pub table: Vec<BicRow>,
+    /// The sweep's table.
+    pub table: Vec<Row>,
+    /// How K was chosen.
+    pub select: Select,
+    /// The sample count BIC used: the demonstrations' frames.
+    pub n_eff: usize,
+    /// Folds of the cross-validation (0: none).
+    pub folds: usize,
     /// The time span (0..mean duration), s.
     pub span: (f64, f64),
     /// The training data: (t, q1, q2, q3) rows.
@@ -79,17 +137,97 @@ pub fn dataset_clamped(demos: &[JointTrajectory], points: usize) -> (Data, f64, 
     (Data::from_rows(&rows), mean_dur, clamped)
 }
 
-/// Train: dataset, then BIC over `k_min..=k_max`. `progress` sees each K's row as it finishes.
+/// Cross-validation's K: the smallest K whose held-out score is within one standard error of the
+/// best (the best's spread over folds over the square root of the folds: Breiman's one-standard-
+/// error rule, which prefers the simpler model among those the held-out data cannot tell apart).
+pub fn cv_choice(table: &[Row], folds: usize) -> Option<usize> {
+    let v = |i: usize| table[i].cv_ll.unwrap_or(f64::NEG_INFINITY);
+    let best = (0..table.len()).max_by(|&a, &b| v(a).total_cmp(&v(b)))?;
+    let se = table[best].cv_sd.unwrap_or(0.0) / (folds.max(1) as f64).sqrt();
+    (0..table.len()).find(|&i| v(i) >= v(best) - se)
+}
+
+/// Fits the training sweep makes: one per K, plus one per K per fold.
+pub fn fits_needed(demos: usize, cfg: &TrainConfig) -> usize {
+    let ks = cfg.k_max + 1 - cfg.k_min.min(cfg.k_max);
+    ks * (1 + effective_folds(demos, cfg))
+}
+
+fn effective_folds(demos: usize, cfg: &TrainConfig) -> usize {
+    let f = match (cfg.select, cfg.folds) {
+        (Select::Cv, 0) => 5,
+        (_, f) => f,
+    };
+    let f = f.min(demos);
+    if f < 2 { 0 } else { f }
+}
+
+/// Train: dataset, the EM sweep over `k_min..=k_max`, BIC on the frames, cross-validation if asked;
+/// K by `cfg.select`. `progress` is called after each fit ([`fits_needed`] in all).
 pub fn train(
     demos: &[JointTrajectory],
     cfg: &TrainConfig,
-    progress: impl FnMut(&BicRow),
+    mut progress: impl FnMut(),
 ) -> Result<Trained, GmmError> {
     let (data, dur, clamped) = dataset_clamped(demos, cfg.points);
-    let (fit, table) = gmm::select_by_bic(&data, cfg.k_min..=cfg.k_max, &cfg.em, progress)?;
+    let n_eff: usize = demos.iter().map(|d| d.t.len()).sum::<usize>().max(1);
+    let d = data.d;
+    let fits = gmm::sweep(&data, cfg.k_min..=cfg.k_max, &cfg.em, |_, _| progress())?;
+    let mut table: Vec<Row> = fits
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let k = cfg.k_min + i;
+            Row {
+                k,
+                mean_ll: f.mean_ll(),
+                params: gmm::free_parameters(k, d),
+                bic_points: gmm::bic(f.mean_ll(), data.n(), k, d),
+                bic: gmm::bic(f.mean_ll(), n_eff, k, d),
+                cv_ll: None,
+                cv_sd: None,
+                iterations: f.history.len(),
+            }
+        })
+        .collect();
+    let folds = effective_folds(demos.len(), cfg);
+    if folds >= 2 {
+        let per = cfg.points;
+        let rows_of = |keep: &dyn Fn(usize) -> bool| Data {
+            x: (0..demos.len())
+                .filter(|&i| keep(i))
+                .flat_map(|i| data.x[i * per * d..(i + 1) * per * d].iter().copied())
+                .collect(),
+            d,
+        };
+        let mut scores = vec![Vec::new(); table.len()];
+        for f in 0..folds {
+            let train = rows_of(&|i| i % folds != f);
+            let test = rows_of(&|i| i % folds == f);
+            let fold_fits = gmm::sweep(&train, cfg.k_min..=cfg.k_max, &cfg.em, |_, _| progress())?;
+            for (i, ff) in fold_fits.iter().enumerate() {
+                scores[i].push(gmm::mean_log_likelihood(&ff.gmm, &test)?);
+            }
+        }
+        for (row, s) in table.iter_mut().zip(&scores) {
+            let m = s.iter().sum::<f64>() / s.len() as f64;
+            let var = s.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / s.len() as f64;
+            row.cv_ll = Some(m);
+            row.cv_sd = Some(var.sqrt());
+        }
+    }
+    let select = if folds >= 2 { cfg.select } else { Select::Bic };
+    let best = match select {
+        Select::Bic => (0..table.len()).min_by(|&a, &b| table[a].bic.total_cmp(&table[b].bic)),
+        Select::Cv => cv_choice(&table, folds),
+    }
+    .ok_or(GmmError::TooFewSamples { n: data.n(), k: 0 })?;
     Ok(Trained {
-        fit,
+        fit: fits[best].clone(),
         table,
+        select,
+        n_eff,
+        folds,
         span: (0.0, dur),
         data,
         clamped,
@@ -99,6 +237,75 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn reach_demos(per: usize) -> Vec<JointTrajectory> {
+        let robot = smart5_urdf::RobotModel::smart5();
+        crate::synth::demonstrations(
+            &robot,
+            crate::synth::Task::Reach(crate::task::ReachTarget::RightBottom),
+            per,
+            3,
+        )
+        .into_iter()
+        .map(|(_, d)| {
+            crate::retarget::retarget(&d, &crate::skeleton::SensorToRobot::default(), &robot)
+        })
+        .collect()
+    }
+
+    #[test]
+    fn when_bic_counts_the_frames_and_cv_holds_out_demonstrations_expect_k_inside_the_range() {
+        let demos = reach_demos(3);
+        let frames: usize = demos.iter().map(|d| d.t.len()).sum();
+        for select in [Select::Bic, Select::Cv] {
+            let cfg = TrainConfig {
+                points: 200,
+                k_min: 1,
+                k_max: 8,
+                select,
+                folds: 3,
+                ..TrainConfig::default()
+            };
+            let mut calls = 0;
+            let t = train(&demos, &cfg, || calls += 1).expect("train");
+            assert_eq!(calls, fits_needed(demos.len(), &cfg));
+            assert_eq!(t.n_eff, frames);
+            assert_eq!(t.folds, 3);
+            assert_eq!(t.select, select);
+            let k = t.fit.gmm.weights.len();
+            assert!(
+                (2..8).contains(&k),
+                "{select:?} chose K = {k}: {:?}",
+                t.table
+            );
+            // every row has both scores; Eq. 8 on every point is far more negative (it over-counts)
+            for r in &t.table {
+                assert!(r.cv_ll.is_some() && r.cv_sd.is_some());
+                assert!(r.bic_points < r.bic);
+            }
+            // on every point Eq. 8 keeps falling to the top of the range: the reason for N_eff
+            let by_points = t
+                .table
+                .iter()
+                .min_by(|a, b| a.bic_points.total_cmp(&b.bic_points))
+                .map(|r| r.k);
+            assert_eq!(by_points, Some(8), "{:?}", t.table);
+        }
+    }
+
+    #[test]
+    fn when_one_demonstration_asks_for_cv_expect_bic_instead() {
+        let demos = reach_demos(1).into_iter().take(1).collect::<Vec<_>>();
+        let cfg = TrainConfig {
+            points: 200,
+            k_max: 4,
+            select: Select::Cv,
+            ..TrainConfig::default()
+        };
+        let t = train(&demos, &cfg, || {}).expect("train");
+        assert_eq!((t.select, t.folds), (Select::Bic, 0));
+        assert!(t.table.iter().all(|r| r.cv_ll.is_none()));
+    }
 
     #[test]
     fn when_a_spline_overshoots_a_clamped_corner_expect_every_training_point_in_table_i() {

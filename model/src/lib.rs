@@ -26,6 +26,10 @@
 #![deny(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
 #![deny(clippy::panic, clippy::expect_used, clippy::unwrap_used)]
 
+/// The most components the smart5 controller holds (`firmware_core::MAX_COMPONENTS`): the largest
+/// K training tries by default.
+pub const CONTROLLER_COMPONENTS: usize = 12;
+
 use serde::{Deserialize, Serialize};
 
 /// The file's first four bytes.

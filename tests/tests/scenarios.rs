@@ -79,14 +79,20 @@ fn over_limit_model(dir: &Path) -> PathBuf {
             JointTrajectory { t, q, clamped: 0 }
         })
         .collect();
-    let cfg = lfd::train::TrainConfig {
-        points: 200,
-        k_min: 2,
-        k_max: 4,
-        ..Default::default()
-    };
-    let tr = lfd::train::train(&demos, &cfg, |_| {}).expect("train");
-    let bytes = lfd::gmr::export(&tr.fit.gmm, tr.span.0, tr.span.1).expect("export");
+    // fitted directly: `train` clamps its points into Table I, and this model must leave it
+    let rows: Vec<[f64; 4]> = demos
+        .iter()
+        .flat_map(|d| {
+            let (_, q) = lfd::resample::resample(&d.t, &d.q, 200);
+            q.into_iter()
+                .enumerate()
+                .map(|(i, q)| [0.6 * i as f64 / 199.0, q[0], q[1], q[2]])
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let data = lfd::gmm::Data::from_rows(&rows);
+    let fit = lfd::gmm::fit(&data, 4, &lfd::gmm::EmConfig::default()).expect("fit");
+    let bytes = lfd::gmr::export(&fit.gmm, 0.0, 0.6).expect("export");
     let p = dir.join("overlimit.s5gm");
     std::fs::write(&p, bytes).expect("write");
     p

@@ -4,13 +4,12 @@ use crate::fail::{Fail, Result};
 use crate::out::{Outputs, refuse_overwrite};
 use crate::plot::{self, Panel};
 use indicatif::{ProgressBar, ProgressStyle};
-use lfd::gmm::BicRow;
 use lfd::retarget::{JointTrajectory, Report, RetargetOptions, retarget_checked};
 use lfd::skeleton::{Demonstration, SensorToRobot};
 use lfd::synth::{self, Task};
 use lfd::task::ReachTarget;
 use lfd::tracker::TrackerPose;
-use lfd::train::{TrainConfig, Trained};
+use lfd::train::{Select, TrainConfig, Trained};
 use smart5_urdf::RobotModel;
 use std::path::{Path, PathBuf};
 
@@ -164,6 +163,15 @@ pub struct CheckArgs {
     plot_dir: Option<PathBuf>,
 }
 
+/// How `train` chooses K.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SelectArg {
+    /// The lowest BIC on the demonstrations' own frames.
+    Bic,
+    /// The best log-likelihood of held-out demonstrations.
+    Cv,
+}
+
 /// `smart5 train`.
 #[derive(clap::Args)]
 pub struct TrainArgs {
@@ -179,9 +187,16 @@ pub struct TrainArgs {
     /// Smallest K tried.
     #[arg(long, default_value_t = 1)]
     k_min: usize,
-    /// Largest K tried (the controller runs up to 12).
-    #[arg(long, default_value_t = 10)]
+    /// Largest K tried [default: the controller's capacity, 12].
+    #[arg(long, default_value_t = firmware_core::MAX_COMPONENTS)]
     k_max: usize,
+    /// How K is chosen: bic (the lowest BIC on the demonstrations' own frames) or cv (the best
+    /// log-likelihood of held-out demonstrations). Both are printed.
+    #[arg(long, value_enum, default_value = "bic")]
+    select: SelectArg,
+    /// Folds of demonstrations for the held-out score (2..=100; at most one per demonstration).
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u16).range(2..=100))]
+    folds: u16,
     /// EM restarts per K, 1..=100.
     #[arg(long, default_value_t = 2, value_parser = super::restarts)]
     n_init: usize,
@@ -406,25 +421,11 @@ pub fn train_to(
     name: &Path,
     plot_stem: Option<&Path>,
 ) -> Result<Vec<u8>> {
-    let b = bar(cfg.k_max + 1 - cfg.k_min, "EM + BIC");
-    let trained = lfd::train::train(demos, cfg, |_: &BicRow| b.inc(1)).map_err(Fail::input)?;
+    let b = bar(lfd::train::fits_needed(demos.len(), cfg), "EM sweep");
+    let trained = lfd::train::train(demos, cfg, || b.inc(1)).map_err(Fail::input)?;
     b.finish_and_clear();
-    println!(
-        "{:>3} {:>12} {:>7} {:>14} {:>5}",
-        "K", "mean loglik", "params", "BIC (Eq. 8)", "iter"
-    );
+    print_selection(&trained, demos.len(), cfg);
     let chosen = trained.fit.gmm.weights.len();
-    for r in &trained.table {
-        println!(
-            "{:>3} {:>12.4} {:>7} {:>14.1} {:>5}{}",
-            r.k,
-            r.mean_ll,
-            r.params,
-            r.bic,
-            r.iterations,
-            if r.k == chosen { "  <- chosen" } else { "" }
-        );
-    }
     let bytes = lfd::gmr::export(&trained.fit.gmm, trained.span.0, trained.span.1)
         .map_err(|e| e.to_string())?;
     if let Some(d) = out.parent() {
@@ -448,6 +449,96 @@ pub fn train_to(
         model_figure(&trained, stem)?;
     }
     Ok(bytes)
+}
+
+/// The K table: both selectors' scores, the chosen K marked, and a plain statement when the best K
+/// is the top of the range.
+fn print_selection(t: &Trained, demos: usize, cfg: &TrainConfig) {
+    let n = t.data.n();
+    println!(
+        "{demos} demonstrations, {n} points; BIC counts N = {} tracker frames (the demonstrations' own samples){}",
+        t.n_eff,
+        if t.folds >= 2 {
+            format!(
+                "; held-out log-likelihood over {} folds of demonstrations",
+                t.folds
+            )
+        } else {
+            String::new()
+        }
+    );
+    if cfg.select == Select::Cv && t.folds < 2 {
+        println!("cross-validation needs 2 demonstrations or more: K chosen by BIC");
+    }
+    println!(
+        "{:>3} {:>12} {:>7} {:>16} {:>14} {:>20} {:>5}",
+        "K",
+        "mean loglik",
+        "params",
+        "Eq. 8 (N=points)",
+        "BIC (N=frames)",
+        "held-out loglik (sd)",
+        "iter"
+    );
+    let chosen = t.fit.gmm.weights.len();
+    let best_bic = t
+        .table
+        .iter()
+        .min_by(|a, b| a.bic.total_cmp(&b.bic))
+        .map_or(0, |r| r.k);
+    let best_cv = if t.folds >= 2 {
+        lfd::train::cv_choice(&t.table, t.folds).map(|i| t.table[i].k)
+    } else {
+        None
+    };
+    for r in &t.table {
+        let cv = match (r.cv_ll, r.cv_sd) {
+            (Some(m), Some(sd)) => format!("{m:.4} ({sd:.4})"),
+            _ => "-".into(),
+        };
+        let mut marks = Vec::new();
+        if r.k == chosen {
+            marks.push("<- chosen".to_string());
+        }
+        if r.k == best_bic && t.select != Select::Bic {
+            marks.push("(BIC's best)".into());
+        }
+        if Some(r.k) == best_cv && t.select != Select::Cv {
+            marks.push("(held-out choice)".into());
+        }
+        println!(
+            "{:>3} {:>12.4} {:>7} {:>16.1} {:>14.1} {:>20} {:>5}  {}",
+            r.k,
+            r.mean_ll,
+            r.params,
+            r.bic_points,
+            r.bic,
+            cv,
+            r.iterations,
+            marks.join(" ")
+        );
+    }
+    let by = match t.select {
+        Select::Bic => format!("the lowest BIC on {} frames", t.n_eff),
+        Select::Cv => format!(
+            "the smallest K within one standard error of the best held-out log-likelihood over {} folds",
+            t.folds
+        ),
+    };
+    println!("K = {chosen}: {by}");
+    if chosen == cfg.k_max {
+        println!(
+            "note: K = {chosen} is the top of the range tried ({}..={}): the score still improves there, so this \
+             is the range's limit, not a choice{}",
+            cfg.k_min,
+            cfg.k_max,
+            if cfg.k_max >= firmware_core::MAX_COMPONENTS {
+                " (the controller holds at most this many components)"
+            } else {
+                "; try a larger --k-max"
+            }
+        );
+    }
 }
 
 /// The seed's Figure 8: per axis, demonstrations, GMM components (2-sigma ellipses in (t, q)), GMR mean +- 2 sigma.
@@ -620,6 +711,11 @@ pub fn train_cmd(a: TrainArgs) -> Result {
             seed: a.seed,
             ..Default::default()
         },
+        select: match a.select {
+            SelectArg::Bic => Select::Bic,
+            SelectArg::Cv => Select::Cv,
+        },
+        folds: usize::from(a.folds),
     };
     let mut outs = Outputs::new();
     let model = outs.stage(&a.out)?;

@@ -225,13 +225,14 @@ pub fn demo(a: DemoArgs) -> Result {
                 .into_iter()
                 .map(|(_, j)| j)
                 .collect();
+            let cfg = lfd::train::TrainConfig::default();
             println!(
-                "[3/5] train: resample to {} points, EM for K = 1..10, BIC",
-                lfd::resample::DEFAULT_T
+                "[3/5] train: resample to {} points, EM for K = {}..={}, K by BIC on the tracker frames",
+                cfg.points, cfg.k_min, cfg.k_max
             );
             let bytes = learn::train_to(
                 &joints,
-                &lfd::train::TrainConfig::default(),
+                &cfg,
                 &at("model.s5gm"),
                 &a.out.join("model.s5gm"),
                 Some(&at("model.png").with_extension("")),
