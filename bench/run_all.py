@@ -50,15 +50,21 @@ out += ["", "## Control-cycle pieces on the host (criterion)", "", "`cargo bench
 for key in sorted(k for k in c if not k.startswith("gmr/") and not k.startswith("gmr_trained/")):
     out.append(f"| {key} | {ns(c[key])} |")
 
-m4 = subprocess.run(["qemu-system-arm", "-cpu", "cortex-m4", "-machine", "mps2-an386", "-nographic", "-semihosting-config",
-                     "enable=on,target=native", "-icount", "shift=0", "-kernel", "target/thumbv7em-none-eabihf/release/smart5-m4"],
-                    check=True, capture_output=True, text=True).stdout
+def m4_run(image):
+    return subprocess.run(["qemu-system-arm", "-cpu", "cortex-m4", "-machine", "mps2-an386", "-nographic", "-semihosting-config",
+                           "enable=on,target=native", "-icount", "shift=0", "-kernel", f"target/thumbv7em-none-eabihf/release/{image}"],
+                          check=True, capture_output=True, text=True).stdout
+
+m4 = m4_run("smart5-m4") + m4_run("smart5-m4-controller")
 out += ["", "## The controller core on an emulated Cortex-M4 (QEMU mps2-an386, -icount shift=0)", "",
-        "`cargo run -p smart5-m4 --release --target thumbv7em-none-eabihf` — SysTick counts instructions (one tick per 40).", "", "```"]
+        "`cargo build -p smart5-m4 --release --target thumbv7em-none-eabihf`, then each image in QEMU: `smart5-m4` (the cost",
+        "probes: SysTick counts instructions, one tick per 40) and `smart5-m4-controller` (the controller image alone: no probes,",
+        "no float formatting). Both print the host build's setpoint stream bit for bit (`firmware-core/m4/tests`).", "", "```"]
 out += [l for l in m4.splitlines() if l.startswith(("COST", "MEM"))] + ["```", "",
         "For comparison, measured the same way at earlier commits: 9334 instructions per step before the model's K was read at",
-        "run time (0b054e4), 9487 with K at run time and before the approach and time scaling (3ded3a2); the trajectory",
-        "line above is what a cycle costs with the time scaling (the GMR's Jacobian, the per-axis bounds, the look-ahead profile)."]
+        "run time (0b054e4), 9487 with K at run time and before the approach and time scaling (3ded3a2), 10270 on the",
+        "trajectory with the time scaling before the wire conversion moved to f32 and the square roots to the FPU's VSQRT",
+        "(3ab0b48: 72,104 bytes of flash for the one image that held the probes too)."]
 
 bus = run(["cargo", "bench", "-q", "-p", "smart5-tests", "--features", "vcan", "--bench", "bus"],
           env={**env, "CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER": os.path.abspath("tests/vm/can-run")})

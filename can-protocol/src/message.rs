@@ -51,6 +51,30 @@ impl Position {
     pub fn rad(self) -> f64 {
         f64::from(self.0) * Self::RAD_PER_UNIT
     }
+    /// From radians in f32, the controller's own precision, computed in f32 (a Cortex-M4F does it in
+    /// hardware; [`Position::from_rad`] goes through soft-float f64). Rounded to the nearest unit:
+    /// within one unit of [`Position::from_rad`] of the same value, from which it differs only where
+    /// the value lies within f32 rounding of a half unit. `None` if not finite or out of range.
+    pub fn from_rad_f32(rad: f32) -> Option<Self> {
+        if !rad.is_finite() {
+            return None;
+        }
+        let units = rad * 1e5;
+        let r = if units >= 0.0 {
+            units + 0.5
+        } else {
+            units - 0.5
+        };
+        if r >= Self::MAX_RAW as f32 + 1.0 || r <= Self::MIN_RAW as f32 - 1.0 {
+            return None;
+        }
+        Self::from_raw(r as i32)
+    }
+    /// In radians, as f32 (one f32 division). Up to 64 rad (axis 6's 2700 deg is 47.1 rad) f32
+    /// resolves a unit, so [`Position::from_rad_f32`] gives the same position back.
+    pub fn rad_f32(self) -> f32 {
+        self.0 as f32 / 1e5
+    }
 }
 
 /// A pair of axes carried by one setpoint or feedback frame: A = axes 1-2, B = 3-4, C = 5-6.

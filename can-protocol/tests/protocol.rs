@@ -400,3 +400,30 @@ fn dbc_names_are_unique_value_tables_match_the_code_and_cycle_times_are_declared
     }
     assert_eq!(cycle(0x082), None, "commands are events");
 }
+
+proptest! {
+    #[test]
+    fn f32_positions_are_within_one_unit_of_f64_and_units_round_trip(
+        rad in -83.0f32..83.0,
+        // f32 resolves a unit (10 urad) up to 64 rad; axis 6's 2700 deg is 47.1 rad
+        raw in -6_400_000i32..=6_400_000,
+    ) {
+        let a = Position::from_rad_f32(rad).expect("in range").raw();
+        let b = Position::from_rad(f64::from(rad)).expect("in range").raw();
+        prop_assert!((a - b).abs() <= 1, "{rad}: f32 {a}, f64 {b}");
+        let p = Position::from_raw(raw).expect("raw");
+        prop_assert_eq!(Position::from_rad_f32(p.rad_f32()), Some(p));
+    }
+}
+
+#[test]
+fn when_f32_position_is_not_finite_or_off_the_wire_expect_none() {
+    assert_eq!(Position::from_rad_f32(f32::NAN), None);
+    assert_eq!(Position::from_rad_f32(f32::INFINITY), None);
+    assert_eq!(Position::from_rad_f32(84.0), None);
+    assert_eq!(Position::from_rad_f32(-84.0), None);
+    assert_eq!(
+        Position::from_rad_f32(1.234_56).map(Position::raw),
+        Some(123_456)
+    );
+}

@@ -45,10 +45,10 @@ impl<const N: usize> Approach<N> {
                 continue;
             }
             *d = dist;
-            let m = libm::fabsf(dist);
+            let m = f32::abs(dist);
             if m > 0.0 {
-                v = libm::fminf(v, margin * l.v_max / m);
-                a = libm::fminf(a, margin * l.a_max / m);
+                v = f32::min(v, margin * l.v_max / m);
+                a = f32::min(a, margin * l.a_max / m);
             }
         }
         let moving = v.is_finite() && a.is_finite() && v > 0.0 && a > 0.0;
@@ -64,7 +64,7 @@ impl<const N: usize> Approach<N> {
         let (t_acc, total) = if v * v / a < 1.0 {
             (v / a, 1.0 / v + v / a)
         } else {
-            let t = libm::sqrtf(1.0 / a);
+            let t = smart5_fpu::sqrtf(1.0 / a);
             (t, 2.0 * t)
         };
         Self {

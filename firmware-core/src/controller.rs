@@ -530,7 +530,7 @@ impl<const O: usize> Controller<O> {
             Some(DriveState::SwitchedOn) => Some(Command::EnableOperation),
             Some(DriveState::OperationEnabled) => {
                 if feedback_complete {
-                    let q0 = self.fb_q.map(|p| p.rad() as f32);
+                    let q0 = self.fb_q.map(Position::rad_f32);
                     match Limiter::new(self.cfg.limits, q0) {
                         Ok(l) => {
                             self.limiter = Some(l);
@@ -615,7 +615,7 @@ impl<const O: usize> Controller<O> {
         // send a made-up position
         let mut pos = [Position::default(); AXES];
         for (p, v) in pos.iter_mut().zip(q) {
-            match Position::from_rad(f64::from(v)) {
+            match Position::from_rad_f32(v) {
                 Some(x) => *p = x,
                 None => {
                     self.stop(StopReason::SetpointUnencodable);

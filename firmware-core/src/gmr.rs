@@ -117,7 +117,7 @@ pub enum GmrError {
 }
 
 fn symmetric_tol(a: f32, b: f32, scale: f32) -> bool {
-    libm::fabsf(a - b) <= 1e-5 * scale
+    f32::abs(a - b) <= 1e-5 * scale
 }
 
 impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
@@ -149,7 +149,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             sum += p;
             c.log_prior = libm::logf(p); // a zero prior gives -inf: the component never contributes
         }
-        if libm::fabsf(sum - 1.0) > 1e-4 {
+        if f32::abs(sum - 1.0) > 1e-4 {
             return Err(ModelError::PriorSum { sum });
         }
         // value offsets saturate: an offset past the end is a `Length` error from `model::value`
@@ -179,10 +179,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         for r in 0..d {
             for c in 0..r {
                 let (a, b) = (cov(r, c)?, cov(c, r)?);
-                let scale = libm::fmaxf(
-                    1.0,
-                    libm::fmaxf(libm::fabsf(cov(r, r)?), libm::fabsf(cov(c, c)?)),
-                );
+                let scale = f32::max(1.0, f32::max(f32::abs(cov(r, r)?), f32::abs(cov(c, c)?)));
                 if !symmetric_tol(a, b, scale) {
                     return Err(ModelError::NotSymmetric { component: k });
                 }

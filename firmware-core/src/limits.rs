@@ -38,7 +38,7 @@ fn braking_speed(l: &AxisLimits, dist: f32, dt: f32) -> f32 {
         return 0.0;
     }
     let a = l.a_max;
-    libm::fmaxf(0.0, a * (libm::sqrtf(dt * dt + 2.0 * dist / a) - dt))
+    f32::max(0.0, a * (smart5_fpu::sqrtf(dt * dt + 2.0 * dist / a) - dt))
 }
 
 /// Which limit shaped an axis's setpoint this cycle (bit flags).
@@ -161,9 +161,9 @@ impl<const N: usize> Limiter<N> {
             let up_brake = braking_speed(&l, l.upper - q, dt);
             let down_brake = braking_speed(&l, q - l.lower, dt);
             let (acc_lo, acc_hi) = (v - l.a_max * dt, v + l.a_max * dt);
-            let hard_lo = libm::fmaxf(-l.v_max, -down_brake);
-            let hard_hi = libm::fminf(l.v_max, up_brake);
-            let (mut lo, mut hi) = (libm::fmaxf(hard_lo, acc_lo), libm::fminf(hard_hi, acc_hi));
+            let hard_lo = f32::max(-l.v_max, -down_brake);
+            let hard_hi = f32::min(l.v_max, up_brake);
+            let (mut lo, mut hi) = (f32::max(hard_lo, acc_lo), f32::min(hard_hi, acc_hi));
             if lo > hi {
                 // the acceleration window lies outside the braking window: brake exactly as hard
                 // as the bound needs, and no more (dropping the acceleration window altogether
@@ -192,7 +192,7 @@ impl<const N: usize> Limiter<N> {
                 -braking_speed(&l, -dist, dt)
             };
             let toward = v_target + closing;
-            let mut v_new = if libm::fabsf(toward) < libm::fabsf(v_req) {
+            let mut v_new = if f32::abs(toward) < f32::abs(v_req) {
                 flags |= Active::ACCELERATION;
                 toward
             } else {
@@ -225,7 +225,7 @@ impl<const N: usize> Limiter<N> {
             } else if q - q_new > max_step {
                 q_new = q - max_step;
             }
-            q_new = libm::fminf(l.upper, libm::fmaxf(l.lower, q_new));
+            q_new = f32::min(l.upper, f32::max(l.lower, q_new));
             *v_out = (q_new - q) / dt;
             *q_out = q_new;
             *act = Active(flags);

@@ -45,6 +45,18 @@ pub fn fixed_model(buf: &mut [u8; MODEL_LEN]) -> Result<usize, model::ModelError
 /// Run the controller for `cycles` cycles on the loopback bus with the fixed model, 3 s execution,
 /// handing each cycle's report to `f`. Returns `false` if the model or configuration did not load.
 pub fn run(cycles: u32, mut f: impl FnMut(&StepReport)) -> bool {
+    run_metered(cycles, || 0, |r, _| f(r))
+}
+
+/// [`run`], with the loopback drive's share of each step measured: `clock` reads a free-running
+/// down-counter (SysTick on the M4; `|| 0` where there is none), and `f` gets each report with the
+/// counts spent inside the loopback drive (frame decode, the drive's state machine, feedback
+/// encode) during that step.
+pub fn run_metered(
+    cycles: u32,
+    mut clock: impl FnMut() -> u32,
+    mut f: impl FnMut(&StepReport, u32),
+) -> bool {
     let mut buf = [0u8; MODEL_LEN];
     let Ok(n) = fixed_model(&mut buf) else {
         return false;
@@ -55,15 +67,46 @@ pub fn run(cycles: u32, mut f: impl FnMut(&StepReport)) -> bool {
     let cfg = Config::<O>::new(3.0);
     let q0 = cfg
         .hold
-        .map(|q| Position::from_rad(f64::from(q)).unwrap_or_default());
-    let mut bus = Loopback::new(cfg.ids, q0);
+        .map(|q| Position::from_rad_f32(q).unwrap_or_default());
+    let mut bus = Metered {
+        inner: Loopback::new(cfg.ids, q0),
+        clock: &mut clock,
+        spent: 0,
+    };
     let Ok(mut ctl) = Controller::new(gmr, cfg) else {
         return false;
     };
     let mut pin = Released;
     for _ in 0..cycles {
+        bus.spent = 0;
         let r = ctl.step(&mut bus, &mut pin);
-        f(&r);
+        f(&r, bus.spent);
     }
     true
+}
+
+/// A bus that counts the clock ticks its inner bus spends (the clock counts down, as SysTick does).
+struct Metered<'a, B, C: FnMut() -> u32> {
+    inner: B,
+    clock: &'a mut C,
+    spent: u32,
+}
+
+impl<B: embedded_can::nb::Can, C: FnMut() -> u32> embedded_can::nb::Can for Metered<'_, B, C> {
+    type Frame = B::Frame;
+    type Error = B::Error;
+
+    fn transmit(&mut self, frame: &B::Frame) -> nb::Result<Option<B::Frame>, B::Error> {
+        let start = (self.clock)();
+        let r = self.inner.transmit(frame);
+        self.spent = self.spent.wrapping_add(start.wrapping_sub((self.clock)()));
+        r
+    }
+
+    fn receive(&mut self) -> nb::Result<B::Frame, B::Error> {
+        let start = (self.clock)();
+        let r = self.inner.receive();
+        self.spent = self.spent.wrapping_add(start.wrapping_sub((self.clock)()));
+        r
+    }
 }

@@ -568,7 +568,7 @@ pub fn fit_from(
     polish(best, data, cfg)
 }
 
-/// Most EM iterations [`polish`] adds.
+/// Most EM iterations the winning start is polished for (to `tol / 10`), in [`fit_from`].
 pub const POLISH_ITERATIONS: usize = 10;
 
 /// The winning start, run on until its mean log-likelihood changes by less than `tol / 10` per

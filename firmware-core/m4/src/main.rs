@@ -1,32 +1,18 @@
-//! The controller core on an emulated Cortex-M4 (QEMU `mps2-an386`), and the same program on the host.
+//! The cost probes: the controller core on an emulated Cortex-M4 (QEMU `mps2-an386`), and the same
+//! program on the host.
 //!
 //! Both builds run `firmware_core::selftest` — the controller with a fixed model against a loopback
 //! bus — and print one line per cycle with the six setpoints in raw wire units, so the two streams can
 //! be compared bit for bit (`tests/m4_matches_host.rs`). The M4 build also prints, not asserts, the
-//! instructions per control step and per GMR evaluation (K = 4, 8, 12) counted with SysTick under
-//! `-icount shift=0` (one tick per 40 instructions), and the static RAM of the image.
+//! instructions per control step (with and without the loopback drive's share) and per GMR
+//! evaluation (K = 4, 8, 12) counted with SysTick under `-icount shift=0` (one tick per 40
+//! instructions), and the memory of the image. The controller image without the probes is
+//! `src/controller.rs` (`smart5-m4-controller`).
 #![cfg_attr(target_os = "none", no_std, no_main)]
 
-/// Cycles the self-test runs.
-const CYCLES: u32 = 3200;
-
-fn line(r: &firmware_core::StepReport, mut out: impl FnMut(core::fmt::Arguments<'_>)) {
-    if let Some(q) = r.setpoint {
-        out(format_args!(
-            "{} {} {} {} {} {} {} {:02x}{:02x}{:02x}\n",
-            r.cycle,
-            q[0].raw(),
-            q[1].raw(),
-            q[2].raw(),
-            q[3].raw(),
-            q[4].raw(),
-            q[5].raw(),
-            r.active[0].0,
-            r.active[1].0,
-            r.active[2].0
-        ));
-    }
-}
+#[path = "stream.rs"]
+mod stream;
+use stream::{CYCLES, line};
 
 #[cfg(not(target_os = "none"))]
 fn main() {
@@ -39,6 +25,7 @@ fn main() {
 #[cfg(target_os = "none")]
 #[allow(unsafe_code)] // cortex-m-rt's entry point, and taking the addresses of linker symbols
 mod m4 {
+    use super::{CYCLES, line};
     use cortex_m::peripheral::{SYST, syst::SystClkSource};
     use cortex_m_rt::entry;
     use cortex_m_semihosting::{debug, hprint, hprintln};
@@ -117,17 +104,19 @@ mod m4 {
         let mut last = SYST::get_current();
         let mut steps = 0u64;
         let (mut on_path, mut path_steps, mut worst) = (0u64, 0u64, 0u32);
-        let ok = firmware_core::selftest::run(super::CYCLES, |r| {
+        let mut drive_on_path = 0u64;
+        let ok = firmware_core::selftest::run_metered(CYCLES, SYST::get_current, |r, in_drive| {
             // time the step itself, not the printing
             let t = ticks(&p.SYST, last);
             total += u64::from(t);
             steps += 1;
             if r.phase == firmware_core::Phase::Running {
                 on_path += u64::from(t);
+                drive_on_path += u64::from(in_drive);
                 path_steps += 1;
                 worst = worst.max(t);
             }
-            super::line(r, |a| hprint!("{}", a));
+            line(r, |a| hprint!("{}", a));
             last = SYST::get_current();
         });
         hprintln!("END {}", if ok { "ok" } else { "model-error" });
@@ -141,6 +130,11 @@ mod m4 {
             on_path * 40 / path_steps.max(1),
             u64::from(worst) * 40,
             path_steps
+        );
+        hprintln!(
+            "COST controller_step on the trajectory without the loopback drive: {} instructions per step (the drive's share {})",
+            on_path.saturating_sub(drive_on_path) * 40 / path_steps.max(1),
+            drive_on_path * 40 / path_steps.max(1)
         );
         gmr_cost::<4>(&p.SYST);
         gmr_cost::<8>(&p.SYST);

@@ -30,50 +30,61 @@ fn m4_setpoint_stream_equals_host_stream() {
         .output()
         .expect("run host build");
     assert!(host.status.success());
-    let m4 = Command::new("qemu-system-arm")
-        .args([
-            "-cpu",
-            "cortex-m4",
-            "-machine",
-            "mps2-an386",
-            "-nographic",
-            "-semihosting-config",
-            "enable=on,target=native",
-            "-icount",
-            "shift=0",
-            "-kernel",
-            &elf,
-        ])
+    let host_ctl = Command::new(env!("CARGO_BIN_EXE_smart5-m4-controller"))
         .output()
-        .expect("run qemu-system-arm (apt-get install qemu-system-arm)");
-    let m4_out = String::from_utf8_lossy(&m4.stdout);
-    assert!(
-        m4.status.success(),
-        "M4 run failed: {m4_out}\n{}",
-        String::from_utf8_lossy(&m4.stderr)
-    );
-    let (figures, stream): (Vec<&str>, Vec<&str>) = m4_out
-        .lines()
-        .partition(|l| l.starts_with("COST") || l.starts_with("MEM"));
+        .expect("run host build of the controller image");
+    assert_eq!(host_ctl.stdout, host.stdout, "the two host builds differ");
     let host_out = String::from_utf8_lossy(&host.stdout);
     let host_stream: Vec<&str> = host_out.lines().collect();
-    assert!(
-        stream.len() > 3000 && stream.last() == Some(&"END ok"),
-        "M4 stream incomplete: {} lines",
-        stream.len()
-    );
-    if let Some(i) = stream.iter().zip(&host_stream).position(|(a, b)| a != b) {
-        panic!(
-            "streams differ at line {i}: M4 {:?} vs host {:?}",
-            stream[i], host_stream[i]
+    // the probes image, and beside it the controller image
+    let controller = std::path::Path::new(&elf)
+        .with_file_name("smart5-m4-controller")
+        .display()
+        .to_string();
+    for image in [&elf, &controller] {
+        let m4 = Command::new("qemu-system-arm")
+            .args([
+                "-cpu",
+                "cortex-m4",
+                "-machine",
+                "mps2-an386",
+                "-nographic",
+                "-semihosting-config",
+                "enable=on,target=native",
+                "-icount",
+                "shift=0",
+                "-kernel",
+                image,
+            ])
+            .output()
+            .expect("run qemu-system-arm (apt-get install qemu-system-arm)");
+        let m4_out = String::from_utf8_lossy(&m4.stdout);
+        assert!(
+            m4.status.success(),
+            "{image}: M4 run failed: {m4_out}\n{}",
+            String::from_utf8_lossy(&m4.stderr)
         );
-    }
-    assert_eq!(stream.len(), host_stream.len());
-    println!(
-        "M4 and host setpoint streams identical: {} cycles",
-        stream.len() - 1
-    );
-    for f in figures {
-        println!("{f}");
+        let (figures, stream): (Vec<&str>, Vec<&str>) = m4_out
+            .lines()
+            .partition(|l| l.starts_with("COST") || l.starts_with("MEM"));
+        assert!(
+            stream.len() > 3000 && stream.last() == Some(&"END ok"),
+            "{image}: M4 stream incomplete: {} lines",
+            stream.len()
+        );
+        if let Some(i) = stream.iter().zip(&host_stream).position(|(a, b)| a != b) {
+            panic!(
+                "{image}: streams differ at line {i}: M4 {:?} vs host {:?}",
+                stream[i], host_stream[i]
+            );
+        }
+        assert_eq!(stream.len(), host_stream.len());
+        println!(
+            "{image}: M4 and host setpoint streams identical: {} cycles",
+            stream.len() - 1
+        );
+        for f in figures {
+            println!("{f}");
+        }
     }
 }

@@ -1,0 +1,57 @@
+//! The controller image: the controller core on a Cortex-M4 (QEMU `mps2-an386`) running the
+//! self-test, with no cost probes and no float formatting, so that its flash is what a product
+//! build of the controller needs. It prints the same setpoint stream as the probes image and the host
+//! build (`tests/m4_matches_host.rs` compares all three), then its memory.
+#![cfg_attr(target_os = "none", no_std, no_main)]
+
+#[path = "stream.rs"]
+mod stream;
+use stream::{CYCLES, line};
+
+#[cfg(not(target_os = "none"))]
+fn main() {
+    use std::io::Write;
+    let mut s = std::io::stdout().lock();
+    let ok = firmware_core::selftest::run(CYCLES, |r| line(r, |a| drop(s.write_fmt(a))));
+    drop(writeln!(s, "END {}", if ok { "ok" } else { "model-error" }));
+}
+
+#[cfg(target_os = "none")]
+#[allow(unsafe_code)] // cortex-m-rt's entry point, and taking the addresses of linker symbols
+mod m4 {
+    use super::{CYCLES, line};
+    use cortex_m_rt::entry;
+    use cortex_m_semihosting::{debug, hprint, hprintln};
+
+    #[entry]
+    fn main() -> ! {
+        let ok = firmware_core::selftest::run(CYCLES, |r| line(r, |a| hprint!("{}", a)));
+        hprintln!("END {}", if ok { "ok" } else { "model-error" });
+        unsafe extern "C" {
+            static __sdata: u8;
+            static __ebss: u8;
+            static __sidata: u8;
+        }
+        // only addresses are taken
+        let (sdata, ebss, sidata) = (
+            &raw const __sdata as usize,
+            &raw const __ebss as usize,
+            &raw const __sidata as usize,
+        );
+        hprintln!(
+            "MEM controller image: static RAM (.data + .bss) {} bytes; flash (.vector_table + .text + .rodata) {} bytes",
+            ebss - sdata,
+            sidata
+        );
+        debug::exit(debug::EXIT_SUCCESS);
+        loop {}
+    }
+
+    #[panic_handler]
+    fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
+        // no message: formatting the panic payload would pull in what this image leaves out
+        hprintln!("PANIC");
+        debug::exit(debug::EXIT_FAILURE);
+        loop {}
+    }
+}
