@@ -188,6 +188,90 @@ pub struct Reader<R> {
     last_sp_a: Option<u64>,
     cyclic_from: Option<u64>,
     done: bool,
+    bits: BitCounter,
+}
+
+/// Frames per batch handed to the bit-counting thread.
+const BIT_BATCH: usize = 8192;
+
+/// Counts the frames' bits on the wire on a second thread (the count is a third of a summary's
+/// work and needs nothing else), in batches of [`BIT_BATCH`] through a channel two batches deep,
+/// so memory stays bounded. Counts inline if no thread can be started.
+struct BitCounter {
+    batch: Vec<can_protocol::RawFrame>,
+    tx: Option<std::sync::mpsc::SyncSender<Vec<can_protocol::RawFrame>>>,
+    worker: Option<std::thread::JoinHandle<u64>>,
+    inline: u64,
+}
+
+impl BitCounter {
+    fn new(enabled: bool) -> Self {
+        let mut c = Self {
+            batch: Vec::new(),
+            tx: None,
+            worker: None,
+            inline: 0,
+        };
+        if enabled {
+            let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<can_protocol::RawFrame>>(2);
+            let spawned = std::thread::Builder::new()
+                .name("bit-count".into())
+                .spawn(move || {
+                    let mut total = 0u64;
+                    for batch in rx {
+                        for f in &batch {
+                            total = total.saturating_add(u64::from(
+                                can_protocol::budget::classic_exact_bits(f),
+                            ));
+                        }
+                    }
+                    total
+                });
+            if let Ok(h) = spawned {
+                c.tx = Some(tx);
+                c.worker = Some(h);
+                c.batch.reserve(BIT_BATCH);
+            }
+        }
+        c
+    }
+
+    fn push(&mut self, f: &can_protocol::RawFrame) {
+        let Some(tx) = &self.tx else {
+            self.inline = self
+                .inline
+                .saturating_add(u64::from(can_protocol::budget::classic_exact_bits(f)));
+            return;
+        };
+        self.batch.push(*f);
+        if self.batch.len() >= BIT_BATCH {
+            let full = std::mem::replace(&mut self.batch, Vec::with_capacity(BIT_BATCH));
+            if let Err(e) = tx.send(full) {
+                // the worker is gone: count this batch here
+                for f in &e.0 {
+                    self.inline = self
+                        .inline
+                        .saturating_add(u64::from(can_protocol::budget::classic_exact_bits(f)));
+                }
+            }
+        }
+    }
+
+    /// Every frame's bits so far; ends the worker.
+    fn finish(&mut self) -> u64 {
+        if let Some(tx) = self.tx.take() {
+            let rest = std::mem::take(&mut self.batch);
+            if let Err(e) = tx.send(rest) {
+                for f in &e.0 {
+                    self.inline = self
+                        .inline
+                        .saturating_add(u64::from(can_protocol::budget::classic_exact_bits(f)));
+                }
+            }
+        }
+        let threaded = self.worker.take().and_then(|h| h.join().ok()).unwrap_or(0);
+        self.inline.saturating_add(threaded)
+    }
 }
 
 fn bump(m: &mut BTreeMap<String, u64>, key: &str) {
@@ -226,10 +310,13 @@ impl<R: BufRead> Reader<R> {
             last_sp_a: None,
             cyclic_from: None,
             done: false,
+            bits: BitCounter::new(opts.count_bits),
         }
     }
 
     /// What has been read so far (all of it once [`Reader::next_row`] returned `None`).
+    /// (The bits on the wire, `bus_bits`, are counted on a second thread and complete once
+    /// [`Reader::next_row`] has returned `None`.)
     pub fn stats(&self) -> &TraceStats {
         &self.stats
     }
@@ -242,6 +329,7 @@ impl<R: BufRead> Reader<R> {
             let n = self.src.read_until(b'\n', &mut self.buf)?;
             if n == 0 {
                 self.done = true;
+                self.stats.bus_bits = self.bits.finish();
                 break;
             }
             self.line_no += 1;
@@ -298,10 +386,7 @@ impl<R: BufRead> Reader<R> {
             }
         };
         if self.opts.count_bits {
-            self.stats.bus_bits = self
-                .stats
-                .bus_bits
-                .saturating_add(u64::from(can_protocol::budget::classic_exact_bits(&f)));
+            self.bits.push(&f);
         }
         let msg = match Message::decode(&self.opts.ids, &f) {
             Ok((m, _)) => m,
@@ -932,6 +1017,37 @@ pub const CYCLE_START: Function = Function::SetpointA;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn when_bits_are_counted_on_the_second_thread_expect_every_frame_counted_once() {
+        // more frames than a batch, an odd remainder, unknown identifiers and varied payloads
+        let n = 2 * BIT_BATCH + 777;
+        let mut text = String::new();
+        let mut want = 0u64;
+        for i in 0..n {
+            let len = i % 9;
+            let data: Vec<u8> = (0..len).map(|k| (i * 31 + k * 7) as u8).collect();
+            let f = can_protocol::RawFrame::new((0x100 + i % 0x500) as u16, &data).expect("frame");
+            want += u64::from(can_protocol::budget::classic_exact_bits(&f));
+            text += &crate::candump::format_line(i as u64 * 100, "vcan0", &f);
+            text.push('\n');
+        }
+        let opts = ReadOptions::new(&NodeIds::default(), 0.01);
+        let mut r = Reader::new(text.as_bytes(), opts);
+        while r.next_row().expect("read").is_some() {}
+        assert_eq!(r.stats().frames as usize, n);
+        assert_eq!(r.stats().bus_bits, want);
+        // and not counted when not asked for
+        let mut r = Reader::new(
+            text.as_bytes(),
+            ReadOptions {
+                count_bits: false,
+                ..opts
+            },
+        );
+        while r.next_row().expect("read").is_some() {}
+        assert_eq!(r.stats().bus_bits, 0);
+    }
     use crate::candump::format_line;
     use can_protocol::message::{Position, Status, fault_code};
 
