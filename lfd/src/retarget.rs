@@ -382,6 +382,12 @@ pub struct RetargetOptions {
     pub allow_mirrored: bool,
 }
 
+/// A frame's left-to-right line in the retargeting frame: the shoulders' plus the hips'.
+fn left_to_right(f: &crate::skeleton::Frame, sensor: &SensorToRobot) -> Vector3<f64> {
+    let p = |j: usize| sensor.apply(&f.joints[j]);
+    (p(joint::R_SHOULDER) - p(joint::L_SHOULDER)) + (p(joint::R_HIP) - p(joint::L_HIP))
+}
+
 /// Whether a frame's skeleton has a person's handedness, -1..=1: its left-to-right line (shoulders
 /// and hips) against `toward x up`, with `up` the body's own (torso to neck) and `toward` the
 /// direction to the tracker. A person facing the tracker scores near 1, one turned sideways near 0;
@@ -389,8 +395,7 @@ pub struct RetargetOptions {
 /// pose (a rotation of the whole scene changes nothing here).
 fn handedness(f: &crate::skeleton::Frame, sensor: &SensorToRobot) -> f64 {
     let p = |j: usize| sensor.apply(&f.joints[j]);
-    let across =
-        (p(joint::R_SHOULDER) - p(joint::L_SHOULDER)) + (p(joint::R_HIP) - p(joint::L_HIP));
+    let across = left_to_right(f, sensor);
     let up = p(joint::NECK) - p(joint::TORSO);
     let toward = -(sensor.rotation * Vector3::z());
     let right = toward.cross(&up);
@@ -405,24 +410,12 @@ fn handedness(f: &crate::skeleton::Frame, sensor: &SensorToRobot) -> f64 {
 /// How far a frame's person faces the robot's forward (X), -1..=1, horizontally: a wrong tracker
 /// yaw puts most frames below 0.
 fn forwardness(f: &crate::skeleton::Frame, sensor: &SensorToRobot) -> f64 {
-    let p = |j: usize| sensor.apply(&f.joints[j]);
-    let across =
-        (p(joint::R_SHOULDER) - p(joint::L_SHOULDER)) + (p(joint::R_HIP) - p(joint::L_HIP));
+    let across = left_to_right(f, sensor);
     // the person's forward, horizontally: Z x across, with across pointing to their right
     let fwd = Vector3::new(-across.y, across.x, 0.0);
     let n = fwd.norm();
     if n > 1e-12 { fwd.x / n } else { 0.0 }
 }
-
-/// Each left joint with its right partner.
-const PAIRS: [(usize, usize); 6] = [
-    (joint::L_SHOULDER, joint::R_SHOULDER),
-    (joint::L_ELBOW, joint::R_ELBOW),
-    (joint::L_HAND, joint::R_HAND),
-    (joint::L_HIP, joint::R_HIP),
-    (joint::L_KNEE, joint::R_KNEE),
-    (joint::L_FOOT, joint::R_FOOT),
-];
 
 /// A frame counts as mirrored below this [`handedness`] value.
 const AWAY: f64 = -0.5;
@@ -463,7 +456,7 @@ pub fn retarget_checked(
     if !mirrored {
         for (f, face) in fixed.frames.iter_mut().zip(&faces) {
             if *face < AWAY {
-                for (l, r) in PAIRS {
+                for (l, r) in joint::PAIRS {
                     f.joints.swap(l, r);
                 }
                 swapped += 1;

@@ -67,6 +67,16 @@ pub mod joint {
     pub const R_KNEE: usize = 13;
     /// right foot
     pub const R_FOOT: usize = 14;
+
+    /// Each left joint with its right partner.
+    pub const PAIRS: [(usize, usize); 6] = [
+        (L_SHOULDER, R_SHOULDER),
+        (L_ELBOW, R_ELBOW),
+        (L_HAND, R_HAND),
+        (L_HIP, R_HIP),
+        (L_KNEE, R_KNEE),
+        (L_FOOT, R_FOOT),
+    ];
 }
 
 /// One tracker frame: time (s) and 15 joint positions (mm, sensor frame).

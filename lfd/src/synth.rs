@@ -73,6 +73,18 @@ pub struct TrackerNoise {
     pub drop_rate: f64,
 }
 
+impl TrackerNoise {
+    /// A perfect tracker: no jitter, spikes or dropped frames.
+    pub const fn none() -> Self {
+        Self {
+            jitter_mm: 0.0,
+            spike_rate: 0.0,
+            spike_mm: 0.0,
+            drop_rate: 0.0,
+        }
+    }
+}
+
 impl Default for TrackerNoise {
     fn default() -> Self {
         Self {
@@ -291,14 +303,7 @@ pub fn demonstrate_with(
             b[joint::R_ELBOW] = rs + (b[joint::R_HAND] - rs) * 0.5;
         }
         if quirks.swap_rate > 0.0 && rng.random::<f64>() < quirks.swap_rate {
-            for (l, r) in [
-                (joint::L_SHOULDER, joint::R_SHOULDER),
-                (joint::L_ELBOW, joint::R_ELBOW),
-                (joint::L_HAND, joint::R_HAND),
-                (joint::L_HIP, joint::R_HIP),
-                (joint::L_KNEE, joint::R_KNEE),
-                (joint::L_FOOT, joint::R_FOOT),
-            ] {
+            for (l, r) in joint::PAIRS {
                 b.swap(l, r);
             }
         }
@@ -356,12 +361,7 @@ mod tests {
     #[test]
     fn when_noise_free_expect_retargeting_to_recover_the_planned_angles() {
         let robot = RobotModel::smart5();
-        let quiet = TrackerNoise {
-            jitter_mm: 0.0,
-            spike_rate: 0.0,
-            spike_mm: 0.0,
-            drop_rate: 0.0,
-        };
+        let quiet = TrackerNoise::none();
         for task in [
             Task::Reach(ReachTarget::RightBottom),
             Task::Reach(ReachTarget::CentreTop),

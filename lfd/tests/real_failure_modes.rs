@@ -192,23 +192,11 @@ fn when_the_recording_is_mirrored_expect_it_refused_unless_allowed() {
 #[test]
 fn when_a_single_frame_is_swapped_expect_it_undone_and_the_angles_unchanged() {
     let robot = RobotModel::smart5();
-    let quiet = TrackerNoise {
-        jitter_mm: 0.0,
-        spike_rate: 0.0,
-        spike_mm: 0.0,
-        drop_rate: 0.0,
-    };
+    let quiet = TrackerNoise::none();
     let (d, _) = synth::demonstrate(&robot, Task::Push, &DEMONSTRATORS[1], &quiet, 2);
     let mut s = d.clone();
     let f = &mut s.frames[30];
-    for (l, r) in [
-        (joint::L_SHOULDER, joint::R_SHOULDER),
-        (joint::L_ELBOW, joint::R_ELBOW),
-        (joint::L_HAND, joint::R_HAND),
-        (joint::L_HIP, joint::R_HIP),
-        (joint::L_KNEE, joint::R_KNEE),
-        (joint::L_FOOT, joint::R_FOOT),
-    ] {
+    for (l, r) in joint::PAIRS {
         f.joints.swap(l, r);
     }
     let sensor = SensorToRobot::default();

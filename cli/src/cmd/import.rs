@@ -78,26 +78,13 @@ pub struct ImportArgs {
 }
 
 fn files_in(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    let mut out = Vec::new();
-    for p in inputs {
-        if p.is_dir() {
-            let mut v: Vec<PathBuf> = std::fs::read_dir(p)
-                .map_err(|e| Fail::input(format!("{}: {e}", p.display())))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| {
-                    f.extension()
-                        .is_some_and(|x| x == "txt" || x == "csv" || x == "bvh")
-                        && !f
-                            .file_name()
-                            .is_some_and(|n| n.to_string_lossy().to_lowercase().contains("label"))
-                })
-                .collect();
-            v.sort();
-            out.extend(v);
-        } else {
-            out.push(p.clone());
-        }
-    }
+    let out = super::learn::list_inputs(inputs, |f| {
+        f.extension()
+            .is_some_and(|x| x == "txt" || x == "csv" || x == "bvh")
+            && !f
+                .file_name()
+                .is_some_and(|n| n.to_string_lossy().to_lowercase().contains("label"))
+    })?;
     if out.is_empty() {
         return Err(Fail::input(format!("no recordings in {inputs:?}")));
     }

@@ -209,22 +209,28 @@ pub struct TrainArgs {
 }
 
 fn files_in(inputs: &[PathBuf], ext: &str) -> Result<Vec<PathBuf>> {
+    let out = list_inputs(inputs, |f| f.extension().is_some_and(|x| x == ext))?;
+    if out.is_empty() {
+        return Err(Fail::input(format!("no .{ext} files in {inputs:?}")));
+    }
+    Ok(out)
+}
+
+/// The inputs: each file as given, each folder's files that `keep` accepts, sorted.
+pub fn list_inputs(inputs: &[PathBuf], keep: impl Fn(&Path) -> bool) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for p in inputs {
         if p.is_dir() {
             let mut v: Vec<PathBuf> = std::fs::read_dir(p)
                 .map_err(|e| Fail::input(format!("{}: {e}", p.display())))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| f.extension().is_some_and(|x| x == ext))
+                .filter(|f| keep(f))
                 .collect();
             v.sort();
             out.extend(v);
         } else {
             out.push(p.clone());
         }
-    }
-    if out.is_empty() {
-        return Err(Fail::input(format!("no .{ext} files in {inputs:?}")));
     }
     Ok(out)
 }

@@ -546,12 +546,7 @@ mod tests {
     fn person() -> Demonstration {
         let robot = smart5_urdf::RobotModel::smart5();
         let who = &crate::synth::DEMONSTRATORS[1];
-        let quiet = crate::synth::TrackerNoise {
-            jitter_mm: 0.0,
-            spike_rate: 0.0,
-            spike_mm: 0.0,
-            drop_rate: 0.0,
-        };
+        let quiet = crate::synth::TrackerNoise::none();
         crate::synth::demonstrate(&robot, crate::synth::Task::Push, who, &quiet, 3).0
     }
 
