@@ -126,55 +126,6 @@ impl Bits {
             .checked_sub(i.saturating_add(1))
             .is_some_and(|sh| (self.b >> sh) & 1 == 1)
     }
-    /// The byte of bits `i..i + 8`.
-    fn byte(self, i: u32) -> u8 {
-        self.n
-            .checked_sub(i.saturating_add(8))
-            .map_or(0, |sh| (self.b >> sh) as u8)
-    }
-}
-
-/// The CAN CRC-15 over a bit string: the bits before the last whole bytes one at a time, then a
-/// byte at a time from [`CRC15_TABLE`].
-fn can_crc15(bits: Bits) -> u32 {
-    let lead = bits.n % 8;
-    let mut crc = 0u32;
-    for i in 0..lead {
-        crc = crc15_bit(crc, bits.bit(i));
-    }
-    let mut i = lead;
-    while i < bits.n {
-        let idx = ((crc >> 7) as u8) ^ bits.byte(i);
-        let t = CRC15_TABLE.get(usize::from(idx)).copied().unwrap_or(0);
-        crc = ((crc << 8) & 0x7FFF) ^ u32::from(t);
-        i = i.saturating_add(8);
-    }
-    crc
-}
-
-/// Stuff bits the transmitter inserts into a bit string that starts with SOF (dominant): the bits
-/// before the last whole bytes one at a time, then a byte at a time from [`STUFF_TABLE`].
-fn stuff_count(bits: Bits) -> u32 {
-    // SOF is the first bit: a run of one dominant bit
-    let lead = (bits.n.saturating_sub(1)) % 8;
-    let mut state = 0u8;
-    let mut count = 0u32;
-    for i in 1..=lead {
-        let (s, stuffed) = stuff_bit(state, bits.bit(i));
-        state = s;
-        count = count.saturating_add(u32::from(stuffed));
-    }
-    let mut i = lead.saturating_add(1);
-    while i < bits.n {
-        let e = STUFF_TABLE
-            .get(usize::from(state) << 8 | usize::from(bits.byte(i)))
-            .copied()
-            .unwrap_or(0);
-        state = e & 7;
-        count = count.saturating_add(u32::from(e >> 3));
-        i = i.saturating_add(8);
-    }
-    count
 }
 
 /// The stuffed region of a standard data frame: SOF, identifier, RTR, IDE, r0, DLC, data, CRC-15.
@@ -193,11 +144,58 @@ fn stuffed_region(f: &RawFrame, crc: fn(Bits) -> u32) -> Bits {
 }
 
 /// Exact bits on the wire of this data frame, its stuff bits counted, interframe space included.
-/// Table-driven (a byte at a time); bit-exact with [`classic_exact_bits_reference`].
+/// Table-driven, a byte at a time straight from the frame: bit-exact with
+/// [`classic_exact_bits_reference`] (a property test checks every length).
+///
+/// The 19 header bits (SOF, identifier, RTR, IDE, r0, DLC) enter the CRC as three bytes with five
+/// leading zeros, which leave a zero CRC register unchanged; the stuffing runs over SOF, two header
+/// bits one at a time, then two header bytes, the data bytes, the CRC's top byte, and its last
+/// seven bits one at a time.
 pub fn classic_exact_bits(f: &RawFrame) -> u32 {
-    let bits = stuffed_region(f, can_crc15);
-    bits.n
-        .saturating_add(stuff_count(bits))
+    let data = f.payload();
+    // SOF (0), identifier, RTR/IDE/r0 (000), DLC: 19 bits, right-aligned
+    let header = (u32::from(f.id & 0x7FF) << 7) | u32::from(f.len.min(8));
+    let crc_byte = |crc: u32, byte: u8| {
+        let idx = ((crc >> 7) as u8) ^ byte;
+        ((crc << 8) & 0x7FFF) ^ u32::from(CRC15_TABLE.get(usize::from(idx)).copied().unwrap_or(0))
+    };
+    let mut crc = 0u32;
+    for byte in [(header >> 16) as u8, (header >> 8) as u8, header as u8] {
+        crc = crc_byte(crc, byte);
+    }
+    for &byte in data {
+        crc = crc_byte(crc, byte);
+    }
+    // stuffing: SOF is a run of one dominant bit (state 0)
+    let mut state = 0u8;
+    let mut count = 0u32;
+    let mut serial = |state: &mut u8, bits: u32, width: u32| {
+        for k in (0..width).rev() {
+            let (s, stuffed) = stuff_bit(*state, (bits >> k) & 1 == 1);
+            *state = s;
+            count = count.saturating_add(u32::from(stuffed));
+        }
+    };
+    serial(&mut state, header >> 16, 2);
+    let mut stuffs = 0u32;
+    let mut table = |state: &mut u8, byte: u8| {
+        let e = STUFF_TABLE
+            .get(usize::from(*state) << 8 | usize::from(byte))
+            .copied()
+            .unwrap_or(0);
+        *state = e & 7;
+        stuffs = stuffs.saturating_add(u32::from(e >> 3));
+    };
+    table(&mut state, (header >> 8) as u8);
+    table(&mut state, header as u8);
+    for &byte in data {
+        table(&mut state, byte);
+    }
+    table(&mut state, (crc >> 7) as u8);
+    serial(&mut state, crc & 0x7F, 7);
+    let n = stuffed_region_bits(data.len() as u32);
+    n.saturating_add(count)
+        .saturating_add(stuffs)
         .saturating_add(TAIL_BITS)
 }
 
@@ -211,6 +209,13 @@ pub fn classic_exact_bits_reference(f: &RawFrame) -> u32 {
         }
         crc
     });
+    bits.n
+        .saturating_add(stuff_count_reference(bits))
+        .saturating_add(TAIL_BITS)
+}
+
+/// Stuff bits the transmitter inserts into a bit string that starts with SOF, one bit at a time.
+fn stuff_count_reference(bits: Bits) -> u32 {
     let mut count = 0u32;
     let mut run = 0u32;
     let mut last = None;
@@ -228,7 +233,7 @@ pub fn classic_exact_bits_reference(f: &RawFrame) -> u32 {
             run = 1;
         }
     }
-    bits.n.saturating_add(count).saturating_add(TAIL_BITS)
+    count
 }
 
 /// CAN FD data lengths.
@@ -360,11 +365,11 @@ mod tests {
             s
         };
         // SOF (dominant) first, as in a frame
-        assert_eq!(stuff_count(bits(&[false; 5])), 1);
-        assert_eq!(stuff_count(bits(&[false; 4])), 0);
+        assert_eq!(stuff_count_reference(bits(&[false; 5])), 1);
+        assert_eq!(stuff_count_reference(bits(&[false; 4])), 0);
         // the stuff bit (1) plus four more 1s make another run of five
         assert_eq!(
-            stuff_count(bits(&[
+            stuff_count_reference(bits(&[
                 false, false, false, false, false, true, true, true, true
             ])),
             2
@@ -373,7 +378,7 @@ mod tests {
         let mut long = [false; 16];
         long[1] = true;
         long[3] = true;
-        assert_eq!(stuff_count(bits(&long)), 2);
+        assert_eq!(stuff_count_reference(bits(&long)), 2);
     }
 
     proptest::proptest! {

@@ -29,49 +29,195 @@ const LN_2PI: f32 = 1.837_877_1;
 /// Below this marginal log-density a query is flagged out of distribution.
 pub const DEFAULT_OOD_LOG_DENSITY: f32 = -20.0;
 
-/// One component, with everything evaluation needs precomputed.
+/// One component, with everything evaluation needs precomputed (the form [`Gmr::from_bytes`]
+/// builds before it deals the values out into [`Lanes`]).
 #[derive(Clone, Copy, Debug)]
 struct Component<const I: usize, const O: usize> {
     log_prior: f32,
     log_norm: f32,
     mu_x: SVector<f32, I>,
     mu_y: SVector<f32, O>,
-    l_xx: SMatrix<f32, I, I>,
+    /// `L^-1`, the inverse of `Sigma_xx`'s Cholesky factor (lower triangular).
+    l_inv: SMatrix<f32, I, I>,
     a: SMatrix<f32, O, I>,
     s: SMatrix<f32, O, O>,
 }
 
-impl<const I: usize, const O: usize> Component<I, O> {
-    /// Storage past the model's K: prior 0 (`log pi = -inf`), never contributes.
+/// The components field by field: lane `k` of every array is component `k`. Evaluation runs each
+/// step over the model's K lanes at once, which the compiler vectorises on the host (SSE: four
+/// lanes an instruction) and which keeps the Cortex-M4's loops free of per-component branches.
+#[derive(Clone, Copy, Debug)]
+struct Lanes<const N: usize, const I: usize, const O: usize> {
+    /// `log pi_k + log_norm_k`; `-inf` for storage past K (never contributes).
+    log_c: [f32; N],
+    mu_x: [[f32; N]; I],
+    /// `l_inv[r][c]`: row r, column c (c <= r) of `L_k^-1`.
+    l_inv: [[[f32; N]; I]; I],
+    mu_y: [[f32; N]; O],
+    /// `a[o][i]`: `A_k`'s row o, column i.
+    a: [[[f32; N]; I]; O],
+    /// `s[r][c]`: the conditional covariance `S_k`.
+    s: [[[f32; N]; O]; O],
+}
+
+impl<const N: usize, const I: usize, const O: usize> Lanes<N, I, O> {
+    /// Empty storage: every lane prior 0 (`log pi = -inf`), identity `L^-1`.
     fn unused() -> Self {
+        let mut l_inv = [[[0.0; N]; I]; I];
+        for (r, row) in l_inv.iter_mut().enumerate() {
+            if let Some(d) = row.get_mut(r) {
+                *d = [1.0; N];
+            }
+        }
         Self {
-            log_prior: f32::NEG_INFINITY,
-            log_norm: 0.0,
-            mu_x: SVector::zeros(),
-            mu_y: SVector::zeros(),
-            l_xx: SMatrix::identity(),
-            a: SMatrix::zeros(),
-            s: SMatrix::zeros(),
+            log_c: [f32::NEG_INFINITY; N],
+            mu_x: [[0.0; N]; I],
+            l_inv,
+            mu_y: [[0.0; N]; O],
+            a: [[[0.0; N]; I]; O],
+            s: [[[0.0; N]; O]; O],
+        }
+    }
+
+    /// Deal component `c` into lane `k` (a `k` past the capacity is ignored: the caller checked it).
+    fn store(&mut self, k: usize, c: &Component<I, O>) {
+        let put = |lane: &mut [f32; N], v: f32| {
+            if let Some(x) = lane.get_mut(k) {
+                *x = v;
+            }
+        };
+        put(&mut self.log_c, c.log_prior + c.log_norm);
+        for (lane, v) in self.mu_x.iter_mut().zip(c.mu_x.iter()) {
+            put(lane, *v);
+        }
+        for (lane, v) in self.mu_y.iter_mut().zip(c.mu_y.iter()) {
+            put(lane, *v);
+        }
+        for (r, row) in self.l_inv.iter_mut().enumerate() {
+            for (col, lane) in row.iter_mut().enumerate() {
+                put(lane, c.l_inv.get((r, col)).copied().unwrap_or(0.0));
+            }
+        }
+        for (r, row) in self.a.iter_mut().enumerate() {
+            for (col, lane) in row.iter_mut().enumerate() {
+                put(lane, c.a.get((r, col)).copied().unwrap_or(0.0));
+            }
+        }
+        for (r, row) in self.s.iter_mut().enumerate() {
+            for (col, lane) in row.iter_mut().enumerate() {
+                put(lane, c.s.get((r, col)).copied().unwrap_or(0.0));
+            }
         }
     }
 }
 
-/// One component's part of a query.
+/// Lanes per block: evaluation runs over whole blocks of this many lanes (SSE's four f32), so that
+/// the compiler turns each step into vector instructions. Lanes past the model's K inside the last
+/// block hold the unused storage's values, which contribute exactly 0 (see [`Lanes::unused`]).
+const W: usize = 4;
+
+/// One block of lanes, in registers.
+type Block = [f32; W];
+
+/// Block `b` of `a`; past a capacity that is not a multiple of `W`, the missing lanes are `pad`.
+#[inline(always)]
+fn load<const N: usize>(a: &[f32; N], b: usize, pad: f32) -> Block {
+    let (whole, rest) = a.as_chunks::<W>();
+    match whole.get(b) {
+        Some(block) => *block,
+        None => {
+            let mut out = [pad; W];
+            if b == whole.len() {
+                for (o, r) in out.iter_mut().zip(rest) {
+                    *o = *r;
+                }
+            }
+            out
+        }
+    }
+}
+
+/// Write block `b` into `a` (only the lanes `a` has).
+#[inline(always)]
+fn store<const N: usize>(a: &mut [f32; N], b: usize, v: Block) {
+    let (whole, rest) = a.as_chunks_mut::<W>();
+    let len = whole.len();
+    match whole.get_mut(b) {
+        Some(block) => *block = v,
+        None if b == len => {
+            for (r, v) in rest.iter_mut().zip(v) {
+                *r = v;
+            }
+        }
+        None => {}
+    }
+}
+
+#[inline(always)]
+fn map1(mut a: Block, f: impl Fn(f32) -> f32) -> Block {
+    for a in &mut a {
+        *a = f(*a);
+    }
+    a
+}
+
+#[inline(always)]
+fn map2(mut a: Block, b: Block, f: impl Fn(f32, f32) -> f32) -> Block {
+    for (a, b) in a.iter_mut().zip(b) {
+        *a = f(*a, b);
+    }
+    a
+}
+
+#[inline(always)]
+fn map3(mut a: Block, b: Block, c: Block, f: impl Fn(f32, f32, f32) -> f32) -> Block {
+    for ((a, b), c) in a.iter_mut().zip(b).zip(c) {
+        *a = f(*a, b, c);
+    }
+    a
+}
+
+/// A block's partial results combined pairwise. Every sum over the lanes takes lane `l` into
+/// partial result `l mod W` and then this: the order depends on the lanes only, never on the
+/// capacity or the target, so the host and the M4, and a model at any capacity, give the same bits.
+#[inline(always)]
+fn combine(a: Block, f: impl Fn(f32, f32) -> f32) -> f32 {
+    let [a0, a1, a2, a3] = a;
+    f(f(a0, a1), f(a2, a3))
+}
+
+/// One query's per-lane working values.
 #[derive(Clone, Copy, Debug)]
-struct Term<const I: usize> {
-    /// `log p_k`.
-    logp: f32,
+struct Query<const N: usize, const I: usize, const O: usize> {
     /// `x - mu_x,k`.
-    diff: SVector<f32, I>,
+    diff: [[f32; N]; I],
     /// `L_k^-1 (x - mu_x,k)`.
-    z: SVector<f32, I>,
+    z: [[f32; N]; I],
+    /// `log p_k`.
+    logp: [f32; N],
+    /// Responsibilities (0 for dropped and unused lanes).
+    beta: [f32; N],
+    /// Each component's conditional mean `m_k`.
+    m: [[f32; N]; O],
+}
+
+impl<const N: usize, const I: usize, const O: usize> Query<N, I, O> {
+    fn new() -> Self {
+        Self {
+            diff: [[0.0; N]; I],
+            z: [[0.0; N]; I],
+            logp: [0.0; N],
+            beta: [0.0; N],
+            m: [[0.0; N]; O],
+        }
+    }
 }
 
 /// A loaded GMR model with room for `N` components.
 #[derive(Clone, Debug)]
 pub struct Gmr<const N: usize, const I: usize, const O: usize> {
     k: usize,
-    comps: [Component<I, O>; N],
+    lanes: Lanes<N, I, O>,
     t0: f32,
     t1: f32,
     /// Threshold for [`GmrOutput::in_distribution`].
@@ -135,19 +281,20 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         }
         let mut g = Self {
             k: k_file,
-            comps: [Component::unused(); N],
+            lanes: Lanes::unused(),
             t0: h.t0,
             t1: h.t1,
             ood_log_density: DEFAULT_OOD_LOG_DENSITY,
         };
         let mut sum = 0.0f32;
-        for (k, c) in g.comps.iter_mut().take(k_file).enumerate() {
+        let mut log_priors = [0.0f32; N];
+        for (k, lp) in log_priors.iter_mut().take(k_file).enumerate() {
             let p = model::value(values, k)?;
             if p < 0.0 {
                 return Err(ModelError::NegativePrior { component: k });
             }
             sum += p;
-            c.log_prior = libm::logf(p); // a zero prior gives -inf: the component never contributes
+            *lp = libm::logf(p); // a zero prior gives -inf: the component never contributes
         }
         if f32::abs(sum - 1.0) > 1e-4 {
             return Err(ModelError::PriorSum { sum });
@@ -155,12 +302,13 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         // value offsets saturate: an offset past the end is a `Length` error from `model::value`
         let d = I.saturating_add(O);
         let per_component = d.saturating_add(d.saturating_mul(d));
-        for (k, comp) in g.comps.iter_mut().take(k_file).enumerate() {
+        for (k, lp) in log_priors.iter().take(k_file).enumerate() {
             let base = k_file.saturating_add(k.saturating_mul(per_component));
-            *comp = Component {
-                log_prior: comp.log_prior,
+            let comp = Component {
+                log_prior: *lp,
                 ..Self::component(values, k, base)?
             };
+            g.lanes.store(k, &comp);
         }
         Ok(g)
     }
@@ -185,7 +333,15 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 }
             }
         }
-        let mut comp = Component::<I, O>::unused();
+        let mut comp = Component::<I, O> {
+            log_prior: 0.0,
+            log_norm: 0.0,
+            mu_x: SVector::zeros(),
+            mu_y: SVector::zeros(),
+            l_inv: SMatrix::identity(),
+            a: SMatrix::zeros(),
+            s: SMatrix::zeros(),
+        };
         for (r, m) in comp.mu_x.iter_mut().enumerate() {
             *m = mean(r)?;
         }
@@ -223,11 +379,19 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         if s_sym.cholesky().is_none() {
             return Err(ModelError::NotPositiveDefinite { component: k });
         }
-        comp.l_xx = l;
+        // L^-1 by solving L X = I (forward substitution): evaluation multiplies instead of dividing
+        comp.l_inv = l
+            .solve_lower_triangular(&SMatrix::identity())
+            .ok_or(ModelError::NotPositiveDefinite { component: k })?;
         comp.log_norm = -0.5 * (I as f32 * LN_2PI + log_det);
         comp.a = a;
         comp.s = s_sym;
-        if !comp.log_norm.is_finite() || a.iter().chain(s_sym.iter()).any(|v| !v.is_finite()) {
+        if !comp.log_norm.is_finite()
+            || a.iter()
+                .chain(s_sym.iter())
+                .chain(comp.l_inv.iter())
+                .any(|v| !v.is_finite())
+        {
             return Err(ModelError::NotPositiveDefinite { component: k });
         }
         Ok(comp)
@@ -243,38 +407,17 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         (self.t0, self.t1)
     }
 
-    /// The model's components (its K of the N slots).
-    fn used(&self) -> &[Component<I, O>] {
-        self.comps.split_at(self.k.min(N)).0
-    }
-
-    fn terms(&self, x: &SVector<f32, I>) -> Result<[Term<I>; N], GmrError> {
-        if x.iter().any(|v| !v.is_finite()) {
-            return Err(GmrError::NonFiniteInput);
-        }
-        let mut terms = [Term {
-            logp: f32::NEG_INFINITY,
-            diff: SVector::zeros(),
-            z: SVector::zeros(),
-        }; N];
-        for (t, c) in terms.iter_mut().zip(self.used()) {
-            t.diff = x - c.mu_x;
-            t.z = c.l_xx.solve_lower_triangular(&t.diff).unwrap_or(t.diff);
-            let m = t.z.norm_squared();
-            t.logp = c.log_prior + c.log_norm - 0.5 * m;
-        }
-        Ok(terms)
-    }
-
     /// Evaluate the conditional mean and responsibilities at `x`.
     pub fn eval(&self, x: &SVector<f32, I>) -> Result<GmrOutput<N, O>, GmrError> {
-        self.eval_into(x, None, None)
+        let mut q = Query::new();
+        let (out, _) = self.query(x, &mut q)?;
+        Ok(out)
     }
 
     /// Evaluate the conditional mean and its Jacobian `d mean / d x` (O x I) at `x`:
     ///
     /// ```text
-    /// g_k = d log p_k / dx = -Sigma_xx,k^-1 (x - mu_x,k)
+    /// g_k = d log p_k / dx = -Sigma_xx,k^-1 (x - mu_x,k) = -L_k^-T z_k
     /// J   = sum_k beta_k A_k + sum_k beta_k m_k g_k^T - mean (sum_k beta_k g_k)^T
     /// ```
     ///
@@ -284,112 +427,55 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         &self,
         x: &SVector<f32, I>,
     ) -> Result<(GmrOutput<N, O>, SMatrix<f32, O, I>), GmrError> {
+        let mut q = Query::new();
+        let (out, regressed) = self.query(x, &mut q)?;
         let mut jac = SMatrix::<f32, O, I>::zeros();
-        let out = self.eval_into(x, None, Some(&mut jac))?;
+        if !regressed {
+            return Ok((out, jac));
+        }
+        let k = self.k;
+        let l = &self.lanes;
+        // beta_k g_k, with g[c] = -sum_{r >= c} l_inv[r][c] z[r]; a dropped lane's g_k may not be
+        // finite, so it is masked rather than multiplied by 0
+        let mut sum_a = [[[0.0f32; W]; I]; O];
+        let mut sum_mg = [[[0.0f32; W]; I]; O];
+        let mut sum_g = [[0.0f32; W]; I];
+        for b in 0..k.div_ceil(W) {
+            let beta = load(&q.beta, b, 0.0);
+            let mut bg = [[0.0f32; W]; I];
+            for (c, bg_c) in bg.iter_mut().enumerate() {
+                let mut g = [0.0f32; W];
+                for (row, z_r) in l.l_inv.iter().zip(&q.z).skip(c) {
+                    if let Some(l_rc) = row.get(c) {
+                        g = map3(g, load(l_rc, b, 0.0), load(z_r, b, 0.0), |g, l, z| {
+                            g - l * z
+                        });
+                    }
+                }
+                *bg_c = map2(g, beta, |g, b| if b == 0.0 { 0.0 } else { g * b });
+            }
+            for (s, bg_i) in sum_g.iter_mut().zip(&bg) {
+                *s = map2(*s, *bg_i, |s, v| s + v);
+            }
+            for (((sa_o, smg_o), a_o), m_o) in sum_a.iter_mut().zip(&mut sum_mg).zip(&l.a).zip(&q.m)
+            {
+                let m = load(m_o, b, 0.0);
+                for (((sa, smg), a_oi), bg_i) in sa_o.iter_mut().zip(smg_o).zip(a_o).zip(&bg) {
+                    *sa = map3(*sa, beta, load(a_oi, b, 0.0), |s, b, a| s + b * a);
+                    *smg = map3(*smg, m, *bg_i, |s, m, g| s + m * g);
+                }
+            }
+        }
+        let add = |a: f32, b: f32| a + b;
+        for (o, ((sa_o, smg_o), mean)) in sum_a.iter().zip(&sum_mg).zip(out.mean.iter()).enumerate()
+        {
+            for (i, ((sa, smg), sg)) in sa_o.iter().zip(smg_o).zip(&sum_g).enumerate() {
+                if let Some(j) = jac.get_mut((o, i)) {
+                    *j = combine(*sa, add) + combine(*smg, add) - mean * combine(*sg, add);
+                }
+            }
+        }
         Ok((out, jac))
-    }
-
-    /// The output; each component's conditional mean `m_k` into `ms`, and the mean's Jacobian into
-    /// `jac`, when given.
-    fn eval_into(
-        &self,
-        x: &SVector<f32, I>,
-        mut ms: Option<&mut [SVector<f32, O>; N]>,
-        mut jac: Option<&mut SMatrix<f32, O, I>>,
-    ) -> Result<GmrOutput<N, O>, GmrError> {
-        let terms = self.terms(x)?;
-        let used = self.used();
-        let max = terms
-            .iter()
-            .take(used.len())
-            .map(|t| t.logp)
-            .fold(f32::NEG_INFINITY, f32::max);
-        let mut beta = [0.0f32; N];
-        if max.is_finite() {
-            let mut sum = 0.0;
-            for (b, t) in beta.iter_mut().zip(&terms).take(used.len()) {
-                let d = t.logp - max;
-                // a component below e^-PRUNE of the largest is dropped: see PRUNE_LOG_WEIGHT
-                *b = if d < -PRUNE_LOG_WEIGHT {
-                    0.0
-                } else {
-                    libm::expf(d)
-                };
-                sum += *b;
-            }
-            // sum >= 1 (the max term is exp(0))
-            let mut mean = SVector::<f32, O>::zeros();
-            let (mut sum_a, mut sum_mg) = (SMatrix::<f32, O, I>::zeros(), SMatrix::zeros());
-            let mut sum_g = SVector::<f32, I>::zeros();
-            for (k, ((b, t), c)) in beta.iter_mut().zip(&terms).zip(used).enumerate() {
-                if *b == 0.0 {
-                    continue;
-                }
-                *b /= sum;
-                let mk = c.mu_y + c.a * t.diff;
-                mean += mk * *b;
-                if let Some(slot) = ms.as_deref_mut().and_then(|ms| ms.get_mut(k)) {
-                    *slot = mk;
-                }
-                if jac.is_some() {
-                    // g_k = -L^-T L^-1 d_k
-                    let g = -c.l_xx.tr_solve_lower_triangular(&t.z).unwrap_or(t.z);
-                    sum_a += c.a * *b;
-                    sum_mg += mk * g.transpose() * *b;
-                    sum_g += g * *b;
-                }
-            }
-            if let Some(j) = jac.as_deref_mut() {
-                *j = sum_a + sum_mg - mean * sum_g.transpose();
-            }
-            let log_density = max + libm::logf(sum);
-            if mean.iter().all(|v| v.is_finite()) {
-                let out = GmrOutput {
-                    mean,
-                    log_density,
-                    in_distribution: log_density >= self.ood_log_density,
-                    beta,
-                };
-                return Ok(out);
-            }
-        }
-        // Every log p_k underflowed (or the regression term overflowed): the nearest component's
-        // output mean, flagged. The nearest is by largest finite log p, else by infinity-norm distance.
-        let dist = |t: &Term<I>| t.diff.amax();
-        let mut best = 0;
-        let mut best_term = terms.first().copied();
-        for (k, (t, c)) in terms.iter().zip(used).enumerate().skip(1) {
-            let better = best_term.is_some_and(|b| {
-                if max.is_finite() {
-                    t.logp > b.logp
-                } else {
-                    dist(t) < dist(&b)
-                }
-            });
-            if better && c.log_prior.is_finite() {
-                best = k;
-                best_term = Some(*t);
-            }
-        }
-        beta = [0.0; N];
-        if let Some(b) = beta.get_mut(best) {
-            *b = 1.0;
-        }
-        if let Some(j) = jac {
-            *j = SMatrix::zeros();
-        }
-        let mean = used.get(best).map_or_else(SVector::zeros, |c| c.mu_y);
-        if let Some(ms) = ms {
-            for (mk, c) in ms.iter_mut().zip(used) {
-                mk.copy_from(&c.mu_y);
-            }
-        }
-        Ok(GmrOutput {
-            mean,
-            log_density: f32::NEG_INFINITY,
-            in_distribution: false,
-            beta,
-        })
     }
 
     /// Evaluate the mean and both conditional covariances at `x`.
@@ -397,15 +483,236 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         &self,
         x: &SVector<f32, I>,
     ) -> Result<(GmrOutput<N, O>, GmrCovariance<O>), GmrError> {
-        let mut m = [SVector::<f32, O>::zeros(); N];
-        let out = self.eval_into(x, Some(&mut m), None)?;
+        let mut q = Query::new();
+        let (out, regressed) = self.query(x, &mut q)?;
+        let k = self.k;
+        let l = &self.lanes;
+        // where every component underflowed, m_k is each component's output mean
+        let m = if regressed { &q.m } else { &l.mu_y };
+        // centred form, sum_k b (S_k + dm dm^T) with dm = m_k - mean: no cancellation. Both are
+        // symmetric (S_k is stored symmetrised), so the upper triangle is mirrored.
+        let mut exact4 = [[[0.0f32; W]; O]; O];
+        let mut eq11_4 = [[[0.0f32; W]; O]; O];
+        for b in 0..k.div_ceil(W) {
+            let beta = load(&out.beta, b, 0.0);
+            let bb = map1(beta, |b| b * b);
+            let mut dm = [[0.0f32; W]; O];
+            for ((d, m), mean) in dm.iter_mut().zip(m).zip(out.mean.iter()) {
+                *d = map1(load(m, b, 0.0), |m| m - mean);
+            }
+            for (r, ((e_r, q_r), s_r)) in exact4.iter_mut().zip(&mut eq11_4).zip(&l.s).enumerate() {
+                let dm_r = dm.get(r).copied().unwrap_or_default();
+                for (((e, q), s_rc), dm_c) in e_r.iter_mut().zip(q_r).zip(s_r).zip(&dm).skip(r) {
+                    let s = load(s_rc, b, 0.0);
+                    let t = map3(s, dm_r, *dm_c, |s, a, c| s + a * c);
+                    *e = map3(*e, beta, t, |e, b, t| e + t * b);
+                    *q = map3(*q, bb, s, |q, bb, s| q + bb * s);
+                }
+            }
+        }
         let mut exact = SMatrix::<f32, O, O>::zeros();
         let mut eq11 = SMatrix::<f32, O, O>::zeros();
-        for ((b, mk), c) in out.beta.iter().zip(&m).zip(self.used()) {
-            let dm = mk - out.mean; // centred form: sum b (S + dm dm^T), no cancellation
-            exact += (c.s + dm * dm.transpose()) * *b;
-            eq11 += c.s * (b * b);
+        for r in 0..O {
+            for c in r..O {
+                let at = |a: &[[Block; O]; O]| {
+                    a.get(r)
+                        .and_then(|row| row.get(c))
+                        .copied()
+                        .unwrap_or_default()
+                };
+                let (e, q) = (
+                    combine(at(&exact4), |a, b| a + b),
+                    combine(at(&eq11_4), |a, b| a + b),
+                );
+                for (i, j) in [(r, c), (c, r)] {
+                    if let Some(x) = exact.get_mut((i, j)) {
+                        *x = e;
+                    }
+                    if let Some(x) = eq11.get_mut((i, j)) {
+                        *x = q;
+                    }
+                }
+            }
         }
         Ok((out, GmrCovariance { exact, eq11 }))
+    }
+
+    /// The output at `x`, with its working values in `q`; `false` where every component
+    /// underflowed and the nearest component's output mean was taken (`q.m` is then not set).
+    fn query(
+        &self,
+        x: &SVector<f32, I>,
+        q: &mut Query<N, I, O>,
+    ) -> Result<(GmrOutput<N, O>, bool), GmrError> {
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(GmrError::NonFiniteInput);
+        }
+        let k = self.k;
+        let l = &self.lanes;
+        let blocks = k.div_ceil(W);
+        // pass 1, block by block in registers: diff, z = L^-1 diff (lower triangular), and
+        // log p = log c - |z|^2 / 2. No log p is NaN (finite log c, |z|^2 at most +inf), so a
+        // plain comparison takes the max.
+        let mut max4 = [f32::NEG_INFINITY; W];
+        for b in 0..blocks {
+            let mut d = [[0.0f32; W]; I];
+            for ((d, mu), xi) in d.iter_mut().zip(&l.mu_x).zip(x.iter()) {
+                *d = map1(load(mu, b, 0.0), |m| xi - m);
+            }
+            let mut maha = [0.0f32; W];
+            for ((z, row), q_z) in (0..I).map(|_| [0.0f32; W]).zip(&l.l_inv).zip(&mut q.z) {
+                let mut z = z;
+                for (l_rc, d_c) in row.iter().zip(&d) {
+                    z = map3(z, load(l_rc, b, 0.0), *d_c, |z, l, d| z + l * d);
+                }
+                maha = map2(maha, z, |m, z| m + z * z);
+                store(q_z, b, z);
+            }
+            let lp = map2(load(&l.log_c, b, f32::NEG_INFINITY), maha, |c, m| {
+                c - 0.5 * m
+            });
+            max4 = map2(max4, lp, |m, v| if v > m { v } else { m });
+            store(&mut q.logp, b, lp);
+            for (q_d, d) in q.diff.iter_mut().zip(&d) {
+                store(q_d, b, *d);
+            }
+        }
+        let max = combine(max4, |a, b| if b > a { b } else { a });
+        if max.is_finite() {
+            // pass 2: the weights, and their sum (>= 1: the largest term is e^0)
+            let mut sum4 = [0.0f32; W];
+            for b in 0..blocks {
+                let w = map1(load(&q.logp, b, f32::NEG_INFINITY), |lp| weight(lp - max));
+                sum4 = map2(sum4, w, |s, w| s + w);
+                store(&mut q.beta, b, w);
+            }
+            let total = combine(sum4, |a, b| a + b);
+            let inv = 1.0 / total;
+            // pass 3: beta, m_k = mu_y,k + A_k diff_k (a dropped lane's m_k is masked: it may not
+            // be finite), and the mean
+            let mut mean4 = [[0.0f32; W]; O];
+            for b in 0..blocks {
+                let beta = map1(load(&q.beta, b, 0.0), |w| w * inv);
+                store(&mut q.beta, b, beta);
+                for (((mean4, m_o), mu_o), a_o) in
+                    mean4.iter_mut().zip(&mut q.m).zip(&l.mu_y).zip(&l.a)
+                {
+                    let mut m = load(mu_o, b, 0.0);
+                    for (a_oi, d_i) in a_o.iter().zip(&q.diff) {
+                        m = map3(m, load(a_oi, b, 0.0), load(d_i, b, 0.0), |m, a, d| {
+                            m + a * d
+                        });
+                    }
+                    let m = map2(m, beta, |m, b| if b == 0.0 { 0.0 } else { m });
+                    *mean4 = map3(*mean4, beta, m, |s, b, m| s + b * m);
+                    store(m_o, b, m);
+                }
+            }
+            let mut mean = SVector::<f32, O>::zeros();
+            for (v, m4) in mean.iter_mut().zip(&mean4) {
+                *v = combine(*m4, |a, b| a + b);
+            }
+            let log_density = max + libm::logf(total);
+            if mean.iter().all(|v| v.is_finite()) {
+                let out = GmrOutput {
+                    mean,
+                    log_density,
+                    in_distribution: log_density >= self.ood_log_density,
+                    beta: q.beta,
+                };
+                return Ok((out, true));
+            }
+        }
+        // Every log p_k underflowed (or the regression term overflowed): the nearest component's
+        // output mean, flagged. The nearest is by largest finite log p, else by infinity-norm distance.
+        let lane = |a: &[f32; N], j: usize| a.get(j).copied();
+        let dist = |j: usize| {
+            q.diff
+                .iter()
+                .map(|d| lane(d, j).map_or(f32::INFINITY, f32::abs))
+                .fold(0.0f32, f32::max)
+        };
+        let logp = |j: usize| lane(&q.logp, j).unwrap_or(f32::NEG_INFINITY);
+        let mut best = 0;
+        for j in 1..k.min(N) {
+            let better = if max.is_finite() {
+                logp(j) > logp(best)
+            } else {
+                dist(j) < dist(best)
+            };
+            if better && lane(&l.log_c, j).is_some_and(f32::is_finite) {
+                best = j;
+            }
+        }
+        let mut beta = [0.0; N];
+        if let Some(b) = beta.get_mut(best) {
+            *b = 1.0;
+        }
+        let mean = SVector::<f32, O>::from_fn(|o, _| {
+            l.mu_y.get(o).and_then(|m| lane(m, best)).unwrap_or(0.0)
+        });
+        let out = GmrOutput {
+            mean,
+            log_density: f32::NEG_INFINITY,
+            in_distribution: false,
+            beta,
+        };
+        Ok((out, false))
+    }
+}
+
+/// `e^d` for a log weight `d <= 0` relative to the largest; 0 below `-PRUNE_LOG_WEIGHT` (see there).
+///
+/// Cody and Waite's reduction `d = n ln 2 + r`, `|r| <= ln 2 / 2`, and Cephes' degree-5 polynomial
+/// for `e^r` (within 2 ulp of `e^d`), then `2^n` written into the exponent. Plain f32 adds and
+/// multiplies without branches: the host vectorises it over the lanes, the M4's FPU runs it in
+/// about 20 instructions (libm's `expf` branches, and takes a slow path below `-87`), and both
+/// round every step the same way, so they give the same bits.
+#[inline(always)]
+fn weight(d: f32) -> f32 {
+    const LOG2E: f32 = core::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_359_4; // 0.693359375: ln 2's leading bits, exact in n * LN2_HI
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    // 1.5 * 2^23: adding it rounds to an integer, which then sits in the low mantissa bits
+    const ROUND: f32 = 12_582_912.0;
+    let x = f32::max(d, -PRUNE_LOG_WEIGHT);
+    let t = x * LOG2E + ROUND;
+    let n = t - ROUND;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let p = (((((1.987_569_2e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2)
+        * r
+        + 0.166_666_65)
+        * r
+        + 0.5)
+        * (r * r)
+        + r
+        + 1.0;
+    // n in -58..=0: t's bits minus ROUND's are n; 2^n's exponent field is n + 127
+    let n_bits = t.to_bits().wrapping_sub(ROUND.to_bits());
+    let scale = f32::from_bits(n_bits.wrapping_add(127).wrapping_shl(23));
+    // the cut as a mask on the bits: a float select here keeps the compiler from vectorising
+    let keep = if d < -PRUNE_LOG_WEIGHT { 0 } else { u32::MAX };
+    f32::from_bits((p * scale).to_bits() & keep)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn when_weight_of_log_weights_expect_within_2_ulp_of_exp_and_zero_below_the_cut() {
+        let mut worst = 0.0f64;
+        for i in 0..=400_000u32 {
+            let d = -(i as f32) * 1e-4;
+            let got = f64::from(weight(d));
+            let want = f64::from(d).exp();
+            let ulp = f64::from(f32::EPSILON) * want;
+            worst = worst.max((got - want).abs() / ulp);
+        }
+        assert!(worst <= 2.0, "worst error {worst} ulp");
+        assert_eq!(weight(0.0), 1.0);
+        assert_eq!(weight(-40.001), 0.0);
+        assert_eq!(weight(f32::NEG_INFINITY), 0.0);
+        assert!(weight(-40.0) > 0.0);
     }
 }
