@@ -33,6 +33,50 @@ struct Bits {
     n: u32,
 }
 
+/// For each stuffing state (8) and the CRC's last seven bits (128), most significant first: the
+/// stuff bits inserted (the frame's stuffed region ends there, so the state is not needed).
+#[allow(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
+const STUFF_TAIL7: [u8; 1024] = {
+    let mut t = [0u8; 1024];
+    let mut state = 0;
+    while state < 8 {
+        let mut bits = 0;
+        while bits < 128 {
+            let mut s = state as u8;
+            let mut count = 0u8;
+            let mut k = 0;
+            while k < 7 {
+                let (n, stuffed) = stuff_bit(s, (bits >> (6 - k)) & 1 == 1);
+                s = n;
+                if stuffed {
+                    count += 1;
+                }
+                k += 1;
+            }
+            t[state * 128 + bits] = count;
+            bits += 1;
+        }
+        state += 1;
+    }
+    t
+};
+
+/// The stuffing state after SOF (dominant) and the first two identifier bits, by those two bits
+/// (00, 01, 10, 11): three bits cannot make a run of five, so no stuff bit yet.
+#[allow(clippy::indexing_slicing)]
+const STUFF_HEAD2: [u8; 4] = {
+    let mut t = [0u8; 4];
+    let mut bits = 0;
+    while bits < 4 {
+        // SOF leaves state 0 (a run of one dominant bit)
+        let (s, _) = stuff_bit(0, bits & 2 != 0);
+        let (s, _) = stuff_bit(s, bits & 1 != 0);
+        t[bits] = s;
+        bits += 1;
+    }
+    t
+};
+
 impl Bits {
     /// Append the low `width` bits of `value`, most significant first.
     fn push(&mut self, value: u32, width: u32) {
@@ -70,6 +114,28 @@ const CRC15_TABLE: [u16; 256] = {
         }
         t[i] = crc as u16;
         i += 1;
+    }
+    t
+};
+
+/// The longest message the CRC-15 covers here, in bytes: three header bytes and eight of data.
+const CRC15_MAX_BYTES: usize = 11;
+
+/// `CRC15_SLICES[k][x]`: the CRC-15 register after byte `x` and then `k` zero bytes, from a zero
+/// register. The CRC is linear, so a message's CRC is the XOR of `CRC15_SLICES[n - 1 - i][b_i]`
+/// over its bytes: independent lookups instead of a chain of dependent ones.
+#[allow(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
+const CRC15_SLICES: [[u16; 256]; CRC15_MAX_BYTES] = {
+    let mut t = [CRC15_TABLE; CRC15_MAX_BYTES];
+    let mut k = 1;
+    while k < CRC15_MAX_BYTES {
+        let mut x = 0;
+        while x < 256 {
+            let c = t[k - 1][x] as u32;
+            t[k][x] = (((c << 8) & 0x7FFF) ^ CRC15_TABLE[(c >> 7) as usize] as u32) as u16;
+            x += 1;
+        }
+        k += 1;
     }
     t
 };
@@ -148,35 +214,34 @@ fn stuffed_region(f: &RawFrame, crc: fn(Bits) -> u32) -> Bits {
 /// [`classic_exact_bits_reference`] (a property test checks every length).
 ///
 /// The 19 header bits (SOF, identifier, RTR, IDE, r0, DLC) enter the CRC as three bytes with five
-/// leading zeros, which leave a zero CRC register unchanged; the stuffing runs over SOF, two header
-/// bits one at a time, then two header bytes, the data bytes, the CRC's top byte, and its last
-/// seven bits one at a time.
+/// leading zeros, which leave a zero CRC register unchanged; the stuffing runs over SOF and two
+/// header bits ([`STUFF_HEAD2`]), two header bytes, the data bytes and the CRC's top byte
+/// ([`STUFF_TABLE`]), and the CRC's last seven bits ([`STUFF_TAIL7`]): no branch on the bits.
 pub fn classic_exact_bits(f: &RawFrame) -> u32 {
     let data = f.payload();
     // SOF (0), identifier, RTR/IDE/r0 (000), DLC: 19 bits, right-aligned
     let header = (u32::from(f.id & 0x7FF) << 7) | u32::from(f.len.min(8));
-    let crc_byte = |crc: u32, byte: u8| {
-        let idx = ((crc >> 7) as u8) ^ byte;
-        ((crc << 8) & 0x7FFF) ^ u32::from(CRC15_TABLE.get(usize::from(idx)).copied().unwrap_or(0))
-    };
-    let mut crc = 0u32;
-    for byte in [(header >> 16) as u8, (header >> 8) as u8, header as u8] {
-        crc = crc_byte(crc, byte);
-    }
-    for &byte in data {
-        crc = crc_byte(crc, byte);
-    }
-    // stuffing: SOF is a run of one dominant bit (state 0)
-    let mut state = 0u8;
-    let mut count = 0u32;
-    let mut serial = |state: &mut u8, bits: u32, width: u32| {
-        for k in (0..width).rev() {
-            let (s, stuffed) = stuff_bit(*state, (bits >> k) & 1 == 1);
-            *state = s;
-            count = count.saturating_add(u32::from(stuffed));
-        }
-    };
-    serial(&mut state, header >> 16, 2);
+    let header = header.to_be_bytes();
+    let [_, h0, h1, h2] = header;
+    let message = [h0, h1, h2].into_iter().chain(data.iter().copied());
+    // byte i of n is followed by n - 1 - i bytes: its slice
+    let n = 3usize.saturating_add(data.len());
+    let crc = message.enumerate().fold(0u32, |crc, (i, byte)| {
+        let slice = CRC15_SLICES.get(n.saturating_sub(1).saturating_sub(i));
+        crc ^ u32::from(
+            slice
+                .and_then(|t| t.get(usize::from(byte)))
+                .copied()
+                .unwrap_or(0),
+        )
+    });
+    let header = u32::from_be_bytes(header);
+    // stuffing, every step a table: SOF and two header bits, two header bytes, the data, the
+    // CRC's top byte, its last seven bits
+    let mut state = STUFF_HEAD2
+        .get(((header >> 16) & 3) as usize)
+        .copied()
+        .unwrap_or(0);
     let mut stuffs = 0u32;
     let mut table = |state: &mut u8, byte: u8| {
         let e = STUFF_TABLE
@@ -192,11 +257,13 @@ pub fn classic_exact_bits(f: &RawFrame) -> u32 {
         table(&mut state, byte);
     }
     table(&mut state, (crc >> 7) as u8);
-    serial(&mut state, crc & 0x7F, 7);
+    let tail = STUFF_TAIL7
+        .get(usize::from(state) << 7 | (crc & 0x7F) as usize)
+        .copied()
+        .unwrap_or(0);
+    let stuffs = stuffs.saturating_add(u32::from(tail));
     let n = stuffed_region_bits(data.len() as u32);
-    n.saturating_add(count)
-        .saturating_add(stuffs)
-        .saturating_add(TAIL_BITS)
+    n.saturating_add(stuffs).saturating_add(TAIL_BITS)
 }
 
 /// [`classic_exact_bits`] the plain way, one bit at a time: the reference the tables are checked

@@ -33,14 +33,39 @@ const fn crc8_table() -> [u8; 256] {
     }
     t
 }
-static CRC8_TABLE: [u8; 256] = crc8_table();
+/// `CRC8_TABLES[n][x]`: the register after `x` and then `n` zero bytes (the table applied `n + 1`
+/// times). The CRC is linear, so four bytes `b0..b3` from register `c` give
+/// `T3[c ^ b0] ^ T2[b1] ^ T1[b2] ^ T0[b3]`: four independent lookups instead of a chain of four.
+static CRC8_TABLES: [[u8; 256]; 4] = {
+    let t0 = crc8_table();
+    let mut t = [t0; 4];
+    let mut n = 1;
+    while n < 4 {
+        let mut i = 0;
+        while i < 256 {
+            // a u8 index into a 256-entry table, at compile time
+            #[allow(clippy::indexing_slicing)]
+            {
+                t[n][i] = t0[t[n - 1][i] as usize];
+            }
+            i += 1;
+        }
+        n += 1;
+    }
+    t
+};
 
-/// CRC-8 SAE J1850 over `bytes`, continuing from a previous (un-finalised) value `start` (0xFF to begin).
+/// CRC-8 SAE J1850 over `bytes`, continuing from a previous (un-finalised) value `start` (0xFF to
+/// begin). Four bytes at a time (see [`CRC8_TABLES`]), then one at a time.
 pub fn crc8_update(start: u8, bytes: &[u8]) -> u8 {
-    bytes.iter().fold(start, |c, &b| {
-        // a u8 index into a 256-entry table: always present
-        CRC8_TABLE.get(usize::from(c ^ b)).copied().unwrap_or(0)
-    })
+    let [t0, t1, t2, t3] = &CRC8_TABLES;
+    // u8 indices into 256-entry tables: always present
+    let at = |t: &[u8; 256], i: u8| t.get(usize::from(i)).copied().unwrap_or(0);
+    let (quads, rest) = bytes.as_chunks::<4>();
+    let c = quads.iter().fold(start, |c, &[b0, b1, b2, b3]| {
+        at(t3, c ^ b0) ^ at(t2, b1) ^ at(t1, b2) ^ at(t0, b3)
+    });
+    rest.iter().fold(c, |c, &b| at(t0, c ^ b))
 }
 
 /// CRC-8 SAE J1850 of `bytes` (init 0xFF, final XOR 0xFF).
@@ -246,6 +271,23 @@ mod tests {
     #[test]
     fn when_crc8_of_check_string_expect_0x4b() {
         assert_eq!(crc8(b"123456789"), 0x4B);
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn four_bytes_at_a_time_equal_the_bitwise_crc(
+            start in proptest::prelude::any::<u8>(),
+            bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..=19),
+        ) {
+            let bitwise = bytes.iter().fold(start, |mut c, &b| {
+                c ^= b;
+                for _ in 0..8 {
+                    c = if c & 0x80 != 0 { (c << 1) ^ 0x1D } else { c << 1 };
+                }
+                c
+            });
+            proptest::prop_assert_eq!(crc8_update(start, &bytes), bitwise);
+        }
     }
 
     #[test]

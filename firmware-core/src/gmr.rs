@@ -663,11 +663,12 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
 
 /// `e^d` for a log weight `d <= 0` relative to the largest; 0 below `-PRUNE_LOG_WEIGHT` (see there).
 ///
-/// Cody and Waite's reduction `d = n ln 2 + r`, `|r| <= ln 2 / 2`, and Cephes' degree-5 polynomial
-/// for `e^r` (within 2 ulp of `e^d`), then `2^n` written into the exponent. Plain f32 adds and
-/// multiplies without branches: the host vectorises it over the lanes, the M4's FPU runs it in
-/// about 20 instructions (libm's `expf` branches, and takes a slow path below `-87`), and both
-/// round every step the same way, so they give the same bits.
+/// Cody and Waite's reduction `d = n ln 2 + r`, `|r| <= ln 2 / 2`, then Cephes' degree-5
+/// polynomial for `e^r` (by Estrin's scheme; within 2 ulp of `e^d`, a test checks), then `2^n`
+/// written into the exponent. Plain f32 adds and multiplies without branches: the host vectorises
+/// it over the lanes, the M4's FPU runs it in about 20 instructions (libm's `expf` branches, and
+/// takes a slow path below `-87`), and both round every step the same way, so they give the same
+/// bits.
 #[inline(always)]
 fn weight(d: f32) -> f32 {
     const LOG2E: f32 = core::f32::consts::LOG2_E;
@@ -679,14 +680,14 @@ fn weight(d: f32) -> f32 {
     let t = x * LOG2E + ROUND;
     let n = t - ROUND;
     let r = (x - n * LN2_HI) - n * LN2_LO;
-    let p = (((((1.987_569_2e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2)
-        * r
-        + 0.166_666_65)
-        * r
-        + 0.5)
-        * (r * r)
-        + r
-        + 1.0;
+    // Cephes' e^r = 1 + r + r^2 (c5 + c4 r + c3 r^2 + c2 r^3 + c1 r^4 + c0 r^5), the inner
+    // polynomial by Estrin's scheme: three independent pairs, half Horner's chain of dependent steps
+    let r2 = r * r;
+    let lo = 0.5 + 0.166_666_65 * r;
+    let mid = 4.166_579_6e-2 + 8.333_452e-3 * r;
+    let hi = 1.398_199_9e-3 + 1.987_569_2e-4 * r;
+    let inner = lo + r2 * (mid + r2 * hi);
+    let p = (r + r2 * inner) + 1.0;
     // n in -58..=0: t's bits minus ROUND's are n; 2^n's exponent field is n + 127
     let n_bits = t.to_bits().wrapping_sub(ROUND.to_bits());
     let scale = f32::from_bits(n_bits.wrapping_add(127).wrapping_shl(23));

@@ -303,6 +303,13 @@ impl Drive {
     /// Advance one control period; returns the frames to send (feedback every period; velocities,
     /// status and heartbeat on their schedules).
     pub fn advance(&mut self) -> Vec<RawFrame> {
+        let mut out = Vec::with_capacity(5);
+        self.advance_into(&mut out);
+        out
+    }
+
+    /// [`Drive::advance`], appending the period's frames to `out` (a buffer the caller reuses).
+    pub fn advance_into(&mut self, out: &mut Vec<RawFrame>) {
         let dt = self.cfg.dt;
         // the watchdog is armed by the first setpoint set after enable, as an RPDO timeout is
         if self.state == DriveState::OperationEnabled && self.last_setpoint.is_some() {
@@ -371,7 +378,7 @@ impl Drive {
             self.set_state(next);
         }
         self.period += 1;
-        self.frames()
+        self.frames(out);
     }
 
     /// A standard normal sample (xorshift64* and Box-Muller: small, deterministic, no dependency).
@@ -393,12 +400,11 @@ impl Drive {
     }
 
     /// The frames of this period.
-    fn frames(&mut self) -> Vec<RawFrame> {
-        let mut out = Vec::with_capacity(5);
+    fn frames(&mut self, out: &mut Vec<RawFrame>) {
         if !self.booted {
             self.booted = true;
             self.send(
-                &mut out,
+                out,
                 Message::Heartbeat {
                     controller: false,
                     state: NmtState::BootUp,
@@ -417,15 +423,15 @@ impl Drive {
                 fault_code: self.fault.0,
                 fault_axis: self.fault.1,
             };
-            self.send(&mut out, Message::Status(s));
+            self.send(out, Message::Status(s));
         } else if p % 10 == 3 || p % 10 == 8 {
             let g = usize::from(p % 10 == 8);
             let v: [Velocity; 3] =
                 core::array::from_fn(|i| Velocity::from_rad_s(self.v[3 * g + i]));
-            self.send(&mut out, Message::Velocity { group: g as u8, v });
+            self.send(out, Message::Velocity { group: g as u8, v });
         } else if p % u64::from(self.cfg.heartbeat_every.max(1)) == 1 {
             self.send(
-                &mut out,
+                out,
                 Message::Heartbeat {
                     controller: false,
                     state: NmtState::Operational,
@@ -438,8 +444,7 @@ impl Drive {
             Position::from_rad(v + n).unwrap_or_default()
         });
         for m in Message::feedback(&q, self.state) {
-            self.send(&mut out, m);
+            self.send(out, m);
         }
-        out
     }
 }

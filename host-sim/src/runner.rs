@@ -233,6 +233,8 @@ pub fn run_in_process<const O: usize>(
     }
     port.rx.extend(boot.iter().copied());
     let (mut cycles, mut ended) = (0u32, 0u32);
+    // the frames each way, buffers reused cycle after cycle
+    let (mut tx, mut back) = (Vec::new(), Vec::new());
     for c in 0..length.max_cycles {
         cycles = c + 1;
         let r = ctl.step(&mut port, &mut pin);
@@ -240,7 +242,8 @@ pub fn run_in_process<const O: usize>(
             last = Some(q.map(|p| p.rad()));
         }
         let mut t = epoch + u64::from(c) * period_us;
-        let tx = std::mem::take(&mut port.tx);
+        tx.clear();
+        std::mem::swap(&mut tx, &mut port.tx);
         let command = ctl.config().ids.id(can_protocol::Function::Command, false);
         let mut advance = false;
         for f in &tx {
@@ -252,7 +255,10 @@ pub fn run_in_process<const O: usize>(
             t += wire_us(bits);
             advance |= drive.on_frame(f) || f.id == command;
         }
-        let back = if advance { drive.advance() } else { Vec::new() };
+        back.clear();
+        if advance {
+            drive.advance_into(&mut back);
+        }
         for f in &back {
             if let Some(w) = trace.as_deref_mut() {
                 w.record(t, f)?;
@@ -262,7 +268,7 @@ pub fn run_in_process<const O: usize>(
             t += wire_us(bits);
         }
         frames += (tx.len() + back.len()) as u64;
-        port.rx.extend(back);
+        port.rx.extend(back.iter().copied());
         on_step(&r, drive);
         past_end(r.phase, &mut ended);
         if length.over(ended) {

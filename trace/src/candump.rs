@@ -12,7 +12,7 @@
 //! Reading never panics, whatever the bytes of a line.
 
 use can_protocol::RawFrame;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, Write};
 use std::path::Path;
 
 /// CAN_ERR_FLAG: the identifier bit that marks an error frame in candump logs.
@@ -60,88 +60,206 @@ impl<'a> From<&'a RawFrame> for AnyFrame<'a> {
 
 const HEX: &[u8; 16] = b"0123456789ABCDEF";
 
-fn hex(s: &mut String, data: &[u8]) {
-    for b in data {
-        s.push(char::from(HEX[usize::from(b >> 4)]));
-        s.push(char::from(HEX[usize::from(b & 0xF)]));
-    }
+/// The longest line [`line_bytes`] writes: `(` 20 digits `.` 6 digits `) ` 16 bytes of interface,
+/// ` ` 8 digits `#` 16 digits, newline.
+pub const MAX_LINE: usize = 1 + 20 + 1 + 6 + 2 + 16 + 1 + 8 + 1 + 16 + 1;
+
+/// Room a line is formatted into: [`MAX_LINE`] and the slack that lets every field be copied at
+/// its full width (a fixed-size copy, no call to `memcpy`) before the cursor moves by its length.
+const LINE_ROOM: usize = 128;
+
+/// An interface name as a line holds it: at most 16 bytes (Linux allows 15), padded.
+#[derive(Clone, Copy)]
+struct Iface {
+    text: [u8; 16],
+    len: usize,
 }
 
-/// `v`'s lowest `digits` hex digits, uppercase.
-fn hex_id(s: &mut String, v: u32, digits: u32) {
-    for i in (0..digits).rev() {
-        s.push(char::from(HEX[((v >> (4 * i)) & 0xF) as usize]));
-    }
-}
-
-/// `t_us` as candump's `(sec.usec)`.
-fn timestamp(s: &mut String, t_us: u64) {
-    let mut digits = [0u8; 20];
-    let mut n = 0;
-    let mut sec = t_us / 1_000_000;
-    loop {
-        digits[n] = b'0' + (sec % 10) as u8;
-        n += 1;
-        sec /= 10;
-        if sec == 0 {
-            break;
+impl Iface {
+    fn of(name: &str) -> Self {
+        let mut text = [b' '; 16];
+        let name = name.as_bytes();
+        let name = name.get(..16).unwrap_or(name);
+        for (t, b) in text.iter_mut().zip(name) {
+            *t = *b;
+        }
+        Self {
+            text,
+            len: name.len(),
         }
     }
-    s.push('(');
-    for d in digits[..n].iter().rev() {
-        s.push(char::from(*d));
-    }
-    s.push('.');
-    let mut us = (t_us % 1_000_000) as u32;
-    let mut frac = [b'0'; 6];
-    for d in frac.iter_mut().rev() {
-        *d = b'0' + (us % 10) as u8;
-        us /= 10;
-    }
-    for d in frac {
-        s.push(char::from(d));
-    }
-    s.push(')');
 }
 
-/// Append one candump log line for `f` at `t_us` (microseconds since the epoch) to `s`, no newline.
-pub fn push_line(s: &mut String, t_us: u64, iface: &str, f: AnyFrame<'_>) {
-    timestamp(s, t_us);
-    s.push(' ');
-    s.push_str(iface);
-    s.push(' ');
+/// A line being formatted into a fixed buffer: no allocation, no per-byte capacity checks.
+struct LineBuf<'a> {
+    b: &'a mut [u8; LINE_ROOM],
+    n: usize,
+}
+
+impl LineBuf<'_> {
+    /// Copy all `K` bytes at the cursor, then move it by `len` (<= K): the rest is overwritten
+    /// by what follows or lies past the line's end. Fields come in at most [`MAX_LINE`] bytes in
+    /// all, each at most 22 wide, so the copy stays inside [`LINE_ROOM`].
+    fn put<const K: usize>(&mut self, bytes: &[u8; K], len: usize) {
+        let end = self.n.saturating_add(K);
+        if let Some(dst) = self.b.get_mut(self.n..end) {
+            dst.copy_from_slice(bytes);
+            self.n = self.n.saturating_add(len.min(K));
+        }
+    }
+    fn byte(&mut self, b: u8) {
+        self.put(&[b], 1);
+    }
+    fn hex(&mut self, data: &[u8]) {
+        let mut text = [0u8; 16];
+        for (pair, b) in text.chunks_exact_mut(2).zip(data) {
+            pair[0] = HEX[usize::from(b >> 4)];
+            pair[1] = HEX[usize::from(b & 0xF)];
+        }
+        self.put(&text, data.len().min(8) * 2);
+    }
+    /// `v`'s lowest `digits` hex digits, uppercase.
+    fn hex_id(&mut self, v: u32, digits: u32) {
+        let mut text = [0u8; 8];
+        let digits = digits.min(8);
+        for (slot, i) in text.iter_mut().zip((0..digits).rev()) {
+            *slot = HEX[((v >> (4 * i)) & 0xF) as usize];
+        }
+        self.put(&text, digits as usize);
+    }
+    /// `t_us` as candump's `(sec.usec)`; the `(sec.` part from `secs` when it holds this second.
+    fn timestamp(&mut self, t_us: u64, secs: &mut Seconds) {
+        let sec = t_us / 1_000_000;
+        if secs.len == 0 || secs.sec != sec {
+            *secs = Seconds::of(sec);
+        }
+        self.put(&secs.text, secs.len);
+        // six digits of microseconds, two at a time, and the bracket
+        let us = (t_us % 1_000_000) as u32;
+        let mut text = [b')'; 7];
+        for (slot, pair) in text
+            .chunks_exact_mut(2)
+            .zip([us / 10_000, (us / 100) % 100, us % 100])
+        {
+            slot.copy_from_slice(&DIGIT_PAIRS[pair as usize]);
+        }
+        self.put(&text, 7);
+    }
+}
+
+/// "00" to "99".
+const DIGIT_PAIRS: [[u8; 2]; 100] = {
+    let mut t = [[0u8; 2]; 100];
+    let mut i = 0;
+    while i < 100 {
+        t[i] = [b'0' + (i / 10) as u8, b'0' + (i % 10) as u8];
+        i += 1;
+    }
+    t
+};
+
+/// A timestamp's `(sec.` part, kept for the lines of the same second.
+#[derive(Clone, Copy)]
+struct Seconds {
+    sec: u64,
+    text: [u8; 22],
+    len: usize,
+}
+
+impl Seconds {
+    const NONE: Seconds = Seconds {
+        sec: 0,
+        text: [0; 22],
+        len: 0,
+    };
+    fn of(sec: u64) -> Self {
+        let mut digits = [0u8; 20];
+        let mut n = 0;
+        let mut rest = sec;
+        loop {
+            digits[n] = b'0' + (rest % 10) as u8;
+            n += 1;
+            rest /= 10;
+            if rest == 0 {
+                break;
+            }
+        }
+        let mut s = Seconds {
+            sec,
+            text: [0; 22],
+            len: 0,
+        };
+        s.text[0] = b'(';
+        for (slot, d) in s.text[1..].iter_mut().zip(digits[..n].iter().rev()) {
+            *slot = *d;
+        }
+        s.text[n + 1] = b'.';
+        s.len = n + 2;
+        s
+    }
+}
+
+/// Format one candump log line for `f` at `t_us` (microseconds since the epoch) into `out`, with
+/// `newline` or not; returns its length (at most [`MAX_LINE`]).
+fn line_bytes(
+    out: &mut [u8; LINE_ROOM],
+    secs: &mut Seconds,
+    t_us: u64,
+    iface: &Iface,
+    f: AnyFrame<'_>,
+    newline: bool,
+) -> usize {
+    let mut l = LineBuf { b: out, n: 0 };
+    l.timestamp(t_us, secs);
+    l.byte(b' ');
+    l.put(&iface.text, iface.len);
+    l.byte(b' ');
     match f {
         AnyFrame::Data {
             id,
             extended: false,
             data,
         } => {
-            hex_id(s, id & 0x7FF, 3);
-            s.push('#');
-            hex(s, data);
+            l.hex_id(id & 0x7FF, 3);
+            l.byte(b'#');
+            l.hex(data);
         }
         AnyFrame::Data { id, data, .. } => {
-            hex_id(s, id & 0x1FFF_FFFF, 8);
-            s.push('#');
-            hex(s, data);
+            l.hex_id(id & 0x1FFF_FFFF, 8);
+            l.byte(b'#');
+            l.hex(data);
         }
         AnyFrame::Remote { id, extended, dlc } => {
             if extended {
-                hex_id(s, id & 0x1FFF_FFFF, 8);
+                l.hex_id(id & 0x1FFF_FFFF, 8);
             } else {
-                hex_id(s, id & 0x7FF, 3);
+                l.hex_id(id & 0x7FF, 3);
             }
-            s.push_str("#R");
+            l.put(b"#R", 2);
             if (1..=8).contains(&dlc) {
-                s.push(char::from(b'0' + dlc));
+                l.byte(b'0' + dlc);
             }
         }
         AnyFrame::Error { class, data } => {
-            hex_id(s, ERROR_FLAG | (class & 0x1FFF_FFFF), 8);
-            s.push('#');
-            hex(s, data);
+            l.hex_id(ERROR_FLAG | (class & 0x1FFF_FFFF), 8);
+            l.byte(b'#');
+            l.hex(data);
         }
     }
+    if newline {
+        l.byte(b'\n');
+    }
+    l.n
+}
+
+/// Append one candump log line for `f` at `t_us` (microseconds since the epoch) to `s`, no newline.
+pub fn push_line(s: &mut String, t_us: u64, iface: &str, f: AnyFrame<'_>) {
+    let mut buf = [0u8; LINE_ROOM];
+    let mut secs = Seconds::NONE;
+    let n = line_bytes(&mut buf, &mut secs, t_us, &Iface::of(iface), f, false);
+    // every byte written is ASCII: digits, hex, '#', 'R', spaces, brackets, and the interface
+    // name's bytes (cut at a byte boundary, so checked here rather than assumed)
+    s.push_str(&String::from_utf8_lossy(buf.get(..n).unwrap_or(&[])));
 }
 
 /// One candump log line for a protocol frame.
@@ -343,20 +461,26 @@ impl RecorderInfo {
     }
 }
 
-/// An incremental candump-format writer, buffered in 64 KiB blocks: it formats each line into its own
-/// buffer (no allocation per frame) and writes when [`TraceWriter::flush`] is called — once per
-/// control cycle by the SocketCAN runners (a crash loses at most that cycle's frames), at the end by
-/// the in-process runner. Memory is bounded.
+/// Bytes a [`TraceWriter`] gathers before it writes them out.
+const BLOCK: usize = 64 * 1024;
+
+/// An incremental candump-format writer that writes in 64 KiB blocks: each line is formatted
+/// straight into the block (no allocation or copy per frame), and a full block goes to the sink;
+/// what is left goes when [`TraceWriter::flush`] is called — once per control cycle by the
+/// SocketCAN runners (a crash loses at most that cycle's frames), at the end by the in-process
+/// runner — or when the writer is dropped. Memory is bounded.
 pub struct TraceWriter {
-    out: BufWriter<Box<dyn Write + Send>>,
-    iface: String,
-    line: String,
+    out: Box<dyn Write + Send>,
+    block: Vec<u8>,
+    fill: usize,
+    iface: Iface,
+    secs: Seconds,
     /// Frames written.
     pub frames: u64,
 }
 
 impl TraceWriter {
-    /// Write to `path` (created or truncated), naming frames with `iface`.
+    /// Write to `path` (created or truncated), naming frames with `iface` (at most 16 bytes of it).
     pub fn create(path: &Path, iface: &str) -> io::Result<Self> {
         let f = std::fs::File::create(path)?;
         Ok(Self::new(Box::new(f), iface))
@@ -364,9 +488,11 @@ impl TraceWriter {
     /// Write to any sink.
     pub fn new(sink: Box<dyn Write + Send>, iface: &str) -> Self {
         Self {
-            out: BufWriter::with_capacity(64 * 1024, sink),
-            iface: iface.to_string(),
-            line: String::with_capacity(64),
+            out: sink,
+            block: vec![0; BLOCK + LINE_ROOM],
+            fill: 0,
+            iface: Iface::of(iface),
+            secs: Seconds::NONE,
             frames: 0,
         }
     }
@@ -376,15 +502,38 @@ impl TraceWriter {
     }
     /// Record any frame at `t_us`.
     pub fn record_any(&mut self, t_us: u64, f: AnyFrame<'_>) -> io::Result<()> {
+        let end = self.fill.saturating_add(LINE_ROOM);
+        let slot = self
+            .block
+            .get_mut(self.fill..end)
+            .and_then(|s| <&mut [u8; LINE_ROOM]>::try_from(s).ok());
+        let Some(slot) = slot else {
+            return Err(io::Error::other("trace block overrun"));
+        };
+        let n = line_bytes(slot, &mut self.secs, t_us, &self.iface, f, true);
+        self.fill = self.fill.saturating_add(n);
         self.frames = self.frames.saturating_add(1);
-        self.line.clear();
-        push_line(&mut self.line, t_us, &self.iface, f);
-        self.line.push('\n');
-        self.out.write_all(self.line.as_bytes())
+        if self.fill >= BLOCK {
+            self.write_block()?;
+        }
+        Ok(())
     }
-    /// Push what is buffered to the file.
+    /// Write the gathered lines to the sink.
+    fn write_block(&mut self) -> io::Result<()> {
+        let fill = std::mem::take(&mut self.fill);
+        self.out.write_all(self.block.get(..fill).unwrap_or(&[]))
+    }
+    /// Push what is gathered to the file.
     pub fn flush(&mut self) -> io::Result<()> {
+        self.write_block()?;
         self.out.flush()
+    }
+}
+
+impl Drop for TraceWriter {
+    fn drop(&mut self) {
+        // as BufWriter does: a last attempt, its error ignored (call `flush` to see it)
+        let _ = self.flush();
     }
 }
 
@@ -443,6 +592,46 @@ mod tests {
                 frame: LineFrame::Classic(f)
             })
         );
+    }
+
+    #[test]
+    fn when_writer_crosses_seconds_expect_each_line_as_formatted_alone() {
+        // the writer keeps the `(sec.` text of the last second: every line must still be exactly
+        // the line formatted on its own, across second boundaries and back
+        #[derive(Clone, Default)]
+        struct Shared(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+        impl Write for Shared {
+            fn write(&mut self, b: &[u8]) -> io::Result<usize> {
+                self.0.lock().expect("lock").extend_from_slice(b);
+                Ok(b.len())
+            }
+            fn flush(&mut self) -> io::Result<()> {
+                Ok(())
+            }
+        }
+        let sink = Shared::default();
+        let mut w = TraceWriter::new(Box::new(sink.clone()), "vcan0");
+        let f = RawFrame::new(0x7FF, &[0xFF; 8]).expect("frame");
+        let times = [
+            0,
+            999_999,
+            1_000_000,
+            1_000_001,
+            9_999_999,
+            10_000_000,
+            5,
+            u64::MAX,
+        ];
+        let mut want = String::new();
+        for &t in &times {
+            w.record(t, &f).expect("write");
+            want += &format_line(t, "vcan0", &f);
+            want.push('\n');
+        }
+        w.flush().expect("flush");
+        let got = String::from_utf8(sink.0.lock().expect("lock").clone()).expect("ascii");
+        assert_eq!(got, want);
+        assert!(want.contains("(18446744073709.551615) vcan0 7FF#FFFFFFFFFFFFFFFF\n"));
     }
 
     #[test]
