@@ -214,9 +214,10 @@ fn stuffed_region(f: &RawFrame, crc: fn(Bits) -> u32) -> Bits {
 /// [`classic_exact_bits_reference`] (a property test checks every length).
 ///
 /// The 19 header bits (SOF, identifier, RTR, IDE, r0, DLC) enter the CRC as three bytes with five
-/// leading zeros, which leave a zero CRC register unchanged; the stuffing runs over SOF and two
-/// header bits ([`STUFF_HEAD2`]), two header bytes, the data bytes and the CRC's top byte
-/// ([`STUFF_TABLE`]), and the CRC's last seven bits ([`STUFF_TAIL7`]): no branch on the bits.
+/// leading zeros, which leave a zero CRC register unchanged, each byte through its own table (the
+/// CRC is linear: independent lookups, no chain); the stuffing goes by tables too: SOF and two
+/// header bits, then a byte at a time (two header bytes, the data, the CRC's top byte), then the
+/// CRC's last seven bits, with no branch on the bits.
 pub fn classic_exact_bits(f: &RawFrame) -> u32 {
     let data = f.payload();
     // SOF (0), identifier, RTR/IDE/r0 (000), DLC: 19 bits, right-aligned

@@ -56,8 +56,29 @@ static CRC8_TABLES: [[u8; 256]; 4] = {
 };
 
 /// CRC-8 SAE J1850 over `bytes`, continuing from a previous (un-finalised) value `start` (0xFF to
-/// begin). Four bytes at a time (see [`CRC8_TABLES`]), then one at a time.
+/// begin). Four bytes at a time where the processor overlaps independent loads (four tables: the
+/// register after a byte and 0-3 zero bytes); a byte at a time on Arm, where a Cortex-M4 runs one
+/// instruction after another and the chain costs no more than the four lookups. Both give the same
+/// CRC (a test compares them).
 pub fn crc8_update(start: u8, bytes: &[u8]) -> u8 {
+    if cfg!(target_arch = "arm") {
+        crc8_bytewise(start, bytes)
+    } else {
+        crc8_sliced(start, bytes)
+    }
+}
+
+/// [`crc8_update`] a byte at a time.
+fn crc8_bytewise(start: u8, bytes: &[u8]) -> u8 {
+    let [t0, ..] = &CRC8_TABLES;
+    // a u8 index into a 256-entry table: always present
+    bytes.iter().fold(start, |c, &b| {
+        t0.get(usize::from(c ^ b)).copied().unwrap_or(0)
+    })
+}
+
+/// [`crc8_update`] four bytes at a time.
+fn crc8_sliced(start: u8, bytes: &[u8]) -> u8 {
     let [t0, t1, t2, t3] = &CRC8_TABLES;
     // u8 indices into 256-entry tables: always present
     let at = |t: &[u8; 256], i: u8| t.get(usize::from(i)).copied().unwrap_or(0);
@@ -180,6 +201,12 @@ impl Checker {
         let Some(counter) = counter_of(payload) else {
             return E2eStatus::WrongCrc;
         };
+        self.check_counter(counter, now_us)
+    }
+
+    /// [`Checker::check`] for a frame whose CRC is already known good (as after
+    /// `Message::decode`, which returns the counter): the sequence only.
+    pub fn check_counter(&mut self, counter: u8, now_us: Option<u64>) -> E2eStatus {
         if counter >= COUNTER_MODULUS {
             return E2eStatus::WrongSequence;
         }
@@ -286,7 +313,8 @@ mod tests {
                 }
                 c
             });
-            proptest::prop_assert_eq!(crc8_update(start, &bytes), bitwise);
+            proptest::prop_assert_eq!(crc8_sliced(start, &bytes), bitwise);
+            proptest::prop_assert_eq!(crc8_bytewise(start, &bytes), bitwise);
         }
     }
 

@@ -18,7 +18,12 @@ impl RawFrame {
             return None;
         }
         let mut data = [0u8; 8];
-        data.get_mut(..payload.len())?.copy_from_slice(payload);
+        // a full frame as one fixed-size copy (a variable-length one is a call to memcpy, which
+        // on a Cortex-M4 costs more than the frame's other work)
+        match <&[u8; 8]>::try_from(payload) {
+            Ok(full) => data = *full,
+            Err(_) => data.get_mut(..payload.len())?.copy_from_slice(payload),
+        }
         Some(Self {
             id,
             len: payload.len() as u8,

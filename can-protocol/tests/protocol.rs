@@ -404,7 +404,8 @@ fn dbc_names_are_unique_value_tables_match_the_code_and_cycle_times_are_declared
 proptest! {
     #[test]
     fn f32_positions_are_within_one_unit_of_f64_and_units_round_trip(
-        rad in -83.0f32..83.0,
+        // as integers mapped to floats: proptest's f32 range sampler can trip a debug assertion
+        rad in (0u32..(1 << 24)).prop_map(|n| -83.0 + 166.0 * (n as f32 / (1u32 << 24) as f32)),
         // f32 resolves a unit (10 urad) up to 64 rad; axis 6's 2700 deg is 47.1 rad
         raw in -6_400_000i32..=6_400_000,
     ) {

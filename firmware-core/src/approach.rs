@@ -47,8 +47,8 @@ impl<const N: usize> Approach<N> {
             *d = dist;
             let m = f32::abs(dist);
             if m > 0.0 {
-                v = f32::min(v, margin * l.v_max / m);
-                a = f32::min(a, margin * l.a_max / m);
+                v = smart5_fpu::min(v, margin * l.v_max / m);
+                a = smart5_fpu::min(a, margin * l.a_max / m);
             }
         }
         let moving = v.is_finite() && a.is_finite() && v > 0.0 && a > 0.0;

@@ -366,8 +366,8 @@ impl<const O: usize> Controller<O> {
     }
 
     fn on_frame(&mut self, raw: &RawFrame) {
-        let msg = match Message::decode(&self.cfg.ids, raw) {
-            Ok((msg, _)) => msg,
+        let (msg, counter) = match Message::decode(&self.cfg.ids, raw) {
+            Ok(m) => m,
             Err(e) => {
                 self.stats.count(RxKind::of_decode_error(&e));
                 return;
@@ -376,7 +376,8 @@ impl<const O: usize> Controller<O> {
         let kind = match msg {
             Message::Feedback { group, .. } => {
                 let ck = group.slot(&mut self.fb_check);
-                RxKind::of_e2e(ck.check(raw.id, raw.payload(), None))
+                // decode checked the CRC: the sequence is what is left
+                RxKind::of_e2e(ck.check_counter(counter, None))
             }
             _ => RxKind::Ok,
         };

@@ -191,24 +191,15 @@ fn combine(a: Block, f: impl Fn(f32, f32) -> f32) -> f32 {
 struct Query<const N: usize, const I: usize, const O: usize> {
     /// `x - mu_x,k`.
     diff: [[f32; N]; I],
-    /// `L_k^-1 (x - mu_x,k)`.
-    z: [[f32; N]; I],
-    /// `log p_k`.
-    logp: [f32; N],
-    /// Responsibilities (0 for dropped and unused lanes).
+    /// `log p_k` after pass 1, then the responsibilities (0 for dropped and unused lanes).
     beta: [f32; N],
-    /// Each component's conditional mean `m_k`.
-    m: [[f32; N]; O],
 }
 
 impl<const N: usize, const I: usize, const O: usize> Query<N, I, O> {
     fn new() -> Self {
         Self {
             diff: [[0.0; N]; I],
-            z: [[0.0; N]; I],
-            logp: [0.0; N],
             beta: [0.0; N],
-            m: [[0.0; N]; O],
         }
     }
 }
@@ -327,7 +318,10 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         for r in 0..d {
             for c in 0..r {
                 let (a, b) = (cov(r, c)?, cov(c, r)?);
-                let scale = f32::max(1.0, f32::max(f32::abs(cov(r, r)?), f32::abs(cov(c, c)?)));
+                let scale = smart5_fpu::max(
+                    1.0,
+                    smart5_fpu::max(f32::abs(cov(r, r)?), f32::abs(cov(c, c)?)),
+                );
                 if !symmetric_tol(a, b, scale) {
                     return Err(ModelError::NotSymmetric { component: k });
                 }
@@ -442,14 +436,21 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         let mut sum_g = [[0.0f32; W]; I];
         for b in 0..k.div_ceil(W) {
             let beta = load(&q.beta, b, 0.0);
+            // z = L^-1 diff again, as pass 1 computed it (kept in registers, not in the query)
+            let mut z = [[0.0f32; W]; I];
+            for (z_r, row) in z.iter_mut().zip(&l.l_inv) {
+                for (l_rc, d_c) in row.iter().zip(&q.diff) {
+                    *z_r = map3(*z_r, load(l_rc, b, 0.0), load(d_c, b, 0.0), |z, l, d| {
+                        z + l * d
+                    });
+                }
+            }
             let mut bg = [[0.0f32; W]; I];
             for (c, bg_c) in bg.iter_mut().enumerate() {
                 let mut g = [0.0f32; W];
-                for (row, z_r) in l.l_inv.iter().zip(&q.z).skip(c) {
+                for (row, z_r) in l.l_inv.iter().zip(&z).skip(c) {
                     if let Some(l_rc) = row.get(c) {
-                        g = map3(g, load(l_rc, b, 0.0), load(z_r, b, 0.0), |g, l, z| {
-                            g - l * z
-                        });
+                        g = map3(g, load(l_rc, b, 0.0), *z_r, |g, l, z| g - l * z);
                     }
                 }
                 *bg_c = map2(g, beta, |g, b| if b == 0.0 { 0.0 } else { g * b });
@@ -457,9 +458,9 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             for (s, bg_i) in sum_g.iter_mut().zip(&bg) {
                 *s = map2(*s, *bg_i, |s, v| s + v);
             }
-            for (((sa_o, smg_o), a_o), m_o) in sum_a.iter_mut().zip(&mut sum_mg).zip(&l.a).zip(&q.m)
+            for (o, ((sa_o, smg_o), a_o)) in sum_a.iter_mut().zip(&mut sum_mg).zip(&l.a).enumerate()
             {
-                let m = load(m_o, b, 0.0);
+                let m = self.m_block(&q, b, o, beta);
                 for (((sa, smg), a_oi), bg_i) in sa_o.iter_mut().zip(smg_o).zip(a_o).zip(&bg) {
                     *sa = map3(*sa, beta, load(a_oi, b, 0.0), |s, b, a| s + b * a);
                     *smg = map3(*smg, m, *bg_i, |s, m, g| s + m * g);
@@ -487,8 +488,6 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         let (out, regressed) = self.query(x, &mut q)?;
         let k = self.k;
         let l = &self.lanes;
-        // where every component underflowed, m_k is each component's output mean
-        let m = if regressed { &q.m } else { &l.mu_y };
         // centred form, sum_k b (S_k + dm dm^T) with dm = m_k - mean: no cancellation. Both are
         // symmetric (S_k is stored symmetrised), so the upper triangle is mirrored.
         let mut exact4 = [[[0.0f32; W]; O]; O];
@@ -497,8 +496,14 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             let beta = load(&out.beta, b, 0.0);
             let bb = map1(beta, |b| b * b);
             let mut dm = [[0.0f32; W]; O];
-            for ((d, m), mean) in dm.iter_mut().zip(m).zip(out.mean.iter()) {
-                *d = map1(load(m, b, 0.0), |m| m - mean);
+            for (o, (d, mean)) in dm.iter_mut().zip(out.mean.iter()).enumerate() {
+                // where every component underflowed, m_k is each component's output mean
+                let m = if regressed {
+                    self.m_block(&q, b, o, beta)
+                } else {
+                    l.mu_y.get(o).map_or([0.0; W], |mu| load(mu, b, 0.0))
+                };
+                *d = map1(m, |m| m - mean);
             }
             for (r, ((e_r, q_r), s_r)) in exact4.iter_mut().zip(&mut eq11_4).zip(&l.s).enumerate() {
                 let dm_r = dm.get(r).copied().unwrap_or_default();
@@ -537,8 +542,26 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         Ok((out, GmrCovariance { exact, eq11 }))
     }
 
+    /// Block `b` of output `o`'s conditional means `m_k = mu_y,k + A_k diff_k`, a dropped lane's
+    /// (`beta` 0) masked to 0, as it may not be finite. Computed where it is used, the same way
+    /// each time, rather than kept: the query stays small.
+    #[inline(always)]
+    fn m_block(&self, q: &Query<N, I, O>, b: usize, o: usize, beta: Block) -> Block {
+        let l = &self.lanes;
+        let (Some(mu_o), Some(a_o)) = (l.mu_y.get(o), l.a.get(o)) else {
+            return [0.0; W];
+        };
+        let mut m = load(mu_o, b, 0.0);
+        for (a_oi, d_i) in a_o.iter().zip(&q.diff) {
+            m = map3(m, load(a_oi, b, 0.0), load(d_i, b, 0.0), |m, a, d| {
+                m + a * d
+            });
+        }
+        map2(m, beta, |m, b| if b == 0.0 { 0.0 } else { m })
+    }
+
     /// The output at `x`, with its working values in `q`; `false` where every component
-    /// underflowed and the nearest component's output mean was taken (`q.m` is then not set).
+    /// underflowed and the nearest component's output mean was taken.
     fn query(
         &self,
         x: &SVector<f32, I>,
@@ -560,19 +583,18 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 *d = map1(load(mu, b, 0.0), |m| xi - m);
             }
             let mut maha = [0.0f32; W];
-            for ((z, row), q_z) in (0..I).map(|_| [0.0f32; W]).zip(&l.l_inv).zip(&mut q.z) {
-                let mut z = z;
+            for row in &l.l_inv {
+                let mut z = [0.0f32; W];
                 for (l_rc, d_c) in row.iter().zip(&d) {
                     z = map3(z, load(l_rc, b, 0.0), *d_c, |z, l, d| z + l * d);
                 }
                 maha = map2(maha, z, |m, z| m + z * z);
-                store(q_z, b, z);
             }
             let lp = map2(load(&l.log_c, b, f32::NEG_INFINITY), maha, |c, m| {
                 c - 0.5 * m
             });
             max4 = map2(max4, lp, |m, v| if v > m { v } else { m });
-            store(&mut q.logp, b, lp);
+            store(&mut q.beta, b, lp);
             for (q_d, d) in q.diff.iter_mut().zip(&d) {
                 store(q_d, b, *d);
             }
@@ -582,7 +604,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             // pass 2: the weights, and their sum (>= 1: the largest term is e^0)
             let mut sum4 = [0.0f32; W];
             for b in 0..blocks {
-                let w = map1(load(&q.logp, b, f32::NEG_INFINITY), |lp| weight(lp - max));
+                let w = map1(load(&q.beta, b, f32::NEG_INFINITY), |lp| weight(lp - max));
                 sum4 = map2(sum4, w, |s, w| s + w);
                 store(&mut q.beta, b, w);
             }
@@ -594,18 +616,9 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             for b in 0..blocks {
                 let beta = map1(load(&q.beta, b, 0.0), |w| w * inv);
                 store(&mut q.beta, b, beta);
-                for (((mean4, m_o), mu_o), a_o) in
-                    mean4.iter_mut().zip(&mut q.m).zip(&l.mu_y).zip(&l.a)
-                {
-                    let mut m = load(mu_o, b, 0.0);
-                    for (a_oi, d_i) in a_o.iter().zip(&q.diff) {
-                        m = map3(m, load(a_oi, b, 0.0), load(d_i, b, 0.0), |m, a, d| {
-                            m + a * d
-                        });
-                    }
-                    let m = map2(m, beta, |m, b| if b == 0.0 { 0.0 } else { m });
+                for (o, mean4) in mean4.iter_mut().enumerate() {
+                    let m = self.m_block(q, b, o, beta);
                     *mean4 = map3(*mean4, beta, m, |s, b, m| s + b * m);
-                    store(m_o, b, m);
                 }
             }
             let mut mean = SVector::<f32, O>::zeros();
@@ -624,15 +637,16 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             }
         }
         // Every log p_k underflowed (or the regression term overflowed): the nearest component's
-        // output mean, flagged. The nearest is by largest finite log p, else by infinity-norm distance.
+        // output mean, flagged. The nearest is by largest finite log p (the largest weight, which
+        // `q.beta` holds then), else by infinity-norm distance.
         let lane = |a: &[f32; N], j: usize| a.get(j).copied();
         let dist = |j: usize| {
             q.diff
                 .iter()
                 .map(|d| lane(d, j).map_or(f32::INFINITY, f32::abs))
-                .fold(0.0f32, f32::max)
+                .fold(0.0f32, smart5_fpu::max)
         };
-        let logp = |j: usize| lane(&q.logp, j).unwrap_or(f32::NEG_INFINITY);
+        let logp = |j: usize| lane(&q.beta, j).unwrap_or(f32::NEG_INFINITY);
         let mut best = 0;
         for j in 1..k.min(N) {
             let better = if max.is_finite() {
@@ -676,7 +690,7 @@ fn weight(d: f32) -> f32 {
     const LN2_LO: f32 = -2.121_944_4e-4;
     // 1.5 * 2^23: adding it rounds to an integer, which then sits in the low mantissa bits
     const ROUND: f32 = 12_582_912.0;
-    let x = f32::max(d, -PRUNE_LOG_WEIGHT);
+    let x = smart5_fpu::max(d, -PRUNE_LOG_WEIGHT);
     let t = x * LOG2E + ROUND;
     let n = t - ROUND;
     let r = (x - n * LN2_HI) - n * LN2_LO;

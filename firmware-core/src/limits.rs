@@ -38,7 +38,7 @@ fn braking_speed(l: &AxisLimits, dist: f32, dt: f32) -> f32 {
         return 0.0;
     }
     let a = l.a_max;
-    f32::max(0.0, a * (smart5_fpu::sqrtf(dt * dt + 2.0 * dist / a) - dt))
+    smart5_fpu::max(0.0, a * (smart5_fpu::sqrtf(dt * dt + 2.0 * dist / a) - dt))
 }
 
 /// Which limit shaped an axis's setpoint this cycle (bit flags).
@@ -155,15 +155,26 @@ impl<const N: usize> Limiter<N> {
                 wanted
             };
             let dist = target - q;
+            if dist == 0.0 && v == 0.0 {
+                // at rest on the target (a held axis): the window below always holds 0 (both
+                // braking speeds are >= 0 and the acceleration window is +-a_max dt around 0), so
+                // the general path would give exactly this, after two square roots
+                *last_target = target;
+                *act = Active(flags);
+                continue;
+            }
             let v_req = dist / dt;
             let v_target = (target - *last_target) / dt;
             *last_target = target;
             let up_brake = braking_speed(&l, l.upper - q, dt);
             let down_brake = braking_speed(&l, q - l.lower, dt);
             let (acc_lo, acc_hi) = (v - l.a_max * dt, v + l.a_max * dt);
-            let hard_lo = f32::max(-l.v_max, -down_brake);
-            let hard_hi = f32::min(l.v_max, up_brake);
-            let (mut lo, mut hi) = (f32::max(hard_lo, acc_lo), f32::min(hard_hi, acc_hi));
+            let hard_lo = smart5_fpu::max(-l.v_max, -down_brake);
+            let hard_hi = smart5_fpu::min(l.v_max, up_brake);
+            let (mut lo, mut hi) = (
+                smart5_fpu::max(hard_lo, acc_lo),
+                smart5_fpu::min(hard_hi, acc_hi),
+            );
             if lo > hi {
                 // the acceleration window lies outside the braking window: brake exactly as hard
                 // as the bound needs, and no more (dropping the acceleration window altogether
@@ -225,7 +236,7 @@ impl<const N: usize> Limiter<N> {
             } else if q - q_new > max_step {
                 q_new = q - max_step;
             }
-            q_new = f32::min(l.upper, f32::max(l.lower, q_new));
+            q_new = smart5_fpu::min(l.upper, smart5_fpu::max(l.lower, q_new));
             *v_out = (q_new - q) / dt;
             *q_out = q_new;
             *act = Active(flags);

@@ -110,11 +110,12 @@ impl SpeedProfile {
                 let speed = f32::abs(sj);
                 let turn = f32::abs(nj - pj) / gap;
                 if speed > 0.0 {
-                    *r = f32::min(*r, SPEED_MARGIN * l.v_max / speed);
-                    *b = f32::min(*b, 0.5 * ACCEL_MARGIN * l.a_max / speed);
+                    *r = smart5_fpu::min(*r, SPEED_MARGIN * l.v_max / speed);
+                    *b = smart5_fpu::min(*b, 0.5 * ACCEL_MARGIN * l.a_max / speed);
                 }
                 if turn > 0.0 {
-                    *r = f32::min(*r, smart5_fpu::sqrtf(0.5 * ACCEL_MARGIN * l.a_max / turn));
+                    *r =
+                        smart5_fpu::min(*r, smart5_fpu::sqrtf(0.5 * ACCEL_MARGIN * l.a_max / turn));
                 }
             }
             prev = *s;
@@ -125,7 +126,7 @@ impl SpeedProfile {
                 continue;
             };
             if let Some(r) = rate.get_mut(i) {
-                *r = f32::min(*r, smart5_fpu::sqrtf(later * later + 2.0 * b * step));
+                *r = smart5_fpu::min(*r, smart5_fpu::sqrtf(later * later + 2.0 * b * step));
             }
         }
         Self { rate, t0, step }
@@ -136,11 +137,11 @@ impl SpeedProfile {
         if self.step.is_nan() || self.step <= 0.0 {
             return f32::INFINITY;
         }
-        let x = f32::max(0.0, (tau - self.t0) / self.step);
+        let x = smart5_fpu::max(0.0, (tau - self.t0) / self.step);
         let i = x as usize;
         let a = self.rate.get(i).copied().unwrap_or(f32::INFINITY);
         let b = self.rate.get(i.saturating_add(1)).copied().unwrap_or(a);
-        f32::min(a, b)
+        smart5_fpu::min(a, b)
     }
 }
 
@@ -263,7 +264,7 @@ impl Player {
                 // the profile's rate (model time per second) as a scale: u is its advance per cycle
                 let cap = profile.at(self.tau) * dt / u;
                 let s = self.scale(limits, dt, t1, u, cap);
-                let tau = f32::min(self.tau + s * u, t1);
+                let tau = smart5_fpu::min(self.tau + s * u, t1);
                 if let Some((q, slope)) = eval(tau) {
                     self.track(q);
                     let d_tau = tau - self.tau;
@@ -293,9 +294,9 @@ impl Player {
 
     /// The largest `s` the limits allow this cycle (see the module documentation).
     fn scale(&self, limits: &[AxisLimits; AXES], dt: f32, t1: f32, u: f32, cap: f32) -> f32 {
-        let mut hi = f32::min(1.0, self.s + S_RECOVERY_PER_S * dt);
+        let mut hi = smart5_fpu::min(1.0, self.s + S_RECOVERY_PER_S * dt);
         if cap.is_finite() {
-            hi = f32::min(hi, cap);
+            hi = smart5_fpu::min(hi, cap);
         }
         let mut speed_cap = f32::INFINITY;
         // the smallest s that keeps every axis's deceleration within its limit
@@ -314,30 +315,30 @@ impl Player {
             }
             // the path's own bend adds about (s u)^2 q'' / 2 to the next step: keep room for it
             let bend = 0.5 * self.s * self.s * u * u * f32::abs(curve);
-            let a = f32::max(0.0, ACCEL_MARGIN * l.a_max * dt * dt - bend);
-            speed_cap = f32::min(speed_cap, SPEED_MARGIN * l.v_max * dt / aw);
+            let a = smart5_fpu::max(0.0, ACCEL_MARGIN * l.a_max * dt * dt - bend);
+            speed_cap = smart5_fpu::min(speed_cap, SPEED_MARGIN * l.v_max * dt / aw);
             // |s w - p| <= a  ->  s in [(p - a) / w, (p + a) / w] (ordered by the sign of w)
             let (b1, b2) = ((p - a) / w, (p + a) / w);
-            hi = f32::min(hi, f32::max(b1, b2));
-            lo = f32::max(lo, f32::min(b1, b2));
-            ds_dec = f32::min(ds_dec, a / aw);
+            hi = smart5_fpu::min(hi, smart5_fpu::max(b1, b2));
+            lo = smart5_fpu::max(lo, smart5_fpu::min(b1, b2));
+            ds_dec = smart5_fpu::min(ds_dec, a / aw);
         }
-        hi = f32::min(hi, speed_cap);
+        hi = smart5_fpu::min(hi, speed_cap);
         if ds_dec.is_finite() && ds_dec > 0.0 && u > 0.0 {
             // slowing from s = m d by d a cycle covers u d m (m + 1) / 2 of tau: the largest m for
             // which that fits in what is left of the path (d below the allowed rate, so the
             // braking starts early and gently)
             let d = END_BRAKING_SHARE * ds_dec;
-            let left = f32::max(0.0, t1 - self.tau);
+            let left = smart5_fpu::max(0.0, t1 - self.tau);
             let m = 0.5 * (smart5_fpu::sqrtf(1.0 + 8.0 * left / (u * d)) - 1.0);
-            hi = f32::min(hi, d * m);
+            hi = smart5_fpu::min(hi, d * m);
             // the step that reaches the end must be one every axis can stop after
             if left <= hi * u {
-                hi = f32::min(hi, ds_dec);
+                hi = smart5_fpu::min(hi, ds_dec);
             }
         }
         // never slow down faster than the axes can follow, unless their speed limit needs it
-        let s = f32::max(hi, f32::min(lo, speed_cap));
+        let s = smart5_fpu::max(hi, smart5_fpu::min(lo, speed_cap));
         if s.is_finite() {
             s.clamp(S_MIN, 1.0)
         } else {

@@ -4,9 +4,16 @@
 use firmware_core::limits::{AxisLimits, Limiter, TABLE_I};
 use proptest::prelude::*;
 
+/// Floats uniform over `lo..hi` on a grid of 2^24 steps. proptest's own f32 range sampler can trip
+/// a debug assertion on some seeds (`float_samplers.rs`: `self.low - result < initial.step`),
+/// which fails a run at random; integers mapped to floats cannot.
+fn span(lo: f32, hi: f32) -> impl Strategy<Value = f32> + Clone {
+    (0u32..(1 << 24)).prop_map(move |n| lo + (hi - lo) * (n as f32 / (1u32 << 24) as f32))
+}
+
 fn desired_value() -> impl Strategy<Value = f32> {
     prop_oneof![
-        8 => -60.0f32..60.0,
+        8 => span(-60.0, 60.0),
         1 => Just(f32::NAN),
         1 => Just(f32::INFINITY),
         1 => Just(f32::NEG_INFINITY),
@@ -32,7 +39,7 @@ proptest! {
     fn setpoints_stay_in_range_within_speed_and_never_nan(
         q0 in start(),
         traj in proptest::collection::vec(proptest::array::uniform6(desired_value()), 1..60),
-        dt in prop_oneof![9 => 0.0005f32..0.02, 1 => Just(0.0f32), 1 => Just(f32::NAN), 1 => Just(-0.001f32)],
+        dt in prop_oneof![9 => span(0.0005, 0.02), 1 => Just(0.0f32), 1 => Just(f32::NAN), 1 => Just(-0.001f32)],
     ) {
         let mut l = Limiter::new(TABLE_I, q0).expect("start inside");
         let mut prev = q0;
@@ -55,11 +62,11 @@ proptest! {
 
     #[test]
     fn braking_never_overshoots(
-        u0 in 0.05f32..0.95,
+        u0 in span(0.05, 0.95),
         toward_upper in any::<bool>(),
         axis in 0usize..6,
-        dt in 0.0005f32..0.01,
-        a_scale in 0.2f32..5.0,
+        dt in span(0.0005, 0.01),
+        a_scale in span(0.2, 5.0),
     ) {
         // a desired position far beyond a boundary, held: the setpoint must decelerate and stop at it
         let mut lim = TABLE_I;
@@ -106,7 +113,7 @@ proptest! {
     #[test]
     fn feasible_targets_pass_unchanged_and_unflagged(
         axis in 0usize..6,
-        accels in proptest::collection::vec(-0.9f32..0.9, 300),
+        accels in proptest::collection::vec(span(-0.9, 0.9), 300),
     ) {
         let dt = 0.001;
         let l0 = TABLE_I[axis];
@@ -197,9 +204,9 @@ proptest! {
     #[test]
     fn setpoints_never_reverse_within_a_cycle(
         axis in 0usize..6,
-        u0 in 0.0f32..1.0,
-        targets in proptest::collection::vec(-0.2f32..1.2, 1..400),
-        dt in 0.0005f32..0.01,
+        u0 in span(0.0, 1.0),
+        targets in proptest::collection::vec(span(-0.2, 1.2), 1..400),
+        dt in span(0.0005, 0.01),
     ) {
         let l0 = TABLE_I[axis];
         let span = l0.upper - l0.lower;

@@ -187,8 +187,8 @@ impl Drive {
 
     /// Take one received frame. Returns `true` when it completed a setpoint set (three groups).
     pub fn on_frame(&mut self, raw: &RawFrame) -> bool {
-        let msg = match Message::decode(&self.cfg.ids, raw) {
-            Ok((m, _)) => m,
+        let (msg, counter) = match Message::decode(&self.cfg.ids, raw) {
+            Ok(m) => m,
             Err(e) => {
                 let kind = RxKind::of_decode_error(&e);
                 self.stats.count(kind);
@@ -205,7 +205,8 @@ impl Drive {
                 false
             }
             Message::Setpoint { group, q, .. } => {
-                let st = self.checkers[group.index()].check(raw.id, raw.payload(), None);
+                // decode checked the CRC: the sequence is what is left
+                let st = self.checkers[group.index()].check_counter(counter, None);
                 let kind = RxKind::of_e2e(st);
                 self.stats.count(kind);
                 if kind.is_e2e_failure() {

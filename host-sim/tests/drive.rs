@@ -194,7 +194,10 @@ proptest! {
     /// stays inside Table I's range and speed.
     #[test]
     fn arbitrary_setpoint_streams_never_move_the_drive_outside_table_i(
-        stream in proptest::collection::vec(proptest::array::uniform6(-50.0f64..50.0), 1..100),
+        stream in proptest::collection::vec(proptest::array::uniform6(
+            // integers mapped to floats: proptest's float range sampler can trip a debug assertion
+            (0u32..(1 << 24)).prop_map(|n| -50.0 + 100.0 * f64::from(n) / f64::from(1u32 << 24)),
+        ), 1..100),
     ) {
         let mut d = Drive::new(DriveConfig::default());
         let mut raw = Raw::new();

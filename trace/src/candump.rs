@@ -60,7 +60,7 @@ impl<'a> From<&'a RawFrame> for AnyFrame<'a> {
 
 const HEX: &[u8; 16] = b"0123456789ABCDEF";
 
-/// The longest line [`line_bytes`] writes: `(` 20 digits `.` 6 digits `) ` 16 bytes of interface,
+/// The longest candump line written here: `(` 20 digits `.` 6 digits `) ` 16 bytes of interface,
 /// ` ` 8 digits `#` 16 digits, newline.
 pub const MAX_LINE: usize = 1 + 20 + 1 + 6 + 2 + 16 + 1 + 8 + 1 + 16 + 1;
 

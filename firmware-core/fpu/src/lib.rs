@@ -40,8 +40,48 @@ pub fn sqrtf(x: f32) -> f32 {
     }
 }
 
+/// The larger of `a` and `b`, and the other one when one is NaN (as `f32::max`). Inline
+/// compares: the Cortex-M4F's FPv4 has no `VMAXNM`, so `f32::max` there is a call to
+/// `compiler_builtins`' `fmaxf` (about 30 instructions with the call). Of two equal values, `b`.
+#[inline(always)]
+pub fn max(a: f32, b: f32) -> f32 {
+    if a > b || b.is_nan() { a } else { b }
+}
+
+/// The smaller of `a` and `b`, and the other one when one is NaN (as `f32::min`); see [`max`].
+#[inline(always)]
+pub fn min(a: f32, b: f32) -> f32 {
+    if a < b || b.is_nan() { a } else { b }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn when_max_and_min_expect_f32s_results_and_nan_ignored() {
+        let values = [
+            -f32::INFINITY,
+            -2.5,
+            -0.0,
+            0.0,
+            1.0,
+            3.5,
+            f32::INFINITY,
+            f32::NAN,
+        ];
+        for a in values {
+            for b in values {
+                let (mx, mn) = (super::max(a, b), super::min(a, b));
+                if a.is_nan() && b.is_nan() {
+                    assert!(mx.is_nan() && mn.is_nan());
+                } else {
+                    // equal as values (of two zeros either sign is a correct answer)
+                    assert_eq!(mx, f32::max(a, b), "max({a}, {b})");
+                    assert_eq!(mn, f32::min(a, b), "min({a}, {b})");
+                }
+            }
+        }
+    }
+
     #[test]
     fn when_squares_and_edge_values_expect_correctly_rounded_roots() {
         assert_eq!(super::sqrtf(4.0), 2.0);
