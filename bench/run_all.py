@@ -41,7 +41,11 @@ for k in (1, 2, 4, 8, 12):
 out += ["", "## GMR on EM-trained models (criterion)", "",
         "`cargo bench -p smart5-bench --bench core -- gmr_trained` — the controller's f32 GMR holding a model EM fitted with",
         "that K (6 synthetic reach demonstrations x 400 points), the time swept over its span. A trained model's components",
-        "rarely overlap: those whose weight is below e^-40 of the largest are dropped (`firmware_core::gmr::PRUNE_LOG_WEIGHT`).", "",
+        "rarely overlap. The GMR holds its components field by field in lanes ordered by their time mean and evaluates them",
+        "a block of four lanes at a time (SSE on the host) with a branch-free exp; a component whose weight is below e^-40 of",
+        "the largest is dropped (`firmware_core::gmr::PRUNE_LOG_WEIGHT`), and a block of four such is skipped whole. At",
+        "session 4's end (1844c1c, one component at a time, libm's expf) K = 10 took 195 ns mean only and 257 ns with",
+        "covariances.", "",
         "| K | mean only | with covariances |", "|---|---|---|"]
 for k in range(1, 13):
     a, b = c.get(f"gmr_trained/mean/{k}"), c.get(f"gmr_trained/covariance/{k}")
@@ -64,7 +68,8 @@ out += [l for l in m4.splitlines() if l.startswith(("COST", "MEM"))] + ["```", "
         "For comparison, measured the same way at earlier commits: 9334 instructions per step before the model's K was read at",
         "run time (0b054e4), 9487 with K at run time and before the approach and time scaling (3ded3a2), 10270 on the",
         "trajectory with the time scaling before the wire conversion moved to f32 and the square roots to the FPU's VSQRT",
-        "(3ab0b48: 72,104 bytes of flash for the one image that held the probes too)."]
+        "(3ab0b48: 72,104 bytes of flash for the one image that held the probes too), 6945 on the trajectory (5808 without",
+        "the loopback drive) at 1844c1c, before min/max were inline compares and the GMR ran in blocks of lanes."]
 
 bus = run(["cargo", "bench", "-q", "-p", "smart5-tests", "--features", "vcan", "--bench", "bus"],
           env={**env, "CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER": os.path.abspath("tests/vm/can-run")})
@@ -80,6 +85,8 @@ out += bus_rows
 
 out += ["", "## In-process lockstep (natively)", "", "`cargo run --release -p smart5-bench --example lockstep` — the built-in model, every cycle on its trajectory", ""]
 out += run(["cargo", "run", "-q", "--release", "-p", "smart5-bench", "--example", "lockstep"]).strip().splitlines()
+out += ["", "At 1844c1c (session 4's end) the same example gave 0.68 M cycles/s with the trace written to a file and 0.93 M",
+        "without it."]
 
 run(["cargo", "build", "-q", "--release", "-p", "smart5", "--bin", "smart5"])
 out += ["", "## The trace tools on an hour of trace", "",

@@ -48,6 +48,12 @@ struct Component<const I: usize, const O: usize> {
 /// lanes an instruction) and which keeps the Cortex-M4's loops free of per-component branches.
 #[derive(Clone, Copy, Debug)]
 struct Lanes<const N: usize, const I: usize, const O: usize> {
+    /// The model file's component in each lane: lanes go by the first input's mean (a trained
+    /// model's components cover the time span in order), so that the few components near a query
+    /// share blocks and the blocks far from it can be skipped whole.
+    file: [u8; N],
+    /// Whether `file` is the identity (a file already in that order, as `lfd` exports them).
+    in_file_order: bool,
     /// `log pi_k + log_norm_k`; `-inf` for storage past K (never contributes).
     log_c: [f32; N],
     mu_x: [[f32; N]; I],
@@ -70,6 +76,8 @@ impl<const N: usize, const I: usize, const O: usize> Lanes<N, I, O> {
             }
         }
         Self {
+            file: [0; N],
+            in_file_order: true,
             log_c: [f32::NEG_INFINITY; N],
             mu_x: [[0.0; N]; I],
             l_inv,
@@ -293,13 +301,31 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         // value offsets saturate: an offset past the end is a `Length` error from `model::value`
         let d = I.saturating_add(O);
         let per_component = d.saturating_add(d.saturating_mul(d));
-        for (k, lp) in log_priors.iter().take(k_file).enumerate() {
-            let base = k_file.saturating_add(k.saturating_mul(per_component));
-            let comp = Component {
-                log_prior: *lp,
-                ..Self::component(values, k, base)?
+        let base = |k: usize| k_file.saturating_add(k.saturating_mul(per_component));
+        // the lanes in order of the first input's mean (ties by file order)
+        let mut order = [(0.0f32, 0u8); N];
+        for (k, o) in order.iter_mut().take(k_file).enumerate() {
+            let first = if I > 0 {
+                model::value(values, base(k))?
+            } else {
+                0.0
             };
-            g.lanes.store(k, &comp);
+            *o = (first, k as u8);
+        }
+        if let Some(used) = order.get_mut(..k_file) {
+            used.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        }
+        for (lane, &(_, k)) in order.iter().take(k_file).enumerate() {
+            let k = usize::from(k);
+            let comp = Component {
+                log_prior: log_priors.get(k).copied().unwrap_or(f32::NEG_INFINITY),
+                ..Self::component(values, k, base(k))?
+            };
+            g.lanes.store(lane, &comp);
+            if let Some(f) = g.lanes.file.get_mut(lane) {
+                *f = k as u8;
+            }
+            g.lanes.in_file_order &= lane == k;
         }
         Ok(g)
     }
@@ -436,6 +462,9 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         let mut sum_g = [[0.0f32; W]; I];
         for b in 0..k.div_ceil(W) {
             let beta = load(&q.beta, b, 0.0);
+            if beta == [0.0; W] {
+                continue; // a block of zero weights adds nothing
+            }
             // z = L^-1 diff again, as pass 1 computed it (kept in registers, not in the query)
             let mut z = [[0.0f32; W]; I];
             for (z_r, row) in z.iter_mut().zip(&l.l_inv) {
@@ -493,7 +522,11 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         let mut exact4 = [[[0.0f32; W]; O]; O];
         let mut eq11_4 = [[[0.0f32; W]; O]; O];
         for b in 0..k.div_ceil(W) {
-            let beta = load(&out.beta, b, 0.0);
+            // lane order (out.beta is in the file's); a block of zero weights adds nothing
+            let beta = load(&q.beta, b, 0.0);
+            if beta == [0.0; W] {
+                continue;
+            }
             let bb = map1(beta, |b| b * b);
             let mut dm = [[0.0f32; W]; O];
             for (o, (d, mean)) in dm.iter_mut().zip(out.mean.iter()).enumerate() {
@@ -542,6 +575,21 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         Ok((out, GmrCovariance { exact, eq11 }))
     }
 
+    /// Lane values in the model file's component order.
+    #[inline(always)]
+    fn file_order(&self, lanes: &[f32; N]) -> [f32; N] {
+        if self.lanes.in_file_order {
+            return *lanes;
+        }
+        let mut out = [0.0; N];
+        for (v, &k) in lanes.iter().zip(&self.lanes.file).take(self.k) {
+            if let Some(o) = out.get_mut(usize::from(k)) {
+                *o = *v;
+            }
+        }
+        out
+    }
+
     /// Block `b` of output `o`'s conditional means `m_k = mu_y,k + A_k diff_k`, a dropped lane's
     /// (`beta` 0) masked to 0, as it may not be finite. Computed where it is used, the same way
     /// each time, rather than kept: the query stays small.
@@ -577,6 +625,10 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         // log p = log c - |z|^2 / 2. No log p is NaN (finite log c, |z|^2 at most +inf), so a
         // plain comparison takes the max.
         let mut max4 = [f32::NEG_INFINITY; W];
+        // each block's largest log p: a block whose largest is PRUNE_LOG_WEIGHT below the max has
+        // only zero weights, and is skipped whole (with exactly the result of not skipping it)
+        let mut block_max = [f32::NEG_INFINITY; N];
+        let bigger = |a: f32, b: f32| if b > a { b } else { a };
         for b in 0..blocks {
             let mut d = [[0.0f32; W]; I];
             for ((d, mu), xi) in d.iter_mut().zip(&l.mu_x).zip(x.iter()) {
@@ -593,17 +645,29 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             let lp = map2(load(&l.log_c, b, f32::NEG_INFINITY), maha, |c, m| {
                 c - 0.5 * m
             });
-            max4 = map2(max4, lp, |m, v| if v > m { v } else { m });
+            max4 = map2(max4, lp, bigger);
+            if let Some(m) = block_max.get_mut(b) {
+                *m = combine(lp, bigger);
+            }
             store(&mut q.beta, b, lp);
             for (q_d, d) in q.diff.iter_mut().zip(&d) {
                 store(q_d, b, *d);
             }
         }
-        let max = combine(max4, |a, b| if b > a { b } else { a });
+        let max = combine(max4, bigger);
+        let live = |b: usize| {
+            block_max
+                .get(b)
+                .is_some_and(|m| m - max >= -PRUNE_LOG_WEIGHT)
+        };
         if max.is_finite() {
             // pass 2: the weights, and their sum (>= 1: the largest term is e^0)
             let mut sum4 = [0.0f32; W];
             for b in 0..blocks {
+                if !live(b) {
+                    store(&mut q.beta, b, [0.0; W]);
+                    continue;
+                }
                 let w = map1(load(&q.beta, b, f32::NEG_INFINITY), |lp| weight(lp - max));
                 sum4 = map2(sum4, w, |s, w| s + w);
                 store(&mut q.beta, b, w);
@@ -613,7 +677,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             // pass 3: beta, m_k = mu_y,k + A_k diff_k (a dropped lane's m_k is masked: it may not
             // be finite), and the mean
             let mut mean4 = [[0.0f32; W]; O];
-            for b in 0..blocks {
+            for b in (0..blocks).filter(|&b| live(b)) {
                 let beta = map1(load(&q.beta, b, 0.0), |w| w * inv);
                 store(&mut q.beta, b, beta);
                 for (o, mean4) in mean4.iter_mut().enumerate() {
@@ -631,7 +695,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                     mean,
                     log_density,
                     in_distribution: log_density >= self.ood_log_density,
-                    beta: q.beta,
+                    beta: self.file_order(&q.beta),
                 };
                 return Ok((out, true));
             }
@@ -658,8 +722,8 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 best = j;
             }
         }
-        let mut beta = [0.0; N];
-        if let Some(b) = beta.get_mut(best) {
+        q.beta = [0.0; N];
+        if let Some(b) = q.beta.get_mut(best) {
             *b = 1.0;
         }
         let mean = SVector::<f32, O>::from_fn(|o, _| {
@@ -669,7 +733,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             mean,
             log_density: f32::NEG_INFINITY,
             in_distribution: false,
-            beta,
+            beta: self.file_order(&q.beta),
         };
         Ok((out, false))
     }

@@ -375,3 +375,43 @@ fn when_jacobian_asked_expect_it_to_match_central_differences_of_the_mean() {
         }
     }
 }
+
+#[test]
+fn when_components_come_in_any_order_expect_the_same_answers_and_betas_in_file_order() {
+    // the GMR evaluates its components in order of their time mean: a file in another order must
+    // give the same bits, with each responsibility reported against its own file component
+    let mut rng = StdRng::seed_from_u64(31);
+    for k in [3usize, 6, 9] {
+        let p = random_params(&mut rng, k, 4);
+        // reversed and rotated copies of the same mixture
+        let perm: Vec<usize> = (0..k).rev().collect();
+        let shuffled = Params {
+            priors: perm.iter().map(|&j| p.priors[j]).collect(),
+            means: perm.iter().map(|&j| p.means[j].clone()).collect(),
+            covs: perm.iter().map(|&j| p.covs[j].clone()).collect(),
+        };
+        let a = Gmr::<12, 1, 3>::from_bytes(&blob(&p, 1, 3)).expect("load");
+        let b = Gmr::<12, 1, 3>::from_bytes(&blob(&shuffled, 1, 3)).expect("load");
+        for i in 0..50 {
+            let x = SVector::<f32, 1>::new(-1.2 + i as f32 * 0.05);
+            let (oa, ca) = a.eval_with_covariance(&x).expect("eval");
+            let (ob, cb) = b.eval_with_covariance(&x).expect("eval");
+            assert_eq!(
+                (oa.mean, oa.log_density, ca),
+                (ob.mean, ob.log_density, cb),
+                "K={k} x={x}"
+            );
+            for (slot, &j) in perm.iter().enumerate() {
+                assert_eq!(ob.beta[slot], oa.beta[j], "K={k} x={x}: component {j}");
+            }
+            // the responsibilities follow the components: the largest belongs to the nearest mean
+            let nearest = (0..k)
+                .min_by(|&i, &j| {
+                    let d = |c: usize| (p.means[c][0] - f64::from(x[0])).abs();
+                    d(i).total_cmp(&d(j))
+                })
+                .expect("k > 0");
+            assert!(oa.beta[nearest] > 0.0, "K={k} x={x}");
+        }
+    }
+}

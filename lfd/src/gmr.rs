@@ -70,7 +70,8 @@ pub fn regress(g: &Gmm, i: usize, x: &[f64]) -> Option<Regression> {
     })
 }
 
-/// The model file for `g` (1 input: time over `t0..t1`; the rest outputs), in `firmware-core`'s format.
+/// The model file for `g` (1 input: time over `t0..t1`; the rest outputs), in `firmware-core`'s format,
+/// its components in order of their time mean.
 pub fn export(g: &Gmm, t0: f64, t1: f64) -> Result<Vec<u8>, ModelError> {
     let d = g.means.first().map_or(0, |m| m.len());
     let h = Header {
@@ -82,11 +83,18 @@ pub fn export(g: &Gmm, t0: f64, t1: f64) -> Result<Vec<u8>, ModelError> {
         t0: t0 as f32,
         t1: t1 as f32,
     };
+    // components in order of their time mean: the order the controller evaluates them in (its
+    // lanes), so that it need not reorder its responsibilities for every query
+    let mut order: Vec<usize> = (0..g.weights.len()).collect();
+    order.sort_by(|&a, &b| {
+        let t = |k: usize| g.means[k].get(0).copied().unwrap_or(0.0) as f32;
+        t(a).total_cmp(&t(b)).then(a.cmp(&b))
+    });
     // priors renormalised in f32 so they sum to 1 at the precision the controller checks
-    let w32: Vec<f32> = g.weights.iter().map(|&w| w as f32).collect();
+    let w32: Vec<f32> = order.iter().map(|&k| g.weights[k] as f32).collect();
     let s: f32 = w32.iter().sum();
     let mut values: Vec<f32> = w32.iter().map(|w| w / s).collect();
-    for k in 0..g.weights.len() {
+    for &k in &order {
         values.extend(g.means[k].iter().map(|&v| v as f32));
         for r in 0..d {
             // exactly symmetric after rounding
