@@ -19,6 +19,7 @@ fn main() {
 #[cfg(target_os = "none")]
 #[allow(unsafe_code)] // cortex-m-rt's entry point, and taking the addresses of linker symbols
 mod m4 {
+    use super::stream::halt;
     use super::{CYCLES, line};
     use cortex_m_rt::entry;
     use cortex_m_semihosting::{debug, hprint, hprintln};
@@ -44,7 +45,7 @@ mod m4 {
             sidata
         );
         debug::exit(debug::EXIT_SUCCESS);
-        loop {}
+        halt()
     }
 
     #[panic_handler]
@@ -52,6 +53,6 @@ mod m4 {
         // no message: formatting the panic payload would pull in what this image leaves out
         hprintln!("PANIC");
         debug::exit(debug::EXIT_FAILURE);
-        loop {}
+        halt()
     }
 }

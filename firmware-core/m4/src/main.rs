@@ -25,6 +25,7 @@ fn main() {
 #[cfg(target_os = "none")]
 #[allow(unsafe_code)] // cortex-m-rt's entry point, and taking the addresses of linker symbols
 mod m4 {
+    use super::stream::halt;
     use super::{CYCLES, line};
     use cortex_m::peripheral::{SYST, syst::SystClkSource};
     use cortex_m_rt::entry;
@@ -93,7 +94,7 @@ mod m4 {
     fn main() -> ! {
         let Some(mut p) = cortex_m::Peripherals::take() else {
             debug::exit(debug::EXIT_FAILURE);
-            loop {}
+            halt()
         };
         p.SYST.set_clock_source(SystClkSource::Core);
         p.SYST.set_reload(RELOAD);
@@ -161,13 +162,13 @@ mod m4 {
             firmware_core::MAX_COMPONENTS
         );
         debug::exit(debug::EXIT_SUCCESS);
-        loop {}
+        halt()
     }
 
     #[panic_handler]
     fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
         hprintln!("PANIC {}", info);
         debug::exit(debug::EXIT_FAILURE);
-        loop {}
+        halt()
     }
 }

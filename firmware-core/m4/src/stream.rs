@@ -22,3 +22,11 @@ pub fn line(r: &firmware_core::StepReport, mut out: impl FnMut(core::fmt::Argume
         ));
     }
 }
+
+/// After semihosting's exit (QEMU ends there; a real board would not): sleep until reset.
+#[cfg(target_os = "none")]
+pub fn halt() -> ! {
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
