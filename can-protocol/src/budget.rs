@@ -38,25 +38,10 @@ struct Bits {
 #[allow(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
 const STUFF_TAIL7: [u8; 1024] = {
     let mut t = [0u8; 1024];
-    let mut state = 0;
-    while state < 8 {
-        let mut bits = 0;
-        while bits < 128 {
-            let mut s = state as u8;
-            let mut count = 0u8;
-            let mut k = 0;
-            while k < 7 {
-                let (n, stuffed) = stuff_bit(s, (bits >> (6 - k)) & 1 == 1);
-                s = n;
-                if stuffed {
-                    count += 1;
-                }
-                k += 1;
-            }
-            t[state * 128 + bits] = count;
-            bits += 1;
-        }
-        state += 1;
+    let mut i = 0;
+    while i < 1024 {
+        t[i] = stuff_bits((i >> 7) as u8, i as u32 & 0x7F, 7).1;
+        i += 1;
     }
     t
 };
@@ -69,9 +54,7 @@ const STUFF_HEAD2: [u8; 4] = {
     let mut bits = 0;
     while bits < 4 {
         // SOF leaves state 0 (a run of one dominant bit)
-        let (s, _) = stuff_bit(0, bits & 2 != 0);
-        let (s, _) = stuff_bit(s, bits & 1 != 0);
-        t[bits] = s;
+        t[bits] = stuff_bits(0, bits as u32, 2).0;
         bits += 1;
     }
     t
@@ -157,30 +140,32 @@ const fn stuff_bit(state: u8, bit: bool) -> (u8, bool) {
     }
 }
 
+/// The low `width` bits of `bits`, most significant first, through [`stuff_bit`] from `state`:
+/// the state after them and the stuff bits inserted. Builds the tables below at compile time.
+#[allow(clippy::arithmetic_side_effects)]
+const fn stuff_bits(state: u8, bits: u32, width: u32) -> (u8, u8) {
+    let (mut s, mut count, mut k) = (state, 0u8, width);
+    while k > 0 {
+        k -= 1;
+        let (n, stuffed) = stuff_bit(s, (bits >> k) & 1 == 1);
+        s = n;
+        if stuffed {
+            count += 1;
+        }
+    }
+    (s, count)
+}
+
 /// For each stuffing state (8) and byte (256), most significant bit first: the new state (bits 0-2)
 /// and the stuff bits inserted (bits 3-4). Built at compile time, as [`CRC15_TABLE`].
 #[allow(clippy::indexing_slicing, clippy::arithmetic_side_effects)]
 const STUFF_TABLE: [u8; 2048] = {
     let mut t = [0u8; 2048];
-    let mut state = 0;
-    while state < 8 {
-        let mut byte = 0;
-        while byte < 256 {
-            let mut s = state as u8;
-            let mut count = 0u8;
-            let mut k = 0;
-            while k < 8 {
-                let (n, stuffed) = stuff_bit(s, (byte >> (7 - k)) & 1 == 1);
-                s = n;
-                if stuffed {
-                    count += 1;
-                }
-                k += 1;
-            }
-            t[state * 256 + byte] = s | (count << 3);
-            byte += 1;
-        }
-        state += 1;
+    let mut i = 0;
+    while i < 2048 {
+        let (state, count) = stuff_bits((i >> 8) as u8, i as u32 & 0xFF, 8);
+        t[i] = state | (count << 3);
+        i += 1;
     }
     t
 };
