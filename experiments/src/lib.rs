@@ -20,6 +20,8 @@
 //!
 //! The data is synthetic (see `lfd::synth`); the numbers say how this pipeline behaves, not how people do.
 
+pub mod world;
+
 use firmware_core::{Config, Phase};
 use host_sim::drive::{Drive, DriveConfig};
 use host_sim::runner;
@@ -85,7 +87,7 @@ pub fn reproduce(
         after_end: (0.8 / cfg.dt).ceil() as u32,
     };
     let mut path = Vec::new();
-    let mut on_step = |r: &firmware_core::StepReport, d: &Drive| {
+    let mut on_step = |r: &firmware_core::StepReport, d: &mut Drive| {
         if r.cycle.is_multiple_of(10) {
             let q = d.position();
             path.push(task::flange(robot, [q[0], q[1], q[2]]));

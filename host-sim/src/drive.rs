@@ -38,12 +38,24 @@ pub struct DriveConfig {
     pub status_every: u32,
     /// Send a heartbeat every this many periods.
     pub heartbeat_every: u32,
-    /// Standard deviation of the position sensor's noise on reported positions, rad (0: exact), and
+    /// Standard deviation of the position sensor's noise, rad (0: exact), on what the servo closes its
+    /// loop on and what the drive reports, and
     /// the seed of its generator.
     pub feedback_noise: (f64, u64),
+    /// The position encoder's resolution, rad (0: exact): reported positions are rounded to a whole
+    /// number of counts before the noise is added and the wire's 1e-5 rad unit applies.
+    pub encoder_quantum: f64,
+    /// The servo's static stiffness against a load torque, per axis, Nm/rad: a steady load `tau`
+    /// (see [`Drive::set_load`]) makes the axis lag its setpoint by `tau / stiffness`.
+    pub servo_stiffness: [f64; AXES],
 }
 
 pub use smart5_robot::DRIVE_ACCEL;
+
+/// Default static servo stiffness per axis, Nm/rad: position loop, gearbox and structure of a 6 kg
+/// arm together, the order of magnitude published for arms of this class (1e4-1e5 Nm/rad at the base
+/// axes, less at the wrist). Only the lag a load causes depends on it.
+pub const SERVO_STIFFNESS: [f64; AXES] = [2.0e4, 2.0e4, 1.0e4, 2.0e3, 2.0e3, 1.0e3];
 
 impl Default for DriveConfig {
     fn default() -> Self {
@@ -70,6 +82,8 @@ impl Default for DriveConfig {
             status_every: 100,
             heartbeat_every: 100,
             feedback_noise: (0.0, 0),
+            encoder_quantum: 0.0,
+            servo_stiffness: SERVO_STIFFNESS,
         }
     }
 }
@@ -82,6 +96,7 @@ pub struct Drive {
     v: [f64; AXES],
     target: [f64; AXES],
     v_ff: [f64; AXES],
+    load: [f64; AXES],
     last_setpoint: Option<[f64; AXES]>,
     pending: [Option<[Position; 2]>; 3],
     checkers: [Checker; 3],
@@ -114,6 +129,7 @@ impl Drive {
             v: [0.0; AXES],
             target: q,
             v_ff: [0.0; AXES],
+            load: [0.0; AXES],
             last_setpoint: None,
             pending: [None; 3],
             checkers: [Checker::new(2, None); 3],
@@ -152,6 +168,11 @@ impl Drive {
             self.state,
             DriveState::QuickStopActive | DriveState::FaultReactionActive
         )
+    }
+    /// The external load torque on each axis from now on, Nm (e.g. a pushed object's reaction mapped
+    /// through the arm's Jacobian): the servo lags by `tau / servo_stiffness` while it acts.
+    pub fn set_load(&mut self, tau: [f64; AXES]) {
+        self.load = tau;
     }
     /// Active or last fault: (emergency code, axis).
     pub fn fault(&self) -> (u16, u8) {
@@ -328,6 +349,7 @@ impl Drive {
             DriveState::QuickStopActive | DriveState::FaultReactionActive
         );
         let mut limits_now = 0u8;
+        let measured = self.measure();
         for j in 0..AXES {
             let l = self.cfg.limits[j];
             let (lo, hi, vmax, amax) = (
@@ -338,12 +360,20 @@ impl Drive {
             );
             let v_des = match self.state {
                 DriveState::OperationEnabled => {
-                    let e = self.target[j] - self.q[j];
+                    // the servo closes its loop on the encoder's reading, noise and counts included
+                    let e = self.target[j] - measured[j];
                     if e.abs() > self.cfg.following_window {
                         self.raise(fault_code::FOLLOWING_ERROR, j as u8 + 1);
                     }
-                    // first-order servo with velocity feed-forward of the setpoint's own speed
-                    self.v_ff[j] + 2.0 * std::f64::consts::PI * self.cfg.bandwidth_hz * e
+                    // first-order servo with velocity feed-forward of the setpoint's own speed; a load
+                    // torque holds it back by load / stiffness in steady state
+                    let w = 2.0 * std::f64::consts::PI * self.cfg.bandwidth_hz;
+                    let sag = if self.load[j] == 0.0 {
+                        0.0
+                    } else {
+                        self.load[j] / self.cfg.servo_stiffness[j].max(1e-9)
+                    };
+                    self.v_ff[j] + w * (e - sag)
                 }
                 _ => 0.0,
             };
@@ -380,6 +410,24 @@ impl Drive {
         }
         self.period += 1;
         self.frames(out);
+    }
+
+    /// What the position encoder reads now: whole counts of `encoder_quantum`, plus the sensor noise.
+    fn measure(&mut self) -> [f64; AXES] {
+        let (sd, quantum) = (self.cfg.feedback_noise.0, self.cfg.encoder_quantum);
+        let q = self.q;
+        q.map(|v| {
+            let v = if quantum > 0.0 {
+                (v / quantum).round() * quantum
+            } else {
+                v
+            };
+            if sd > 0.0 {
+                v + sd * self.gaussian()
+            } else {
+                v
+            }
+        })
     }
 
     /// A standard normal sample (xorshift64* and Box-Muller: small, deterministic, no dependency).
@@ -439,11 +487,9 @@ impl Drive {
                 },
             );
         }
-        let sd = self.cfg.feedback_noise.0;
-        let q = self.q.map(|v| {
-            let n = if sd > 0.0 { sd * self.gaussian() } else { 0.0 };
-            Position::from_rad(v + n).unwrap_or_default()
-        });
+        let q = self
+            .measure()
+            .map(|v| Position::from_rad(v).unwrap_or_default());
         for m in Message::feedback(&q, self.state) {
             self.send(out, m);
         }

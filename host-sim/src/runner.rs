@@ -211,7 +211,7 @@ pub fn run_in_process<const O: usize>(
     length: RunLength,
     bitrate: u32,
     mut trace: Option<&mut TraceWriter>,
-    mut on_step: impl FnMut(&StepReport, &Drive),
+    mut on_step: impl FnMut(&StepReport, &mut Drive),
 ) -> Result<RunSummary, RunError> {
     let mut port = Port::default();
     let mut pin = Released;

@@ -214,3 +214,69 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn when_a_load_acts_expect_the_axis_to_lag_by_load_over_stiffness() {
+    let mut d = Drive::new(DriveConfig::default());
+    let mut raw = Raw::new();
+    raw.enable(&mut d);
+    let q = d.position();
+    for _ in 0..200 {
+        raw.setpoint(&mut d, q);
+    }
+    assert!((d.position()[1] - q[1]).abs() < 1e-12);
+    let tau = 40.0;
+    let mut load = [0.0; 6];
+    load[1] = tau;
+    d.set_load(load);
+    for _ in 0..1000 {
+        raw.setpoint(&mut d, q);
+    }
+    let lag = q[1] - d.position()[1];
+    let expected = tau / d.config().servo_stiffness[1];
+    assert!(
+        (lag - expected).abs() < 1e-3 * expected,
+        "lag {lag} rad, expected {expected}"
+    );
+    // the other axes are not loaded
+    assert!((d.position()[0] - q[0]).abs() < 1e-12);
+    d.set_load([0.0; 6]);
+    for _ in 0..1000 {
+        raw.setpoint(&mut d, q);
+    }
+    assert!((d.position()[1] - q[1]).abs() < 1e-9);
+}
+
+#[test]
+fn when_the_encoder_has_counts_expect_reported_positions_in_whole_counts() {
+    let quantum = std::f64::consts::TAU / f64::from(1u32 << 12);
+    let mut cfg = DriveConfig {
+        encoder_quantum: quantum,
+        ..DriveConfig::default()
+    };
+    cfg.q0[0] = 0.123_456;
+    let mut d = Drive::new(cfg);
+    let frames = d.advance();
+    let fb: Vec<f64> = frames
+        .iter()
+        .filter_map(|f| match Message::decode(&NodeIds::default(), f) {
+            Ok((
+                Message::Feedback {
+                    group: can_protocol::message::Group::A,
+                    q,
+                    ..
+                },
+                _,
+            )) => Some(q[0].rad()),
+            _ => None,
+        })
+        .collect();
+    assert!(!fb.is_empty(), "no feedback frame");
+    let counts = (0.123_456 / quantum).round();
+    // within the wire's own unit of the whole count
+    assert!(
+        (fb[0] - counts * quantum).abs() <= Position::RAD_PER_UNIT,
+        "{fb:?}"
+    );
+    assert!((fb[0] - 0.123_456).abs() > 1e-4, "not quantised: {fb:?}");
+}
