@@ -44,6 +44,8 @@ pub struct Panel {
     pub lines: Vec<(usize, String, Series)>,
     /// A band (lower, upper) over x.
     pub band: Option<Vec<(f64, f64, f64)>>,
+    /// The band's legend label.
+    pub band_label: String,
     /// Horizontal shaded ranges outside [lo, hi] (e.g. the Table I range): drawn as limit lines.
     pub limits: Option<(f64, f64)>,
     /// Vertical event markers (x, label).
@@ -60,6 +62,7 @@ impl Panel {
             outlines: Vec::new(),
             lines: Vec::new(),
             band: None,
+            band_label: String::new(),
             limits: None,
             events: Vec::new(),
         }
@@ -178,7 +181,7 @@ where
                     BLUE.mix(0.15).filled(),
                 )))
                 .map_err(e)?
-                .label("GMR mean +- 2 sigma")
+                .label(p.band_label.clone())
                 .legend(|(x, y)| {
                     Rectangle::new([(x, y - 4), (x + 14, y + 4)], BLUE.mix(0.15).filled())
                 });

@@ -1,62 +1,181 @@
-//! The experiments' judges and a small end-to-end run of each.
+//! The experiments' judges, the demonstration player, and small end-to-end runs with the world.
 
+use lfd::retarget::JointTrajectory;
 use lfd::synth::Task;
-use lfd::task::{ReachTarget, push};
-use nalgebra::Vector3;
-use smart5_experiments::{self as experiment, ExperimentConfig, Reproduction, pushed_distance};
+use lfd::task::{self, ReachTarget, push};
+use nalgebra::{Vector2, Vector3};
+use smart5_experiments::{self as ex, Outcome, Tamper, Variation, block_of, judge, scene};
+use smart5_urdf::RobotModel;
+
+fn nominal(t: Task) -> smart5_experiments::world::World {
+    scene(t, &Variation::nominal(), &Tamper::default())
+}
 
 #[test]
-fn when_flange_path_pushes_then_leaves_expect_the_distance_covered_in_contact() {
-    let mut path: Vec<Vector3<f64>> = (0..=100)
-        .map(|i| Vector3::new(0.5 + 0.006 * f64::from(i), 0.0, push::PUSH_Z))
+fn the_push_judge_reads_the_box() {
+    let at = |dx: f64, dy: f64, turn_deg: f64| {
+        let mut w = nominal(Task::Push);
+        let b = &mut w.blocks[0];
+        b.pos += Vector2::new(dx, dy);
+        b.yaw += turn_deg.to_radians();
+        judge(Task::Push, &w)
+    };
+    assert_eq!(at(0.45, 0.0, 0.0), Outcome::Success);
+    assert_eq!(at(0.465, 0.025, 9.0), Outcome::Success);
+    assert_eq!(at(0.35, 0.0, 0.0), Outcome::NotProperlyMoved);
+    assert_eq!(at(0.48, 0.0, 0.0), Outcome::NotProperlyMoved);
+    assert_eq!(at(0.45, 0.04, 0.0), Outcome::NotProperlyMoved);
+    assert_eq!(at(0.45, 0.0, 12.0), Outcome::NotProperlyMoved);
+    assert_eq!(at(0.0, 0.0, 0.0), Outcome::NoBox);
+    let mut w = nominal(Task::Push);
+    w.blocks[0].fell = true;
+    assert_eq!(judge(Task::Push, &w), Outcome::OffTable);
+}
+
+#[test]
+fn the_reach_judge_wants_the_target_moved_and_no_other() {
+    let t = ReachTarget::LeftMiddle;
+    let task = Task::Reach(t);
+    let i = block_of(t);
+    let mut w = nominal(task);
+    assert_eq!(judge(task, &w), Outcome::NoBox);
+    w.blocks[i].pos.x += 0.005;
+    assert_eq!(judge(task, &w), Outcome::NotProperlyMoved);
+    w.blocks[i].pos.x += 0.015;
+    // the box on top of the target rides along: still the target's
+    w.blocks[i + 1].pos.x += 0.02;
+    assert_eq!(judge(task, &w), Outcome::Success);
+    // a box of another stack moved too
+    w.blocks[block_of(ReachTarget::CentreTop)].pos.y -= 0.01;
+    assert_eq!(judge(task, &w), Outcome::WrongBox);
+    let mut w = nominal(task);
+    w.blocks[i - 1].pos.x += 0.02; // the box under the target
+    assert_eq!(judge(task, &w), Outcome::WrongBox);
+    w.blocks[i + 1].fell = true;
+    assert_eq!(judge(task, &w), Outcome::OffTable);
+}
+
+/// A kinematic path: rest, to `a` in 1 s, then straight to `b` in `secs`, 30 frames/s.
+fn path_through(
+    robot: &RobotModel,
+    a: Vector3<f64>,
+    b: Vector3<f64>,
+    secs: f64,
+) -> JointTrajectory {
+    let qa = task::inverse_kinematics(robot, &a, task::IK_START).expect("ik a");
+    let mut j = JointTrajectory {
+        t: Vec::new(),
+        q: Vec::new(),
+        clamped: 0,
+    };
+    let rest = lfd::synth::REST;
+    let mut q = qa;
+    let frames = (30.0 * (1.0 + secs)) as usize;
+    for i in 0..=frames {
+        let s = i as f64 / 30.0;
+        let qi: [f64; 3] = if s <= 1.0 {
+            core::array::from_fn(|k| rest[k] + s * (qa[k] - rest[k]))
+        } else {
+            let p = a + (b - a) * ((s - 1.0) / secs).min(1.0);
+            q = task::inverse_kinematics(robot, &p, q).expect("ik");
+            q
+        };
+        j.t.push(s);
+        j.q.push(qi);
+    }
+    j
+}
+
+#[test]
+fn when_a_path_pushes_the_box_45_cm_it_led_to_a_correct_task_and_35_cm_does_not() {
+    let robot = RobotModel::smart5();
+    let front = push::START_X - task::TOOL_FRONT;
+    let a = Vector3::new(front - 0.1, 0.0, push::PUSH_Z);
+    for (d, expect) in [(0.45, Outcome::Success), (0.35, Outcome::NotProperlyMoved)] {
+        // slowly (under 14 cm/s: the box slides on 2 mm when the path stops)
+        let b = Vector3::new(front + d, 0.0, push::PUSH_Z);
+        let r = ex::play(&robot, Task::Push, &path_through(&robot, a, b, 4.0));
+        assert_eq!(r.outcome, expect, "pushed {} m", r.pushed());
+        assert!(
+            (r.pushed() - d).abs() < 0.01,
+            "pushed {} m for {d}",
+            r.pushed()
+        );
+    }
+    // beside the box: nothing moves
+    let beside = Vector3::new(front, 0.25, push::PUSH_Z);
+    let r = ex::play(
+        &robot,
+        Task::Push,
+        &path_through(
+            &robot,
+            beside - Vector3::new(0.1, 0.0, 0.0),
+            beside + Vector3::new(0.4, 0.0, 0.0),
+            4.0,
+        ),
+    );
+    assert_eq!(r.outcome, Outcome::NoBox);
+}
+
+fn small_train() -> lfd::train::TrainConfig {
+    lfd::train::TrainConfig {
+        points: 400,
+        k_min: 1,
+        k_max: 6,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn a_small_push_experiment_moves_the_box_about_45_cm_with_a_spread() {
+    let robot = RobotModel::smart5();
+    let demos = ex::people_demonstrations(&robot, Task::Push, 3, push::DISTANCE, 7);
+    let paths: Vec<JointTrajectory> = demos.into_iter().map(|(_, j)| j).collect();
+    let (model, _) = ex::learn(&paths, &small_train()).expect("learn");
+    let runs =
+        ex::reproductions(&robot, &model, Task::Push, 4, 3, &Tamper::default()).expect("run");
+    let d: Vec<f64> = runs.iter().map(ex::Run::pushed).collect();
+    for x in &d {
+        assert!((x - 0.45).abs() < 0.05, "pushed {x} m: {d:?}");
+    }
+    // the variation reaches the box: no two runs push it the same distance
+    let (_, sd, min, max) = ex::stats(&d);
+    assert!(sd > 1e-4 && max - min > 1e-4, "{d:?}");
+    // and the box's load made the drive lag: the world touched it every run
+    assert!(runs.iter().all(|r| r.world.contact_steps > 100));
+}
+
+#[test]
+fn the_negative_controls_fail() {
+    let robot = RobotModel::smart5();
+    let target = ReachTarget::RightBottom;
+    let t = Task::Reach(target);
+    // three clean demonstrations: in front of the box, then into it
+    let paths: Vec<JointTrajectory> = [-0.004, 0.0, 0.004]
+        .iter()
+        .map(|dy| {
+            let goal = target.goal() + Vector3::new(0.0, *dy, 0.0);
+            path_through(&robot, goal - Vector3::new(0.12, 0.0, 0.0), goal, 1.5)
+        })
         .collect();
-    // then it lifts away and moves further: not in contact, not counted
-    path.push(Vector3::new(1.5, 0.0, push::PUSH_Z + 0.3));
-    let r = Reproduction {
-        flange: *path.last().expect("path"),
-        path,
-        finished: true,
+    let (model, _) = ex::learn(&paths, &small_train()).expect("learn");
+    let ok =
+        ex::reproduce(&robot, &model, t, &Variation::nominal(), &Tamper::default()).expect("run");
+    assert_eq!(
+        ok.outcome,
+        Outcome::Success,
+        "the control's own model must work"
+    );
+    let swapped = Tamper {
+        swap_stacks: Some((1, 2)),
+        ..Tamper::default()
     };
-    // the flange reaches x = 1.1 in contact: 1.1 - 0.8 = 0.3 m
-    assert!((pushed_distance(&r) - 0.30).abs() < 1e-9);
-    // a path beside the box never touches it
-    let beside = Reproduction {
-        flange: Vector3::zeros(),
-        path: vec![Vector3::new(1.0, 0.3, push::PUSH_Z)],
-        finished: true,
+    let r = ex::reproduce(&robot, &model, t, &Variation::nominal(), &swapped).expect("run");
+    assert_eq!(r.outcome, Outcome::WrongBox);
+    let flipped = Tamper {
+        flip_axis1: true,
+        ..Tamper::default()
     };
-    assert_eq!(pushed_distance(&beside), 0.0);
-}
-
-fn small() -> ExperimentConfig {
-    ExperimentConfig {
-        per_demonstrator: 2,
-        reproductions: 2,
-        needed_up_to: 2,
-        seed: 3,
-        train: lfd::train::TrainConfig {
-            points: 400,
-            k_min: 1,
-            k_max: 6,
-            ..Default::default()
-        },
-    }
-}
-
-#[test]
-fn a_small_reach_experiment_learns_and_reproduces_the_task() {
-    let r = experiment::run_subtask(Task::Reach(ReachTarget::LeftMiddle), &small(), |_| {})
-        .expect("run");
-    println!("{}", experiment::results_markdown(std::slice::from_ref(&r)));
-    assert_eq!(r.demonstrations, 6);
-    assert_eq!(r.successes, r.reproductions, "{r:?}");
-}
-
-#[test]
-fn a_small_push_experiment_pushes_about_45_cm() {
-    let r = experiment::run_subtask(Task::Push, &small(), |_| {}).expect("run");
-    println!("{}", experiment::results_markdown(std::slice::from_ref(&r)));
-    for d in &r.distances {
-        assert!((d - 0.45).abs() < 0.03, "pushed {d} m");
-    }
+    let r = ex::reproduce(&robot, &model, t, &Variation::nominal(), &flipped).expect("run");
+    assert_ne!(r.outcome, Outcome::Success);
 }

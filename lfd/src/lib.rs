@@ -10,6 +10,7 @@
 pub mod gmm;
 pub mod gmr;
 pub mod import;
+pub mod people;
 pub mod resample;
 pub mod retarget;
 pub mod skeleton;

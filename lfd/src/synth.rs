@@ -108,6 +108,9 @@ pub struct Quirks {
     /// Frames written when the tracker has a skeleton, of a 30 frame/s camera: 1 to 4 camera frames
     /// apart (about 15 frame/s, as in the Kinect v1 recordings), instead of every camera frame.
     pub uneven_15fps: bool,
+    /// Probability that the tracker loses the person once during the demonstration, for 0.2 to 0.5 s
+    /// (no frames written then).
+    pub lost_rate: f64,
 }
 
 impl Quirks {
@@ -117,6 +120,7 @@ impl Quirks {
             hanging_sway_m: 0.02,
             swap_rate: 0.02,
             uneven_15fps: true,
+            lost_rate: 0.0,
         }
     }
 }
@@ -124,7 +128,7 @@ impl Quirks {
 /// The rest pose every demonstration starts from (axes 1-3): upright, hand in front of the belly.
 pub const REST: [f64; 3] = [0.0, 0.0, -2.6];
 
-fn min_jerk(s: f64) -> f64 {
+pub(crate) fn min_jerk(s: f64) -> f64 {
     let s = s.clamp(0.0, 1.0);
     s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 }
@@ -191,7 +195,7 @@ fn plan(
 }
 
 /// The body pose (robot frame, m, feet at the origin) whose retargeting gives `q`.
-fn body(q: [f64; 3], who: &Demonstrator) -> [Vector3<f64>; 15] {
+pub(crate) fn body(q: [f64; 3], who: &Demonstrator) -> [Vector3<f64>; 15] {
     let h = who.height;
     let torso_len = 0.29 * h; // hip centre to shoulder line
     // Eq. 4 inverted: the shoulders' forward displacement, in the shoulders' own (turned) frame
@@ -265,6 +269,18 @@ pub fn demonstrate_with(
 ) -> (Demonstration, Vec<(f64, [f64; 3])>) {
     let mut rng = StdRng::seed_from_u64(seed);
     let path = plan(robot, task, who, &mut rng);
+    observe(&path, who, noise, quirks, &mut rng)
+}
+
+/// What the tracker makes of a person of `who`'s build moving their body along the robot-angle
+/// `path`: skeleton frames (sensor frame, mm) and the path at the written frames' times.
+pub(crate) fn observe(
+    path: &[(f64, [f64; 3])],
+    who: &Demonstrator,
+    noise: &TrackerNoise,
+    quirks: &Quirks,
+    rng: &mut StdRng,
+) -> (Demonstration, Vec<(f64, [f64; 3])>) {
     let sensor = SensorToRobot::default();
     // the person stands 2.6 m in front of the sensor, which is 0.9 m above their feet
     let sensor_pos = Vector3::new(2.6, 0.0, 0.9);
@@ -278,6 +294,13 @@ pub fn demonstrate_with(
         .position(|(_, q)| (q[2] - REST[2]).abs() > 1e-9 || (q[0] - REST[0]).abs() > 1e-9)
         .map_or(0.0, |i| path[i.saturating_sub(1)].0);
     let rise = 0.5;
+    let duration = path.last().map_or(0.0, |p| p.0);
+    let lost = if quirks.lost_rate > 0.0 && rng.random::<f64>() < quirks.lost_rate {
+        let from = rng.random_range(0.0..duration.max(1e-3));
+        from..from + rng.random_range(0.2..0.5)
+    } else {
+        0.0..0.0
+    };
     let mut frames = Vec::with_capacity(path.len());
     let mut planned = Vec::with_capacity(path.len());
     let mut last_t = f64::NEG_INFINITY;
@@ -289,7 +312,7 @@ pub fn demonstrate_with(
         } else {
             1
         };
-        if rng.random::<f64>() < noise.drop_rate && !frames.is_empty() {
+        if (rng.random::<f64>() < noise.drop_rate || lost.contains(&t)) && !frames.is_empty() {
             continue;
         }
         let mut b = body(q, who);
@@ -310,7 +333,7 @@ pub fn demonstrate_with(
         let joints = b.map(|p| {
             let mut s = sensor.rotation.transpose() * (p - sensor_pos) * 1000.0;
             for c in 0..3 {
-                s[c] += jitter.sample(&mut rng);
+                s[c] += jitter.sample(rng);
             }
             if rng.random::<f64>() < noise.spike_rate {
                 let dir = Vector3::new(
@@ -322,7 +345,7 @@ pub fn demonstrate_with(
             }
             s
         });
-        let t_obs = (t + timing.sample(&mut rng)).max(last_t + 0.005);
+        let t_obs = (t + timing.sample(rng)).max(last_t + 0.005);
         last_t = t_obs;
         frames.push(Frame { t: t_obs, joints });
         planned.push((t, q));

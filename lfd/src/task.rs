@@ -1,10 +1,12 @@
 //! The seed paper's two tasks as geometry in the robot frame (m; X forward, Y left, Z up, origin on
 //! the mounting plane under axis 1), and the robot's inverse kinematics onto them.
 //!
-//! - Reach: three stacks of three 0.20 m boxes standing on the mounting plane, their front faces at
-//!   X = 0.90 m, at Y = +0.50 (left), 0 (centre), -0.50 (right). Targets: top of the centre stack,
-//!   bottom of the right stack, middle of the left stack. The flange aims at the centre of the target
-//!   box's front face; success = the flange ends within [`REACH_TOLERANCE`] of it.
+//! - Reach: three stacks of three 0.20 m boxes standing on the mounting plane side by side, 2 cm
+//!   apart, their front faces at X = 1.00 m, centred at Y = +0.22 (left), 0 (centre), -0.22 (right).
+//!   Targets: top of the centre stack, bottom of the right stack, middle of the left stack. To reach a
+//!   box is to touch it: the tool (a plate whose face is [`TOOL_FRONT`] ahead of the flange) ends
+//!   [`REACH_PUSH`] inside the target's front face, at its centre ([`ReachTarget::goal`]); the
+//!   experiments judge it by the box moving (smart5-experiments).
 //! - Push: a 0.20 m box on a table whose top is at Z = 0.30 m; its back face starts at X = 0.80 m on
 //!   Y = 0. The flange pushes it 0.45 m forward along X at Z = 0.40 m (the box's mid height).
 
@@ -14,11 +16,15 @@ use smart5_urdf::RobotModel;
 /// Box edge, m.
 pub const BOX: f64 = 0.20;
 /// Front faces of the stacks, m.
-pub const STACK_X: f64 = 0.90;
-/// Stack positions (left, centre, right), m.
-pub const STACK_Y: [f64; 3] = [0.50, 0.0, -0.50];
-/// Success radius around the target face centre, m.
+pub const STACK_X: f64 = 1.00;
+/// Stack positions (left, centre, right), m: side by side, 2 cm apart.
+pub const STACK_Y: [f64; 3] = [0.22, 0.0, -0.22];
+/// Success radius around the target face centre for a flange-only judge, m.
 pub const REACH_TOLERANCE: f64 = 0.08;
+/// The tool's face is this far ahead of the flange, m (half the plate's thickness).
+pub const TOOL_FRONT: f64 = 0.01;
+/// How far into the target's front face a reach ends, m: the box is pushed this far.
+pub const REACH_PUSH: f64 = 0.03;
 /// Where the wrist joints and axes 4-6 are held during both tasks (rad): tool along the forearm turned
 /// down by axis 5 = +90 deg, as in the calibration pose.
 pub const HELD_AXES: [f64; 3] = [0.0, std::f64::consts::FRAC_PI_2, 0.0];
@@ -53,6 +59,11 @@ impl ReachTarget {
     pub fn point(self) -> Vector3<f64> {
         let (s, l) = self.slot();
         Vector3::new(STACK_X, STACK_Y[s], BOX * (l as f64 + 0.5))
+    }
+    /// Where the flange goes to touch the box: [`REACH_PUSH`] into the front face's centre, less the
+    /// tool's [`TOOL_FRONT`].
+    pub fn goal(self) -> Vector3<f64> {
+        self.point() + Vector3::new(REACH_PUSH - TOOL_FRONT, 0.0, 0.0)
     }
     /// A short name.
     pub fn name(self) -> &'static str {

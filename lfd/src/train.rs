@@ -258,10 +258,12 @@ mod tests {
         let demos = reach_demos(3);
         let frames: usize = demos.iter().map(|d| d.t.len()).sum();
         for select in [Select::Bic, Select::Cv] {
+            // K = 1..=12: BIC on the frames turns back up inside it (for these right-bottom reaches
+            // it is nearly flat from K = 5 and lowest at 10)
             let cfg = TrainConfig {
                 points: 200,
                 k_min: 1,
-                k_max: 8,
+                k_max: 12,
                 select,
                 folds: 3,
                 ..TrainConfig::default()
@@ -274,7 +276,7 @@ mod tests {
             assert_eq!(t.select, select);
             let k = t.fit.gmm.weights.len();
             assert!(
-                (2..8).contains(&k),
+                (2..12).contains(&k),
                 "{select:?} chose K = {k}: {:?}",
                 t.table
             );
@@ -283,13 +285,17 @@ mod tests {
                 assert!(r.cv_ll.is_some() && r.cv_sd.is_some());
                 assert!(r.bic_points < r.bic);
             }
-            // on every point Eq. 8 keeps falling to the top of the range: the reason for N_eff
+            // on every point Eq. 8 keeps falling to (within one of) the top of the range, past
+            // what the frames choose: the reason for N_eff
             let by_points = t
                 .table
                 .iter()
                 .min_by(|a, b| a.bic_points.total_cmp(&b.bic_points))
-                .map(|r| r.k);
-            assert_eq!(by_points, Some(8), "{:?}", t.table);
+                .map_or(0, |r| r.k);
+            assert!(by_points >= cfg.k_max - 1, "{by_points}: {:?}", t.table);
+            if select == Select::Bic {
+                assert!(by_points > k, "{by_points} vs {k}: {:?}", t.table);
+            }
         }
     }
 

@@ -1,12 +1,19 @@
-//! `smart5 experiment reach|push`: the seed paper's experiments, in simulation.
+//! `smart5 experiment reach|push`: the seed paper's experiments, in simulation, judged by the world.
 
+use crate::fail::{Fail, Result};
+use crate::plot::{self, Panel};
+use lfd::retarget::JointTrajectory;
 use lfd::synth::Task;
-use lfd::task::ReachTarget;
-use smart5_experiments::{self as experiment, ExperimentConfig, SubtaskResult};
-use std::path::PathBuf;
+use lfd::task::{ReachTarget, push};
+use smart5_experiments::{
+    self as experiment, Control, CurvePoint, ExperimentConfig, Outcome, Protocol, SubtaskReport,
+    Tamper,
+};
+use smart5_urdf::RobotModel;
+use std::path::{Path, PathBuf};
 
 /// Which experiment.
-#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Which {
     /// Reach the three target boxes (20 reproductions each).
     Reach,
@@ -19,59 +26,427 @@ pub enum Which {
 pub struct ExperimentArgs {
     /// reach or push.
     which: Which,
-    /// Demonstrations per demonstrator (3 demonstrators; the paper: 15).
-    #[arg(long, default_value_t = 15)]
-    per_demonstrator: usize,
-    /// Reproductions per subtask (default: 20 for reach, 25 for push, as in the paper).
+    /// Score your own demonstrations instead of the synthetic people's: a folder of joint files
+    /// (`smart5 retarget`) or skeleton files (`smart5 import`), all of one task.
+    #[arg(long)]
+    demos: Option<PathBuf>,
+    /// With --demos and reach: which box they reach (centre-top, right-bottom, left-middle).
+    #[arg(long)]
+    target: Option<String>,
+    /// Synthetic demonstrations per person (3 people; the paper: 15).
+    #[arg(long, default_value_t = 15, value_parser = clap::value_parser!(u64).range(1..=100))]
+    per_person: u64,
+    /// Reproductions of the model learned from every demonstration (default: 20 for reach, 25 for
+    /// push, as in the paper).
     #[arg(long)]
     reproductions: Option<usize>,
-    /// Largest number of demonstrations tried for "demonstrations needed".
-    #[arg(long, default_value_t = 15)]
-    needed_up_to: usize,
+    /// Random orderings per learning curve.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=100))]
+    orderings: u64,
+    /// Largest number of demonstrations a curve learns from.
+    #[arg(long, default_value_t = 15, value_parser = clap::value_parser!(u64).range(1..=200))]
+    n_max: u64,
+    /// Randomised reproductions per point of a learning curve (the paper: 20).
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    curve_reproductions: u64,
     /// Seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Also write the results table (Markdown) here.
+    /// Write the results (Markdown) here; if the file has this experiment's begin and end markers,
+    /// only the text between them is replaced.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Write the figures (PNG and SVG) into this folder.
+    #[arg(long)]
+    figures: Option<PathBuf>,
+}
+
+fn markers(w: Which) -> (String, String) {
+    let n = match w {
+        Which::Reach => "reach",
+        Which::Push => "push",
+    };
+    (
+        format!("<!-- smart5 experiment {n}: begin -->"),
+        format!("<!-- smart5 experiment {n}: end -->"),
+    )
+}
+
+/// Joint files, or skeleton files retargeted with the default tracker pose.
+fn read_demos(dir: &Path) -> Result<Vec<JointTrajectory>> {
+    let files = super::learn::list_inputs(&[dir.to_path_buf()], |f| {
+        f.extension().is_some_and(|x| x == "csv")
+    })?;
+    if files.is_empty() {
+        return Err(Fail::input(format!(
+            "{}: no .csv demonstrations",
+            dir.display()
+        )));
+    }
+    let robot = RobotModel::smart5();
+    files
+        .iter()
+        .map(|f| {
+            let bytes =
+                std::fs::read(f).map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
+            let name = f.display().to_string();
+            match JointTrajectory::from_bytes(&bytes, &name) {
+                Ok(j) => Ok(j),
+                Err(joint_err) => {
+                    let d = lfd::skeleton::Demonstration::read(f).map_err(|skel_err| {
+                        Fail::input(format!(
+                            "{name}: neither a joint file ({joint_err}) nor a skeleton file ({skel_err})"
+                        ))
+                    })?;
+                    Ok(lfd::retarget::retarget(
+                        &d,
+                        &lfd::skeleton::SensorToRobot::default(),
+                        &robot,
+                    ))
+                }
+            }
+        })
+        .collect()
 }
 
 /// Run it.
-pub fn experiment_cmd(a: ExperimentArgs) -> crate::fail::Result {
-    let (tasks, reps): (Vec<Task>, usize) = match a.which {
-        Which::Reach => (
-            ReachTarget::ALL.iter().map(|t| Task::Reach(*t)).collect(),
-            a.reproductions.unwrap_or(20),
-        ),
-        Which::Push => (vec![Task::Push], a.reproductions.unwrap_or(25)),
-    };
-    let cfg = ExperimentConfig {
-        per_demonstrator: a.per_demonstrator,
-        reproductions: reps,
-        needed_up_to: a.needed_up_to,
-        seed: a.seed,
-        train: lfd::train::TrainConfig::default(),
-    };
+pub fn experiment_cmd(a: ExperimentArgs) -> Result {
     let start = std::time::Instant::now();
-    let mut rows: Vec<SubtaskResult> = Vec::new();
-    for t in tasks {
+    let robot = RobotModel::smart5();
+    let reps = a.reproductions.unwrap_or(match a.which {
+        Which::Reach => 20,
+        Which::Push => 25,
+    });
+    let tasks: Vec<Task> = match (a.which, &a.demos, &a.target) {
+        (Which::Reach, Some(_), None) => {
+            return Err(Fail::usage(
+                "--demos with reach needs --target (centre-top, right-bottom or left-middle)",
+            ));
+        }
+        (Which::Reach, _, Some(t)) => vec![Task::Reach(
+            ReachTarget::ALL
+                .into_iter()
+                .find(|r| r.name() == t)
+                .ok_or_else(|| {
+                    Fail::usage(format!(
+                        "--target {t}: not one of centre-top, right-bottom, left-middle"
+                    ))
+                })?,
+        )],
+        (Which::Reach, None, None) => ReachTarget::ALL.iter().map(|t| Task::Reach(*t)).collect(),
+        (Which::Push, _, Some(_)) => return Err(Fail::usage("--target is for reach only")),
+        (Which::Push, _, None) => vec![Task::Push],
+    };
+    let user = match &a.demos {
+        Some(d) => Some(read_demos(d)?),
+        None => None,
+    };
+    // check the outputs can be written before the long run
+    let mut outs = crate::out::Outputs::new();
+    let out_tmp = a.out.as_ref().map(|p| outs.stage(p)).transpose()?;
+    if let Some(d) = &a.figures {
+        std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
+    }
+    let train = lfd::train::TrainConfig::default();
+    let cfg = ExperimentConfig {
+        reproductions: reps,
+        orderings: a.orderings as usize,
+        protocol: Protocol {
+            n_max: a.n_max as usize,
+            reproductions: a.curve_reproductions as usize,
+            train: lfd::train::TrainConfig {
+                em: lfd::gmm::EmConfig {
+                    n_init: 1,
+                    ..train.em
+                },
+                ..train.clone()
+            },
+            seed: a.seed,
+        },
+        train,
+    };
+    let mut rows: Vec<SubtaskReport> = Vec::new();
+    for t in &tasks {
+        let demos: Vec<(usize, JointTrajectory)> = match &user {
+            Some(u) => u.iter().map(|j| (0, j.clone())).collect(),
+            None => experiment::people_demonstrations(
+                &robot,
+                *t,
+                a.per_person as usize,
+                push::DISTANCE,
+                a.seed,
+            ),
+        };
         rows.push(
-            experiment::run_subtask(t, &cfg, |l| eprintln!("{l}")).map_err(|e| e.to_string())?,
+            experiment::run_subtask(*t, &demos, &cfg, |l| eprintln!("{l}"))
+                .map_err(|e| e.to_string())?,
         );
     }
-    let table = experiment::results_markdown(&rows);
-    print!("{table}");
-    println!(
-        "({:.0} s; synthetic demonstrations, seed {})",
-        start.elapsed().as_secs_f64(),
+    let controls = if user.is_none() {
+        negative_controls(&robot, a.which, &rows, &a, &cfg)?
+    } else {
+        Vec::new()
+    };
+    let secs = start.elapsed().as_secs_f64();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut table = experiment::results_markdown(&rows, &controls, &cfg);
+    table += &format!(
+        "\nRun time: {secs:.0} s on {cores} cores ({}, seed {}).\n",
+        if user.is_some() {
+            "your demonstrations"
+        } else {
+            "synthetic people"
+        },
         a.seed
     );
-    if let Some(p) = a.out {
-        let mut outs = crate::out::Outputs::new();
-        let tmp = outs.stage(&p)?;
-        std::fs::write(&tmp, &table).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    print!("{table}");
+    if let Some(d) = &a.figures {
+        figures(a.which, &rows, d)?;
+        println!("figures: {}", d.display());
+    }
+    if let (Some(p), Some(tmp)) = (&a.out, &out_tmp) {
+        let (begin, end) = markers(a.which);
+        let block = format!("{begin}\n{table}{end}");
+        let text = match std::fs::read_to_string(p) {
+            Ok(old) => match (old.find(&begin), old.find(&end)) {
+                (Some(b), Some(e)) if b < e => {
+                    format!("{}{block}{}", &old[..b], &old[e + end.len()..])
+                }
+                _ => format!("{block}\n"),
+            },
+            Err(_) => format!("{block}\n"),
+        };
+        std::fs::write(tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
         outs.commit()?;
-        println!("table: {}", p.display());
+        println!("results: {}", p.display());
+    }
+    Ok(())
+}
+
+fn negative_controls(
+    robot: &RobotModel,
+    which: Which,
+    rows: &[SubtaskReport],
+    a: &ExperimentArgs,
+    cfg: &ExperimentConfig,
+) -> Result<Vec<Control>> {
+    let run = |model: &[u8], t: Task, n: usize, tamper: Tamper| {
+        experiment::reproductions(robot, model, t, n, a.seed ^ 0x5EED, &tamper)
+            .map_err(|e| Fail::from(e.to_string()))
+    };
+    let mut out = Vec::new();
+    match which {
+        Which::Reach => {
+            let t = Task::Reach(ReachTarget::RightBottom);
+            if let Some(r) = rows.iter().find(|r| r.task == t) {
+                out.push(Control {
+                    name: "reach right-bottom, the right and centre stacks swapped after training"
+                        .into(),
+                    expect: Outcome::WrongBox,
+                    runs: run(
+                        &r.model,
+                        t,
+                        cfg.reproductions,
+                        Tamper {
+                            swap_stacks: Some((1, 2)),
+                            ..Tamper::default()
+                        },
+                    )?,
+                });
+                out.push(Control {
+                    name: "reach right-bottom, axis 1 turning the opposite way".into(),
+                    expect: Outcome::WrongBox,
+                    runs: run(
+                        &r.model,
+                        t,
+                        cfg.reproductions,
+                        Tamper {
+                            flip_axis1: true,
+                            ..Tamper::default()
+                        },
+                    )?,
+                });
+            }
+        }
+        Which::Push => {
+            let demos = experiment::people_demonstrations(
+                robot,
+                Task::Push,
+                a.per_person as usize,
+                0.35,
+                a.seed ^ 35,
+            );
+            let paths: Vec<JointTrajectory> = demos.into_iter().map(|(_, j)| j).collect();
+            let (model, _) = experiment::learn(&paths, &cfg.train).map_err(|e| e.to_string())?;
+            out.push(Control {
+                name: "push, the model learned from 35 cm pushes".into(),
+                expect: Outcome::NotProperlyMoved,
+                runs: run(&model, Task::Push, cfg.reproductions, Tamper::default())?,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Pool curves point by point: (n, successes, runs).
+fn pooled(curves: &[&Vec<CurvePoint>]) -> Vec<(usize, usize, usize)> {
+    let n = curves.iter().map(|c| c.len()).max().unwrap_or(0);
+    (0..n)
+        .map(|i| {
+            let pts: Vec<&CurvePoint> = curves.iter().filter_map(|c| c.get(i)).collect();
+            (
+                pts.first().map_or(i + 1, |p| p.n),
+                pts.iter().map(|p| p.successes).sum(),
+                pts.iter().map(|p| p.runs).sum(),
+            )
+        })
+        .collect()
+}
+
+fn figures(which: Which, rows: &[SubtaskReport], dir: &Path) -> Result {
+    let stem = |s: &str| {
+        dir.join(match which {
+            Which::Reach => format!("reach-{s}"),
+            Which::Push => format!("push-{s}"),
+        })
+    };
+    // p(n): everyone pooled over orderings with its Wilson band, one person pooled, each ordering grey
+    let mut panels = Vec::new();
+    for r in rows {
+        let mut p = Panel::new(experiment::task_name(r.task), "p(n)");
+        for c in &r.several {
+            p.background
+                .push(c.iter().map(|c| (c.n as f64, c.p())).collect());
+        }
+        let all = pooled(&r.several.iter().collect::<Vec<_>>());
+        p.lines.push((
+            0,
+            "everyone (pooled over orderings)".into(),
+            all.iter()
+                .map(|(n, k, m)| (*n as f64, *k as f64 / (*m).max(1) as f64))
+                .collect(),
+        ));
+        p.band = Some(
+            all.iter()
+                .map(|(n, k, m)| {
+                    let (lo, hi) = experiment::wilson(*k, *m);
+                    (*n as f64, lo, hi)
+                })
+                .collect(),
+        );
+        if !r.single.is_empty() {
+            let one = pooled(&r.single.iter().map(|(_, c)| c).collect::<Vec<_>>());
+            p.lines.push((
+                1,
+                "one person (pooled over people and orderings)".into(),
+                one.iter()
+                    .map(|(n, k, m)| (*n as f64, *k as f64 / (*m).max(1) as f64))
+                    .collect(),
+            ));
+        }
+        p.band_label = "Wilson 95 % interval (everyone)".into();
+        let last = all.last().map_or(1.0, |x| x.0 as f64);
+        p.lines
+            .push((3, "p = 0.95".into(), vec![(1.0, 0.95), (last, 0.95)]));
+        panels.push(p);
+    }
+    plot::write(
+        &stem("pn"),
+        "Success rate p(n) learning from the first n demonstrations",
+        &panels,
+        "demonstrations learned from, n",
+    )?;
+    // top-down: boxes at the start (grey) and the end, flange paths of the first reproductions
+    let mut panels = Vec::new();
+    for r in rows {
+        let mut p = Panel::new(
+            format!(
+                "{}: boxes at start (grey) and end, flange paths",
+                experiment::task_name(r.task)
+            ),
+            "Y, m",
+        );
+        for run in r.runs.iter().take(6) {
+            for b in &run.world.blocks {
+                let mut start = b.clone();
+                start.pos = b.start.0;
+                start.yaw = b.start.1;
+                let ring = |c: [nalgebra::Vector2<f64>; 4]| {
+                    let mut v: Vec<(f64, f64)> = c.iter().map(|p| (p.x, p.y)).collect();
+                    v.push(v[0]);
+                    v
+                };
+                p.background.push(ring(start.corners()));
+                p.outlines.push(ring(b.corners()));
+            }
+        }
+        for (i, run) in r.runs.iter().take(6).enumerate() {
+            p.lines.push((
+                i % 6,
+                format!("run {} ({})", i + 1, run.outcome.name()),
+                run.path.iter().map(|q| (q.x, q.y)).collect(),
+            ));
+        }
+        panels.push(p);
+    }
+    plot::write(
+        &stem("topdown"),
+        "Top-down (X forward, Y left)",
+        &panels,
+        "X, m",
+    )?;
+    if which == Which::Push {
+        let mut panels = Vec::new();
+        for r in rows {
+            let d: Vec<f64> = experiment::push_distances(r)
+                .iter()
+                .map(|x| x * 100.0)
+                .collect();
+            let mut p = Panel::new(
+                format!(
+                    "{}: box pushed over {} reproductions",
+                    experiment::task_name(r.task),
+                    d.len()
+                ),
+                "reproductions",
+            );
+            let bin = 0.2;
+            let lo =
+                (d.iter().copied().fold(f64::INFINITY, f64::min).min(43.0) / bin).floor() * bin;
+            let hi = d
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max)
+                .max(47.0);
+            let mut x = lo;
+            while x <= hi {
+                let n = d.iter().filter(|v| **v >= x && **v < x + bin).count() as f64;
+                if n > 0.0 {
+                    p.outlines.push(vec![
+                        (x, 0.0),
+                        (x, n),
+                        (x + bin, n),
+                        (x + bin, 0.0),
+                        (x, 0.0),
+                    ]);
+                } else {
+                    p.background.push(vec![(x, 0.0), (x + bin, 0.0)]);
+                }
+                x += bin;
+            }
+            p.events = vec![
+                (43.0, "43 cm".into()),
+                (45.0, "45 cm".into()),
+                (47.0, "47 cm".into()),
+            ];
+            panels.push(p);
+        }
+        plot::write(
+            &stem("distance"),
+            "Push distance (the judge: 45 +- 2 cm)",
+            &panels,
+            "box moved along the push line, cm",
+        )?;
     }
     Ok(())
 }

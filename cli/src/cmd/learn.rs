@@ -590,6 +590,7 @@ pub fn model_figure(t: &Trained, stem: &Path) -> Result {
         }
         p.lines.push((0, "GMR mean".into(), mean));
         p.band = Some(band);
+        p.band_label = "GMR mean +- 2 sigma".into();
         p.limits = limits.get(a).map(|(_, l)| (l.lower, l.upper));
         panels.push(p);
     }
