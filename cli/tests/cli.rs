@@ -158,3 +158,61 @@ fn when_trace_has_one_line_or_no_feedback_expect_plot_written_not_a_hang() {
     assert!(ok, "{msg}");
     assert!(dir.path().join("one.png").exists());
 }
+
+#[test]
+fn when_experiment_scores_your_own_demonstrations_expect_their_table_and_clear_refusals() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let demos = dir.path().join("demos");
+    let s = |p: &std::path::Path| p.display().to_string();
+    let (ok, msg) = smart5(&[
+        "synth",
+        "--task",
+        "reach:left-middle",
+        "--per-demonstrator",
+        "1",
+        "--out",
+        &s(&demos),
+    ]);
+    assert!(ok, "{msg}");
+    // reach needs to know which box
+    let (ok, msg) = smart5(&["experiment", "reach", "--demos", &s(&demos)]);
+    assert!(!ok && msg.contains("--target"), "{msg}");
+    let (ok, msg) = smart5(&["experiment", "reach", "--demos", &s(&demos), "--target", "top"]);
+    assert!(!ok && msg.contains("not one of"), "{msg}");
+    let out = dir.path().join("results.md");
+    std::fs::write(
+        &out,
+        "# mine\n<!-- smart5 experiment reach: begin -->\nold\n<!-- smart5 experiment reach: end -->\ntail\n",
+    )
+    .expect("write");
+    let (ok, msg) = smart5(&[
+        "experiment",
+        "reach",
+        "--demos",
+        &s(&demos),
+        "--target",
+        "left-middle",
+        "--orderings",
+        "1",
+        "--n-max",
+        "2",
+        "--curve-reproductions",
+        "2",
+        "--reproductions",
+        "3",
+        "--out",
+        &s(&out),
+    ]);
+    assert!(ok, "{msg}");
+    assert!(msg.contains("| reach left-middle | 3 |"), "{msg}");
+    assert!(msg.contains("your demonstrations"), "{msg}");
+    // only the marked block was replaced
+    let text = std::fs::read_to_string(&out).expect("read");
+    assert!(text.starts_with("# mine\n") && text.ends_with("tail\n"), "{text}");
+    assert!(!text.contains("\nold\n") && text.contains("| reach left-middle | 3 |"), "{text}");
+    // a folder without demonstrations
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).expect("mkdir");
+    let (ok, msg) = smart5(&["experiment", "push", "--demos", &s(&empty)]);
+    assert!(!ok && msg.contains("no .csv demonstrations"), "{msg}");
+}

@@ -47,7 +47,7 @@ pub struct Person {
 
 /// The one calibrated figure: a scale on every person's per-demonstration noise, chosen so that about
 /// 59 % of the experiments' 180 demonstrations lead to a correct task (docs/experiments.md).
-pub const NOISE_SCALE: f64 = 0.6;
+pub const NOISE_SCALE: f64 = 1.0;
 
 /// The three people of the experiments: small and careful, medium, tall and quick.
 pub const PEOPLE: [Person; 3] = [
