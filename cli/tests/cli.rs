@@ -177,7 +177,14 @@ fn when_experiment_scores_your_own_demonstrations_expect_their_table_and_clear_r
     // reach needs to know which box
     let (ok, msg) = smart5(&["experiment", "reach", "--demos", &s(&demos)]);
     assert!(!ok && msg.contains("--target"), "{msg}");
-    let (ok, msg) = smart5(&["experiment", "reach", "--demos", &s(&demos), "--target", "top"]);
+    let (ok, msg) = smart5(&[
+        "experiment",
+        "reach",
+        "--demos",
+        &s(&demos),
+        "--target",
+        "top",
+    ]);
     assert!(!ok && msg.contains("not one of"), "{msg}");
     let out = dir.path().join("results.md");
     std::fs::write(
@@ -208,8 +215,14 @@ fn when_experiment_scores_your_own_demonstrations_expect_their_table_and_clear_r
     assert!(msg.contains("your demonstrations"), "{msg}");
     // only the marked block was replaced
     let text = std::fs::read_to_string(&out).expect("read");
-    assert!(text.starts_with("# mine\n") && text.ends_with("tail\n"), "{text}");
-    assert!(!text.contains("\nold\n") && text.contains("| reach left-middle | 3 |"), "{text}");
+    assert!(
+        text.starts_with("# mine\n") && text.ends_with("tail\n"),
+        "{text}"
+    );
+    assert!(
+        !text.contains("\nold\n") && text.contains("| reach left-middle | 3 |"),
+        "{text}"
+    );
     // a folder without demonstrations
     let empty = dir.path().join("empty");
     std::fs::create_dir_all(&empty).expect("mkdir");

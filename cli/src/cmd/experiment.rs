@@ -361,12 +361,12 @@ fn figures(which: Which, rows: &[SubtaskReport], dir: &Path) -> Result {
     for r in rows {
         let mut p = Panel::new(
             format!(
-                "{}: boxes at start (grey) and end, flange paths",
+                "{}: run 1's boxes at the start (grey) and the end, flange paths of runs 1-6",
                 experiment::task_name(r.task)
             ),
             "Y, m",
         );
-        for run in r.runs.iter().take(6) {
+        for run in r.runs.iter().take(1) {
             for b in &run.world.blocks {
                 let mut start = b.clone();
                 start.pos = b.start.0;
