@@ -8,19 +8,34 @@ use rand::{SeedableRng, rngs::StdRng};
 use smart5_experiments::{self as ex, Tamper, Variation};
 use smart5_urdf::RobotModel;
 
+/// Which of a drawn variation's sources a run keeps (the rest nominal).
+type Pick = fn(&Variation, &Variation) -> Variation;
+
 fn main() {
-    let seed: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let seed: u64 = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
     let robot = RobotModel::smart5();
     let demos = ex::people_demonstrations(&robot, Task::Push, 15, push::DISTANCE, seed);
     let paths: Vec<_> = demos.into_iter().map(|(_, j)| j).collect();
     let (model, _) = ex::learn(&paths, &lfd::train::TrainConfig::default()).expect("learn");
     let nominal = Variation::nominal();
-    let only: [(&str, fn(&Variation, &Variation) -> Variation); 6] = [
+    let only: [(&str, Pick); 6] = [
         ("all sources", |v, _| *v),
-        ("box start pose only", |v, n| Variation { boxes: v.boxes, ..*n }),
+        ("box start pose only", |v, n| Variation {
+            boxes: v.boxes,
+            ..*n
+        }),
         ("support friction only", |v, n| Variation { mu: v.mu, ..*n }),
-        ("encoder noise only", |v, n| Variation { noise: v.noise, ..*n }),
-        ("encoder counts only", |v, n| Variation { quantum: v.quantum, ..*n }),
+        ("encoder noise only", |v, n| Variation {
+            noise: v.noise,
+            ..*n
+        }),
+        ("encoder counts only", |v, n| Variation {
+            quantum: v.quantum,
+            ..*n
+        }),
         ("start pose only", |v, n| Variation { q0: v.q0, ..*n }),
     ];
     println!("| variation | mean, cm | sd, cm | range, cm |\n|---|---|---|---|");
