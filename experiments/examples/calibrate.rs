@@ -9,7 +9,7 @@ use smart5_urdf::RobotModel;
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-fn main() {
+fn main() -> Result<(), smart5_experiments::ExperimentError> {
     let seed: u64 = std::env::args()
         .nth(1)
         .and_then(|s| s.parse().ok())
@@ -17,7 +17,7 @@ fn main() {
     let robot = RobotModel::smart5();
     if std::env::var("IK").is_ok() {
         ik_table(&robot);
-        return;
+        return Ok(());
     }
     let tasks = [
         Task::Reach(ReachTarget::CentreTop),
@@ -47,11 +47,10 @@ fn main() {
         println!("{t:?}: {by:?}");
         let js: Vec<_> = demos.iter().map(|(_, j)| j.clone()).collect();
         let s = Instant::now();
-        let (m, k) = ex::learn(&js[..5], &lfd::train::TrainConfig::default()).expect("learn");
+        let (m, k) = ex::learn(&js[..5], &lfd::train::TrainConfig::default())?;
         let learn_t = s.elapsed();
         let s = Instant::now();
-        let r =
-            ex::reproduce(&robot, &m, t, &Variation::nominal(), &Tamper::default()).expect("run");
+        let r = ex::reproduce(&robot, &m, t, &Variation::nominal(), &Tamper::default())?;
         println!(
             "  learn 5: K={k} {:.2} s; reproduce {:.3} s: {:?} pushed {:.3}",
             learn_t.as_secs_f64(),
@@ -61,6 +60,7 @@ fn main() {
         );
     }
     println!("correct {correct} of {all}");
+    Ok(())
 }
 
 #[allow(dead_code)]

@@ -11,7 +11,7 @@ use smart5_urdf::RobotModel;
 /// Which of a drawn variation's sources a run keeps (the rest nominal).
 type Pick = fn(&Variation, &Variation) -> Variation;
 
-fn main() {
+fn main() -> Result<(), smart5_experiments::ExperimentError> {
     let seed: u64 = std::env::args()
         .nth(1)
         .and_then(|s| s.parse().ok())
@@ -19,7 +19,7 @@ fn main() {
     let robot = RobotModel::smart5();
     let demos = ex::people_demonstrations(&robot, Task::Push, 15, push::DISTANCE, seed);
     let paths: Vec<_> = demos.into_iter().map(|(_, j)| j).collect();
-    let (model, _) = ex::learn(&paths, &lfd::train::TrainConfig::default()).expect("learn");
+    let (model, _) = ex::learn(&paths, &lfd::train::TrainConfig::default())?;
     let nominal = Variation::nominal();
     let only: [(&str, Pick); 6] = [
         ("all sources", |v, _| *v),
@@ -41,16 +41,15 @@ fn main() {
     println!("| variation | mean, cm | sd, cm | range, cm |\n|---|---|---|---|");
     for (name, pick) in only {
         let mut rng = StdRng::seed_from_u64(seed ^ 0xA5A5);
-        let d: Vec<f64> = (0..25)
+        let d = (0..25)
             .map(|_| {
                 let v = pick(&Variation::draw(&mut rng), &nominal);
                 ex::reproduce(&robot, &model, Task::Push, &v, &Tamper::default())
-                    .expect("run")
-                    .pushed()
-                    * 100.0
+                    .map(|r| r.pushed() * 100.0)
             })
-            .collect();
+            .collect::<Result<Vec<f64>, _>>()?;
         let (mean, sd, min, max) = ex::stats(&d);
         println!("| {name} | {mean:.3} | {sd:.3} | {min:.3} to {max:.3} |");
     }
+    Ok(())
 }

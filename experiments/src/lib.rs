@@ -292,14 +292,15 @@ fn flange(robot: &RobotModel, q: [f64; 3], flip: bool) -> Vector3<f64> {
     task::flange(robot, if flip { [-q[0], q[1], q[2]] } else { q })
 }
 
-/// Joint torques that a tool force `f` (N) puts on axes 1-3 at `q`: J^T f.
+/// Joint torques that a tool force `f` (N) puts on axes 1-3 at `q`: J^T f (axis 1 reversed if
+/// `flip`: its column of J changes sign).
 fn load(robot: &RobotModel, q: [f64; 3], flip: bool, f: &Vector3<f64>) -> [f64; 3] {
-    let p = flange(robot, q, flip);
-    core::array::from_fn(|k| {
-        let mut dq = q;
-        dq[k] += 1e-6;
-        ((flange(robot, dq, flip) - p) / 1e-6).dot(f)
-    })
+    let mut j = task::jacobian(robot, if flip { [-q[0], q[1], q[2]] } else { q });
+    if flip {
+        j.set_column(0, &-j.column(0));
+    }
+    let tau = j.transpose() * f;
+    [tau[0], tau[1], tau[2]]
 }
 
 /// Let the world come to rest with the tool held at `p` (at most 3 s).
@@ -554,9 +555,7 @@ pub fn people_demonstrations(
         .collect();
     jobs.par_iter()
         .map(|&(w, i)| {
-            let s = seed
-                .wrapping_mul(1_000_003)
-                .wrapping_add((w * 1000 + i) as u64);
+            let s = lfd::synth::demo_seed(seed, w, i);
             let (d, _) =
                 lfd::people::demonstrate(robot, t, push_distance, &lfd::people::PEOPLE[w], s);
             (w, lfd::retarget::retarget(&d, &sensor, robot))

@@ -168,6 +168,8 @@ pub struct World {
     pub contact_steps: u64,
     /// Largest contact force seen, N.
     pub max_force: f64,
+    pushed: Vec<Option<Vector3<f64>>>,
+    forces: Vec<Vector2<f64>>,
 }
 
 /// One effective contact: block, point on its face (world), normal into the box, depth.
@@ -199,6 +201,8 @@ impl World {
             last: None,
             contact_steps: 0,
             max_force: 0.0,
+            pushed: Vec::new(),
+            forces: Vec::new(),
         }
     }
 
@@ -316,8 +320,14 @@ impl World {
         };
         let tool_move = self.last.map_or(Vector2::zeros(), |l| xy - l);
         self.last = Some(xy);
-        let mut pushed = vec![None::<Vector3<f64>>; self.blocks.len()];
-        let mut forces = vec![Vector2::zeros(); self.blocks.len()];
+        // per box this step: its push (displacement, turn) and force; buffers kept between steps
+        let n = self.blocks.len();
+        let mut pushed = std::mem::take(&mut self.pushed);
+        pushed.clear();
+        pushed.resize(n, None);
+        let mut forces = std::mem::take(&mut self.forces);
+        forces.clear();
+        forces.resize(n, Vector2::zeros());
         for iter in 0..ITERATIONS {
             let Some(c) = self.contact(&p, facing) else {
                 break;
@@ -384,6 +394,8 @@ impl World {
         if pushed.iter().any(Option::is_some) {
             self.contact_steps += 1;
         }
+        self.pushed = pushed;
+        self.forces = forces;
         self.settle();
         let f = Vector3::new(total.x, total.y, 0.0);
         self.max_force = self.max_force.max(f.norm());

@@ -353,6 +353,12 @@ pub(crate) fn observe(
     (Demonstration { frames }, planned)
 }
 
+/// The seed of demonstration `i` by demonstrator (or person) `w` in a set made from `seed`.
+pub fn demo_seed(seed: u64, w: usize, i: usize) -> u64 {
+    seed.wrapping_mul(1_000_003)
+        .wrapping_add((w * 1000 + i) as u64)
+}
+
 /// The demonstration set of an experiment: `per_demonstrator` demonstrations of `task` by each of the
 /// [`DEMONSTRATORS`], seeds derived from `seed`.
 pub fn demonstrations(
@@ -364,9 +370,7 @@ pub fn demonstrations(
     let mut out = Vec::new();
     for (w, who) in DEMONSTRATORS.iter().enumerate() {
         for i in 0..per_demonstrator {
-            let s = seed
-                .wrapping_mul(1_000_003)
-                .wrapping_add((w * 1000 + i) as u64);
+            let s = demo_seed(seed, w, i);
             out.push((
                 w,
                 demonstrate(robot, task, who, &TrackerNoise::default(), s).0,

@@ -19,8 +19,6 @@ pub const BOX: f64 = 0.20;
 pub const STACK_X: f64 = 1.00;
 /// Stack positions (left, centre, right), m: side by side, 2 cm apart.
 pub const STACK_Y: [f64; 3] = [0.22, 0.0, -0.22];
-/// Success radius around the target face centre for a flange-only judge, m.
-pub const REACH_TOLERANCE: f64 = 0.08;
 /// The tool's face is this far ahead of the flange, m (half the plate's thickness).
 pub const TOOL_FRONT: f64 = 0.01;
 /// How far into the target's front face a reach ends, m: the box is pushed this far.
@@ -109,6 +107,18 @@ pub fn flange(robot: &RobotModel, q: [f64; 3]) -> Vector3<f64> {
         .unwrap_or_else(|_| Vector3::zeros())
 }
 
+/// The flange position's Jacobian in axes 1-3 at `q` (forward differences of 1e-6 rad).
+pub fn jacobian(robot: &RobotModel, q: [f64; 3]) -> nalgebra::Matrix3<f64> {
+    let p = flange(robot, q);
+    let mut j = nalgebra::Matrix3::zeros();
+    for k in 0..3 {
+        let mut dq = q;
+        dq[k] += 1e-6;
+        j.set_column(k, &((flange(robot, dq) - p) / 1e-6));
+    }
+    j
+}
+
 /// Axes 1-3 that put the flange at `target` (damped Gauss-Newton from `start`, within Table I).
 /// `None` if it does not get within 1 mm.
 pub fn inverse_kinematics(
@@ -123,12 +133,7 @@ pub fn inverse_kinematics(
         if e.norm() < 1e-4 {
             return Some(q);
         }
-        let mut j = nalgebra::Matrix3::zeros();
-        for k in 0..3 {
-            let mut dq = q;
-            dq[k] += 1e-6;
-            j.set_column(k, &((flange(robot, dq) - flange(robot, q)) / 1e-6));
-        }
+        let j = jacobian(robot, q);
         let jt = j.transpose();
         let step = (jt * j + nalgebra::Matrix3::identity() * 1e-4).try_inverse()? * jt * e;
         for k in 0..3 {

@@ -92,18 +92,19 @@ fn read_demos(dir: &Path) -> Result<Vec<JointTrajectory>> {
             let name = f.display().to_string();
             match JointTrajectory::from_bytes(&bytes, &name) {
                 Ok(j) => Ok(j),
-                Err(joint_err) => {
-                    let d = lfd::skeleton::Demonstration::read(f).map_err(|skel_err| {
-                        Fail::input(format!(
-                            "{name}: neither a joint file ({joint_err}) nor a skeleton file ({skel_err})"
-                        ))
-                    })?;
-                    Ok(lfd::retarget::retarget(
-                        &d,
-                        &lfd::skeleton::SensorToRobot::default(),
-                        &robot,
+                // a skeleton file: retargeted and checked as `smart5 retarget` does
+                Err(joint_err) => super::learn::retarget_file(
+                    f,
+                    &lfd::skeleton::SensorToRobot::default(),
+                    &robot,
+                    &super::learn::TrackerArgs::default(),
+                )
+                .map(|(j, _)| j)
+                .map_err(|skel_err| {
+                    Fail::input(format!(
+                        "{name}: neither a joint file ({joint_err}) nor a usable skeleton file ({skel_err})"
                     ))
-                }
+                }),
             }
         })
         .collect()

@@ -254,9 +254,7 @@ pub fn synth_to(task: Task, per: usize, seed: u64, out: &Path) -> Result<Vec<Pat
     let mut files = Vec::new();
     for (w, who) in synth::DEMONSTRATORS.iter().enumerate() {
         for i in 0..per {
-            let s = seed
-                .wrapping_mul(1_000_003)
-                .wrapping_add((w * 1000 + i) as u64);
+            let s = synth::demo_seed(seed, w, i);
             let (d, _) = synth::demonstrate(&robot, task, who, &synth::TrackerNoise::default(), s);
             let f = out.join(format!("demonstrator{w}_{i:02}.csv"));
             let text = format!(
@@ -285,7 +283,7 @@ pub fn retarget_to(inputs: &[PathBuf], out: &Path) -> Result<Vec<(PathBuf, Joint
 }
 
 /// Retarget one skeleton file; a refusal names the file.
-fn retarget_file(
+pub fn retarget_file(
     f: &Path,
     sensor: &SensorToRobot,
     robot: &RobotModel,
