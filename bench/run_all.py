@@ -43,9 +43,10 @@ out += ["", "## GMR on EM-trained models (criterion)", "",
         "that K (6 synthetic reach demonstrations x 400 points), the time swept over its span. A trained model's components",
         "rarely overlap. The GMR holds its components field by field in lanes ordered by their time mean and evaluates them",
         "a block of four lanes at a time (SSE on the host) with a branch-free exp; a component whose weight is below e^-40 of",
-        "the largest is dropped (`firmware_core::gmr::PRUNE_LOG_WEIGHT`), and a block of four such is skipped whole. At",
-        "session 4's end (1844c1c, one component at a time, libm's expf) K = 10 took 195 ns mean only and 257 ns with",
-        "covariances.", "",
+        "the largest is dropped (`firmware_core::gmr::PRUNE_LOG_WEIGHT`), and a block of four such is skipped whole. The",
+        "exact covariance's sums are gathered in the mean's own pass, centred on the heaviest component's conditional mean,",
+        "in `wide`'s f32x4. At session 4's end (1844c1c, one component at a time, libm's expf) K = 10 took 195 ns mean only",
+        "and 257 ns with covariances; at 86e59a0 (a second pass for the covariances, in plain arrays) 46 ns and 131 ns.", "",
         "| K | mean only | with covariances |", "|---|---|---|"]
 for k in range(1, 13):
     a, b = c.get(f"gmr_trained/mean/{k}"), c.get(f"gmr_trained/covariance/{k}")

@@ -22,6 +22,7 @@
 
 use nalgebra::{SMatrix, SVector};
 use smart5_model::{self as model, ModelError};
+use wide::{CmpGe, f32x4};
 
 /// `log(2 pi)`.
 const LN_2PI: f32 = 1.837_877_1;
@@ -192,6 +193,14 @@ fn map3(mut a: Block, b: Block, c: Block, f: impl Fn(f32, f32, f32) -> f32) -> B
 fn combine(a: Block, f: impl Fn(f32, f32) -> f32) -> f32 {
     let [a0, a1, a2, a3] = a;
     f(f(a0, a1), f(a2, a3))
+}
+
+/// Four blocks [`combine`]d at once: a transpose, then the same pairwise adds, so that each result
+/// is bit for bit `combine(block, +)`.
+#[inline(always)]
+fn combine4(blocks: [f32x4; 4]) -> [f32; 4] {
+    let [c0, c1, c2, c3] = f32x4::transpose(blocks);
+    ((c0 + c1) + (c2 + c3)).to_array()
 }
 
 /// One query's per-lane working values.
@@ -430,7 +439,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
     /// Evaluate the conditional mean and responsibilities at `x`.
     pub fn eval(&self, x: &SVector<f32, I>) -> Result<GmrOutput<N, O>, GmrError> {
         let mut q = Query::new();
-        let (out, _) = self.query(x, &mut q)?;
+        let (out, _, _) = self.query::<false>(x, &mut q)?;
         Ok(out)
     }
 
@@ -448,7 +457,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         x: &SVector<f32, I>,
     ) -> Result<(GmrOutput<N, O>, SMatrix<f32, O, I>), GmrError> {
         let mut q = Query::new();
-        let (out, regressed) = self.query(x, &mut q)?;
+        let (out, regressed, _) = self.query::<false>(x, &mut q)?;
         let mut jac = SMatrix::<f32, O, I>::zeros();
         if !regressed {
             return Ok((out, jac));
@@ -509,68 +518,103 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
     }
 
     /// Evaluate the mean and both conditional covariances at `x`.
+    ///
+    /// The exact covariance's sums are gathered in the mean's own pass, centred on the conditional
+    /// mean `c` of the heaviest component, so there is no second pass over the components and no
+    /// cancellation (`m_k - c` is small wherever `beta_k` is not):
+    ///
+    /// ```text
+    /// exact = sum_k beta_k (S_k + (m_k - c)(m_k - c)^T) - (mean - c)(mean - c)^T
+    /// ```
+    ///
+    /// The sums run four lanes an instruction in `wide`'s `f32x4` (SSE on the host, plain f32
+    /// on the Cortex-M4), and four of them are combined at once, with the same pairwise adds as the
+    /// mean's.
     pub fn eval_with_covariance(
         &self,
         x: &SVector<f32, I>,
     ) -> Result<(GmrOutput<N, O>, GmrCovariance<O>), GmrError> {
         let mut q = Query::new();
-        let (out, regressed) = self.query(x, &mut q)?;
-        let k = self.k;
+        let (out, regressed, sums) = self.query::<true>(x, &mut q)?;
         let l = &self.lanes;
-        // centred form, sum_k b (S_k + dm dm^T) with dm = m_k - mean: no cancellation. Both are
-        // symmetric (S_k is stored symmetrised), so the upper triangle is mirrored.
-        let mut exact4 = [[[0.0f32; W]; O]; O];
-        let mut eq11_4 = [[[0.0f32; W]; O]; O];
-        for b in 0..k.div_ceil(W) {
-            // lane order (out.beta is in the file's); a block of zero weights adds nothing
-            let beta = load(&q.beta, b, 0.0);
-            if beta == [0.0; W] {
-                continue;
+        let lanes = |a: &[f32; N], b: usize| f32x4::new(load(a, b, 0.0));
+        let blocks = self.k.div_ceil(W);
+        // exact = sum_k beta_k (S_k + dm_k dm_k^T) - e e^T, e = mean - centre (pass 3's sums).
+        // Where every component underflowed, it is the nearest component's S_k (its beta is 1).
+        let (ex, e) = if regressed {
+            let mut e = [0.0f32; O];
+            for ((e, mean), c) in e.iter_mut().zip(out.mean.iter()).zip(&sums.centre) {
+                *e = mean - c;
             }
-            let bb = map1(beta, |b| b * b);
-            let mut dm = [[0.0f32; W]; O];
-            for (o, (d, mean)) in dm.iter_mut().zip(out.mean.iter()).enumerate() {
-                // where every component underflowed, m_k is each component's output mean
-                let m = if regressed {
-                    self.m_block(&q, b, o, beta)
-                } else {
-                    l.mu_y.get(o).map_or([0.0; W], |mu| load(mu, b, 0.0))
+            (sums.exact, e)
+        } else {
+            let mut ex = [[f32x4::ZERO; O]; O];
+            for b in 0..blocks {
+                let beta = lanes(&q.beta, b);
+                for (ex_r, s_r) in ex.iter_mut().zip(&l.s) {
+                    for (ex_rc, s_rc) in ex_r.iter_mut().zip(s_r) {
+                        *ex_rc += beta * lanes(s_rc, b);
+                    }
+                }
+            }
+            (ex, [0.0; O])
+        };
+        // Eq. 11, sum_k beta_k^2 S_k, in a pass of its own (with pass 3's sums it would not fit in
+        // the host's registers). A beta^2 below 1e-24 is taken as 0: beta^2 S_k would be subnormal,
+        // which costs the host a hundred cycles an operation, and each such term is below 1e-24 S_k
+        // against a sum of at least S_j / 144 (the heaviest beta is at least 1/12).
+        let mut eq = [[f32x4::ZERO; O]; O];
+        for b in 0..blocks {
+            let beta = lanes(&q.beta, b);
+            let bb = (beta * beta) & beta.cmp_ge(f32x4::splat(1e-12));
+            for r in 0..O {
+                let (Some(eq_r), Some(s_r)) = (eq.get_mut(r), l.s.get(r)) else {
+                    continue;
                 };
-                *d = map1(m, |m| m - mean);
-            }
-            for (r, ((e_r, q_r), s_r)) in exact4.iter_mut().zip(&mut eq11_4).zip(&l.s).enumerate() {
-                let dm_r = dm.get(r).copied().unwrap_or_default();
-                for (((e, q), s_rc), dm_c) in e_r.iter_mut().zip(q_r).zip(s_r).zip(&dm).skip(r) {
-                    let s = load(s_rc, b, 0.0);
-                    let t = map3(s, dm_r, *dm_c, |s, a, c| s + a * c);
-                    *e = map3(*e, beta, t, |e, b, t| e + t * b);
-                    *q = map3(*q, bb, s, |q, bb, s| q + bb * s);
+                for c in r..O {
+                    if let (Some(q), Some(s_rc)) = (eq_r.get_mut(c), s_r.get(c)) {
+                        *q += bb * lanes(s_rc, b);
+                    }
                 }
             }
         }
+        // the upper triangles' sums, two entries (exact and Eq. 11 each) at a time, mirrored
         let mut exact = SMatrix::<f32, O, O>::zeros();
         let mut eq11 = SMatrix::<f32, O, O>::zeros();
-        for r in 0..O {
-            for c in r..O {
-                let at = |a: &[[Block; O]; O]| {
-                    a.get(r)
-                        .and_then(|row| row.get(c))
-                        .copied()
-                        .unwrap_or_default()
-                };
-                let (e, q) = (
-                    combine(at(&exact4), |a, b| a + b),
-                    combine(at(&eq11_4), |a, b| a + b),
-                );
-                for (i, j) in [(r, c), (c, r)] {
-                    if let Some(x) = exact.get_mut((i, j)) {
-                        *x = e;
-                    }
-                    if let Some(x) = eq11.get_mut((i, j)) {
-                        *x = q;
-                    }
+        let mut put = |(r, c): (usize, usize), sum_ex: f32, sum_eq: f32| {
+            let ee = e.get(r).copied().unwrap_or(0.0) * e.get(c).copied().unwrap_or(0.0);
+            for (i, j) in [(r, c), (c, r)] {
+                if let (Some(x), Some(y)) = (exact.get_mut((i, j)), eq11.get_mut((i, j))) {
+                    *x = sum_ex - ee;
+                    *y = sum_eq;
                 }
             }
+        };
+        let sum = |a: &[[f32x4; O]; O], (r, c): (usize, usize)| {
+            a.get(r)
+                .and_then(|row| row.get(c))
+                .copied()
+                .unwrap_or(f32x4::ZERO)
+        };
+        // entry t of the upper triangle, row by row
+        let upper = |mut t: usize| {
+            let mut r = 0usize;
+            while r < O && t >= O.saturating_sub(r) {
+                t = t.saturating_sub(O.saturating_sub(r));
+                r = r.saturating_add(1);
+            }
+            (r, r.saturating_add(t))
+        };
+        let entries = O.saturating_mul(O.saturating_add(1)) / 2;
+        for t in (0..entries).step_by(2) {
+            // the last entry of an odd count goes twice (the same values)
+            let (a, b) = (
+                upper(t),
+                upper(t.saturating_add(1).min(entries.saturating_sub(1))),
+            );
+            let [e0, q0, e1, q1] = combine4([sum(&ex, a), sum(&eq, a), sum(&ex, b), sum(&eq, b)]);
+            put(a, e0, q0);
+            put(b, e1, q1);
         }
         Ok((out, GmrCovariance { exact, eq11 }))
     }
@@ -610,17 +654,27 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
 
     /// The output at `x`, with its working values in `q`; `false` where every component
     /// underflowed and the nearest component's output mean was taken.
-    fn query(
+    ///
+    /// With `COV`, pass 3 also gathers the exact covariance's sums (see [`CovSums`]); without it,
+    /// they stay zero and the compiler drops them.
+    #[inline(always)]
+    fn query<const COV: bool>(
         &self,
         x: &SVector<f32, I>,
         q: &mut Query<N, I, O>,
-    ) -> Result<(GmrOutput<N, O>, bool), GmrError> {
+    ) -> Result<(GmrOutput<N, O>, bool, CovSums<O>), GmrError> {
+        // plain arrays: nalgebra's element iterators cost a bounds test an element
+        let x: [f32; I] = (*x).into();
         if x.iter().any(|v| !v.is_finite()) {
             return Err(GmrError::NonFiniteInput);
         }
         let k = self.k;
         let l = &self.lanes;
         let blocks = k.div_ceil(W);
+        let mut sums = CovSums {
+            centre: [0.0; O],
+            exact: [[f32x4::ZERO; O]; O],
+        };
         // pass 1, block by block in registers: diff, z = L^-1 diff (lower triangular), and
         // log p = log c - |z|^2 / 2. No log p is NaN (finite log c, |z|^2 at most +inf), so a
         // plain comparison takes the max.
@@ -631,7 +685,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         let bigger = |a: f32, b: f32| if b > a { b } else { a };
         for b in 0..blocks {
             let mut d = [[0.0f32; W]; I];
-            for ((d, mu), xi) in d.iter_mut().zip(&l.mu_x).zip(x.iter()) {
+            for ((d, mu), xi) in d.iter_mut().zip(&l.mu_x).zip(&x) {
                 *d = map1(load(mu, b, 0.0), |m| xi - m);
             }
             let mut maha = [0.0f32; W];
@@ -675,29 +729,45 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             let total = combine(sum4, |a, b| a + b);
             let inv = 1.0 / total;
             // pass 3: beta, m_k = mu_y,k + A_k diff_k (a dropped lane's m_k is masked: it may not
-            // be finite), and the mean
+            // be finite), and the mean; with COV, the exact covariance's sums as well
+            if COV {
+                sums.centre = self.heaviest_m(q);
+            }
             let mut mean4 = [[0.0f32; W]; O];
             for b in (0..blocks).filter(|&b| live(b)) {
                 let beta = map1(load(&q.beta, b, 0.0), |w| w * inv);
                 store(&mut q.beta, b, beta);
-                for (o, mean4) in mean4.iter_mut().enumerate() {
+                // with COV, dm_k = m_k - centre (a dropped lane's -centre, which its beta of 0
+                // takes out)
+                let mut dm = [f32x4::ZERO; O];
+                for (o, (mean4, (dm, c))) in mean4
+                    .iter_mut()
+                    .zip(dm.iter_mut().zip(&sums.centre))
+                    .enumerate()
+                {
                     let m = self.m_block(q, b, o, beta);
                     *mean4 = map3(*mean4, beta, m, |s, b, m| s + b * m);
+                    if COV {
+                        *dm = f32x4::new(m) - f32x4::splat(*c);
+                    }
+                }
+                if COV {
+                    sums.add(&l.s, b, f32x4::new(beta), &dm);
                 }
             }
-            let mut mean = SVector::<f32, O>::zeros();
+            let mut mean = [0.0f32; O];
             for (v, m4) in mean.iter_mut().zip(&mean4) {
                 *v = combine(*m4, |a, b| a + b);
             }
             let log_density = max + libm::logf(total);
             if mean.iter().all(|v| v.is_finite()) {
                 let out = GmrOutput {
-                    mean,
+                    mean: mean.into(),
                     log_density,
                     in_distribution: log_density >= self.ood_log_density,
                     beta: self.file_order(&q.beta),
                 };
-                return Ok((out, true));
+                return Ok((out, true, sums));
             }
         }
         // Every log p_k underflowed (or the regression term overflowed): the nearest component's
@@ -735,7 +805,63 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             in_distribution: false,
             beta: self.file_order(&q.beta),
         };
-        Ok((out, false))
+        Ok((out, false, sums))
+    }
+
+    /// The conditional mean `m_j` of the lane with the largest weight (the first whose weight is
+    /// 1 after pass 2): the exact covariance's centre.
+    #[inline(always)]
+    fn heaviest_m(&self, q: &Query<N, I, O>) -> [f32; O] {
+        let l = &self.lanes;
+        let j = q
+            .beta
+            .iter()
+            .take(self.k)
+            .position(|w| *w == 1.0)
+            .unwrap_or(0);
+        let at = |a: &[f32; N]| a.get(j).copied().unwrap_or(0.0);
+        let mut c = [0.0f32; O];
+        for ((c, mu), a_o) in c.iter_mut().zip(&l.mu_y).zip(&l.a) {
+            *c = at(mu);
+            for (a_oi, d_i) in a_o.iter().zip(&q.diff) {
+                *c += at(a_oi) * at(d_i);
+            }
+        }
+        c
+    }
+}
+
+/// The exact covariance's sums as pass 3 gathers them: `sum_k beta_k (S_k + dm_k dm_k^T)` lane
+/// by lane (upper triangle), `dm_k = m_k - centre`.
+#[derive(Clone, Copy, Debug)]
+struct CovSums<const O: usize> {
+    centre: [f32; O],
+    exact: [[f32x4; O]; O],
+}
+
+impl<const O: usize> CovSums<O> {
+    /// Add block `b` of the lanes (`dm` masked where `beta` is 0).
+    #[inline(always)]
+    fn add<const N: usize>(
+        &mut self,
+        s: &[[[f32; N]; O]; O],
+        b: usize,
+        beta: f32x4,
+        dm: &[f32x4; O],
+    ) {
+        for r in 0..O {
+            let (Some(ex_r), Some(s_r), Some(dm_r)) = (self.exact.get_mut(r), s.get(r), dm.get(r))
+            else {
+                continue;
+            };
+            for c in r..O {
+                let (Some(e), Some(s_rc), Some(dm_c)) = (ex_r.get_mut(c), s_r.get(c), dm.get(c))
+                else {
+                    continue;
+                };
+                *e += beta * (f32x4::new(load(s_rc, b, 0.0)) + *dm_r * *dm_c);
+            }
+        }
     }
 }
 

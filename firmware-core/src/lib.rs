@@ -11,7 +11,7 @@
 //! `#![no_std]`, no allocator, all state in fixed-size structures, no panics on any input: clippy's
 //! `indexing_slicing`, `arithmetic_side_effects`, `panic`, `expect_used` and `unwrap_used` are denied
 //! in this crate, `can-protocol`, `smart5-model` and `smart5-robot` (nalgebra's float matrix operators
-//! are allowed in `clippy.toml`).
+//! and `wide`'s `f32x4`, which the GMR's covariance sums use, are allowed in `clippy.toml`).
 #![no_std]
 #![forbid(unsafe_code)]
 #![deny(clippy::indexing_slicing, clippy::arithmetic_side_effects)]

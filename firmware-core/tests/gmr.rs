@@ -197,6 +197,42 @@ fn when_query_far_from_every_component_expect_defined_result_and_flag() {
 }
 
 #[test]
+fn when_every_weight_underflows_expect_the_nearest_components_own_covariance() {
+    // at x = 1e20 every |z|^2 overflows: the answer is the nearest component's (in f32 they are
+    // all 1e20 away, so the first), and both covariances are its conditional covariance S_k
+    let mut rng = StdRng::seed_from_u64(5);
+    let p = random_params(&mut rng, 3, 4);
+    let g = Gmr::<3, 1, 3>::from_bytes(&blob(&p, 1, 3)).expect("load");
+    let (out, cov) = g
+        .eval_with_covariance(&SVector::<f32, 1>::new(1e20))
+        .expect("eval");
+    assert!(!out.in_distribution);
+    let j = out
+        .beta
+        .iter()
+        .position(|b| *b == 1.0)
+        .expect("one beta of 1");
+    assert_eq!(out.beta.iter().sum::<f32>(), 1.0);
+    let nearest = Params {
+        priors: vec![1.0],
+        means: vec![p.means[j].clone()],
+        covs: vec![p.covs[j].clone()],
+    };
+    let (_, s, _) = reference(&nearest, &DVector::from_vec(vec![1.0]), 1);
+    for r in 0..3 {
+        for c in 0..3 {
+            for (name, got) in [("exact", cov.exact[(r, c)]), ("eq11", cov.eq11[(r, c)])] {
+                assert!(
+                    rel_close(f64::from(got), s[(r, c)], s.amax()),
+                    "{name}[{r},{c}] {got} vs {}",
+                    s[(r, c)]
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn when_k_component_model_in_larger_capacity_expect_bit_identical_results() {
     // K is read at run time: the unused storage of a capacity-12 GMR must not change one bit
     let mut rng = StdRng::seed_from_u64(11);
