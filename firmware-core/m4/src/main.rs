@@ -6,13 +6,15 @@
 //! be compared bit for bit (`tests/m4_matches_host.rs`). The M4 build also prints, not asserts, the
 //! instructions per control step (with and without the loopback drive's share) and per GMR
 //! evaluation (K = 4, 8, 12) counted with SysTick under `-icount shift=0` (one tick per 40
-//! instructions), and the memory of the image. The controller image without the probes is
-//! `src/controller.rs` (`smart5-m4-controller`).
+//! instructions), and the memory of the image. Both builds then print the GMR's outputs on a fixed
+//! model as raw bits (`src/gmr_bits.rs`), compared the same way. The controller image without the
+//! probes is `src/controller.rs` (`smart5-m4-controller`).
 #![cfg_attr(target_os = "none", no_std, no_main)]
 
 #[path = "stream.rs"]
 mod stream;
 use stream::{CYCLES, line};
+mod gmr_bits;
 
 #[cfg(not(target_os = "none"))]
 fn main() {
@@ -20,6 +22,7 @@ fn main() {
     let mut s = std::io::stdout().lock();
     let ok = firmware_core::selftest::run(CYCLES, |r| line(r, |a| drop(s.write_fmt(a))));
     drop(writeln!(s, "END {}", if ok { "ok" } else { "model-error" }));
+    gmr_bits::print(|a| drop(s.write_fmt(a)));
 }
 
 #[cfg(target_os = "none")]
@@ -121,6 +124,7 @@ mod m4 {
             last = SYST::get_current();
         });
         hprintln!("END {}", if ok { "ok" } else { "model-error" });
+        super::gmr_bits::print(|a| hprint!("{}", a));
         hprintln!(
             "COST controller_step: {} instructions per step (mean of {} steps, K=4, O=3, loopback bus)",
             total * 40 / steps.max(1),

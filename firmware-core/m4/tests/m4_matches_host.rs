@@ -1,4 +1,5 @@
-//! The controller core on the emulated Cortex-M4 produces the host build's setpoint stream bit for bit.
+//! The controller core on the emulated Cortex-M4 produces the host build's setpoint stream bit for bit,
+//! and (the probes image) the host build's GMR outputs, covariances included.
 //!
 //! Needs the thumb binary: `scripts/test` builds it and sets `SMART5_M4_ELF`. Prints (does not
 //! assert) the instruction counts and memory figures the M4 build reports.
@@ -33,9 +34,20 @@ fn m4_setpoint_stream_equals_host_stream() {
     let host_ctl = Command::new(env!("CARGO_BIN_EXE_smart5-m4-controller"))
         .output()
         .expect("run host build of the controller image");
-    assert_eq!(host_ctl.stdout, host.stdout, "the two host builds differ");
     let host_out = String::from_utf8_lossy(&host.stdout);
-    let host_stream: Vec<&str> = host_out.lines().collect();
+    // the probes build prints the GMR's bits after the setpoint stream; the controller build does not
+    let (host_gmr, host_stream): (Vec<&str>, Vec<&str>) =
+        host_out.lines().partition(|l| l.starts_with("GMR"));
+    let host_ctl_out = String::from_utf8_lossy(&host_ctl.stdout);
+    assert_eq!(
+        host_ctl_out.lines().collect::<Vec<_>>(),
+        host_stream,
+        "the two host builds differ"
+    );
+    assert!(
+        host_gmr.len() == 42 && host_gmr.iter().all(|l| !l.contains("error")),
+        "host GMR bits incomplete: {host_gmr:?}"
+    );
     // the probes image, and beside it the controller image
     let controller = std::path::Path::new(&elf)
         .with_file_name("smart5-m4-controller")
@@ -64,9 +76,29 @@ fn m4_setpoint_stream_equals_host_stream() {
             "{image}: M4 run failed: {m4_out}\n{}",
             String::from_utf8_lossy(&m4.stderr)
         );
-        let (figures, stream): (Vec<&str>, Vec<&str>) = m4_out
+        let (figures, rest): (Vec<&str>, Vec<&str>) = m4_out
             .lines()
             .partition(|l| l.starts_with("COST") || l.starts_with("MEM"));
+        let (gmr, stream): (Vec<&str>, Vec<&str>) =
+            rest.into_iter().partition(|l| l.starts_with("GMR"));
+        if image == &elf {
+            if let Some(i) = gmr.iter().zip(&host_gmr).position(|(a, b)| a != b) {
+                panic!(
+                    "{image}: GMR bits differ at query {i}: M4 {:?} vs host {:?}",
+                    gmr[i], host_gmr[i]
+                );
+            }
+            assert_eq!(gmr.len(), host_gmr.len(), "{image}: GMR bits incomplete");
+            println!(
+                "{image}: M4 and host GMR outputs identical bit for bit (mean, Jacobian, both covariances): {} queries",
+                gmr.len()
+            );
+        } else {
+            assert!(
+                gmr.is_empty(),
+                "{image}: the controller image printed GMR bits"
+            );
+        }
         assert!(
             stream.len() > 3000 && stream.last() == Some(&"END ok"),
             "{image}: M4 stream incomplete: {} lines",
