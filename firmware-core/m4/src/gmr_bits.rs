@@ -4,8 +4,8 @@
 //! M4 and the host bit for bit on the paths the setpoint stream does not take (the covariance's
 //! four-lane sums run as SSE on the host and as plain f32 on the M4).
 
+use firmware_core::ControllerGmr;
 use firmware_core::model::{self, Header};
-use firmware_core::{ControllerGmr, MAX_COMPONENTS};
 
 /// Components of the model (two blocks of four lanes: some of its queries straddle them).
 const K: usize = 8;
@@ -13,20 +13,34 @@ const K: usize = 8;
 /// Queries over the span and past it, then one so far that every weight underflows.
 const QUERIES: usize = 42;
 
-/// A K-component model over t = 0..1 whose output means and time couplings vary by component, so
-/// that neighbouring components overlap with different conditional means.
-fn model_bytes(buf: &mut [u8]) -> usize {
+/// A model file over t = 0..1 (I = 1, O = 3) of `k` equally weighted components, component `c`'s
+/// mean and row-major 4 x 4 covariance from `component(c)`: the probes' models and this one.
+pub fn encode_model(
+    k: usize,
+    component: impl Fn(usize) -> ([f32; 4], [f32; 16]),
+    buf: &mut [u8],
+) -> usize {
     let h = Header {
         magic: model::MAGIC,
         version: model::VERSION,
-        k: K as u8,
+        k: k as u8,
         i: 1,
         o: 3,
         t0: 0.0,
         t1: 1.0,
     };
-    let p = 1.0 / K as f32;
-    let vals = (0..K).map(move |_| p).chain((0..K).flat_map(move |k| {
+    let p = 1.0 / k as f32;
+    let vals = (0..k).map(move |_| p).chain((0..k).flat_map(move |c| {
+        let (mean, cov) = component(c);
+        mean.into_iter().chain(cov)
+    }));
+    model::encode(&h, vals, buf).unwrap_or(0)
+}
+
+/// K components whose output means and time couplings vary, so that neighbouring components
+/// overlap with different conditional means.
+fn model_bytes(buf: &mut [u8]) -> usize {
+    let component = |k: usize| {
         let f = k as f32;
         let mean = [
             f / K as f32,
@@ -41,9 +55,9 @@ fn model_bytes(buf: &mut [u8]) -> usize {
             0.002, 0.001, 0.01, 0.001, //
             -0.003, 0.0, 0.001, 0.01,
         ];
-        mean.into_iter().chain(cov)
-    }));
-    model::encode(&h, vals, buf).unwrap_or(0)
+        (mean, cov)
+    };
+    encode_model(K, component, buf)
 }
 
 /// One line per query: `GMR i` then the bits of mean (3), log-density, Jacobian (3), exact
@@ -55,7 +69,6 @@ pub fn print(mut out: impl FnMut(core::fmt::Arguments<'_>)) {
         out(format_args!("GMR model-error\n"));
         return;
     };
-    let _ = MAX_COMPONENTS; // the controller's capacity: the model fills two of its three blocks
     for i in 0..QUERIES {
         let t = if i + 1 == QUERIES {
             1e20

@@ -34,32 +34,18 @@ mod m4 {
     use cortex_m_rt::entry;
     use cortex_m_semihosting::{debug, hprint, hprintln};
     use firmware_core::ControllerGmr;
-    use nalgebra_free::probe_model;
 
     /// Models for the GMR cost figures, built like the self-test's with K components.
-    mod nalgebra_free {
-        use firmware_core::model::{self, Header};
-        pub fn probe_model<const K: usize>(buf: &mut [u8]) -> usize {
-            let h = Header {
-                magic: model::MAGIC,
-                version: model::VERSION,
-                k: K as u8,
-                i: 1,
-                o: 3,
-                t0: 0.0,
-                t1: 1.0,
-            };
-            let p = 1.0 / K as f32;
-            let vals = (0..K).map(move |_| p).chain((0..K).flat_map(move |k| {
-                let mean = [k as f32 / K as f32, 0.1, 0.2, 0.3];
-                let cov = [
-                    0.02, 0.001, 0.0, 0.0, 0.001, 0.01, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0,
-                    0.0, 0.01,
-                ];
-                mean.into_iter().chain(cov)
-            }));
-            model::encode(&h, vals, buf).unwrap_or(0)
-        }
+    fn probe_model<const K: usize>(buf: &mut [u8]) -> usize {
+        let component = |k: usize| {
+            let mean = [k as f32 / K as f32, 0.1, 0.2, 0.3];
+            let cov = [
+                0.02, 0.001, 0.0, 0.0, 0.001, 0.01, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0,
+                0.01,
+            ];
+            (mean, cov)
+        };
+        super::gmr_bits::encode_model(K, component, buf)
     }
 
     const RELOAD: u32 = 0x00FF_FFFF;
