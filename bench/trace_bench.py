@@ -31,12 +31,12 @@ def quiet(cmd):
 
 
 model = work / "model.s5gm"
-quiet([smart5, "synth", "--per-demonstrator", "2", "--out", str(work / "demos")])
-quiet([smart5, "retarget", str(work / "demos"), "--out", str(work / "joints")])
-quiet([smart5, "train", str(work / "joints"), "--points", "300", "--k-max", "4", "--out", str(model)])
+quiet([smart5, "synth", "--per-demonstrator", "2", "--out", str(work / "demos"), "--force"])
+quiet([smart5, "retarget", str(work / "demos"), "--out", str(work / "joints"), "--force"])
+quiet([smart5, "train", str(work / "joints"), "--points", "300", "--k-max", "4", "--out", str(model), "--force"])
 out = work / "hour"
 wall, rss = timed([smart5, "demo", "--model", str(model), "--duration", "3600", "--settle", "0",
-                   "--out", str(out)])
+                   "--out", str(out), "--force"])
 trace = out / "trace.log"
 size = trace.stat().st_size
 with open(trace, "rb") as f:

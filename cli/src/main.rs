@@ -9,6 +9,7 @@ mod cmd;
 mod fail;
 mod out;
 mod plot;
+mod term;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -72,14 +73,19 @@ fn main() -> ExitCode {
         Cmd::Trace(c) => cmd::trace::trace_cmd(c),
         Cmd::Record(a) => cmd::trace::record_cmd(a),
         Cmd::Config => {
-            print!("{}", host_sim::config::Settings::defaults_toml());
+            term::say_raw!("{}", host_sim::config::Settings::defaults_toml());
             Ok(())
         }
+    };
+    // a failure to write standard output counts after the outputs are in place
+    let r = match (r, term::finish()) {
+        (Ok(()), Some(lost)) => Err(fail::Fail::from(lost)),
+        (r, _) => r,
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("smart5: error: {e}");
+            term::note!("smart5: error: {e}");
             e.exit_code()
         }
     }

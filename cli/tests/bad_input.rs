@@ -69,6 +69,17 @@ fn s(p: &Path) -> String {
     p.display().to_string()
 }
 
+/// The .csv files in `dir`, sorted (an output folder also holds smart5's marker).
+fn csv_files(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .expect("read dir")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+        .collect();
+    v.sort();
+    v
+}
+
 /// A K=1 model over 0..1 s whose path stands at `q` (rad) on axes 1-3.
 fn constant_model(path: &Path, q: [f32; 3]) {
     use firmware_core::model::{self, Header};
@@ -90,17 +101,20 @@ fn constant_model(path: &Path, q: [f32; 3]) {
     std::fs::write(path, &buf[..n]).expect("write model");
 }
 
-/// A folder with earlier outputs of a demo run in it.
+/// A folder with the outputs of an earlier demo run (one that learned its model) in it.
 fn earlier_outputs(dir: &Path) -> PathBuf {
     let out = dir.join("out");
-    std::fs::create_dir_all(&out).expect("dir");
-    for (n, b) in [
-        ("trace.log", &b"(0.001000) vcan0 202#00\n"[..]),
-        ("trace.png", b"old png"),
-        ("model.png", b"old model figure"),
-    ] {
-        std::fs::write(out.join(n), b).expect("write");
-    }
+    let (code, msg) = smart5(&[
+        "demo",
+        "--per-demonstrator",
+        "1",
+        "--settle",
+        "0.1",
+        "--out",
+        &s(&out),
+    ]);
+    assert_eq!(code, 0, "{msg}");
+    assert!(out.join("model.png").exists() && out.join("joints").is_dir());
     out
 }
 
@@ -144,13 +158,21 @@ fn when_control_or_drive_cannot_start_expect_their_trace_untouched() {
     );
     refused(
         d.path(),
-        &["control", "--iface", "nosuch0", "--trace", &t, "--lockstep"],
+        &[
+            "control",
+            "--iface",
+            "nosuch0",
+            "--trace",
+            &t,
+            "--lockstep",
+            "--force",
+        ],
         SYSTEM,
         &["nosuch0"],
     );
     refused(
         d.path(),
-        &["drive", "--iface", "nosuch0", "--trace", &t],
+        &["drive", "--iface", "nosuch0", "--trace", &t, "--force"],
         SYSTEM,
         &["nosuch0"],
     );
@@ -166,9 +188,10 @@ fn when_control_or_drive_cannot_start_expect_their_trace_untouched() {
             "--trace",
             &s(&good),
             "--lockstep",
+            "--force",
         ],
         USAGE,
-        &["would overwrite the input"],
+        &["is the input"],
     );
 }
 
@@ -188,22 +211,25 @@ fn when_retarget_or_train_would_write_over_their_inputs_expect_refusal() {
         d.path(),
         &["retarget", &s(&demos), "--out", &s(&demos)],
         USAGE,
-        &["would overwrite the input"],
+        &["is the input"],
     );
     let joints = d.path().join("joints");
     let (code, msg) = smart5(&["retarget", &s(&demos), "--out", &s(&joints)]);
     assert_eq!(code, 0, "{msg}");
-    let one = std::fs::read_dir(&joints)
-        .expect("joints")
-        .next()
-        .expect("a file")
-        .expect("entry")
-        .path();
+    let one = csv_files(&joints).remove(0);
     refused(
         d.path(),
-        &["train", &s(&joints), "--out", &s(&one), "--k-max", "2"],
+        &[
+            "train",
+            &s(&joints),
+            "--out",
+            &s(&one),
+            "--k-max",
+            "2",
+            "--force",
+        ],
         USAGE,
-        &["would overwrite the input"],
+        &["lies inside the input"],
     );
 }
 
@@ -277,7 +303,7 @@ fn when_the_drive_faults_expect_exit_4_with_the_trace_written() {
         "the model played is kept with its trace"
     );
     // and a clean run of the same model exits 0 with its outputs, the given model copied in
-    let (code, msg) = smart5(&["demo", "--model", &s(&model), "--out", &s(&out)]);
+    let (code, msg) = smart5(&["demo", "--model", &s(&model), "--out", &s(&out), "--force"]);
     assert_eq!(code, 0, "{msg}");
     assert_eq!(
         std::fs::read(out.join("model.s5gm")).expect("model"),
@@ -292,11 +318,7 @@ fn when_a_joint_value_is_out_of_table_i_expect_file_line_column_and_range() {
     let joints = d.path().join("joints");
     let (code, msg) = smart5(&["retarget", &s(&demos), "--out", &s(&joints)]);
     assert_eq!(code, 0, "{msg}");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&joints)
-        .expect("joints")
-        .map(|e| e.expect("entry").path())
-        .collect();
-    files.sort();
+    let files = csv_files(&joints);
     let model = d.path().join("model.s5gm");
     std::fs::write(&model, b"earlier model").expect("write");
     let text = std::fs::read_to_string(&files[0]).expect("read");
@@ -317,7 +339,15 @@ fn when_a_joint_value_is_out_of_table_i_expect_file_line_column_and_range() {
         want.extend(says);
         refused(
             d.path(),
-            &["train", &s(&joints), "--out", &s(&model), "--k-max", "2"],
+            &[
+                "train",
+                &s(&joints),
+                "--out",
+                &s(&model),
+                "--k-max",
+                "2",
+                "--force",
+            ],
             INPUT,
             &want,
         );
@@ -328,11 +358,7 @@ fn when_a_joint_value_is_out_of_table_i_expect_file_line_column_and_range() {
 fn when_skeleton_units_encoding_or_separators_are_wrong_expect_them_named() {
     let d = tempfile::tempdir().expect("tmp");
     let demos = skeletons(d.path());
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&demos)
-        .expect("demos")
-        .map(|e| e.expect("entry").path())
-        .collect();
-    files.sort();
+    let files = csv_files(&demos);
     let good = std::fs::read_to_string(&files[0]).expect("read");
     let joints = d.path().join("joints");
     let one = d.path().join("one");
@@ -445,9 +471,9 @@ fn when_plot_would_replace_figures_beside_the_trace_expect_refusal_without_force
     assert_eq!(code, 0, "{msg}");
     refused(
         d.path(),
-        &["trace", "decode", &trace, "--out", &trace],
+        &["trace", "decode", &trace, "--out", &trace, "--force"],
         USAGE,
-        &["would overwrite the input"],
+        &["is the input"],
     );
 }
 
@@ -468,12 +494,13 @@ fn when_a_rerun_is_interrupted_expect_old_outputs_intact_and_the_new_marked_part
             "3600",
             "--out",
             &s(&out),
+            "--force",
         ])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
         .expect("spawn");
-    let partial = out.join("trace.partial.log");
+    let partial = d.path().join("out.partial/trace.log");
     let start = std::time::Instant::now();
     while !partial.metadata().is_ok_and(|m| m.len() > 0) {
         assert!(
@@ -505,9 +532,10 @@ fn when_a_rerun_is_interrupted_expect_old_outputs_intact_and_the_new_marked_part
         "0.1",
         "--out",
         &s(&out),
+        "--force",
     ]);
     assert_eq!(code, 0, "{msg}");
-    assert!(!partial.exists());
+    assert!(!partial.exists() && !d.path().join("out.partial").exists());
     assert!(
         !out.join("model.png").exists(),
         "a figure of an earlier model is not left beside"

@@ -88,7 +88,7 @@ fn when_model_has_another_size_or_is_damaged_expect_clear_error() {
         "--settle",
         "0.1",
         "--out",
-        &dir.path().display().to_string(),
+        &dir.path().join("out").display().to_string(),
     ]);
     assert!(ok, "{msg}");
 }

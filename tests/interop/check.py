@@ -42,13 +42,13 @@ def main():
     # an in-process trace of the built-in model (a trained one is not needed for this)
     model = work / "model.s5gm"
     out = work / "demo"
-    subprocess.run([smart5, "synth", "--per-demonstrator", "2", "--out", str(work / "demos")],
+    subprocess.run([smart5, "synth", "--per-demonstrator", "2", "--out", str(work / "demos"), "--force"],
                    check=True, capture_output=True)
-    subprocess.run([smart5, "retarget", str(work / "demos"), "--out", str(work / "joints")],
+    subprocess.run([smart5, "retarget", str(work / "demos"), "--out", str(work / "joints"), "--force"],
                    check=True, capture_output=True)
     subprocess.run([smart5, "train", str(work / "joints"), "--points", "300", "--k-max", "4",
-                    "--out", str(model)], check=True, capture_output=True)
-    subprocess.run([smart5, "demo", "--model", str(model), "--settle", "0.2", "--out", str(out)],
+                    "--out", str(model), "--force"], check=True, capture_output=True)
+    subprocess.run([smart5, "demo", "--model", str(model), "--settle", "0.2", "--out", str(out), "--force"],
                    check=True, capture_output=True)
     trace = out / "trace.log"
     lines = candump_lines(trace)

@@ -2,6 +2,7 @@
 
 use crate::fail::{Fail, Result};
 use crate::plot::{self, Panel};
+use crate::term::{note, say, say_raw};
 use lfd::retarget::JointTrajectory;
 use lfd::synth::Task;
 use lfd::task::{ReachTarget, push};
@@ -52,13 +53,17 @@ pub struct ExperimentArgs {
     /// Seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Write the results (Markdown) here; if the file has this experiment's begin and end markers,
-    /// only the text between them is replaced.
+    /// Write the results (Markdown) here. An existing file is changed only between this
+    /// experiment's begin and end markers (the rest of it is kept); one without them is replaced
+    /// only with --force.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Write the figures (PNG and SVG) into this folder.
+    /// Write the figures (PNG and SVG) into this folder, named after the experiment
+    /// (reach-pn.png, ...); existing figures of those names are replaced only with --force.
     #[arg(long)]
     figures: Option<PathBuf>,
+    #[command(flatten)]
+    force: super::ForceArg,
 }
 
 fn markers(w: Which) -> (String, String) {
@@ -142,11 +147,22 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result {
         Some(d) => Some(read_demos(d)?),
         None => None,
     };
-    // check the outputs can be written before the long run
-    let mut outs = crate::out::Outputs::new();
-    let out_tmp = a.out.as_ref().map(|p| outs.stage(p)).transpose()?;
+    // the outputs are checked, and their partial files made, before the long run
+    let inputs: Vec<PathBuf> = a.demos.iter().cloned().collect();
+    let (begin, end) = markers(a.which);
+    let earlier = match &a.out {
+        Some(p) => results_kept(p, &begin, &end, a.force.force)?,
+        None => None,
+    };
+    let mut outs = crate::out::Outputs::new(&inputs, a.force.force || earlier.is_some());
+    let out_tmp = a.out.as_ref().map(|p| outs.file(p)).transpose()?;
+    let mut figure_stems = Vec::new();
     if let Some(d) = &a.figures {
-        std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
+        let mut figs = crate::out::Outputs::new(&inputs, a.force.force);
+        for name in figure_names(a.which) {
+            figure_stems.push(figs.figure(&d.join(name))?);
+        }
+        outs.absorb(figs);
     }
     let train = lfd::train::TrainConfig::default();
     let cfg = ExperimentConfig {
@@ -179,7 +195,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result {
             ),
         };
         rows.push(
-            experiment::run_subtask(*t, &demos, &cfg, |l| eprintln!("{l}"))
+            experiment::run_subtask(*t, &demos, &cfg, |l| note!("{l}"))
                 .map_err(|e| e.to_string())?,
         );
     }
@@ -200,28 +216,60 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result {
         },
         a.seed
     );
-    print!("{table}");
-    if let Some(d) = &a.figures {
-        figures(a.which, &rows, d)?;
-        println!("figures: {}", d.display());
+    say_raw!("{table}");
+    if !figure_stems.is_empty() {
+        figures(&rows, &figure_stems)?;
     }
-    if let (Some(p), Some(tmp)) = (&a.out, &out_tmp) {
-        let (begin, end) = markers(a.which);
+    if let Some(tmp) = &out_tmp {
         let block = format!("{begin}\n{table}{end}");
-        let text = match std::fs::read_to_string(p) {
-            Ok(old) => match (old.find(&begin), old.find(&end)) {
-                (Some(b), Some(e)) if b < e => {
-                    format!("{}{block}{}", &old[..b], &old[e + end.len()..])
-                }
-                _ => format!("{block}\n"),
-            },
-            Err(_) => format!("{block}\n"),
+        let text = match &earlier {
+            Some((before, after)) => format!("{before}{block}{after}"),
+            None => format!("{block}\n"),
         };
         std::fs::write(tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
-        outs.commit()?;
-        println!("results: {}", p.display());
+    }
+    outs.commit()?;
+    if let Some(d) = &a.figures {
+        say!("figures: {}", d.display());
+    }
+    if let Some(p) = &a.out {
+        say!("results: {}", p.display());
     }
     Ok(())
+}
+
+/// An existing results file's text before and after this experiment's block, which a run replaces
+/// (None: the file does not exist, or `force` replaces it whole). A file without the markers is
+/// someone's own and is refused without `force`.
+fn results_kept(p: &Path, begin: &str, end: &str, force: bool) -> Result<Option<(String, String)>> {
+    let old = match std::fs::read(p) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(Fail::input(format!("{}: {e}", p.display()))),
+    };
+    let old = String::from_utf8(old).unwrap_or_default();
+    match (old.find(begin), old.find(end)) {
+        (Some(b), Some(e)) if b < e => Ok(Some((
+            old[..b].to_string(),
+            old[e + end.len()..].to_string(),
+        ))),
+        _ if force => Ok(None),
+        _ => Err(Fail::usage(format!(
+            "{} exists without the markers '{begin}' ... '{end}'; smart5 replaces only the text \
+             between them: add them where the results go, choose another file, or --force to \
+             replace the whole file",
+            p.display()
+        ))),
+    }
+}
+
+/// The figures an experiment writes, by stem.
+fn figure_names(which: Which) -> Vec<String> {
+    let (w, names): (&str, &[&str]) = match which {
+        Which::Reach => ("reach", &["pn", "topdown"]),
+        Which::Push => ("push", &["pn", "topdown", "distance"]),
+    };
+    names.iter().map(|n| format!("{w}-{n}")).collect()
 }
 
 fn negative_controls(
@@ -304,12 +352,14 @@ fn pooled(curves: &[&Vec<CurvePoint>]) -> Vec<(usize, usize, usize)> {
         .collect()
 }
 
-fn figures(which: Which, rows: &[SubtaskReport], dir: &Path) -> Result {
+/// Draw the figures at `stems` (partial stems, in the order of [`figure_names`]).
+fn figures(rows: &[SubtaskReport], stems: &[PathBuf]) -> Result {
     let stem = |s: &str| {
-        dir.join(match which {
-            Which::Reach => format!("reach-{s}"),
-            Which::Push => format!("push-{s}"),
-        })
+        let i = ["pn", "topdown", "distance"]
+            .iter()
+            .position(|n| *n == s)
+            .unwrap_or(0);
+        stems.get(i).cloned().unwrap_or_default()
     };
     // p(n): everyone pooled over orderings with its Wilson band, one person pooled, each ordering grey
     let mut panels = Vec::new();
@@ -396,7 +446,7 @@ fn figures(which: Which, rows: &[SubtaskReport], dir: &Path) -> Result {
         &panels,
         "X, m",
     )?;
-    if which == Which::Push {
+    if stems.len() > 2 {
         let mut panels = Vec::new();
         for r in rows {
             let d: Vec<f64> = experiment::push_distances(r)

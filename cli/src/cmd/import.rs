@@ -2,7 +2,8 @@
 //! skeleton CSV files, cut into demonstrations by action labels or by the hand's motion.
 
 use crate::fail::{Fail, Result};
-use crate::out::{Outputs, refuse_overwrite};
+use crate::out::{Outputs, refuse_same_names};
+use crate::term::say;
 use lfd::import::{self, Format, Recording, TimeBase, labels};
 use lfd::skeleton::Demonstration;
 use std::path::{Path, PathBuf};
@@ -48,9 +49,11 @@ pub struct ImportArgs {
     /// Recordings (text layouts or .bvh), or folders of them (.txt, .csv, .bvh).
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// Output folder for the skeleton CSV files.
+    /// Output folder for the skeleton CSV files (new or empty, or one smart5 wrote: --force).
     #[arg(long, default_value = "out/imported")]
     out: PathBuf,
+    #[command(flatten)]
+    force: super::ForceArg,
     /// kinect1, kinect2, azure, openni, bvh, or auto (.bvh by name, text layouts by their number of
     /// fields). Joint maps: docs/import.md.
     #[arg(long, default_value = "auto", value_parser = parse_format)]
@@ -251,7 +254,10 @@ fn cuts(
 /// `smart5 import`.
 pub fn import_cmd(a: ImportArgs) -> Result {
     let files = files_in(&a.inputs)?;
-    refuse_overwrite(&a.out, &files)?;
+    let mut inputs = [a.inputs.clone(), files.clone()].concat();
+    inputs.extend(a.labels.iter().cloned());
+    let mut outs = Outputs::new(&inputs, a.force.force);
+    let tmp = outs.folder(&a.out, "import")?;
     let label_seqs = match &a.labels {
         Some(p) => {
             let bytes =
@@ -272,18 +278,22 @@ pub fn import_cmd(a: ImportArgs) -> Result {
     if a.segment == Segment::Labels && label_seqs.is_none() {
         return Err(Fail::usage("--segment labels needs --labels FILE"));
     }
-    let mut outs = Outputs::new();
-    let tmp = outs.stage_files_in(&a.out)?;
     let (mut written, mut skipped) = (0, 0);
-    println!(
+    say!(
         "{:<28} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7}  format",
-        "recording", "lines", "frames", "dup", "order", "lost", "skipped"
+        "recording",
+        "lines",
+        "frames",
+        "dup",
+        "order",
+        "lost",
+        "skipped"
     );
     let mut all_cuts = Vec::new();
     for f in &files {
         let (format, rec) = read(f, a.format.0, a.time_base, a.bvh_unit_mm)?;
         let s = &rec.stats;
-        println!(
+        say!(
             "{:<28} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7}  {}",
             f.file_name()
                 .map(|n| n.to_string_lossy().to_string())
@@ -300,7 +310,12 @@ pub fn import_cmd(a: ImportArgs) -> Result {
             all_cuts.push((f.clone(), format, c));
         }
     }
-    println!();
+    say!();
+    refuse_same_names(
+        all_cuts
+            .iter()
+            .map(|(f, _, c)| (format!("{}.csv", c.name), f.as_path())),
+    )?;
     for (f, format, mut c) in all_cuts {
         let csv = c.demo.to_csv();
         if c.skipped.is_empty() {
@@ -311,7 +326,7 @@ pub fn import_cmd(a: ImportArgs) -> Result {
         }
         if !c.skipped.is_empty() {
             skipped += 1;
-            println!(
+            say!(
                 "skipped {:<28} {}: {}",
                 c.name,
                 c.what,
@@ -331,7 +346,7 @@ pub fn import_cmd(a: ImportArgs) -> Result {
             d.frames.len()
         );
         std::fs::write(&o, head + &csv).map_err(|e| format!("{}: {e}", o.display()))?;
-        println!(
+        say!(
             "wrote   {:<28} {}: {} frames, {dur:.2} s",
             c.name,
             c.what,
@@ -346,7 +361,7 @@ pub fn import_cmd(a: ImportArgs) -> Result {
         )));
     }
     outs.commit()?;
-    println!(
+    say!(
         "import: {written} demonstrations in {} ({skipped} skipped)",
         a.out.display()
     );

@@ -1,8 +1,9 @@
 //! `smart5 synth`, `smart5 retarget`, `smart5 train`: from (synthetic) demonstrations to a model.
 
 use crate::fail::{Fail, Result};
-use crate::out::{Outputs, refuse_overwrite};
+use crate::out::{Outputs, refuse_same_names};
 use crate::plot::{self, Panel};
+use crate::term::say;
 use indicatif::{ProgressBar, ProgressStyle};
 use lfd::retarget::{JointTrajectory, Report, RetargetOptions, retarget_checked};
 use lfd::skeleton::{Demonstration, SensorToRobot};
@@ -38,9 +39,11 @@ pub struct SynthArgs {
     /// Seed (the same seed gives the same files).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Output folder for the skeleton CSV files.
+    /// Output folder for the skeleton CSV files (new or empty, or one smart5 wrote: --force).
     #[arg(long, default_value = "out/demos")]
     out: PathBuf,
+    #[command(flatten)]
+    force: super::ForceArg,
 }
 
 fn degrees(s: &str) -> std::result::Result<f64, String> {
@@ -140,9 +143,11 @@ pub struct RetargetArgs {
     /// Skeleton CSV files (or folders of them).
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// Output folder for the joint CSV files (t,q1,q2,q3).
+    /// Output folder for the joint CSV files (t,q1,q2,q3): new or empty, or one smart5 wrote (--force).
     #[arg(long, default_value = "out/joints")]
     out: PathBuf,
+    #[command(flatten)]
+    force: super::ForceArg,
     #[command(flatten)]
     tracker: TrackerArgs,
     /// Print each demonstration's report (as `smart5 check` does).
@@ -158,9 +163,12 @@ pub struct CheckArgs {
     inputs: Vec<PathBuf>,
     #[command(flatten)]
     tracker: TrackerArgs,
-    /// Write each demonstration's figure (its three angles against Table I) into this folder.
+    /// Write each demonstration's figure (its three angles against Table I) into this folder
+    /// (new or empty, or one smart5 wrote: --force).
     #[arg(long)]
     plot_dir: Option<PathBuf>,
+    #[command(flatten)]
+    force: super::ForceArg,
 }
 
 /// How `train` chooses K.
@@ -206,12 +214,24 @@ pub struct TrainArgs {
     /// Write the figure (PNG and SVG) with this path stem.
     #[arg(long)]
     plot: Option<PathBuf>,
+    #[command(flatten)]
+    force: super::ForceArg,
+}
+
+/// A path's file name, for messages and output names.
+fn file_name(p: &Path) -> String {
+    p.file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
 }
 
 fn files_in(inputs: &[PathBuf], ext: &str) -> Result<Vec<PathBuf>> {
     let out = list_inputs(inputs, |f| f.extension().is_some_and(|x| x == ext))?;
     if out.is_empty() {
-        return Err(Fail::input(format!("no .{ext} files in {inputs:?}")));
+        let given: Vec<String> = inputs.iter().map(|p| p.display().to_string()).collect();
+        return Err(Fail::input(format!(
+            "no .{ext} files in {}",
+            given.join(", ")
+        )));
     }
     Ok(out)
 }
@@ -277,7 +297,7 @@ pub fn retarget_to(inputs: &[PathBuf], out: &Path) -> Result<Vec<(PathBuf, Joint
     let r = retarget_files(&files, out, &TrackerArgs::default())?;
     let clamped: usize = r.iter().map(|(_, j, _)| j.clamped).sum();
     if clamped > 0 {
-        println!("retarget: {clamped} angle samples clamped to Table I");
+        say!("retarget: {clamped} angle samples clamped to Table I");
     }
     Ok(r.into_iter().map(|(p, j, _)| (p, j)).collect())
 }
@@ -364,13 +384,13 @@ pub fn report_line(name: &str, r: &Report) -> String {
 }
 
 fn print_reports<'a>(rows: impl IntoIterator<Item = (&'a Path, &'a Report)>) {
-    println!("{}", report_header());
+    say!("{}", report_header());
     for (f, r) in rows {
         let name = f
             .file_stem()
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default();
-        println!("{}", report_line(&name, r));
+        say!("{}", report_line(&name, r));
     }
 }
 
@@ -437,12 +457,12 @@ pub fn train_to(
     }
     std::fs::write(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))?;
     if trained.clamped > 0 {
-        println!(
+        say!(
             "train: {} resampled coordinates clamped back into Table I (spline overshoot at clamped samples)",
             trained.clamped
         );
     }
-    println!(
+    say!(
         "model: {} (K = {chosen}, {} demonstrations x {} points, {} bytes)",
         name.display(),
         demos.len(),
@@ -459,7 +479,7 @@ pub fn train_to(
 /// is the top of the range.
 fn print_selection(t: &Trained, demos: usize, cfg: &TrainConfig) {
     let n = t.data.n();
-    println!(
+    say!(
         "{demos} demonstrations, {n} points; BIC counts N = {} tracker frames (the demonstrations' own samples){}",
         t.n_eff,
         if t.folds >= 2 {
@@ -472,9 +492,9 @@ fn print_selection(t: &Trained, demos: usize, cfg: &TrainConfig) {
         }
     );
     if cfg.select == Select::Cv && t.folds < 2 {
-        println!("cross-validation needs 2 demonstrations or more: K chosen by BIC");
+        say!("cross-validation needs 2 demonstrations or more: K chosen by BIC");
     }
-    println!(
+    say!(
         "{:>3} {:>12} {:>7} {:>16} {:>14} {:>20} {:>5}",
         "K",
         "mean loglik",
@@ -510,7 +530,7 @@ fn print_selection(t: &Trained, demos: usize, cfg: &TrainConfig) {
         if Some(r.k) == best_cv && t.select != Select::Cv {
             marks.push("(held-out choice)".into());
         }
-        println!(
+        say!(
             "{:>3} {:>12.4} {:>7} {:>16.1} {:>14.1} {:>20} {:>5}  {}",
             r.k,
             r.mean_ll,
@@ -529,9 +549,9 @@ fn print_selection(t: &Trained, demos: usize, cfg: &TrainConfig) {
             t.folds
         ),
     };
-    println!("K = {chosen}: {by}");
+    say!("K = {chosen}: {by}");
     if chosen == cfg.k_max {
-        println!(
+        say!(
             "note: K = {chosen} is the top of the range tried ({}..={}): the score still improves there, so this \
              is the range's limit, not a choice{}",
             cfg.k_min,
@@ -607,11 +627,11 @@ pub fn model_figure(t: &Trained, stem: &Path) -> Result {
 
 /// `smart5 synth`.
 pub fn synth_cmd(a: SynthArgs) -> Result {
-    let mut outs = Outputs::new();
-    let tmp = outs.stage_files_in(&a.out)?;
+    let mut outs = Outputs::new(&[], a.force.force);
+    let tmp = outs.folder(&a.out, "synth")?;
     let files = synth_to(a.task, a.per_demonstrator, a.seed, &tmp)?;
     outs.commit()?;
-    println!(
+    say!(
         "synth: {} SYNTHETIC demonstrations of {:?} in {}",
         files.len(),
         a.task,
@@ -623,9 +643,9 @@ pub fn synth_cmd(a: SynthArgs) -> Result {
 /// `smart5 retarget`.
 pub fn retarget_cmd(a: RetargetArgs) -> Result {
     let files = files_in(&a.inputs, "csv")?;
-    refuse_overwrite(&a.out, &files)?;
-    let mut outs = Outputs::new();
-    let tmp = outs.stage_files_in(&a.out)?;
+    refuse_same_names(files.iter().map(|f| (file_name(f), f.as_path())))?;
+    let mut outs = Outputs::new(&[a.inputs.clone(), files.clone()].concat(), a.force.force);
+    let tmp = outs.folder(&a.out, "retarget")?;
     let r = retarget_files(&files, &tmp, &a.tracker)?;
     outs.commit()?;
     if a.report {
@@ -636,7 +656,7 @@ pub fn retarget_cmd(a: RetargetArgs) -> Result {
         .iter()
         .filter(|(_, _, rep)| !rep.verdict().is_empty())
         .count();
-    println!(
+    say!(
         "retarget: {clamped} angle samples clamped to Table I; {suspect} of {} demonstrations suspect{}",
         r.len(),
         if suspect > 0 && !a.report {
@@ -645,7 +665,7 @@ pub fn retarget_cmd(a: RetargetArgs) -> Result {
             ""
         }
     );
-    println!(
+    say!(
         "retarget: {} demonstrations onto axes 1-3 in {}",
         r.len(),
         a.out.display()
@@ -658,11 +678,11 @@ pub fn check_cmd(a: CheckArgs) -> Result {
     let files = files_in(&a.inputs, "csv")?;
     let robot = RobotModel::smart5();
     let sensor = SensorToRobot::from(a.tracker.pose()?);
-    let mut outs = Outputs::new();
+    let mut outs = Outputs::new(&[a.inputs.clone(), files.clone()].concat(), a.force.force);
     let dir = a
         .plot_dir
         .as_ref()
-        .map(|d| outs.stage_files_in(d))
+        .map(|d| outs.folder(d, "check"))
         .transpose()?;
     let mut rows = Vec::new();
     let mut suspect = 0;
@@ -679,13 +699,13 @@ pub fn check_cmd(a: CheckArgs) -> Result {
         }
     }
     outs.commit()?;
-    println!("{}", report_header());
+    say!("{}", report_header());
     for r in rows {
-        println!("{r}");
+        say!("{r}");
     }
-    println!("check: {} demonstrations, {suspect} suspect", files.len());
+    say!("check: {} demonstrations, {suspect} suspect", files.len());
     if let Some(d) = &a.plot_dir {
-        println!("figures: {}/*.png / .svg", d.display());
+        say!("figures: {}/*.png / .svg", d.display());
     }
     Ok(())
 }
@@ -700,12 +720,10 @@ pub fn train_cmd(a: TrainArgs) -> Result {
         )));
     }
     let files = files_in(&a.inputs, "csv")?;
-    refuse_overwrite(&a.out, &files)?;
-    if let Some(stem) = &a.plot {
-        for ext in ["png", "svg"] {
-            refuse_overwrite(&plot::with_ext(stem, ext), &files)?;
-        }
-    }
+    // the outputs are checked (and their partial files made) before the inputs are read
+    let mut outs = Outputs::new(&[a.inputs.clone(), files.clone()].concat(), a.force.force);
+    let model = outs.file(&a.out)?;
+    let stem = a.plot.as_ref().map(|p| outs.figure(p)).transpose()?;
     let demos = read_joints(&files)?;
     let cfg = TrainConfig {
         points: a.points,
@@ -722,13 +740,10 @@ pub fn train_cmd(a: TrainArgs) -> Result {
         },
         folds: usize::from(a.folds),
     };
-    let mut outs = Outputs::new();
-    let model = outs.stage(&a.out)?;
-    let stem = a.plot.as_ref().map(|p| outs.stage_figure(p)).transpose()?;
     train_to(&demos, &cfg, &model, &a.out, stem.as_deref())?;
     outs.commit()?;
     if let Some(p) = &a.plot {
-        println!("figure: {}.png / .svg", p.display());
+        say!("figure: {}.png / .svg", p.display());
     }
     Ok(())
 }

@@ -10,6 +10,16 @@ pub mod trace;
 use host_sim::config::Settings;
 use std::path::PathBuf;
 
+/// `--force`, for every command that writes.
+#[derive(clap::Args, Clone, Copy, Debug, Default)]
+pub struct ForceArg {
+    /// Replace this command's outputs of an earlier run: an existing output file, or an output
+    /// folder smart5 wrote (and marked). A folder holding files smart5 did not write is never
+    /// replaced.
+    #[arg(long)]
+    pub force: bool,
+}
+
 /// Options every bus-facing command shares; they override the configuration file.
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct BusArgs {

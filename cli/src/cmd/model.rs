@@ -1,6 +1,7 @@
 //! Loading a model file: read, checked in full, its path compared with Table I.
 
 use crate::fail::{Fail, Result};
+use crate::term::note;
 use std::path::PathBuf;
 
 /// The model a controller runs.
@@ -57,7 +58,7 @@ impl ModelArgs {
             )));
         }
         for w in beyond_table_i(&g) {
-            eprintln!("smart5: warning: {name}: {w}");
+            note!("smart5: warning: {name}: {w}");
         }
         Ok(LoadedModel { bytes, span, name })
     }

@@ -3,7 +3,8 @@
 use super::model::{LoadedModel, ModelArgs};
 use super::{BusArgs, fmt6};
 use crate::fail::{Fail, Result};
-use crate::out::{Outputs, refuse_overwrite};
+use crate::out::Outputs;
+use crate::term::{note, say, say_raw};
 use firmware_core::{Controller, Phase};
 use host_sim::config::Settings;
 use host_sim::drive::Drive;
@@ -61,9 +62,11 @@ pub struct DemoArgs {
     /// TOML configuration file.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Output folder.
+    /// Output folder: new or empty, or one an earlier demo wrote (--force replaces it).
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
+    #[command(flatten)]
+    force: super::ForceArg,
     /// Bit rate of the in-process bus's timing model, bit/s (10,000..=1,000,000: classic CAN).
     #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
     bitrate: u32,
@@ -80,6 +83,8 @@ pub struct DriveArgs {
     /// Record every frame the drive sends and receives (candump log format).
     #[arg(long)]
     trace: Option<PathBuf>,
+    #[command(flatten)]
+    force: super::ForceArg,
     /// Servo bandwidth, Hz [config drive.bandwidth_hz; default 15].
     #[arg(long)]
     bandwidth: Option<f64>,
@@ -104,6 +109,8 @@ pub struct ControlArgs {
     /// Record every frame (candump log format).
     #[arg(long)]
     trace: Option<PathBuf>,
+    #[command(flatten)]
+    force: super::ForceArg,
     /// E-stop input: pressed while this file exists.
     #[arg(long)]
     estop_file: Option<PathBuf>,
@@ -122,22 +129,16 @@ fn timing_text(s: &Settings, span: f32) -> String {
 }
 
 /// A trace file staged in `outs` (written at its partial name until the command succeeds).
-fn open_trace(
-    outs: &mut Outputs,
-    p: &Option<PathBuf>,
-    iface: &str,
-    inputs: &[PathBuf],
-) -> Result<Option<TraceWriter>> {
+fn open_trace(outs: &mut Outputs, p: &Option<PathBuf>, iface: &str) -> Result<Option<TraceWriter>> {
     let Some(p) = p else { return Ok(None) };
-    refuse_overwrite(p, inputs)?;
-    let tmp = outs.stage(p)?;
+    let tmp = outs.file(p)?;
     TraceWriter::create(&tmp, iface)
         .map(Some)
         .map_err(|e| Fail::from(format!("cannot write trace {}: {e}", tmp.display())))
 }
 
 fn print_summary(s: &RunSummary, bitrate: u32) {
-    println!(
+    say!(
         "cycles {}  frames {}  bus load {:.1}% at {} kbit/s  final phase {:?}",
         s.cycles,
         s.frames,
@@ -146,9 +147,9 @@ fn print_summary(s: &RunSummary, bitrate: u32) {
         s.phase
     );
     if let Some(sp) = s.last_setpoint {
-        println!("last setpoint (rad): {}", fmt6(&sp));
+        say!("last setpoint (rad): {}", fmt6(&sp));
     }
-    println!("feedback      (rad): {}", fmt6(&s.feedback));
+    say!("feedback      (rad): {}", fmt6(&s.feedback));
 }
 
 /// A run that did not end with the trajectory finished (the controller stopped, or the drive
@@ -164,19 +165,6 @@ fn run_verdict(phase: Phase, drive_fault: Option<String>) -> Result {
         ))),
     }
 }
-
-/// What `demo` writes into its output folder; a rerun replaces all of them (removing those it does
-/// not produce, such as the learned model's figure when `--model` is given).
-const DEMO_OUTPUTS: [&str; 8] = [
-    "demos",
-    "joints",
-    "model.s5gm",
-    "model.png",
-    "model.svg",
-    "trace.log",
-    "trace.png",
-    "trace.svg",
-];
 
 /// The main job: synthesize demonstrations, retarget, train with BIC, export the model, run controller
 /// and drive, record the trace, print the summary, write the plots — all into `out`, each output in
@@ -201,12 +189,14 @@ pub fn demo(a: DemoArgs) -> Result {
         }
         None => None,
     };
-    let mut outs = Outputs::new();
-    let mut staged = std::collections::HashMap::new();
-    for n in DEMO_OUTPUTS {
-        staged.insert(n, outs.stage(&a.out.join(n))?);
+    // the output folder and the interface are checked before any work
+    let inputs: Vec<PathBuf> = a.model.iter().chain(&a.config).cloned().collect();
+    let mut outs = Outputs::new(&inputs, a.force.force);
+    let dir = outs.folder(&a.out, "demo")?;
+    let at = |n: &str| dir.join(n);
+    if let Some(iface) = &a.iface {
+        runner::open_iface(iface).map_err(|e| Fail::from(e.to_string()))?;
     }
-    let at = |n: &str| staged[n].clone();
     let model = match given {
         Some(m) => {
             std::fs::write(at("model.s5gm"), &m.bytes)
@@ -214,21 +204,23 @@ pub fn demo(a: DemoArgs) -> Result {
             m
         }
         None => {
-            println!(
+            say!(
                 "[1/5] synthesize {} demonstrations of {:?} (SYNTHETIC data)",
                 3 * a.per_demonstrator,
                 a.task
             );
             let demos = learn::synth_to(a.task, a.per_demonstrator, a.seed, &at("demos"))?;
-            println!("[2/5] retarget onto axes 1-3 (Eq. 3-6)");
+            say!("[2/5] retarget onto axes 1-3 (Eq. 3-6)");
             let joints: Vec<_> = learn::retarget_to(&demos, &at("joints"))?
                 .into_iter()
                 .map(|(_, j)| j)
                 .collect();
             let cfg = lfd::train::TrainConfig::default();
-            println!(
+            say!(
                 "[3/5] train: resample to {} points, EM for K = {}..={}, K by BIC on the tracker frames",
-                cfg.points, cfg.k_min, cfg.k_max
+                cfg.points,
+                cfg.k_min,
+                cfg.k_max
             );
             let bytes = learn::train_to(
                 &joints,
@@ -243,7 +235,7 @@ pub fn demo(a: DemoArgs) -> Result {
             .checked(bytes)?
         }
     };
-    println!("[4/5] run controller <-> simulated drive");
+    say!("[4/5] run controller <-> simulated drive");
     let trace_path = at("trace.log");
     let verdict = match &a.iface {
         None => run_in_process(&model, &s, &trace_path, a.bitrate)?,
@@ -255,9 +247,9 @@ pub fn demo(a: DemoArgs) -> Result {
             run_control(&model, &s, None, Some(&mut trace))?
         }
     };
-    println!("[5/5] trace summary and plots");
+    say!("[5/5] trace summary and plots");
     let summary = super::trace::summarize_file(&trace_path, a.bitrate, dt)?;
-    print!("{}", smart5_trace::inspect::summary_table(&summary));
+    say_raw!("{}", smart5_trace::inspect::summary_table(&summary));
     let tr = super::trace::load(&trace_path)?;
     super::trace::figure(
         &tr,
@@ -266,7 +258,7 @@ pub fn demo(a: DemoArgs) -> Result {
         "smart5 demo: setpoints and drive motion",
     )?;
     outs.commit()?;
-    println!(
+    say!(
         "outputs in {}: model.s5gm{}, trace.log, trace.png/.svg ({:.1} s)",
         a.out.display(),
         if a.model.is_none() {
@@ -291,7 +283,7 @@ pub fn run_in_process(
         .map_err(|e| format!("{}: {e}", trace_path.display()))?;
     let mut drive = Drive::new(s.drive_config());
     let cycles = s.run_length(model.span);
-    println!(
+    say!(
         "controller <-> drive: model {} ({}), then {} s settle, in-process bus, lockstep",
         model.name,
         timing_text(s, model.span),
@@ -309,12 +301,12 @@ pub fn run_in_process(
     )
     .map_err(|e| e.to_string())?;
     print_summary(&summary, bitrate);
-    println!(
+    say!(
         "drive position (rad): {}   state {:?}",
         fmt6(&drive.position()),
         drive.state()
     );
-    println!("trace: {} frames", trace.frames);
+    say!("trace: {} frames", trace.frames);
     let fault = (drive.fault().0 != 0)
         .then(|| format!("code 0x{:04X} on axis {}", drive.fault().0, drive.fault().1));
     Ok(run_verdict(summary.phase, fault))
@@ -331,10 +323,10 @@ pub fn drive(a: DriveArgs) -> Result {
     }
     s.validate("command line").map_err(Fail::input)?;
     let inputs: Vec<PathBuf> = a.bus.config.iter().cloned().collect();
-    let mut outs = Outputs::new();
-    let mut trace = open_trace(&mut outs, &a.trace, &s.bus.iface, &inputs)?;
+    let mut outs = Outputs::new(&inputs, a.force.force);
+    let mut trace = open_trace(&mut outs, &a.trace, &s.bus.iface)?;
     let mut d = Drive::new(s.drive_config());
-    eprintln!(
+    note!(
         "smart5 drive: on {} ({}), state {:?}",
         s.bus.iface,
         if s.bus.lockstep {
@@ -357,8 +349,8 @@ pub fn drive(a: DriveArgs) -> Result {
     .map_err(|e| e.to_string())?;
     drop(trace);
     outs.commit()?;
-    println!("drive final position (rad): {}", fmt6(&d.position()));
-    println!(
+    say!("drive final position (rad): {}", fmt6(&d.position()));
+    say!(
         "drive final state {:?}, fault 0x{:04X} axis {}; {} periods, {} frames received, {} sent; {:?}",
         d.state(),
         d.fault().0,
@@ -378,8 +370,8 @@ pub fn control(a: ControlArgs) -> Result {
     let model = a.model.load()?;
     let mut inputs: Vec<PathBuf> = a.bus.config.iter().cloned().collect();
     inputs.extend(a.model.model.iter().cloned());
-    let mut outs = Outputs::new();
-    let mut trace = open_trace(&mut outs, &a.trace, &s.bus.iface, &inputs)?;
+    let mut outs = Outputs::new(&inputs, a.force.force);
+    let mut trace = open_trace(&mut outs, &a.trace, &s.bus.iface)?;
     let verdict = run_control(&model, &s, a.estop_file.clone(), trace.as_mut())?;
     drop(trace);
     outs.commit()?;
@@ -414,7 +406,7 @@ fn run_control(
     print_summary(&summary, 1_000_000);
     if !s.bus.lockstep {
         let (p50, p99, max) = timing.percentiles();
-        println!(
+        say!(
             "cycle period (us): p50 {p50:.1}  p99 {p99:.1}  max {max:.1}  (target 1000, {} cycles, {} deadlines skipped)",
             timing.periods_us.len(),
             timing.overruns
@@ -460,6 +452,8 @@ pub struct GatewayArgs {
     /// Log of the faults injected (`cycle direction kind id` per line).
     #[arg(long, default_value = "out/gateway.log")]
     log: PathBuf,
+    #[command(flatten)]
+    force: super::ForceArg,
     /// Exit after this long without a frame, s.
     #[arg(long, default_value_t = 2.0, value_parser = super::seconds)]
     idle_exit: f64,
@@ -486,8 +480,8 @@ pub fn gateway(a: GatewayArgs) -> Result {
         delay_ms: a.delay_ms,
         seed: a.seed,
     };
-    let mut outs = Outputs::new();
-    let tmp = outs.stage(&a.log)?;
+    let mut outs = Outputs::new(&[], a.force.force);
+    let tmp = outs.file(&a.log)?;
     let mut log = std::io::BufWriter::new(
         std::fs::File::create(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?,
     );
@@ -503,7 +497,7 @@ pub fn gateway(a: GatewayArgs) -> Result {
     std::io::Write::flush(&mut log).map_err(|e| e.to_string())?;
     drop(log);
     outs.commit()?;
-    println!(
+    say!(
         "gateway: {n} faults injected ({:?}), log {}",
         a.fault,
         a.log.display()

@@ -2,8 +2,9 @@
 
 use super::BusArgs;
 use crate::fail::{Fail, Result};
-use crate::out::{Outputs, refuse_overwrite};
+use crate::out::Outputs;
 use crate::plot::{self, Panel};
+use crate::term::{note, say};
 use smart5_trace::candump::TraceWriter;
 use smart5_trace::inspect::{self, Trace};
 use std::io::Write;
@@ -31,6 +32,8 @@ pub struct One {
     /// Write here instead of standard output.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub force: super::ForceArg,
 }
 
 /// `trace summary`.
@@ -64,10 +67,8 @@ pub struct PlotArgs {
     /// Axes to plot, 1-based, comma separated.
     #[arg(long, default_value = "1,2,3", value_delimiter = ',')]
     pub axes: Vec<usize>,
-    /// Replace STEM.png / STEM.svg beside the trace if they exist (without --out they are not
-    /// replaced unless this is given).
-    #[arg(long)]
-    pub force: bool,
+    #[command(flatten)]
+    pub force: super::ForceArg,
 }
 
 /// `trace diff`.
@@ -90,6 +91,8 @@ pub struct RecordArgs {
     /// The trace file to write (candump log format).
     #[arg(long, default_value = "out/record.log")]
     out: PathBuf,
+    #[command(flatten)]
+    force: super::ForceArg,
     /// Stop after this many seconds (default: until no frame for --idle-exit, or Ctrl-C).
     #[arg(long, value_parser = super::seconds)]
     duration: Option<f64>,
@@ -120,17 +123,17 @@ pub fn open(
 /// Say on standard error which lines of `p` were skipped.
 fn report_skipped(p: &Path, st: &inspect::TraceStats) {
     for (line, why) in st.bad_lines.iter().take(5) {
-        eprintln!("{}:{line}: skipped: {why}", p.display());
+        note!("{}:{line}: skipped: {why}", p.display());
     }
     if st.bad_line_count > 5 {
-        eprintln!(
+        note!(
             "{}: {} more malformed lines skipped",
             p.display(),
             st.bad_line_count - 5
         );
     }
     if st.truncated_last_line {
-        eprintln!("{}: the last line is truncated; skipped", p.display());
+        note!("{}: the last line is truncated; skipped", p.display());
     }
 }
 
@@ -265,17 +268,13 @@ pub fn figure(tr: &Trace, axes: &[usize], stem: &Path, title: &str) -> Result {
 pub fn trace_cmd(c: TraceCmd) -> Result {
     match c {
         TraceCmd::Decode(a) => {
+            let mut outs = Outputs::new(std::slice::from_ref(&a.file), a.force.force);
+            let tmp = a.out.as_ref().map(|p| outs.file(p)).transpose()?;
             let r = open(&a.file, false)?;
-            let mut outs = Outputs::new();
-            let sink: Box<dyn Write> = match &a.out {
-                Some(p) => {
-                    refuse_overwrite(p, std::slice::from_ref(&a.file))?;
-                    let tmp = outs.stage(p)?;
-                    Box::new(
-                        std::fs::File::create(&tmp)
-                            .map_err(|e| format!("{}: {e}", tmp.display()))?,
-                    )
-                }
+            let sink: Box<dyn Write> = match &tmp {
+                Some(tmp) => Box::new(
+                    std::fs::File::create(tmp).map_err(|e| format!("{}: {e}", tmp.display()))?,
+                ),
                 None => Box::new(std::io::stdout().lock()),
             };
             let mut w = std::io::BufWriter::with_capacity(1 << 20, sink);
@@ -329,6 +328,9 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
             print_out(&text)
         }
         TraceCmd::Plot(a) => {
+            let stem = a.out.unwrap_or_else(|| a.file.with_extension(""));
+            let mut outs = Outputs::new(std::slice::from_ref(&a.file), a.force.force);
+            let tmp = outs.figure(&stem)?;
             let tr = load(&a.file)?;
             if tr.rows.is_empty() {
                 return Err(Fail::input(format!(
@@ -336,30 +338,9 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
                     a.file.display()
                 )));
             }
-            let stem = match a.out {
-                Some(o) => o,
-                None => {
-                    let stem = a.file.with_extension("");
-                    for ext in ["png", "svg"] {
-                        let f = plot::with_ext(&stem, ext);
-                        if f.exists() && !a.force {
-                            return Err(Fail::usage(format!(
-                                "{} exists; --force replaces it, --out STEM writes elsewhere",
-                                f.display()
-                            )));
-                        }
-                    }
-                    stem
-                }
-            };
-            for ext in ["png", "svg"] {
-                refuse_overwrite(&plot::with_ext(&stem, ext), std::slice::from_ref(&a.file))?;
-            }
-            let mut outs = Outputs::new();
-            let tmp = outs.stage_figure(&stem)?;
             figure(&tr, &a.axes, &tmp, &format!("trace {}", a.file.display()))?;
             outs.commit()?;
-            println!("{}.png / .svg", stem.display());
+            say!("{}.png / .svg", stem.display());
             Ok(())
         }
         TraceCmd::Diff(a) => {
@@ -384,19 +365,19 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
                 }
             }
             match d.first_cycle {
-                None => println!("identical within {} rad: {} cycles", a.tol, d.cycles.0),
-                Some(c) => println!(
+                None => say!("identical within {} rad: {} cycles", a.tol, d.cycles.0),
+                Some(c) => say!(
                     "diverge at cycle {c} (t = {:.6} s in A); cycles {} vs {}",
                     d.first_time.unwrap_or(f64::NAN),
                     d.cycles.0,
                     d.cycles.1
                 ),
             }
-            println!(
+            say!(
                 "max |setpoint A - B| (rad): {:?}",
                 d.max_setpoint_diff.map(|v| (v * 1e6).round() / 1e6)
             );
-            println!(
+            say!(
                 "max |actual A - B|   (rad): {:?}",
                 d.max_actual_diff.map(|v| (v * 1e6).round() / 1e6)
             );
@@ -499,9 +480,9 @@ static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(
 pub fn record_cmd(a: RecordArgs) -> Result {
     let s = a.bus.settings()?;
     let inputs: Vec<PathBuf> = a.bus.config.iter().cloned().collect();
-    refuse_overwrite(&a.out, &inputs)?;
-    let mut outs = Outputs::new();
-    let tmp = outs.stage(&a.out)?;
+    let mut outs = Outputs::new(&inputs, a.force.force);
+    let tmp = outs.file(&a.out)?;
+    let info_tmp = outs.file(&smart5_trace::candump::info_path(&a.out))?;
     let mut trace = TraceWriter::create(&tmp, &s.bus.iface)
         .map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
     let _ = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed));
@@ -511,7 +492,7 @@ pub fn record_cmd(a: RecordArgs) -> Result {
         stop: Some(&STOP),
         receive_buffer: a.rcvbuf_mib as usize * (1 << 20),
     };
-    eprintln!("smart5 record: {} -> {}", s.bus.iface, a.out.display());
+    note!("smart5 record: {} -> {}", s.bus.iface, a.out.display());
     let run =
         host_sim::runner::record(&s.bus.iface, &mut trace, until).map_err(|e| e.to_string())?;
     drop(trace);
@@ -521,11 +502,10 @@ pub fn record_cmd(a: RecordArgs) -> Result {
         receive_buffer: run.receive_buffer as u64,
         kernel_timestamps: run.kernel_timestamps,
     };
-    let info_tmp = outs.stage(&smart5_trace::candump::info_path(&a.out))?;
     std::fs::write(&info_tmp, info.to_text())
         .map_err(|e| format!("{}: {e}", info_tmp.display()))?;
     outs.commit()?;
-    println!(
+    say!(
         "record: {} frames in {}; kernel drops (SO_RXQ_OVFL): {} (receive buffer {} KiB, {} timestamps)",
         run.frames,
         a.out.display(),
