@@ -331,13 +331,26 @@ pub struct BudgetRow {
     pub worst_us: f64,
 }
 
+/// Frames of this protocol's worst cycle: 3 setpoint and 3 feedback frames, and one slow frame
+/// (progress, status, command or heartbeat) that a cycle may carry besides.
+pub const OWN_WORST_CYCLE_FRAMES: u32 = 7;
+
+/// The bus time of this protocol's worst cycle at `bps` (classic CAN), µs: [`OWN_WORST_CYCLE_FRAMES`]
+/// frames of 8 bytes (the setpoint frames' length), each with its worst-case stuff bits. A control
+/// period shorter than this cannot carry a cycle's frames.
+pub fn own_worst_cycle_us(bps: u32) -> f64 {
+    let bits = classic_worst_bits(u32::from(Function::SetpointA.dlc()))
+        .saturating_mul(OWN_WORST_CYCLE_FRAMES - 1)
+        .saturating_add(classic_worst_bits(8));
+    f64::from(bits) * 1e6 / f64::from(bps.max(1))
+}
+
 /// The budget table at `bps` (classic CAN) — CiA 402 CSP against this protocol.
 pub fn cycle_budget(bps: u32) -> [BudgetRow; 5] {
     let us = |bits: u32| f64::from(bits) * 1e6 / f64::from(bps);
     let pdo = classic_worst_bits(6); // controlword/statusword (2) + target/actual position (4)
     let pdo_e2e = classic_worst_bits(8);
     let ours = classic_worst_bits(u32::from(Function::SetpointA.dlc()));
-    let aux = classic_worst_bits(8);
     [
         BudgetRow {
             name: "CiA 402 CSP: SYNC + 6 RPDO + 6 TPDO",
@@ -356,8 +369,8 @@ pub fn cycle_budget(bps: u32) -> [BudgetRow; 5] {
         },
         BudgetRow {
             name: "smart5, worst cycle with one slow frame",
-            frames: 7,
-            worst_us: us(ours.saturating_mul(6).saturating_add(aux)),
+            frames: OWN_WORST_CYCLE_FRAMES,
+            worst_us: own_worst_cycle_us(bps),
         },
         BudgetRow {
             name: "smart5 CAN FD (1 + 5 Mbit/s): 1 setpoint (20 B) + 1 feedback (48 B)",

@@ -6,7 +6,8 @@
 //! | 1 | the system failed: a file could not be written, an interface could not be opened, a bus error |
 //! | 2 | usage: an option or argument that cannot work (clap's own parse errors use 2 as well) |
 //! | 3 | bad input: a file or setting that is unreadable or out of range; nothing was written |
-//! | 4 | the run ended in a fault or a stop: the drive faulted or the controller stopped for any reason other than finishing (outputs are written: they are the evidence) |
+//! | 4 | the run ended in a fault or a stop: the drive faulted or the controller stopped for any reason other than finishing, or its path left the model's (outputs are written: they are the evidence) |
+//! | 5 | `trace diff`: the traces differ |
 
 use std::fmt;
 use std::process::ExitCode;
@@ -14,7 +15,7 @@ use std::process::ExitCode;
 /// The exit codes, for `--help`.
 pub const EXIT_CODES: &str = "Exit codes: 0 success; 1 system failure (I/O, interface); 2 usage error; \
 3 bad input (file or setting unreadable or out of range; nothing written); 4 the run ended in a \
-fault or a stop (outputs written).";
+fault or a stop (outputs written); 5 trace diff: the traces differ.";
 
 /// What kind of failure.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -27,6 +28,8 @@ pub enum Kind {
     Input,
     /// The run ended in a drive fault or a controller stop.
     Run,
+    /// Two traces compared differ.
+    Differ,
 }
 
 /// A failure of a subcommand.
@@ -60,6 +63,13 @@ impl Fail {
             message: message.into(),
         }
     }
+    /// Two traces differ (`trace diff`).
+    pub fn differ(message: impl Into<String>) -> Self {
+        Self {
+            kind: Kind::Differ,
+            message: message.into(),
+        }
+    }
     /// The process's exit code.
     pub fn exit_code(&self) -> ExitCode {
         ExitCode::from(match self.kind {
@@ -67,6 +77,7 @@ impl Fail {
             Kind::Usage => 2,
             Kind::Input => 3,
             Kind::Run => 4,
+            Kind::Differ => 5,
         })
     }
 }

@@ -432,7 +432,13 @@ fn when_model_leaves_table_i_expect_a_warning_naming_axis_and_distance() {
         "--out",
         &s(&d.path().join("out")),
     ]);
-    assert_eq!(code, 0, "{msg}");
+    // played, held at the limit: a run that did not play its model's path is not a success
+    assert_eq!(code, RUN, "{msg}");
+    assert!(
+        msg.contains("left the model's path by 0.300 rad")
+            && d.path().join("out/trace.log").exists(),
+        "{msg}"
+    );
     assert!(
         msg.contains("warning")
             && msg.contains("axis 3: the path goes 0.300 rad (17.2 deg) beyond its upper limit"),

@@ -121,9 +121,12 @@ fn when_diff_gets_nothing_to_compare_or_a_bad_tolerance_expect_failure_not_ident
     let p = |n: &str| dir.path().join(n).display().to_string();
     std::fs::write(p("empty.log"), "").expect("write");
     std::fs::write(p("garbage.log"), "not a trace\n\u{1F600}\n").expect("write");
-    for (a, b) in [("empty.log", "empty.log"), ("garbage.log", "garbage.log")] {
-        let (ok, msg) = smart5(&["trace", "diff", &p(a), &p(b)]);
-        assert!(!ok && msg.contains("no setpoint cycles"), "{a}: {msg}");
+    for (a, says) in [
+        ("empty.log", "is an empty trace"),
+        ("garbage.log", "is not a candump trace"),
+    ] {
+        let (ok, msg) = smart5(&["trace", "diff", &p(a), &p(a)]);
+        assert!(!ok && msg.contains(says), "{a}: {msg}");
     }
     for tol in ["NaN", "1e9"] {
         let (ok, msg) = smart5(&[

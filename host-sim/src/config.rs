@@ -8,7 +8,8 @@
 //! lockstep = false           # lockstep (deterministic) instead of real time
 //! controller_node = 1        # node IDs, 1..=127
 //! drive_node = 2
-//! period_us = 1000           # control period (controller and drive), 100..=100000 us
+//! period_us = 1000           # control period (controller and drive), 500..=100000 us
+//! bitrate = 1000000          # bit/s, 10000..=1000000 (classic CAN); the period must carry a cycle
 //!
 //! [drive]
 //! bandwidth_hz = 15.0        # servo bandwidth
@@ -36,6 +37,18 @@ pub const MAX_COUNT: u32 = 10_000;
 /// The largest drive acceleration accepted, rad/s² (50 times the fastest Smart5 SiX axis's).
 pub const MAX_ACCEL: f32 = 2000.0;
 
+/// The shortest control period, µs. Below it the controller's f32 positions cannot resolve one
+/// cycle's change of speed: the time scaling plans steps of `ACCEL_MARGIN a_max dt²` (axis 1:
+/// 4.4 rad/s², 1.1e-6 rad per cycle² at 500 µs), and near axis 3's limit (2.97 rad) one f32 step is
+/// 2.4e-7 rad. At 500 µs the planned step is 4.6 of those and the path holds (8e-6 rad from the
+/// model's, the wire's rounding); at 300 µs (1.7) a run strayed 0.085 rad, at 120 µs 1.5 rad.
+/// The bus sets a higher bound at every classic CAN bit rate ([`Settings::min_period_us`]).
+pub const MIN_PERIOD_US: u32 = 500;
+/// The longest control period, µs.
+pub const MAX_PERIOD_US: u32 = 100_000;
+/// Bit rates accepted, bit/s (classic CAN).
+pub const BITRATES: std::ops::RangeInclusive<u32> = 10_000..=1_000_000;
+
 /// Bus settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -50,6 +63,9 @@ pub struct Bus {
     pub drive_node: u8,
     /// The control period of controller and drive, µs.
     pub period_us: u32,
+    /// The bus's bit rate, bit/s: what the in-process bus's timing models and what the period's
+    /// frames must fit in.
+    pub bitrate: u32,
 }
 
 impl Default for Bus {
@@ -60,6 +76,7 @@ impl Default for Bus {
             controller_node: 1,
             drive_node: 2,
             period_us: firmware_core::DEFAULT_PERIOD_US,
+            bitrate: 1_000_000,
         }
     }
 }
@@ -194,10 +211,32 @@ impl Settings {
                 self.bus.controller_node, self.bus.drive_node
             ));
         }
-        if !(100..=100_000).contains(&self.bus.period_us) {
+        if !BITRATES.contains(&self.bus.bitrate) {
             return bad(format!(
-                "bus.period_us {} must be 100..=100000",
+                "bus.bitrate {} must be {}..={} bit/s (classic CAN)",
+                self.bus.bitrate,
+                BITRATES.start(),
+                BITRATES.end()
+            ));
+        }
+        if !(MIN_PERIOD_US..=MAX_PERIOD_US).contains(&self.bus.period_us) {
+            return bad(format!(
+                "bus.period_us {} must be {MIN_PERIOD_US}..={MAX_PERIOD_US} (below {MIN_PERIOD_US} us \
+                 the controller's f32 positions cannot resolve a cycle's change of speed, and it \
+                 cannot hold the path)",
                 self.bus.period_us
+            ));
+        }
+        let need = can_protocol::budget::own_worst_cycle_us(self.bus.bitrate);
+        if f64::from(self.bus.period_us) < need {
+            return bad(format!(
+                "bus.period_us {} at bus.bitrate {}: a cycle's frames ({} of 8 bytes: 3 setpoint, \
+                 3 feedback, one slow frame, worst-case stuff bits) take up to {need:.0} us on the \
+                 bus, more than the period; use period_us >= {} or a higher bitrate",
+                self.bus.period_us,
+                self.bus.bitrate,
+                can_protocol::budget::OWN_WORST_CYCLE_FRAMES,
+                self.min_period_us()
             ));
         }
         let ranges = smart5_robot::TABLE_I;
@@ -272,6 +311,13 @@ impl Settings {
         Ok(())
     }
 
+    /// The shortest period this bit rate allows, µs: [`MIN_PERIOD_US`], or the bus time of the
+    /// worst cycle if that is longer.
+    pub fn min_period_us(&self) -> u32 {
+        let bus = can_protocol::budget::own_worst_cycle_us(self.bus.bitrate).ceil();
+        MIN_PERIOD_US.max(bus.min(f64::from(u32::MAX)) as u32)
+    }
+
     /// Node IDs (validated).
     pub fn ids(&self) -> can_protocol::NodeIds {
         can_protocol::NodeIds::new(self.bus.controller_node, self.bus.drive_node)
@@ -337,6 +383,27 @@ mod tests {
     use super::*;
 
     #[test]
+    fn when_the_period_is_at_its_bounds_expect_the_numbers_the_bounds_come_from() {
+        // at MIN_PERIOD_US the planned change of a moving axis's step spans over 4 f32 steps of
+        // the largest position axes 1-3 reach
+        let dt = MIN_PERIOD_US as f32 * 1e-6;
+        for l in &firmware_core::TABLE_I[..3] {
+            let step = firmware_core::timing::ACCEL_MARGIN * l.a_max * dt * dt;
+            let reach = l.lower.abs().max(l.upper.abs());
+            let ulp = f32::from_bits(reach.to_bits() + 1) - reach;
+            assert!(step >= 4.0 * ulp, "{step} vs {ulp}");
+        }
+        // at 1 Mbit/s the bus, not the numbers, sets the bound: 7 frames of 135 bits
+        let mut s = Settings::default();
+        assert_eq!(s.min_period_us(), 945);
+        s.bus.period_us = 945;
+        assert!(s.validate("t").is_ok());
+        s.bus.bitrate = 500_000;
+        assert_eq!(s.min_period_us(), 1890);
+        assert!(s.validate("t").is_err());
+    }
+
+    #[test]
     fn when_values_would_fault_or_panic_the_run_expect_validation_to_name_them() {
         let refused = |f: &dyn Fn(&mut Settings), key: &str| {
             let mut s = Settings::default();
@@ -362,6 +429,11 @@ mod tests {
             "feedback_timeout_cycles",
         );
         refused(&|s| s.bus.period_us = 0, "period_us");
+        refused(&|s| s.bus.period_us = MIN_PERIOD_US - 1, "period_us");
+        refused(&|s| s.bus.bitrate = 9_999, "bus.bitrate");
+        // frames that cannot fit the cycle: named with the bus budget's figure
+        refused(&|s| s.bus.bitrate = 10_000, "94500 us on the bus");
+        refused(&|s| s.bus.period_us = 944, "945 us on the bus");
         refused(&|s| s.control.duration = 1e9, "control.duration");
         refused(&|s| s.control.settle = 1e9, "control.settle");
         refused(&|s| s.drive.accel_limits[1] = 1e25, "accel_limits[1]");

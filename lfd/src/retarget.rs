@@ -103,7 +103,10 @@ impl JointTrajectory {
                 return Err(at(
                     1,
                     1,
-                    format!("header is '{}', expected 't,q1,q2,q3'", h.trim()),
+                    format!(
+                        "header is '{}', expected 't,q1,q2,q3'",
+                        crate::text::excerpt(h.trim())
+                    ),
                 ));
             }
             None => return Err(at(1, 1, "empty file: header must be 't,q1,q2,q3'".into())),
@@ -123,7 +126,13 @@ impl JointTrajectory {
                     .parse::<f64>()
                     .ok()
                     .filter(|x| x.is_finite())
-                    .ok_or_else(|| at(i + 1, c + 1, format!("'{f}' is not a finite number")))?;
+                    .ok_or_else(|| {
+                        at(
+                            i + 1,
+                            c + 1,
+                            format!("'{}' is not a finite number", crate::text::excerpt(f)),
+                        )
+                    })?;
             }
             crate::text::check_time(x[0], out.t.last().copied(), out.t.first().copied())
                 .map_err(|m| at(i + 1, 1, m))?;

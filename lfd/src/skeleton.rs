@@ -153,7 +153,7 @@ impl Demonstration {
     /// Read a file.
     pub fn read(path: &Path) -> Result<Self, SkeletonError> {
         let p = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| SkeletonError::Io {
+        let bytes = crate::text::read_input(path).map_err(|source| SkeletonError::Io {
             path: p.clone(),
             source,
         })?;
@@ -196,7 +196,10 @@ impl Demonstration {
                     return Err(at(
                         hl + 1,
                         c + 1,
-                        format!("header column is '{got}', expected '{want}'"),
+                        format!(
+                            "header column is '{}', expected '{want}'",
+                            crate::text::excerpt(got)
+                        ),
                     ));
                 }
                 None => {
@@ -212,7 +215,10 @@ impl Demonstration {
             return Err(at(
                 hl + 1,
                 47,
-                format!("unexpected extra column '{}'", cols[46]),
+                format!(
+                    "unexpected extra column '{}'",
+                    crate::text::excerpt(cols[46])
+                ),
             ));
         }
         let mut frames = Vec::new();

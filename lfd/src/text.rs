@@ -21,6 +21,38 @@ pub const MIN_FRAME_STEP_S: f64 = 1e-4;
 /// recording's start, not epoch times).
 pub const MAX_TIME_S: f64 = 1e6;
 
+/// The largest input file read, bytes (256 MiB: an hour of a 15-joint skeleton at 30 frames/s is
+/// about 50 MB of CSV). A larger file is refused before it is read, so memory stays bounded.
+pub const MAX_INPUT_BYTES: u64 = 256 << 20;
+
+/// Read an input file of at most [`MAX_INPUT_BYTES`].
+pub fn read_input(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let f = std::fs::File::open(path)?;
+    let mut bytes = Vec::new();
+    // one byte past the limit tells a file at the limit from a longer one, whatever its metadata says
+    f.take(MAX_INPUT_BYTES + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > MAX_INPUT_BYTES {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!(
+                "larger than the {} MiB an input file may be",
+                MAX_INPUT_BYTES >> 20
+            ),
+        ));
+    }
+    Ok(bytes)
+}
+
+/// Text from a file quoted in a message: its first 60 characters, and how long it was if longer.
+pub fn excerpt(s: &str) -> String {
+    const KEEP: usize = 60;
+    match s.char_indices().nth(KEEP) {
+        None => s.to_string(),
+        Some((at, _)) => format!("{}... ({} bytes in all)", &s[..at], s.len()),
+    }
+}
+
 /// The text of a CSV file: UTF-8, a leading byte-order mark dropped (CRLF line ends are handled by
 /// the line reader). UTF-16 (its BOM, or NUL bytes) and other encodings are named in the error.
 pub fn decode(bytes: &[u8]) -> Result<&str, TextError> {
@@ -107,6 +139,29 @@ pub fn check_time(t: f64, prev: Option<f64>, first: Option<f64>) -> Result<(), S
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn when_text_is_quoted_expect_at_most_60_characters_and_the_length() {
+        assert_eq!(excerpt("t,x"), "t,x");
+        let long = "é".repeat(1000);
+        let e = excerpt(&long);
+        assert!(
+            e.starts_with(&"é".repeat(60)) && e.ends_with("(2000 bytes in all)"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn when_an_input_is_larger_than_the_limit_expect_it_refused_unread() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("big.csv");
+        let f = std::fs::File::create(&p).unwrap();
+        f.set_len(MAX_INPUT_BYTES + 1).unwrap();
+        let e = read_input(&p).unwrap_err();
+        assert!(e.to_string().contains("256 MiB"), "{e}");
+        f.set_len(10).unwrap();
+        assert_eq!(read_input(&p).unwrap().len(), 10);
+    }
 
     #[test]
     fn when_text_has_bom_expect_it_dropped() {

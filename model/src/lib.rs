@@ -113,6 +113,11 @@ pub enum ModelError {
     },
     /// t1 <= t0.
     TimeSpan,
+    /// The span ends beyond [`MAX_MODEL_TIME_S`], the model time the progress frame carries.
+    TimeBeyond {
+        /// The span's end, s.
+        t1: f32,
+    },
     /// A negative prior.
     NegativePrior {
         /// Component.
@@ -164,6 +169,11 @@ impl core::fmt::Display for ModelError {
             ModelError::Length => write!(f, "model content length does not match its header"),
             ModelError::NonFinite { index } => write!(f, "model value #{index} is not finite"),
             ModelError::TimeSpan => write!(f, "model time span t1 <= t0"),
+            ModelError::TimeBeyond { t1 } => write!(
+                f,
+                "model time span ends at {t1} s, beyond the {MAX_MODEL_TIME_S} s the controller's \
+                 progress frame carries (demonstrations longer than that cannot be played)"
+            ),
             ModelError::NegativePrior { component } => {
                 write!(f, "component {component}: negative prior")
             }
@@ -180,6 +190,10 @@ impl core::fmt::Display for ModelError {
 }
 
 impl core::error::Error for ModelError {}
+
+/// The latest model time a model may span, s: the progress frame carries model time as a `u16` of
+/// milliseconds. Files whose span ends later are refused when read and when written.
+pub const MAX_MODEL_TIME_S: f32 = 65.535;
 
 /// Size in bytes of a model file with this header.
 pub fn encoded_len(h: &Header) -> usize {
@@ -208,6 +222,9 @@ pub fn encode(
     values: impl IntoIterator<Item = f32>,
     out: &mut [u8],
 ) -> Result<usize, ModelError> {
+    if h.t1 > MAX_MODEL_TIME_S {
+        return Err(ModelError::TimeBeyond { t1: h.t1 });
+    }
     let mut n = postcard::to_slice(h, out)
         .map_err(|_| ModelError::BufferTooSmall)?
         .len();
@@ -258,6 +275,9 @@ pub fn parse(bytes: &[u8]) -> Result<(Header, &[u8]), ModelError> {
     }
     if h.t1 <= h.t0 {
         return Err(ModelError::TimeSpan);
+    }
+    if h.t1 > MAX_MODEL_TIME_S {
+        return Err(ModelError::TimeBeyond { t1: h.t1 });
     }
     Ok((h, rest))
 }

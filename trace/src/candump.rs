@@ -369,6 +369,13 @@ pub fn parse_line(line_no: usize, line: &[u8]) -> Result<Line<'_>, ParseError> {
     let iface = parts.next().ok_or(err("no interface"))?;
     let iface = std::str::from_utf8(iface).map_err(|_| err("interface name is not UTF-8"))?;
     let frame = parts.next().ok_or(err("no frame"))?;
+    // one frame per line: candump writes nothing after it but, in newer versions, a direction flag
+    let flag_only = parts.next().is_none_or(|e| e == b"R" || e == b"T");
+    if !flag_only || parts.next().is_some() {
+        return Err(err(
+            "fields after the frame (data bytes are written without spaces)",
+        ));
+    }
     let hash = frame
         .iter()
         .position(|&c| c == b'#')

@@ -115,6 +115,8 @@ pub struct TraceStats {
     pub bad_line_count: u64,
     /// The last line was cut short (reported, skipped).
     pub truncated_last_line: bool,
+    /// Frames stamped earlier than the frame before them.
+    pub out_of_order: u64,
     /// What the frames were, as a receiver classifies them (E2E events: wrong CRC, repeated, lost,
     /// wrong sequence, malformed, late).
     #[serde(serialize_with = "e2e_map")]
@@ -172,6 +174,44 @@ impl ReadOptions {
 
 /// The 11-bit identifier space: one E2E checker per identifier.
 const IDS: usize = 0x800;
+
+/// The longest line a reader takes (a candump line of a CAN FD frame is under 200 bytes); a longer
+/// one is skipped as malformed without being held in memory.
+pub const MAX_LINE: usize = 1024;
+
+/// Read one line into `buf`, keeping at most `max` bytes: returns the bytes consumed (0 at the end)
+/// and whether the line was longer (then `buf` holds only its start and the rest is consumed).
+fn read_line_bounded<R: BufRead>(
+    src: &mut R,
+    buf: &mut Vec<u8>,
+    max: usize,
+) -> io::Result<(usize, bool)> {
+    let (mut consumed, mut too_long) = (0usize, false);
+    loop {
+        let chunk = match src.fill_buf() {
+            Ok(c) => c,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        };
+        if chunk.is_empty() {
+            return Ok((consumed, too_long));
+        }
+        let (take, done) = match chunk.iter().position(|&c| c == b'\n') {
+            Some(i) => (i + 1, true),
+            None => (chunk.len(), false),
+        };
+        let room = max.saturating_sub(buf.len());
+        if take > room {
+            too_long = true;
+        }
+        buf.extend_from_slice(&chunk[..take.min(room)]);
+        src.consume(take);
+        consumed += take;
+        if done {
+            return Ok((consumed, too_long));
+        }
+    }
+}
 
 /// A streaming trace reader: [`Reader::next_row`] hands out one cycle at a time.
 pub struct Reader<R> {
@@ -326,19 +366,31 @@ impl<R: BufRead> Reader<R> {
     pub fn next_row(&mut self) -> io::Result<Option<CycleRow>> {
         while !self.done {
             self.buf.clear();
-            let n = self.src.read_until(b'\n', &mut self.buf)?;
+            let (n, too_long) = read_line_bounded(&mut self.src, &mut self.buf, MAX_LINE)?;
             if n == 0 {
                 self.done = true;
                 self.stats.bus_bits = self.bits.finish();
                 break;
             }
             self.line_no += 1;
+            if too_long {
+                self.bad_line(format!("longer than {MAX_LINE} bytes: not a candump line"));
+                continue;
+            }
             let last_without_newline = self.buf.last() != Some(&b'\n');
             if let Some(row) = self.line(last_without_newline) {
                 return Ok(Some(row));
             }
         }
         Ok(self.cur.take())
+    }
+
+    /// Count a line that could not be read (its details kept for the first [`MAX_KEPT`]).
+    fn bad_line(&mut self, why: String) {
+        self.stats.bad_line_count = self.stats.bad_line_count.saturating_add(1);
+        if self.stats.bad_lines.len() < MAX_KEPT {
+            self.stats.bad_lines.push((self.line_no, why));
+        }
     }
 
     /// One line; returns the row it completed, if it started a new cycle.
@@ -359,10 +411,7 @@ impl<R: BufRead> Reader<R> {
                 if last_without_newline {
                     self.stats.truncated_last_line = true;
                 } else {
-                    self.stats.bad_line_count = self.stats.bad_line_count.saturating_add(1);
-                    if self.stats.bad_lines.len() < MAX_KEPT {
-                        self.stats.bad_lines.push((self.line_no, e.to_string()));
-                    }
+                    self.bad_line(e.to_string());
                 }
                 return None;
             }
@@ -370,6 +419,8 @@ impl<R: BufRead> Reader<R> {
         let t_us = parsed.t_us;
         if self.stats.frames == 0 {
             self.stats.span_us.0 = t_us;
+        } else if t_us < self.stats.span_us.1 {
+            self.stats.out_of_order = self.stats.out_of_order.saturating_add(1);
         }
         self.stats.span_us.1 = t_us;
         self.stats.frames = self.stats.frames.saturating_add(1);
@@ -592,6 +643,12 @@ pub struct Summary {
     pub period_us: [f64; 4],
     /// How the run was played, from the controller's progress frames (10-cycle resolution).
     pub run: RunTiming,
+    /// The control period the times and setpoint speeds are counted in, µs.
+    pub control_period_us: f64,
+    /// That period was read from the trace (the setpoint frames' median period), not given.
+    pub period_from_trace: bool,
+    /// Frames stamped earlier than the frame before them.
+    pub out_of_order: u64,
     /// Lines skipped.
     pub bad_lines: u64,
     /// The last line was truncated.
@@ -638,9 +695,16 @@ impl Summarizer {
         }
     }
 
+    /// For a run whose control period is read from the trace (the setpoint frames' median period)
+    /// when the summary is made.
+    pub fn period_from_trace() -> Self {
+        Self::new(f64::NAN)
+    }
+
     /// Take in the next row.
     pub fn push(&mut self, r: &CycleRow) {
-        let dt = self.nominal_dt;
+        // times are counted in cycles and speeds per cycle: [`Summarizer::finish`] applies the period
+        let dt = 1.0;
         let e = r.error();
         for (a, s) in self.axes.iter_mut().enumerate() {
             if e[a].is_finite() {
@@ -711,12 +775,32 @@ impl Summarizer {
         } else {
             0.0
         };
+        let (dt, measured) = if self.nominal_dt.is_finite() && self.nominal_dt > 0.0 {
+            (self.nominal_dt, false)
+        } else if at(0.5) > 0.0 {
+            (at(0.5) * 1e-6, true)
+        } else {
+            // fewer than two setpoint cycles: nothing is timed; smart5's default period
+            (1e-3, false)
+        };
+        let mut axes = self.axes;
+        for a in &mut axes {
+            a.time_at_limit *= dt;
+            a.peak_setpoint_speed /= dt;
+        }
+        let mut run = self.run;
+        run.approach_s *= dt;
+        run.trajectory_s *= dt;
+        run.slowed_s *= dt;
         let span_s = (st.span_us.1.saturating_sub(st.span_us.0) as f64 * 1e-6)
-            .max(self.nominal_dt * self.cycles as f64)
+            .max(dt * self.cycles as f64)
             .max(1e-9);
         Summary {
-            axes: self.axes,
-            run: self.run,
+            axes,
+            run,
+            control_period_us: dt * 1e6,
+            period_from_trace: measured,
+            out_of_order: st.out_of_order,
             cycles: self.cycles,
             frames: st.frames,
             bus_load: st.bus_bits as f64 / (f64::from(bitrate) * span_s),
@@ -787,8 +871,17 @@ pub fn summary_table(s: &Summary) -> String {
         s.bitrate / 1000
     );
     o += &format!(
-        "cycle period us: p50 {:.1}  p99 {:.1}  max {:.1}  jitter (sd) {:.1}\n",
-        s.period_us[0], s.period_us[1], s.period_us[2], s.period_us[3]
+        "cycle period us: p50 {:.1}  p99 {:.1}  max {:.1}  jitter (sd) {:.1}; times counted in periods of {:.0} us{}\n",
+        s.period_us[0],
+        s.period_us[1],
+        s.period_us[2],
+        s.period_us[3],
+        s.control_period_us,
+        if s.period_from_trace {
+            " (read from the trace)"
+        } else {
+            ""
+        }
     );
     if s.run.min_s.is_finite() {
         o += &format!(
@@ -831,6 +924,12 @@ pub fn summary_table(s: &Summary) -> String {
                 .map_or("not reported".to_string(), |d| d.to_string()),
             if r.kernel_timestamps { "kernel" } else { "user-space" },
             r.receive_buffer / 1024
+        );
+    }
+    if s.out_of_order > 0 {
+        o += &format!(
+            "out of order: {} frames stamped earlier than the frame before them (periods, bus load and times are not to be trusted)\n",
+            s.out_of_order
         );
     }
     if s.bad_lines > 0 || s.truncated_last_line {

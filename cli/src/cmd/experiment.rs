@@ -37,10 +37,10 @@ pub struct ExperimentArgs {
     /// Synthetic demonstrations per person (3 people; the paper: 15).
     #[arg(long, default_value_t = 15, value_parser = clap::value_parser!(u64).range(1..=100))]
     per_person: u64,
-    /// Reproductions of the model learned from every demonstration (default: 20 for reach, 25 for
-    /// push, as in the paper).
-    #[arg(long)]
-    reproductions: Option<usize>,
+    /// Reproductions of the model learned from every demonstration, 1..=1000 (default: 20 for
+    /// reach, 25 for push, as in the paper).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1000))]
+    reproductions: Option<u16>,
     /// Random orderings per learning curve.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=100))]
     orderings: u64,
@@ -93,7 +93,7 @@ fn read_demos(dir: &Path) -> Result<Vec<JointTrajectory>> {
         .iter()
         .map(|f| {
             let bytes =
-                std::fs::read(f).map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
+                lfd::text::read_input(f).map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
             let name = f.display().to_string();
             match JointTrajectory::from_bytes(&bytes, &name) {
                 Ok(j) => Ok(j),
@@ -119,10 +119,13 @@ fn read_demos(dir: &Path) -> Result<Vec<JointTrajectory>> {
 pub fn experiment_cmd(a: ExperimentArgs) -> Result {
     let start = std::time::Instant::now();
     let robot = RobotModel::smart5();
-    let reps = a.reproductions.unwrap_or(match a.which {
-        Which::Reach => 20,
-        Which::Push => 25,
-    });
+    let reps = a.reproductions.map_or(
+        match a.which {
+            Which::Reach => 20,
+            Which::Push => 25,
+        },
+        usize::from,
+    );
     let tasks: Vec<Task> = match (a.which, &a.demos, &a.target) {
         (Which::Reach, Some(_), None) => {
             return Err(Fail::usage(

@@ -130,7 +130,8 @@ pub fn read(
     time: TimeBase,
     bvh_unit: Option<f64>,
 ) -> Result<(Format, Recording)> {
-    let bytes = std::fs::read(path).map_err(|e| Fail::input(format!("{}: {e}", path.display())))?;
+    let bytes =
+        lfd::text::read_input(path).map_err(|e| Fail::input(format!("{}: {e}", path.display())))?;
     let f = match format {
         Some(f) => f,
         None => detect(&bytes, path)?,
@@ -260,8 +261,8 @@ pub fn import_cmd(a: ImportArgs) -> Result {
     let tmp = outs.folder(&a.out, "import")?;
     let label_seqs = match &a.labels {
         Some(p) => {
-            let bytes =
-                std::fs::read(p).map_err(|e| Fail::input(format!("{}: {e}", p.display())))?;
+            let bytes = lfd::text::read_input(p)
+                .map_err(|e| Fail::input(format!("{}: {e}", p.display())))?;
             let text = lfd::text::decode(&bytes).map_err(|e| {
                 Fail::input(format!(
                     "{}:{}:{}: {}",

@@ -99,8 +99,8 @@ impl TrackerArgs {
     pub fn pose(&self) -> Result<TrackerPose> {
         let mut p = match &self.tracker {
             Some(f) => {
-                let bytes =
-                    std::fs::read(f).map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
+                let bytes = lfd::text::read_input(f)
+                    .map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
                 let text = lfd::text::decode(&bytes).map_err(|e| {
                     Fail::input(format!(
                         "{}:{}:{}: {}",
@@ -429,11 +429,36 @@ pub fn read_joints(files: &[PathBuf]) -> Result<Vec<JointTrajectory>> {
     files
         .iter()
         .map(|f| {
-            let bytes =
-                std::fs::read(f).map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
+            let bytes = lfd::text::read_input(f)
+                .map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
             JointTrajectory::from_bytes(&bytes, &f.display().to_string()).map_err(Fail::input)
         })
         .collect()
+}
+
+/// Refuse demonstrations longer than a model can span ([`firmware_core::model::MAX_MODEL_TIME_S`]:
+/// the progress frame's model time), naming the file; times far beyond it are likely ms or µs.
+pub fn check_model_time(files: &[PathBuf], demos: &[JointTrajectory]) -> Result {
+    let max = f64::from(firmware_core::model::MAX_MODEL_TIME_S);
+    for (f, d) in files.iter().zip(demos) {
+        let (Some(first), Some(last)) = (d.t.first(), d.t.last()) else {
+            continue;
+        };
+        let span = last - first;
+        if span > max {
+            let hint = if span > 1000.0 * max / 60.0 {
+                " (are the times in milliseconds or microseconds? the t column is in seconds)"
+            } else {
+                ""
+            };
+            return Err(Fail::input(format!(
+                "{}: the demonstration lasts {span:.3} s; a model spans at most {max} s of its own \
+                 time (the controller's progress frame){hint}",
+                f.display()
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Train, print the BIC table, write the model to `out` (named `name` in messages) and the figure
@@ -450,8 +475,8 @@ pub fn train_to(
     b.finish_and_clear();
     print_selection(&trained, demos.len(), cfg);
     let chosen = trained.fit.gmm.weights.len();
-    let bytes = lfd::gmr::export(&trained.fit.gmm, trained.span.0, trained.span.1)
-        .map_err(|e| e.to_string())?;
+    let bytes =
+        lfd::gmr::export(&trained.fit.gmm, trained.span.0, trained.span.1).map_err(Fail::input)?;
     if let Some(d) = out.parent() {
         std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
     }
@@ -724,7 +749,15 @@ pub fn train_cmd(a: TrainArgs) -> Result {
     let mut outs = Outputs::new(&[a.inputs.clone(), files.clone()].concat(), a.force.force);
     let model = outs.file(&a.out)?;
     let stem = a.plot.as_ref().map(|p| outs.figure(p)).transpose()?;
+    if usize::from(a.folds) > files.len() {
+        return Err(Fail::usage(format!(
+            "--folds {}: there are {} demonstrations, and a fold holds at least one",
+            a.folds,
+            files.len()
+        )));
+    }
     let demos = read_joints(&files)?;
+    check_model_time(&files, &demos)?;
     let cfg = TrainConfig {
         points: a.points,
         k_min: a.k_min,

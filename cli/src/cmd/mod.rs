@@ -41,6 +41,10 @@ pub struct BusArgs {
     /// Drive node ID [config bus.drive_node; default 2].
     #[arg(long)]
     pub drive_node: Option<u8>,
+    /// The bus's bit rate, bit/s: the control period must carry a cycle's frames at it
+    /// [config bus.bitrate; default 1,000,000].
+    #[arg(long)]
+    pub bitrate: Option<u32>,
 }
 
 impl BusArgs {
@@ -64,6 +68,9 @@ impl BusArgs {
         }
         if let Some(n) = self.drive_node {
             s.bus.drive_node = n;
+        }
+        if let Some(b) = self.bitrate {
+            s.bus.bitrate = b;
         }
         s.validate("command line")
             .map_err(crate::fail::Fail::input)?;

@@ -67,9 +67,10 @@ pub struct DemoArgs {
     out: PathBuf,
     #[command(flatten)]
     force: super::ForceArg,
-    /// Bit rate of the in-process bus's timing model, bit/s (10,000..=1,000,000: classic CAN).
-    #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
-    bitrate: u32,
+    /// Bit rate of the in-process bus's timing model, bit/s (10,000..=1,000,000: classic CAN); the
+    /// control period must carry a cycle's frames at it [config bus.bitrate; default 1,000,000].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
+    bitrate: Option<u32>,
 }
 
 /// `smart5 drive`.
@@ -177,6 +178,9 @@ pub fn demo(a: DemoArgs) -> Result {
         ..Default::default()
     }
     .settings()?;
+    if let Some(b) = a.bitrate {
+        s.bus.bitrate = b;
+    }
     a.timing.apply(&mut s)?;
     let dt = s.dt();
     // a given model is read and checked before anything is written
@@ -238,7 +242,7 @@ pub fn demo(a: DemoArgs) -> Result {
     say!("[4/5] run controller <-> simulated drive");
     let trace_path = at("trace.log");
     let verdict = match &a.iface {
-        None => run_in_process(&model, &s, &trace_path, a.bitrate)?,
+        None => run_in_process(&model, &s, &trace_path)?,
         Some(iface) => {
             s.bus.iface = iface.clone();
             s.bus.lockstep = true;
@@ -248,8 +252,23 @@ pub fn demo(a: DemoArgs) -> Result {
         }
     };
     say!("[5/5] trace summary and plots");
-    let summary = super::trace::summarize_file(&trace_path, a.bitrate, dt)?;
+    let mut deviation = super::trace::PathDeviation::from_bytes(&model.bytes, &model.name)?;
+    let summary =
+        super::trace::summarize_file(&trace_path, s.bus.bitrate, dt, Some(&mut deviation))?;
     say_raw!("{}", smart5_trace::inspect::summary_table(&summary));
+    let bound = super::trace::PATH_BOUND_RAD;
+    say!(
+        "path deviation: {:.2e} rad (largest distance of a trajectory setpoint from the model's path, axes 1-3; bound {bound:.0e})",
+        deviation.max
+    );
+    // a run that did not play its model's path has not finished it, whatever the controller says
+    let verdict = match verdict {
+        Ok(()) if deviation.max > bound => Err(Fail::run(format!(
+            "the setpoints left the model's path by {:.3} rad (bound {bound} rad): the run did not play its model",
+            deviation.max
+        ))),
+        v => v,
+    };
     let tr = super::trace::load(&trace_path)?;
     super::trace::figure(
         &tr,
@@ -273,12 +292,8 @@ pub fn demo(a: DemoArgs) -> Result {
 
 /// The in-process run behind `demo` (and the experiments): controller and drive in lockstep, every
 /// frame written to the trace at `trace_path`. Returns the run's verdict ([`run_verdict`]).
-pub fn run_in_process(
-    model: &LoadedModel,
-    s: &Settings,
-    trace_path: &Path,
-    bitrate: u32,
-) -> Result<Result> {
+pub fn run_in_process(model: &LoadedModel, s: &Settings, trace_path: &Path) -> Result<Result> {
+    let bitrate = s.bus.bitrate;
     let mut trace = TraceWriter::create(trace_path, "inproc0")
         .map_err(|e| format!("{}: {e}", trace_path.display()))?;
     let mut drive = Drive::new(s.drive_config());
@@ -403,7 +418,7 @@ fn run_control(
         &mut timing,
     )
     .map_err(|e| e.to_string())?;
-    print_summary(&summary, 1_000_000);
+    print_summary(&summary, s.bus.bitrate);
     if !s.bus.lockstep {
         let (p50, p99, max) = timing.percentiles();
         say!(

@@ -47,9 +47,10 @@ pub struct SummaryArgs {
     /// Bit rate for the bus load, bit/s (10,000..=1,000,000: classic CAN).
     #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
     pub bitrate: u32,
-    /// The run's control period, µs, 100..=100,000 [config bus.period_us].
-    #[arg(long, default_value_t = firmware_core::DEFAULT_PERIOD_US, value_parser = clap::value_parser!(u32).range(100..=100_000))]
-    pub period_us: u32,
+    /// The run's control period, µs, 100..=100,000 [default: the setpoint frames' median period
+    /// in the trace].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(100..=100_000))]
+    pub period_us: Option<u32>,
     /// The model the run played: also report the path deviation, the largest joint-space distance
     /// (axes 1-3) of a trajectory setpoint from the model's path.
     #[arg(long)]
@@ -120,6 +121,36 @@ pub fn open(
     ))
 }
 
+/// Judge what was read of trace `p`: a file with no frame in it is not a trace (exit 3, naming what
+/// was found); otherwise say on standard error which lines were skipped and whether times ran
+/// backwards.
+pub fn check_read(p: &Path, st: &inspect::TraceStats) -> Result {
+    if st.frames == 0 {
+        return Err(Fail::input(match st.bad_lines.first() {
+            Some((line, why)) => format!(
+                "{} is not a candump trace: none of its {} lines reads as a frame (line {line}: {why})",
+                p.display(),
+                st.bad_line_count
+            ),
+            None if st.truncated_last_line => format!(
+                "{} is not a candump trace: one line without a frame",
+                p.display()
+            ),
+            None => format!("{} is an empty trace: it holds no frames", p.display()),
+        }));
+    }
+    report_skipped(p, st);
+    if st.out_of_order > 0 {
+        crate::term::warn(&format!(
+            "{}: {} frames are stamped earlier than the frame before them (out of order): \
+             periods, bus load and times are not to be trusted",
+            p.display(),
+            st.out_of_order
+        ));
+    }
+    Ok(())
+}
+
 /// Say on standard error which lines of `p` were skipped.
 fn report_skipped(p: &Path, st: &inspect::TraceStats) {
     for (line, why) in st.bad_lines.iter().take(5) {
@@ -165,7 +196,7 @@ pub fn load(p: &Path) -> Result<Trace> {
         }
         i += 1;
     }
-    report_skipped(p, r.stats());
+    check_read(p, r.stats())?;
     Ok(Trace {
         rows,
         stats: r.stats().clone(),
@@ -173,9 +204,22 @@ pub fn load(p: &Path) -> Result<Trace> {
 }
 
 /// Summarise a trace file as it streams by.
-pub fn summarize_file(p: &Path, bitrate: u32, nominal_dt: f64) -> Result<inspect::Summary> {
-    let s = inspect::summarize_stream(open(p, true)?, bitrate, nominal_dt).map_err(io_fail(p))?;
-    Ok(s)
+pub fn summarize_file(
+    p: &Path,
+    bitrate: u32,
+    nominal_dt: f64,
+    mut deviation: Option<&mut PathDeviation>,
+) -> Result<inspect::Summary> {
+    let mut r = open(p, true)?;
+    let mut sum = inspect::Summarizer::new(nominal_dt);
+    while let Some(row) = r.next_row().map_err(io_fail(p))? {
+        sum.push(&row);
+        if let Some(d) = deviation.as_deref_mut() {
+            d.push(&row);
+        }
+    }
+    check_read(p, r.stats())?;
+    Ok(sum.finish(r.stats(), bitrate))
 }
 
 /// Write `text` to standard output; a reader that stopped early (`| head`) is not an error.
@@ -289,12 +333,15 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
                 Ok(()) => {}
             }
             drop(w);
-            report_skipped(&a.file, r.stats());
+            check_read(&a.file, r.stats())?;
             outs.commit()
         }
         TraceCmd::Summary(a) => {
             let mut r = open(&a.file, true)?;
-            let mut sum = inspect::Summarizer::new(f64::from(a.period_us) / 1e6);
+            let mut sum = match a.period_us {
+                Some(us) => inspect::Summarizer::new(f64::from(us) / 1e6),
+                None => inspect::Summarizer::period_from_trace(),
+            };
             let mut dev = a
                 .model
                 .as_ref()
@@ -306,7 +353,7 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
                     d.push(&row);
                 }
             }
-            report_skipped(&a.file, r.stats());
+            check_read(&a.file, r.stats())?;
             let mut s = sum.finish(r.stats(), a.bitrate);
             s.recorder = recorder_info(&a.file);
             let deviation = dev.map(|d| d.max);
@@ -354,7 +401,7 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
             let (d, sa, sb) = inspect::diff_stream(ra, rb, a.tol)
                 .map_err(|e| Fail::input(format!("cannot read a trace: {e}")))?;
             for (st, p, n) in [(&sa, &a.a, d.cycles.0), (&sb, &a.b, d.cycles.1)] {
-                report_skipped(p, st);
+                check_read(p, st)?;
                 if n == 0 {
                     return Err(Fail::input(format!(
                         "{}: no setpoint cycles to compare ({} frames, {} unreadable lines)",
@@ -382,7 +429,7 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
                 d.max_actual_diff.map(|v| (v * 1e6).round() / 1e6)
             );
             if d.first_cycle.is_some() {
-                return Err(Fail::run("traces differ"));
+                return Err(Fail::differ("the traces differ"));
             }
             Ok(())
         }
@@ -405,12 +452,20 @@ fn decode_into<R: std::io::BufRead>(
 
 /// The largest joint-space distance (axes 1-3) of a trajectory setpoint from the path of a model
 /// (a polyline through 20,000 points of its time span), built one row at a time.
-struct PathDeviation {
+pub struct PathDeviation {
     path: Vec<[f64; 3]>,
     t0: f64,
     span: f64,
-    max: f64,
+    /// The largest distance so far, rad.
+    pub max: f64,
+    /// The last model time a progress frame gave, and the advance between the last two.
+    last_tau: f64,
+    advance: f64,
 }
+
+/// The largest path deviation a run may show and still count as having played its model, rad
+/// (0.06°; a run that holds its path shows about 1e-5, the wire's rounding).
+pub const PATH_BOUND_RAD: f64 = 1e-3;
 
 /// Points of the model's path polyline.
 const PATH_POINTS: usize = 20_000;
@@ -419,8 +474,13 @@ impl PathDeviation {
     fn new(model: &Path) -> Result<Self> {
         let bytes = std::fs::read(model)
             .map_err(|e| Fail::input(format!("cannot read model file {}: {e}", model.display())))?;
-        let g = firmware_core::ControllerGmr::<3>::from_bytes(&bytes)
-            .map_err(|e| Fail::input(format!("{}: {e}", model.display())))?;
+        Self::from_bytes(&bytes, &model.display().to_string())
+    }
+
+    /// The path of the model file `bytes` (named `name` in errors).
+    pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Self> {
+        let g = firmware_core::ControllerGmr::<3>::from_bytes(bytes)
+            .map_err(|e| Fail::input(format!("{name}: {e}")))?;
         let (t0, t1) = g.time_span();
         let n = PATH_POINTS;
         let path = (0..=n)
@@ -435,19 +495,23 @@ impl PathDeviation {
             t0: f64::from(t0),
             span: f64::from(t1 - t0).max(1e-9),
             max: 0.0,
+            last_tau: f64::NAN,
+            advance: f64::NAN,
         })
     }
 
-    fn push(&mut self, r: &inspect::CycleRow) {
+    /// Take in the next row.
+    pub fn push(&mut self, r: &inspect::CycleRow) {
         if r.phase != "Running" || self.path.len() < 2 {
             return;
         }
         // distance from q to the segment a-b
         let to_segment = |q: &[f64], a: &[f64; 3], b: &[f64; 3]| {
-            let ab: Vec<f64> = (0..3).map(|i| b[i] - a[i]).collect();
-            let len2: f64 = ab.iter().map(|x| x * x).sum();
+            let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let len2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
             let t = if len2 > 0.0 {
-                ((0..3).map(|i| (q[i] - a[i]) * ab[i]).sum::<f64>() / len2).clamp(0.0, 1.0)
+                (((q[0] - a[0]) * ab[0] + (q[1] - a[1]) * ab[1] + (q[2] - a[2]) * ab[2]) / len2)
+                    .clamp(0.0, 1.0)
             } else {
                 0.0
             };
@@ -457,10 +521,23 @@ impl PathDeviation {
                 .sqrt()
         };
         let n = self.path.len() - 1;
-        // the row's model time (from a progress frame at most 10 cycles old) bounds the search
+        // the row's model time comes from a progress frame at most 10 cycles old: the true one lies
+        // within the advance between two progress frames of it (the last advance seen, twice over)
+        if r.model_time.is_finite() && r.model_time != self.last_tau {
+            if self.last_tau.is_finite() {
+                self.advance = (r.model_time - self.last_tau).abs();
+            }
+            self.last_tau = r.model_time;
+        }
         let (lo, hi) = if r.model_time.is_finite() {
+            let h = self.span / n as f64;
+            let w = if self.advance.is_finite() {
+                2.0 * self.advance + 2.0 * h
+            } else {
+                0.05
+            };
             let at = |t: f64| (((t - self.t0) / self.span * n as f64).max(0.0) as usize).min(n);
-            (at(r.model_time - 0.05), at(r.model_time + 0.05).max(1))
+            (at(r.model_time - w), at(r.model_time + w).max(1))
         } else {
             (0, n)
         };

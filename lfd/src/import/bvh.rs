@@ -325,13 +325,37 @@ impl Bvh {
 
     /// Every joint's position in frame `f` (file units, the file's world frame).
     pub fn positions(&self, f: usize) -> Vec<Vector3<f64>> {
+        self.positions_of(f, &vec![true; self.joints.len()])
+    }
+
+    /// The joints `wanted` and every ancestor of one: what the positions of those need.
+    pub fn chains_to(&self, wanted: &[usize]) -> Vec<bool> {
+        let mut need = vec![false; self.joints.len()];
+        for &w in wanted {
+            let mut at = Some(w);
+            while let Some(j) = at.filter(|&j| j < need.len() && !need[j]) {
+                need[j] = true;
+                at = self.joints[j].parent;
+            }
+        }
+        need
+    }
+
+    /// The positions in frame `f` of the joints `need` marks (ancestors included: see
+    /// [`Bvh::chains_to`]); the others are left at the origin, uncomputed.
+    pub fn positions_of(&self, f: usize, need: &[bool]) -> Vec<Vector3<f64>> {
         let vals = self
             .values
             .get(f * self.channels..(f + 1) * self.channels)
             .unwrap_or(&[]);
         let mut rot: Vec<Rotation3<f64>> = Vec::with_capacity(self.joints.len());
         let mut pos: Vec<Vector3<f64>> = Vec::with_capacity(self.joints.len());
-        for j in &self.joints {
+        for (i, j) in self.joints.iter().enumerate() {
+            if !need.get(i).copied().unwrap_or(false) {
+                pos.push(Vector3::zeros());
+                rot.push(Rotation3::identity());
+                continue;
+            }
             let mut t = Vector3::from(j.offset);
             let mut r = Rotation3::identity();
             for (k, c) in j.channels.iter().enumerate() {
@@ -359,6 +383,22 @@ impl Bvh {
     }
 }
 
+/// The file's joint names for a message: the first 40, and how many more.
+fn names_of(bvh: &Bvh) -> String {
+    const SHOWN: usize = 40;
+    let mut s: Vec<&str> = bvh
+        .joints
+        .iter()
+        .take(SHOWN)
+        .map(|j| j.name.as_str())
+        .collect();
+    let more = format!("and {} more", bvh.joints.len().saturating_sub(SHOWN));
+    if bvh.joints.len() > SHOWN {
+        s.push(&more);
+    }
+    s.join(", ")
+}
+
 /// Which joint of `bvh` stands for each of the 15, by the table's candidate names.
 pub fn map_joints(bvh: &Bvh, layout: &Layout, path: &str) -> Result<[usize; 15], ImportError> {
     let bare = |s: &str| s.rsplit(':').next().unwrap_or(s).to_ascii_lowercase();
@@ -376,11 +416,7 @@ pub fn map_joints(bvh: &Bvh, layout: &Layout, path: &str) -> Result<[usize; 15],
                     "no joint for the skeleton's {} (tried {}); the file has {}",
                     crate::skeleton::JOINTS[k],
                     cands.join(", "),
-                    bvh.joints
-                        .iter()
-                        .map(|j| j.name.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
+                    names_of(bvh)
                 ),
             })?;
     }
@@ -403,10 +439,16 @@ pub fn read(bytes: &[u8], path: &str, unit_mm: Option<f64>) -> Result<Recording,
     }
     let map = map_joints(&bvh, &layout, path)?;
     let mut b = Builder::new(TimeBase::Stamps(bvh.frame_time));
+    // only the chains from the roots to the 15 joints are needed; without channels every frame is
+    // the rest pose, computed once
+    let need = bvh.chains_to(&map);
+    let fifteen = |f: usize| -> [Vector3<f64>; 15] {
+        let p = bvh.positions_of(f, &need);
+        core::array::from_fn(|k| layout.to_skeleton(p[map[k]].into()))
+    };
+    let rest = (bvh.channels == 0).then(|| fifteen(0));
     for f in 0..bvh.frames() {
-        let p = bvh.positions(f);
-        let joints: [Vector3<f64>; 15] =
-            core::array::from_fn(|k| layout.to_skeleton(p[map[k]].into()));
+        let joints = rest.unwrap_or_else(|| fifteen(f));
         if let Some(k) = joints
             .iter()
             .position(|q| !q.iter().all(|c| c.abs() <= crate::skeleton::MAX_COORD_MM))

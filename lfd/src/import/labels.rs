@@ -52,7 +52,10 @@ pub fn parse(text: &str, path: &str) -> Result<Vec<Sequence>, super::ImportError
                     return Err(at(
                         i + 1,
                         1,
-                        format!("'{l}': expected a sequence name or 'action: first last'"),
+                        format!(
+                            "'{}': expected a sequence name or 'action: first last'",
+                            crate::text::excerpt(l)
+                        ),
                     ));
                 }
                 out.push(Sequence {

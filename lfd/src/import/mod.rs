@@ -366,7 +366,11 @@ pub fn read_text(
                 Ok(x) if x.is_finite() => v[c] = x,
                 _ if c == 0 && b.rec.stats.lines == 0 && i == 0 => break, // a header line
                 _ => {
-                    return Err(at(i + 1, c + 1, format!("'{f}' is not a finite number")));
+                    return Err(at(
+                        i + 1,
+                        c + 1,
+                        format!("'{}' is not a finite number", crate::text::excerpt(f)),
+                    ));
                 }
             }
         }
