@@ -85,7 +85,8 @@ fn listing(dir: &Path) -> std::io::Result<(Vec<PathBuf>, Vec<PathBuf>)> {
 
 /// The files a folder's marker lists (None: no marker, or not one of ours).
 fn marked_files(dir: &Path) -> Option<Vec<PathBuf>> {
-    let text = std::fs::read_to_string(dir.join(MARKER)).ok()?;
+    let bytes = lfd::text::read_input_max(&dir.join(MARKER), 16 << 20).ok()?;
+    let text = String::from_utf8(bytes).ok()?;
     let mut lines = text.lines();
     if !lines.next()?.starts_with("# smart5 ") {
         return None;
@@ -180,6 +181,8 @@ pub struct Outputs {
     inputs: Vec<(PathBuf, PathBuf)>,
     force: bool,
     committed: bool,
+    /// Folders staging created (deepest first per output): removed again, if empty, on failure.
+    made: Vec<PathBuf>,
 }
 
 impl Outputs {
@@ -191,6 +194,7 @@ impl Outputs {
             inputs: inputs.iter().map(|p| (p.clone(), resolve(p))).collect(),
             force,
             committed: false,
+            made: Vec::new(),
         }
     }
 
@@ -252,7 +256,8 @@ impl Outputs {
                 tmp.display()
             )));
         }
-        make_parent(dest)?;
+        let made = make_parent(dest)?;
+        self.made.extend(made);
         std::fs::File::create(&tmp)
             .map_err(|e| Fail::from(format!("cannot write {}: {e}", tmp.display())))?;
         self.items.push(Item::File {
@@ -314,7 +319,8 @@ impl Outputs {
             }
             Err(_) => {}
         }
-        make_parent(dest)?;
+        let made = make_parent(dest)?;
+        self.made.extend(made);
         std::fs::create_dir(&tmp)
             .and_then(|()| std::fs::write(tmp.join(MARKER), marker_text(command, &[])))
             .map_err(|e| Fail::from(format!("cannot write {}: {e}", tmp.display())))?;
@@ -329,6 +335,7 @@ impl Outputs {
     /// Take over `other`'s staged outputs (staged under its own `force`).
     pub fn absorb(&mut self, mut other: Outputs) {
         self.items.append(&mut other.items);
+        self.made.append(&mut other.made);
     }
 
     /// Move every staged output into place.
@@ -365,11 +372,18 @@ impl Item {
     }
 }
 
-fn make_parent(dest: &Path) -> Result {
-    if let Some(d) = dest.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
-    }
-    Ok(())
+/// Create `dest`'s missing parent folders; returns those it created, deepest first.
+fn make_parent(dest: &Path) -> Result<Vec<PathBuf>> {
+    let Some(d) = dest.parent().filter(|d| !d.as_os_str().is_empty()) else {
+        return Ok(Vec::new());
+    };
+    let created: Vec<PathBuf> = d
+        .ancestors()
+        .take_while(|a| !a.as_os_str().is_empty() && !a.exists())
+        .map(Path::to_path_buf)
+        .collect();
+    std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
+    Ok(created)
 }
 
 /// Mark the partial folder `tmp` with its files and put it in the place of `dest`; an old `dest`
@@ -448,6 +462,9 @@ impl Drop for Outputs {
                     }
                 }
             }
+            for d in &self.made {
+                let _ = std::fs::remove_dir(d);
+            }
         }
     }
 }
@@ -513,6 +530,13 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&dest).unwrap(), "old");
         assert!(!partial_path(&dest).exists());
         assert!(!d.path().join("f.partial").exists());
+        // folders made for an output are removed with it
+        {
+            let mut o = Outputs::new(&[], false);
+            o.file(&d.path().join("new/deeper/x.log")).unwrap();
+            assert!(d.path().join("new/deeper").is_dir());
+        }
+        assert!(!d.path().join("new").exists());
     }
 
     #[test]

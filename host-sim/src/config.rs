@@ -49,6 +49,9 @@ pub const MAX_PERIOD_US: u32 = 100_000;
 /// Bit rates accepted, bit/s (classic CAN).
 pub const BITRATES: std::ops::RangeInclusive<u32> = 10_000..=1_000_000;
 
+/// The largest configuration file read, bytes.
+const MAX_FILE: u64 = 1 << 20;
+
 /// Bus settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -180,9 +183,27 @@ impl Settings {
     /// Read a file; missing keys take their defaults.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        let io = |source| ConfigError::Io {
             path: p.clone(),
             source,
+        };
+        let mut bytes = Vec::new();
+        std::io::Read::read_to_end(
+            &mut std::io::Read::take(std::fs::File::open(path).map_err(io)?, MAX_FILE + 1),
+            &mut bytes,
+        )
+        .map_err(io)?;
+        if bytes.len() as u64 > MAX_FILE {
+            return Err(io(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "larger than the 1 MiB a configuration file may be",
+            )));
+        }
+        let text = String::from_utf8(bytes).map_err(|_| {
+            io(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "not UTF-8 text: a configuration file is TOML",
+            ))
         })?;
         Self::parse(&text, &p)
     }

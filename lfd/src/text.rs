@@ -27,19 +27,33 @@ pub const MAX_INPUT_BYTES: u64 = 256 << 20;
 
 /// Read an input file of at most [`MAX_INPUT_BYTES`].
 pub fn read_input(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
+    read_input_max(path, MAX_INPUT_BYTES)
+}
+
+/// Read a file of at most `max` bytes; a longer one is refused having read `max + 1` bytes of it.
+pub fn read_input_max(path: &std::path::Path, max: u64) -> std::io::Result<Vec<u8>> {
     use std::io::Read;
     let f = std::fs::File::open(path)?;
+    let too_large = || {
+        let size = if max >= 1 << 20 {
+            format!("{} MiB", max >> 20)
+        } else {
+            format!("{} KiB", max >> 10)
+        };
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("larger than the {size} such a file may be"),
+        )
+    };
+    // refused unread when its size says so; read at most one byte past the limit when it does not
+    if f.metadata().is_ok_and(|m| m.len() > max) {
+        return Err(too_large());
+    }
     let mut bytes = Vec::new();
     // one byte past the limit tells a file at the limit from a longer one, whatever its metadata says
-    f.take(MAX_INPUT_BYTES + 1).read_to_end(&mut bytes)?;
-    if bytes.len() as u64 > MAX_INPUT_BYTES {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidData,
-            format!(
-                "larger than the {} MiB an input file may be",
-                MAX_INPUT_BYTES >> 20
-            ),
-        ));
+    f.take(max + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > max {
+        return Err(too_large());
     }
     Ok(bytes)
 }

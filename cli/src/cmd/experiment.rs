@@ -245,7 +245,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result {
 /// (None: the file does not exist, or `force` replaces it whole). A file without the markers is
 /// someone's own and is refused without `force`.
 fn results_kept(p: &Path, begin: &str, end: &str, force: bool) -> Result<Option<(String, String)>> {
-    let old = match std::fs::read(p) {
+    let old = match lfd::text::read_input(p) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(Fail::input(format!("{}: {e}", p.display()))),

@@ -202,9 +202,10 @@ pub struct TrainArgs {
     /// log-likelihood of held-out demonstrations). Both are printed.
     #[arg(long, value_enum, default_value = "bic")]
     select: SelectArg,
-    /// Folds of demonstrations for the held-out score (2..=100; at most one per demonstration).
-    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u16).range(2..=100))]
-    folds: u16,
+    /// Folds of demonstrations for the held-out score, 2..=100 and at most one per demonstration
+    /// [default: 5, or one per demonstration if there are fewer].
+    #[arg(long, value_parser = clap::value_parser!(u16).range(2..=100))]
+    folds: Option<u16>,
     /// EM restarts per K, 1..=100.
     #[arg(long, default_value_t = 2, value_parser = super::restarts)]
     n_init: usize,
@@ -749,10 +750,9 @@ pub fn train_cmd(a: TrainArgs) -> Result {
     let mut outs = Outputs::new(&[a.inputs.clone(), files.clone()].concat(), a.force.force);
     let model = outs.file(&a.out)?;
     let stem = a.plot.as_ref().map(|p| outs.figure(p)).transpose()?;
-    if usize::from(a.folds) > files.len() {
+    if let Some(f) = a.folds.filter(|f| usize::from(*f) > files.len()) {
         return Err(Fail::usage(format!(
-            "--folds {}: there are {} demonstrations, and a fold holds at least one",
-            a.folds,
+            "--folds {f}: there are {} demonstrations, and a fold holds at least one",
             files.len()
         )));
     }
@@ -771,7 +771,7 @@ pub fn train_cmd(a: TrainArgs) -> Result {
             SelectArg::Bic => Select::Bic,
             SelectArg::Cv => Select::Cv,
         },
-        folds: usize::from(a.folds),
+        folds: a.folds.map_or(5, usize::from),
     };
     train_to(&demos, &cfg, &model, &a.out, stem.as_deref())?;
     outs.commit()?;

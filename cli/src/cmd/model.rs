@@ -24,6 +24,9 @@ pub struct LoadedModel {
     pub name: String,
 }
 
+/// The largest model file read, bytes (a model of the controller's 12 components is under 1 KiB).
+pub const MAX_MODEL_FILE: u64 = 64 << 10;
+
 /// Points of the model's path compared with Table I.
 const PATH_CHECK_POINTS: usize = 2000;
 
@@ -32,7 +35,7 @@ impl ModelArgs {
     /// whose path leaves Table I's range (the limiter will hold the robot at the limit there).
     pub fn load(&self) -> Result<LoadedModel> {
         let bytes = match &self.model {
-            Some(p) => std::fs::read(p)
+            Some(p) => lfd::text::read_input_max(p, MAX_MODEL_FILE)
                 .map_err(|e| Fail::input(format!("cannot read model file {}: {e}", p.display())))?,
             None => {
                 let mut buf = [0u8; firmware_core::selftest::MODEL_LEN];

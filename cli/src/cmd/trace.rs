@@ -232,7 +232,8 @@ fn print_out(text: &str) -> Result {
 
 /// The recorder's notes beside trace `p`, if it has them.
 fn recorder_info(p: &Path) -> Option<smart5_trace::candump::RecorderInfo> {
-    let text = std::fs::read_to_string(smart5_trace::candump::info_path(p)).ok()?;
+    let bytes = lfd::text::read_input_max(&smart5_trace::candump::info_path(p), 64 << 10).ok()?;
+    let text = String::from_utf8(bytes).ok()?;
     smart5_trace::candump::RecorderInfo::parse(&text)
 }
 
@@ -472,7 +473,7 @@ const PATH_POINTS: usize = 20_000;
 
 impl PathDeviation {
     fn new(model: &Path) -> Result<Self> {
-        let bytes = std::fs::read(model)
+        let bytes = lfd::text::read_input_max(model, super::model::MAX_MODEL_FILE)
             .map_err(|e| Fail::input(format!("cannot read model file {}: {e}", model.display())))?;
         Self::from_bytes(&bytes, &model.display().to_string())
     }
