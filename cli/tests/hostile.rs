@@ -473,6 +473,10 @@ fn when_train_writes_into_a_copy_of_a_demo_folder_or_above_the_cwd_expect_nothin
             &args(&["train", &s(&x.join("joints")), "--out", &out, "--force"]),
         );
         assert_eq!(code, USAGE, "{msg}");
+        assert!(
+            msg.contains("is a folder") || msg.contains("holds the input"),
+            "{msg}"
+        );
         assert_same(&before, &w.root, "train --out X");
     }
     // `cd a/b; train J --out ..` emptied a/; `--out .` the current folder
@@ -486,6 +490,10 @@ fn when_train_writes_into_a_copy_of_a_demo_folder_or_above_the_cwd_expect_nothin
             &args(&["train", &w.ps("joints"), "--out", out, "--force"]),
         );
         assert_eq!(code, USAGE, "{out}: {msg}");
+        assert!(
+            msg.contains("is a folder") || msg.contains("holds the input"),
+            "{out}: {msg}"
+        );
         assert_same(&before, &w.root, out);
     }
 }
@@ -548,6 +556,10 @@ fn when_demo_writes_where_a_users_files_or_its_own_inputs_are_expect_refusal() {
     ] {
         let (code, msg) = smart5_in(&w.root, &a);
         assert_eq!(code, USAGE, "{a:?}: {msg}");
+        assert!(
+            msg.contains("did not write") || msg.contains("holds the input"),
+            "{a:?}: {msg}"
+        );
         assert_same(&before, &w.root, "demo into a user's folder");
     }
 }

@@ -41,7 +41,8 @@ pub const MAX_ACCEL: f32 = 2000.0;
 /// cycle's change of speed: the time scaling plans steps of `ACCEL_MARGIN a_max dt²` (axis 1:
 /// 4.4 rad/s², 1.1e-6 rad per cycle² at 500 µs), and near axis 3's limit (2.97 rad) one f32 step is
 /// 2.4e-7 rad. At 500 µs the planned step is 4.6 of those and the path holds (8e-6 rad from the
-/// model's, the wire's rounding); at 300 µs (1.7) a run strayed 0.085 rad, at 120 µs 1.5 rad.
+/// model's, the wire's rounding); before this bound (at dc6dd2c) a run at 300 µs (1.7) strayed
+/// 0.085 rad from its path and one at 120 µs 1.5 rad, both ending "Finished".
 /// The bus sets a higher bound at every classic CAN bit rate ([`Settings::min_period_us`]).
 pub const MIN_PERIOD_US: u32 = 500;
 /// The longest control period, µs.

@@ -250,7 +250,8 @@ pub fn run(
     let mut policy = FaultPolicy::new(*plan, *ids);
     let mut delayed: VecDeque<(Instant, usize, RawFrame)> = VecDeque::new();
     let mut injected = 0u64;
-    let mut last_rx = Instant::now();
+    // the loop looks every 20 µs when it runs (crate::idle)
+    let mut silence = crate::idle::IdleClock::new(Duration::from_millis(10));
     let socks: [&CanSocket; 2] = [&a, &b];
     let err = |iface: &str, source: std::io::Error| RunError::Socket {
         iface: iface.to_string(),
@@ -270,7 +271,7 @@ pub fn run(
                 Err(e) => return Err(err(names[from], e)),
             };
             idle = false;
-            last_rx = Instant::now();
+            silence.heard();
             let Some(f) = from_socketcan(&f) else {
                 continue;
             };
@@ -301,7 +302,7 @@ pub fn run(
         }
         if idle {
             let _ = log.flush();
-            if last_rx.elapsed() > idle_exit && delayed.is_empty() {
+            if silence.idle() > idle_exit && delayed.is_empty() {
                 return Ok(injected);
             }
             std::thread::sleep(Duration::from_micros(20));

@@ -13,6 +13,7 @@
 pub mod config;
 pub mod drive;
 pub mod gateway;
+pub mod idle;
 pub mod runner;
 
 pub use drive::{Drive, DriveConfig};

@@ -518,7 +518,8 @@ pub fn serve_drive(
     };
     let first = drive.advance();
     send(first, &mut trace, &mut run)?;
-    let mut last_rx = Instant::now();
+    // the loop looks every 200 µs at most when it runs (crate::idle)
+    let mut silence = crate::idle::IdleClock::new(Duration::from_millis(10));
     let mut last_advance = Instant::now();
     let period = Duration::from_secs_f64(drive.config().dt);
     let mut next = Instant::now() + period;
@@ -527,7 +528,7 @@ pub fn serve_drive(
         loop {
             match sock.read_frame() {
                 Ok(f) => {
-                    last_rx = Instant::now();
+                    silence.heard();
                     run.received += 1;
                     // extended, remote and error frames are not ours: recorded nowhere, never acted on
                     let Some(r) = from_socketcan(&f) else {
@@ -568,7 +569,8 @@ pub fn serve_drive(
             }
         }
         // never leave while braking: a drive finishes its stop
-        if idle_exit.is_some_and(|d| last_rx.elapsed() > d) && !drive.braking() {
+        let quiet = silence.idle();
+        if idle_exit.is_some_and(|d| quiet > d) && !drive.braking() {
             return Ok(run);
         }
     }
@@ -616,6 +618,10 @@ pub struct RecordRun {
     /// Frames the kernel dropped because the receive queue was full (its SO_RXQ_OVFL counter, as of
     /// the last frame received); `None` where the socket does not report it.
     pub kernel_drops: Option<u64>,
+    /// What ended it.
+    pub ended: smart5_trace::candump::RecordEnd,
+    /// Frames still queued when it was to end, read before it did.
+    pub drained: u64,
 }
 
 /// Receive buffer a recorder asks for by default: room for tens of thousands of queued frames.
@@ -741,7 +747,8 @@ pub fn record(
     sock.set_read_timeout(Duration::from_millis(50))
         .map_err(err)?;
     let start = Instant::now();
-    let mut last_rx = Instant::now();
+    // reads wait 50 ms at most (crate::idle)
+    let mut silence = crate::idle::IdleClock::new(Duration::from_millis(100));
     let mut held: VecDeque<Held> = VecDeque::new();
     let emit_older_than = |held: &mut VecDeque<Held>,
                            trace: &mut TraceWriter,
@@ -763,6 +770,10 @@ pub fn record(
     let mut unstamped = 0u64;
     // CANFD_MTU: a larger frame than can_frame arrives only with CAN_RAW_FD_FRAMES, never set here
     let mut buf = [0u8; 72];
+    // once a stop condition holds: what ended it, and the frames still queued then (read without
+    // waiting before the recording ends: it never ends while frames it has not read are queued)
+    let mut ending: Option<smart5_trace::candump::RecordEnd> = None;
+    let mut drained = 0u64;
     loop {
         let got = {
             let mut iov = [std::io::IoSliceMut::new(&mut buf)];
@@ -803,7 +814,8 @@ pub fn record(
         };
         match got {
             Ok((n, stamp)) => {
-                last_rx = Instant::now();
+                silence.heard();
+                drained += u64::from(ending.is_some());
                 if stamp.is_none() {
                     unstamped = unstamped.saturating_add(1);
                 }
@@ -835,6 +847,15 @@ pub fn record(
                 }
             }
             Err(e)
+                if ending.is_some()
+                    && matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+            {
+                break; // the queue is empty
+            }
+            Err(e)
                 if matches!(
                     e.kind(),
                     std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
@@ -856,13 +877,25 @@ pub fn record(
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
             Err(e) => return Err(err(e)),
         }
-        if until.duration.is_some_and(|d| start.elapsed() > d)
-            || until.idle.is_some_and(|d| last_rx.elapsed() > d)
-            || until
+        if ending.is_none() {
+            use smart5_trace::candump::RecordEnd;
+            ending = if until.duration.is_some_and(|d| start.elapsed() > d) {
+                Some(RecordEnd::Duration)
+            } else if let Some(d) = until.idle.filter(|d| silence.idle() > *d) {
+                Some(RecordEnd::Idle {
+                    after_ms: u64::try_from(d.as_millis()).unwrap_or(u64::MAX),
+                })
+            } else if until
                 .stop
                 .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
-        {
-            break;
+            {
+                Some(RecordEnd::Stopped)
+            } else {
+                None
+            };
+            if ending.is_some() {
+                sock.set_nonblocking(true).map_err(err)?;
+            }
         }
     }
     emit_older_than(&mut held, trace, None)?;
@@ -872,6 +905,8 @@ pub fn record(
         // only if every frame carried the kernel's stamp
         kernel_timestamps: kernel_timestamps && unstamped == 0,
         kernel_drops: drops,
+        ended: ending.unwrap_or(smart5_trace::candump::RecordEnd::Stopped),
+        drained,
     })
 }
 

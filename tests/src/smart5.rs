@@ -83,3 +83,106 @@ pub fn learn_small_model(dir: &Path) -> PathBuf {
     ]);
     dir.join("model.s5gm")
 }
+
+/// Identifiers no smart5 node uses (node 127 and 126): a probe that tells a recorder is listening,
+/// and a sentinel that tells it has everything sent before it.
+pub const PROBE: &str = "7FF";
+/// See [`PROBE`].
+pub const SENTINEL: &str = "7FE";
+
+/// Send one frame (can-utils' cansend).
+///
+/// # Panics
+/// If cansend fails.
+pub fn cansend(iface: &str, frame: &str) {
+    let st = Command::new("cansend")
+        .args([iface, frame])
+        .status()
+        .expect("run cansend (can-utils)");
+    assert!(st.success(), "cansend {iface} {frame}");
+}
+
+/// Wait until a frame with identifier `id` is in the trace at `path`, calling `poke` between looks.
+/// The deadline only ends a test that would otherwise hang; it is not a guess of the machine's pace.
+///
+/// # Panics
+/// After 600 s without it.
+pub fn wait_for_frame(path: &Path, id: &str, mut poke: impl FnMut()) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
+    let needle = format!(" {id}#");
+    loop {
+        if std::fs::read_to_string(path).is_ok_and(|t| t.contains(&needle)) {
+            return;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no frame {id} in {} after 600 s",
+            path.display()
+        );
+        poke();
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+}
+
+/// A trace's text without the probe and sentinel frames.
+pub fn without_markers(text: &str) -> String {
+    let (p, s) = (format!(" {PROBE}#"), format!(" {SENTINEL}#"));
+    text.lines()
+        .filter(|l| !l.contains(&p) && !l.contains(&s))
+        .map(|l| format!("{l}\n"))
+        .collect()
+}
+
+/// A `smart5 record` that is known to listen, and ends when told to, with every frame sent before
+/// then: no idle exit, no guess of how long starting or sending takes.
+pub struct Recorder {
+    child: Child,
+    iface: String,
+    partial: PathBuf,
+}
+
+/// Start recording `iface` into `out`; returns once a probe frame has reached the trace (the
+/// recorder writes a frame 2 s after it came, so this takes at least that).
+///
+/// # Panics
+/// If the recorder never records the probe.
+pub fn start_recorder(iface: &str, out: &Path) -> Recorder {
+    let child = spawn(&[
+        "record",
+        "--iface",
+        iface,
+        "--out",
+        &out.display().to_string(),
+    ]);
+    let stem = out
+        .file_stem()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    let partial = match out.extension() {
+        Some(e) => out.with_file_name(format!("{stem}.partial.{}", e.to_string_lossy())),
+        None => out.with_file_name(format!("{stem}.partial")),
+    };
+    wait_for_frame(&partial, PROBE, || cansend(iface, &format!("{PROBE}#")));
+    Recorder {
+        child,
+        iface: iface.to_string(),
+        partial,
+    }
+}
+
+impl Recorder {
+    /// Send the sentinel, wait until it is recorded (so every frame sent before it is too, or is
+    /// counted as dropped), then stop the recorder (SIGINT): (success, its output).
+    ///
+    /// # Panics
+    /// If the sentinel is never recorded or the signal cannot be sent.
+    pub fn stop(self) -> (bool, String) {
+        cansend(&self.iface, &format!("{SENTINEL}#"));
+        wait_for_frame(&self.partial, SENTINEL, || {});
+        let st = Command::new("kill")
+            .args(["-INT", &self.child.id().to_string()])
+            .status()
+            .expect("kill");
+        assert!(st.success(), "kill -INT the recorder");
+        finish(self.child)
+    }
+}

@@ -7,7 +7,9 @@
 //! here) sees them, deterministically in control time whatever the emulation's speed.
 
 use smart5_tests::can::open_or_skip;
-use smart5_tests::smart5::{finish, finish_code, learn_small_model, spawn};
+use smart5_tests::smart5::{
+    finish, finish_code, learn_small_model, spawn, start_recorder, without_markers,
+};
 use smart5_trace::faultlog::FaultKind;
 use smart5_trace::scenario::{self, Detected, Motion, Timed};
 use std::path::{Path, PathBuf};
@@ -103,25 +105,9 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
     std::fs::create_dir_all(dir).expect("dir");
     let p = |n: &str| dir.join(n).display().to_string();
     let estop = dir.join("estop");
-    let rec0 = spawn(&[
-        "record",
-        "--iface",
-        "vcan0",
-        "--idle-exit",
-        "8",
-        "--out",
-        &p("controller-side.log"),
-    ]);
-    let rec1 = spawn(&[
-        "record",
-        "--iface",
-        "vcan1",
-        "--idle-exit",
-        "8",
-        "--out",
-        &p("drive-side.log"),
-    ]);
-    std::thread::sleep(Duration::from_millis(200));
+    // both recorders listen before anything else starts, and are stopped once they hold every frame
+    let rec0 = start_recorder("vcan0", &dir.join("controller-side.log"));
+    let rec1 = start_recorder("vcan1", &dir.join("drive-side.log"));
     let drive_args = [
         "drive",
         "--iface",
@@ -199,11 +185,16 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         "{}: controller exit code: {control_out}",
         s.name
     );
-    for c in [drive, gateway, rec0, rec1] {
+    for c in [drive, gateway] {
         let (ok, out) = finish(c);
         assert!(ok, "{}: a process failed: {out}", s.name);
     }
-    let read = |n: &str| std::fs::read_to_string(dir.join(n)).unwrap_or_default();
+    for r in [rec0, rec1] {
+        let (ok, out) = r.stop();
+        assert!(ok, "{}: a recorder failed: {out}", s.name);
+    }
+    // the recorders' probe and sentinel frames are the test's, not the run's
+    let read = |n: &str| without_markers(&std::fs::read_to_string(dir.join(n)).unwrap_or_default());
     let csid: Vec<Timed> = scenario::frames(&read("controller-side.log"));
     let dsid: Vec<Timed> = scenario::frames(&read("drive-side.log"));
     let inj = scenario::injected(&read("gateway.log"));

@@ -1,7 +1,9 @@
 //! The SocketCAN stack itself: frames sent on vcan0 through the `socketcan` crate come back.
 
 use smart5_tests::can::open_or_skip;
-use smart5_tests::smart5::{finish, finish_code, learn_small_model, run, spawn};
+use smart5_tests::smart5::{
+    finish, finish_code, learn_small_model, run, spawn, start_recorder, without_markers,
+};
 use socketcan::{CanFrame, EmbeddedFrame, Frame, Socket, StandardId};
 use std::time::Duration;
 
@@ -39,6 +41,15 @@ fn parse_rad(out: &str, label: &str) -> Vec<f64> {
         .collect()
 }
 
+/// The kernel's count of CAN frames received (/proc/net/can/stats), where it reports one.
+fn can_stats_received() -> Option<u64> {
+    let t = std::fs::read_to_string("/proc/net/can/stats").ok()?;
+    t.lines()
+        .find(|l| l.contains("frames received"))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+}
+
 fn frames_of(trace: &std::path::Path) -> Vec<String> {
     std::fs::read_to_string(trace)
         .expect("trace")
@@ -62,21 +73,14 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
         return;
     }
     let dir = std::env::temp_dir().join(format!("smart5-vcan-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("tmp");
     let p = |name: &str| dir.join(name).display().to_string();
     let model = learn_small_model(&dir).display().to_string();
 
-    // a passive recorder on the same bus, as a user would run one
-    let recorder = spawn(&[
-        "record",
-        "--iface",
-        "vcan0",
-        "--idle-exit",
-        "2",
-        "--out",
-        &p("record.log"),
-    ]);
-    std::thread::sleep(Duration::from_millis(200));
+    // a passive recorder on the same bus, as a user would run one (listening before the drive
+    // starts, stopped once it has every frame: no guess of the machine's pace)
+    let recorder = start_recorder("vcan0", &dir.join("record.log"));
     let drive = spawn(&[
         "drive",
         "--iface",
@@ -151,7 +155,7 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
     );
 
     // the recorder's trace and the drive's own decode to the same rows
-    let (rec_ok, rec_out) = finish(recorder);
+    let (rec_ok, rec_out) = recorder.stop();
     assert!(rec_ok, "record failed: {rec_out}");
     let d = run(&["trace", "diff", &p("record.log"), &p("drive.log")]);
     println!("smart5 trace diff record.log drive.log: {d}");
@@ -282,51 +286,83 @@ fn recorder_keeps_every_frame_of_a_burst_replay_or_reports_each_loss() {
         .expect("trace")
         .lines()
         .count() as u64;
-    let recorder = spawn(&[
-        "record",
-        "--iface",
-        "vcan0",
-        "--idle-exit",
-        "2",
-        "--out",
-        &p("burst.log"),
-    ]);
-    std::thread::sleep(Duration::from_millis(500));
+    // no idle exit: the recording ends when it is told to, after the last frame is known to be
+    // queued (an idle exit under load ended a recording while the sender was merely stalled)
+    let started = std::time::Instant::now();
+    let recorder = start_recorder("vcan0", &dir.join("burst.log"));
+    let listening = started.elapsed();
     let replay = std::process::Command::new("canplayer")
-        .args(["-t", "-g", "0", "-I", &p("demo/trace.log"), "vcan0=inproc0"])
+        .args([
+            "-v",
+            "-t",
+            "-g",
+            "0",
+            "-I",
+            &p("demo/trace.log"),
+            "vcan0=inproc0",
+        ])
         .output()
         .expect("run canplayer (can-utils)");
+    let replayed = started.elapsed();
     assert!(
         replay.status.success(),
         "canplayer: {}",
         String::from_utf8_lossy(&replay.stderr)
     );
-    let (ok, out) = finish(recorder);
+    // what canplayer wrote, by its own account (-v: a line per frame written)
+    let written = String::from_utf8_lossy(&replay.stdout)
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .count() as u64;
+    let kernel_rx = can_stats_received();
+    let (ok, out) = recorder.stop();
+    let ended = started.elapsed();
     assert!(ok, "record failed: {out}");
     println!("{out}");
-    let kept = std::fs::read_to_string(dir.join("burst.log"))
-        .expect("recorded trace")
-        .lines()
-        .count() as u64;
+    let recorded =
+        without_markers(&std::fs::read_to_string(dir.join("burst.log")).expect("recorded trace"));
+    let kept = recorded.lines().count() as u64;
     let info = std::fs::read_to_string(dir.join("burst.log.info")).expect("recorder's info");
     let drops: u64 = info
         .lines()
         .find_map(|l| l.strip_prefix("kernel_drops = "))
         .and_then(|v| v.trim().parse().ok())
         .unwrap_or_else(|| panic!("the kernel's drop counter is reported: {info}"));
-    println!("burst replay: {sent} frames sent, {kept} recorded, {drops} dropped by the kernel");
-    // every frame is accounted for: recorded, or counted as dropped
-    assert_eq!(kept + drops, sent, "{out}");
+    println!(
+        "burst replay: {sent} frames in the trace, {written} written by canplayer, {kept} recorded, \
+         {drops} dropped by the kernel; kernel CAN frames received by then: {}; recorder listening \
+         at {:.2} s, replay done at {:.2} s, recorder ended (sentinel recorded, then SIGINT) at \
+         {:.2} s",
+        kernel_rx.map_or("not reported".to_string(), |n| n.to_string()),
+        listening.as_secs_f64(),
+        replayed.as_secs_f64(),
+        ended.as_secs_f64()
+    );
+    assert_eq!(written, sent, "canplayer wrote every frame of the trace");
+    // every frame written is accounted for: recorded, or counted as dropped
+    assert_eq!(kept + drops, written, "{out}");
     assert!(
         out.contains(&format!("kernel drops (SO_RXQ_OVFL): {drops}")),
         "{out}"
+    );
+    assert!(
+        out.contains("ended when stopped") && info.contains("ended = stopped"),
+        "{out}\n{info}"
     );
     // every frame carried the kernel's arrival stamp (what orders the frames of two senders)
     assert!(out.contains("kernel timestamps"), "{out}");
     // and what was kept is what was sent, in order
     if drops == 0 {
         let a = frames_of(&dir.join("demo/trace.log"));
-        let b = frames_of(&dir.join("burst.log"));
+        let b: Vec<String> = recorded
+            .lines()
+            .map(|l| {
+                l.split_whitespace()
+                    .nth(2)
+                    .expect("frame field")
+                    .to_string()
+            })
+            .collect();
         assert_eq!(a, b, "the recorded frames differ from those replayed");
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -425,6 +425,59 @@ pub struct RecorderInfo {
     pub receive_buffer: u64,
     /// Timestamps taken by the kernel at arrival (else at read time).
     pub kernel_timestamps: bool,
+    /// How the recording ended; `None`: not said (a recorder before this was kept).
+    pub ended: Option<RecordEnd>,
+}
+
+/// How a recording ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecordEnd {
+    /// Its `--duration` was over.
+    Duration,
+    /// No frame came for this long (`--idle-exit`): a sender silent for longer (delayed, not done)
+    /// was not recorded after that.
+    Idle {
+        /// The silence, ms.
+        after_ms: u64,
+    },
+    /// Stopped (Ctrl-C, SIGINT, SIGTERM).
+    Stopped,
+}
+
+impl RecordEnd {
+    /// As `TRACE.info` writes it.
+    pub fn to_text(self) -> String {
+        match self {
+            RecordEnd::Duration => "duration".into(),
+            RecordEnd::Idle { after_ms } => format!("idle {after_ms} ms"),
+            RecordEnd::Stopped => "stopped".into(),
+        }
+    }
+
+    /// Read it back.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "duration" => Some(RecordEnd::Duration),
+            "stopped" => Some(RecordEnd::Stopped),
+            _ => {
+                let ms = s.strip_prefix("idle ")?.strip_suffix(" ms")?.parse().ok()?;
+                Some(RecordEnd::Idle { after_ms: ms })
+            }
+        }
+    }
+
+    /// In words, for a summary.
+    pub fn describe(self) -> String {
+        match self {
+            RecordEnd::Duration => "ended after its --duration".into(),
+            RecordEnd::Stopped => "ended when stopped".into(),
+            RecordEnd::Idle { after_ms } => format!(
+                "ended after {:.1} s without a frame (--idle-exit): frames sent after that were not recorded",
+                after_ms as f64 / 1000.0
+            ),
+        }
+    }
 }
 
 /// Where a trace's [`RecorderInfo`] is kept: `TRACE.info`.
@@ -438,12 +491,14 @@ impl RecorderInfo {
     /// The file's text.
     pub fn to_text(&self) -> String {
         format!(
-            "# smart5 record: what the frames of the trace beside this file cannot say\nframes = {}\nkernel_drops = {}\nreceive_buffer = {}\nkernel_timestamps = {}\n",
+            "# smart5 record: what the frames of the trace beside this file cannot say\nframes = {}\nkernel_drops = {}\nreceive_buffer = {}\nkernel_timestamps = {}\n{}",
             self.frames,
             self.kernel_drops
                 .map_or("unknown".to_string(), |d| d.to_string()),
             self.receive_buffer,
-            self.kernel_timestamps
+            self.kernel_timestamps,
+            self.ended
+                .map_or(String::new(), |e| format!("ended = {}\n", e.to_text()))
         )
     }
     /// Read the file's text (unknown keys ignored); `None` if a known key has a bad value.
@@ -461,6 +516,7 @@ impl RecorderInfo {
                 }
                 "receive_buffer" => r.receive_buffer = v.parse().ok()?,
                 "kernel_timestamps" => r.kernel_timestamps = v.parse().ok()?,
+                "ended" => r.ended = Some(RecordEnd::parse(v)?),
                 _ => {}
             }
         }

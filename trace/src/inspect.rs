@@ -925,6 +925,9 @@ pub fn summary_table(s: &Summary) -> String {
             if r.kernel_timestamps { "kernel" } else { "user-space" },
             r.receive_buffer / 1024
         );
+        if let Some(e) = r.ended {
+            o += &format!("recorder {}\n", e.describe());
+        }
     }
     if s.out_of_order > 0 {
         o += &format!(

@@ -579,6 +579,7 @@ pub fn record_cmd(a: RecordArgs) -> Result {
         kernel_drops: run.kernel_drops,
         receive_buffer: run.receive_buffer as u64,
         kernel_timestamps: run.kernel_timestamps,
+        ended: Some(run.ended),
     };
     std::fs::write(&info_tmp, info.to_text())
         .map_err(|e| format!("{}: {e}", info_tmp.display()))?;
@@ -594,6 +595,15 @@ pub fn record_cmd(a: RecordArgs) -> Result {
             "kernel"
         } else {
             "user-space"
+        }
+    );
+    say!(
+        "record: {}{}",
+        run.ended.describe(),
+        if run.drained > 0 {
+            format!("; {} frames still queued then were read first", run.drained)
+        } else {
+            String::new()
         }
     );
     Ok(())

@@ -325,11 +325,15 @@ impl Bvh {
 
     /// Every joint's position in frame `f` (file units, the file's world frame).
     pub fn positions(&self, f: usize) -> Vec<Vector3<f64>> {
-        self.positions_of(f, &vec![true; self.joints.len()])
+        let all: Vec<usize> = (0..self.joints.len()).collect();
+        let mut fk = Fk::new(self.joints.len());
+        self.positions_into(f, &all, &mut fk);
+        fk.pos
     }
 
-    /// The joints `wanted` and every ancestor of one: what the positions of those need.
-    pub fn chains_to(&self, wanted: &[usize]) -> Vec<bool> {
+    /// The joints `wanted` and every ancestor of one, in file order (a parent before its children):
+    /// what the positions of those need.
+    pub fn chains_to(&self, wanted: &[usize]) -> Vec<usize> {
         let mut need = vec![false; self.joints.len()];
         for &w in wanted {
             let mut at = Some(w);
@@ -338,24 +342,20 @@ impl Bvh {
                 at = self.joints[j].parent;
             }
         }
-        need
+        (0..need.len()).filter(|&j| need[j]).collect()
     }
 
-    /// The positions in frame `f` of the joints `need` marks (ancestors included: see
-    /// [`Bvh::chains_to`]); the others are left at the origin, uncomputed.
-    pub fn positions_of(&self, f: usize, need: &[bool]) -> Vec<Vector3<f64>> {
+    /// The positions in frame `f` of the joints `chain` lists (file order, every ancestor of each
+    /// included: see [`Bvh::chains_to`]) into `fk`; no other joint is computed or touched.
+    pub fn positions_into(&self, f: usize, chain: &[usize], fk: &mut Fk) {
         let vals = self
             .values
             .get(f * self.channels..(f + 1) * self.channels)
             .unwrap_or(&[]);
-        let mut rot: Vec<Rotation3<f64>> = Vec::with_capacity(self.joints.len());
-        let mut pos: Vec<Vector3<f64>> = Vec::with_capacity(self.joints.len());
-        for (i, j) in self.joints.iter().enumerate() {
-            if !need.get(i).copied().unwrap_or(false) {
-                pos.push(Vector3::zeros());
-                rot.push(Rotation3::identity());
+        for &i in chain {
+            let (Some(j), true) = (self.joints.get(i), i < fk.pos.len()) else {
                 continue;
-            }
+            };
             let mut t = Vector3::from(j.offset);
             let mut r = Rotation3::identity();
             for (k, c) in j.channels.iter().enumerate() {
@@ -372,14 +372,31 @@ impl Bvh {
                     }
                 }
             }
-            let (p, world) = match j.parent {
-                Some(q) => (pos[q] + rot[q] * t, rot[q] * r),
+            let (p, world) = match j.parent.filter(|&q| q < i) {
+                Some(q) => (fk.pos[q] + fk.rot[q] * t, fk.rot[q] * r),
                 None => (t, r),
             };
-            pos.push(p);
-            rot.push(world);
+            fk.pos[i] = p;
+            fk.rot[i] = world;
         }
-        pos
+    }
+}
+
+/// Forward kinematics' working space, one entry per joint, reused from frame to frame.
+#[derive(Clone, Debug)]
+pub struct Fk {
+    /// Positions (file units, the file's world frame).
+    pub pos: Vec<Vector3<f64>>,
+    rot: Vec<Rotation3<f64>>,
+}
+
+impl Fk {
+    /// Room for `joints` joints.
+    pub fn new(joints: usize) -> Self {
+        Self {
+            pos: vec![Vector3::zeros(); joints],
+            rot: vec![Rotation3::identity(); joints],
+        }
     }
 }
 
@@ -441,14 +458,18 @@ pub fn read(bytes: &[u8], path: &str, unit_mm: Option<f64>) -> Result<Recording,
     let mut b = Builder::new(TimeBase::Stamps(bvh.frame_time));
     // only the chains from the roots to the 15 joints are needed; without channels every frame is
     // the rest pose, computed once
-    let need = bvh.chains_to(&map);
-    let fifteen = |f: usize| -> [Vector3<f64>; 15] {
-        let p = bvh.positions_of(f, &need);
-        core::array::from_fn(|k| layout.to_skeleton(p[map[k]].into()))
+    let chain = bvh.chains_to(&map);
+    let mut fk = Fk::new(bvh.joints.len());
+    let mut fifteen = |f: usize| -> [Vector3<f64>; 15] {
+        bvh.positions_into(f, &chain, &mut fk);
+        core::array::from_fn(|k| layout.to_skeleton(fk.pos[map[k]].into()))
     };
     let rest = (bvh.channels == 0).then(|| fifteen(0));
     for f in 0..bvh.frames() {
-        let joints = rest.unwrap_or_else(|| fifteen(f));
+        let joints = match rest {
+            Some(r) => r,
+            None => fifteen(f),
+        };
         if let Some(k) = joints
             .iter()
             .position(|q| !q.iter().all(|c| c.abs() <= crate::skeleton::MAX_COORD_MM))

@@ -1,0 +1,64 @@
+//! How long a bus has been silent, as a process that may itself be stalled can tell.
+//!
+//! `--idle-exit` ends a drive, a gateway or a recorder after so long without a frame. Measured on
+//! the wall clock, a process that was not scheduled for a while (a loaded machine, an emulated VM
+//! whose vCPU stalled) takes its own stall for the bus's silence and leaves while the sender is
+//! merely delayed: that ended a recording 8,715 frames early under load. [`IdleClock`] counts the
+//! silence only while the process runs: each look adds the time since the previous look, but at most
+//! one step of the process's own loop (its poll timeout, with room to spare), so a gap the process
+//! slept through counts as one step.
+
+use std::time::{Duration, Instant};
+
+/// Silence on the bus, counted while the process runs (see the module).
+#[derive(Clone, Copy, Debug)]
+pub struct IdleClock {
+    idle: Duration,
+    last: Instant,
+    max_step: Duration,
+}
+
+impl IdleClock {
+    /// A clock for a loop that looks at least every `max_step` when it runs.
+    pub fn new(max_step: Duration) -> Self {
+        Self {
+            idle: Duration::ZERO,
+            last: Instant::now(),
+            max_step,
+        }
+    }
+
+    /// A frame came: the silence starts again.
+    pub fn heard(&mut self) {
+        self.idle = Duration::ZERO;
+        self.last = Instant::now();
+    }
+
+    /// Look: the silence so far, this look's time since the last counted at most `max_step`.
+    pub fn idle(&mut self) -> Duration {
+        let now = Instant::now();
+        self.idle += now.saturating_duration_since(self.last).min(self.max_step);
+        self.last = now;
+        self.idle
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn when_the_process_sleeps_through_a_gap_expect_one_step_counted() {
+        let mut c = IdleClock::new(Duration::from_millis(5));
+        c.heard();
+        std::thread::sleep(Duration::from_millis(30));
+        // however long the gap, one look counts at most one step
+        assert!(c.idle() <= Duration::from_millis(5));
+        // looks add up
+        let before = c.idle();
+        std::thread::sleep(Duration::from_millis(2));
+        assert!(c.idle() > before);
+        c.heard();
+        assert!(c.idle() <= Duration::from_millis(5));
+    }
+}
