@@ -618,6 +618,14 @@ fn when_a_folder_is_written_again_expect_no_stale_file_left_and_no_name_written_
     assert!(!w.p("o").exists());
 }
 
+/// `smart5 demo --model M --config C --out O` in the workspace.
+fn demo_with(w: &Ws, model: &str, config: &str, out: &str) -> (i32, String) {
+    smart5_in(
+        &w.root,
+        &args(&["demo", "--model", model, "--config", config, "--out", out]),
+    )
+}
+
 fn config(w: &Ws, name: &str, text: &str) -> String {
     let p = w.p(name);
     std::fs::write(&p, text).expect("write");
@@ -634,18 +642,7 @@ fn when_period_and_bit_rate_cannot_carry_the_run_expect_refusal_with_the_budget(
         ("[bus]\nperiod_us = 944\n", "945 us on the bus"),
     ] {
         let c = config(&w, "c.toml", cfg);
-        let (code, msg) = smart5_in(
-            &w.root,
-            &args(&[
-                "demo",
-                "--model",
-                &model,
-                "--config",
-                &c,
-                "--out",
-                &w.ps("o"),
-            ]),
-        );
+        let (code, msg) = demo_with(&w, &model, &c, &w.ps("o"));
         assert_eq!(code, INPUT, "{cfg}: {msg}");
         assert!(msg.contains(says), "{cfg}: {msg}");
     }
@@ -665,18 +662,7 @@ fn when_period_and_bit_rate_cannot_carry_the_run_expect_refusal_with_the_budget(
     assert!(msg.contains("94500 us on the bus"), "{msg}");
     // at the bound the run holds its path, and says how closely
     let c = config(&w, "c.toml", "[bus]\nperiod_us = 945\n");
-    let (code, msg) = smart5_in(
-        &w.root,
-        &args(&[
-            "demo",
-            "--model",
-            &model,
-            "--config",
-            &c,
-            "--out",
-            &w.ps("o"),
-        ]),
-    );
+    let (code, msg) = demo_with(&w, &model, &c, &w.ps("o"));
     assert_eq!(code, OK, "{msg}");
     let dev: f64 = msg
         .split("path deviation: ")
@@ -791,18 +777,7 @@ fn when_a_trace_is_not_one_or_runs_backwards_expect_it_said() {
     }
     // traces that differ: their own exit code
     let c = config(&w, "c.toml", "[control]\nduration = 5\n");
-    let (code, msg) = smart5_in(
-        &w.root,
-        &args(&[
-            "demo",
-            "--model",
-            &w.ps("model.s5gm"),
-            "--config",
-            &c,
-            "--out",
-            &w.ps("run2"),
-        ]),
-    );
+    let (code, msg) = demo_with(&w, &w.ps("model.s5gm"), &c, &w.ps("run2"));
     assert_eq!(code, OK, "{msg}");
     let (code, msg) = smart5_in(
         &w.root,
@@ -823,10 +798,7 @@ fn when_a_trace_has_another_period_expect_its_times_counted_in_it() {
     let times = |period: &str| {
         let c = config(&w, "p.toml", &format!("[bus]\nperiod_us = {period}\n"));
         let out = w.p(&format!("p{period}"));
-        let (code, msg) = smart5_in(
-            &w.root,
-            &args(&["demo", "--model", &model, "--config", &c, "--out", &s(&out)]),
-        );
+        let (code, msg) = demo_with(&w, &model, &c, &s(&out));
         assert_eq!(code, OK, "{msg}");
         let (code, msg) = smart5_in(
             &w.root,

@@ -147,7 +147,7 @@ pub struct Recorder {
 /// # Panics
 /// If the recorder never records the probe.
 pub fn start_recorder(iface: &str, out: &Path) -> Recorder {
-    let child = spawn(&[
+    let mut child = spawn(&[
         "record",
         "--iface",
         iface,
@@ -161,7 +161,14 @@ pub fn start_recorder(iface: &str, out: &Path) -> Recorder {
         Some(e) => out.with_file_name(format!("{stem}.partial.{}", e.to_string_lossy())),
         None => out.with_file_name(format!("{stem}.partial")),
     };
-    wait_for_frame(&partial, PROBE, || cansend(iface, &format!("{PROBE}#")));
+    let mut exited = None;
+    wait_for_frame(&partial, PROBE, || {
+        if exited.is_none() {
+            exited = child.try_wait().ok().flatten();
+        }
+        assert!(exited.is_none(), "the recorder ended at once ({exited:?})");
+        cansend(iface, &format!("{PROBE}#"));
+    });
     Recorder {
         child,
         iface: iface.to_string(),

@@ -51,9 +51,12 @@ fn can_stats_received() -> Option<u64> {
 }
 
 fn frames_of(trace: &std::path::Path) -> Vec<String> {
-    std::fs::read_to_string(trace)
-        .expect("trace")
-        .lines()
+    frames_in(&std::fs::read_to_string(trace).expect("trace"))
+}
+
+/// The frame field (`ID#DATA`) of each line of a trace's text.
+fn frames_in(text: &str) -> Vec<String> {
+    text.lines()
         .map(|l| {
             l.split_whitespace()
                 .nth(2)
@@ -354,15 +357,7 @@ fn recorder_keeps_every_frame_of_a_burst_replay_or_reports_each_loss() {
     // and what was kept is what was sent, in order
     if drops == 0 {
         let a = frames_of(&dir.join("demo/trace.log"));
-        let b: Vec<String> = recorded
-            .lines()
-            .map(|l| {
-                l.split_whitespace()
-                    .nth(2)
-                    .expect("frame field")
-                    .to_string()
-            })
-            .collect();
+        let b = frames_in(&recorded);
         assert_eq!(a, b, "the recorded frames differ from those replayed");
     }
     let _ = std::fs::remove_dir_all(&dir);

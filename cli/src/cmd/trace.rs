@@ -126,9 +126,10 @@ pub fn open(
 /// backwards.
 pub fn check_read(p: &Path, st: &inspect::TraceStats) -> Result {
     if st.frames == 0 {
+        let looks = looks_like(p).map_or_else(String::new, |k| format!("it looks like {k}; "));
         return Err(Fail::input(match st.bad_lines.first() {
-            Some((line, why)) => format!(
-                "{} is not a candump trace: none of its {} lines reads as a frame (line {line}: {why})",
+            Some((_, why)) => format!(
+                "{} is not a candump trace: {looks}none of its {} lines reads as a frame ({why})",
                 p.display(),
                 st.bad_line_count
             ),
@@ -149,6 +150,32 @@ pub fn check_read(p: &Path, st: &inspect::TraceStats) -> Result {
         ));
     }
     Ok(())
+}
+
+/// What a file that is not a trace seems to be, by its first bytes.
+fn looks_like(p: &Path) -> Option<&'static str> {
+    let mut head = [0u8; 8];
+    let n = std::io::Read::read(&mut std::fs::File::open(p).ok()?, &mut head).ok()?;
+    let h = &head[..n];
+    Some(if h.starts_with(b"\x89PNG") {
+        "a PNG image"
+    } else if h.starts_with(b"<svg") || h.starts_with(b"<?xml") {
+        "an SVG or XML file"
+    } else if h.starts_with(b"S5GM") {
+        "a smart5 model file"
+    } else if h.starts_with(b"LOGG") {
+        "a Vector BLF log (convert it to candump's format, e.g. with python-can's can.logconvert)"
+    } else if h.starts_with(b"date ") {
+        "a Vector ASC log (convert it to candump's format, e.g. with asc2log)"
+    } else if h.starts_with(&[0x1f, 0x8b]) {
+        "gzip-compressed data (decompress it first)"
+    } else if h.starts_with(b"PK") {
+        "a ZIP archive"
+    } else if h.starts_with(b"t,") {
+        "a smart5 CSV (skeleton or joint file)"
+    } else {
+        return None;
+    })
 }
 
 /// Say on standard error which lines of `p` were skipped.
@@ -441,12 +468,21 @@ fn decode_into<R: std::io::BufRead>(
     r: &mut inspect::Reader<R>,
     w: &mut impl Write,
 ) -> std::io::Result<()> {
-    w.write_all(inspect::csv_header().as_bytes())?;
+    // the header comes with the first row (or at the end of a trace with frames but no cycles):
+    // a file that is not a trace writes nothing
+    let mut header = false;
     let mut line = String::with_capacity(512);
     while let Some(row) = r.next_row()? {
+        if !header {
+            w.write_all(inspect::csv_header().as_bytes())?;
+            header = true;
+        }
         line.clear();
         inspect::write_row(&mut line, &row);
         w.write_all(line.as_bytes())?;
+    }
+    if !header && r.stats().frames > 0 {
+        w.write_all(inspect::csv_header().as_bytes())?;
     }
     Ok(())
 }
