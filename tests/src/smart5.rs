@@ -84,11 +84,13 @@ pub fn learn_small_model(dir: &Path) -> PathBuf {
     dir.join("model.s5gm")
 }
 
-/// Identifiers no smart5 node uses (node 127 and 126): a probe that tells a recorder is listening,
-/// and a sentinel that tells it has everything sent before it.
-pub const PROBE: &str = "7FF";
+/// Frames no smart5 node sends (node 127, which no default bus uses, and data the gateway's
+/// injected foreign frames, 0x7F0-0x7FE with eight 0xA5 bytes, never carry): a probe that tells a
+/// recorder is listening, and a sentinel that tells it has everything sent before it. Written as
+/// candump does (`ID#DATA`).
+pub const PROBE: &str = "7FF#50524F4245";
 /// See [`PROBE`].
-pub const SENTINEL: &str = "7FE";
+pub const SENTINEL: &str = "77F#454E44";
 
 /// Send one frame (can-utils' cansend).
 ///
@@ -102,21 +104,21 @@ pub fn cansend(iface: &str, frame: &str) {
     assert!(st.success(), "cansend {iface} {frame}");
 }
 
-/// Wait until a frame with identifier `id` is in the trace at `path`, calling `poke` between looks.
+/// Wait until the frame `frame` (`ID#DATA`) is in the trace at `path`, calling `poke` between looks.
 /// The deadline only ends a test that would otherwise hang; it is not a guess of the machine's pace.
 ///
 /// # Panics
 /// After 600 s without it.
-pub fn wait_for_frame(path: &Path, id: &str, mut poke: impl FnMut()) {
+pub fn wait_for_frame(path: &Path, frame: &str, mut poke: impl FnMut()) {
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
-    let needle = format!(" {id}#");
+    let needle = format!(" {frame}");
     loop {
         if std::fs::read_to_string(path).is_ok_and(|t| t.contains(&needle)) {
             return;
         }
         assert!(
             std::time::Instant::now() < deadline,
-            "no frame {id} in {} after 600 s",
+            "no frame {frame} in {} after 600 s",
             path.display()
         );
         poke();
@@ -126,9 +128,9 @@ pub fn wait_for_frame(path: &Path, id: &str, mut poke: impl FnMut()) {
 
 /// A trace's text without the probe and sentinel frames.
 pub fn without_markers(text: &str) -> String {
-    let (p, s) = (format!(" {PROBE}#"), format!(" {SENTINEL}#"));
+    let is = |l: &str, f: &str| l.trim_end().ends_with(&format!(" {f}"));
     text.lines()
-        .filter(|l| !l.contains(&p) && !l.contains(&s))
+        .filter(|l| !is(l, PROBE) && !is(l, SENTINEL))
         .map(|l| format!("{l}\n"))
         .collect()
 }
@@ -167,7 +169,7 @@ pub fn start_recorder(iface: &str, out: &Path) -> Recorder {
             exited = child.try_wait().ok().flatten();
         }
         assert!(exited.is_none(), "the recorder ended at once ({exited:?})");
-        cansend(iface, &format!("{PROBE}#"));
+        cansend(iface, PROBE);
     });
     Recorder {
         child,
@@ -183,7 +185,7 @@ impl Recorder {
     /// # Panics
     /// If the sentinel is never recorded or the signal cannot be sent.
     pub fn stop(self) -> (bool, String) {
-        cansend(&self.iface, &format!("{SENTINEL}#"));
+        cansend(&self.iface, SENTINEL);
         wait_for_frame(&self.partial, SENTINEL, || {});
         let st = Command::new("kill")
             .args(["-INT", &self.child.id().to_string()])
