@@ -2,7 +2,8 @@
 
 use smart5_tests::can::open_or_skip;
 use smart5_tests::smart5::{
-    finish, finish_code, learn_small_model, run, spawn, start_recorder, without_markers,
+    finish, finish_code, learn_small_model, run, spawn, start_recorder, wait_for_frame,
+    without_markers,
 };
 use socketcan::{CanFrame, EmbeddedFrame, Frame, Socket, StandardId};
 use std::time::Duration;
@@ -94,7 +95,9 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
         "--trace",
         &p("drive.log"),
     ]);
-    std::thread::sleep(Duration::from_millis(300));
+    // the controller starts once the drive listens: its boot-up frame is in its trace (a fixed
+    // sleep let a loaded machine start the controller first, and the drive missed its heartbeat)
+    wait_for_frame(&dir.join("drive.partial.log"), "702#", || {});
     let t0 = std::time::Instant::now();
     let c_out = run(&[
         "control",
