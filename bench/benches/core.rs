@@ -95,7 +95,7 @@ fn reach_data() -> (Data, f64) {
     let robot = smart5_urdf::RobotModel::smart5();
     let demos: Vec<_> = lfd::synth::demonstrations(
         &robot,
-        lfd::synth::Task::Reach(lfd::task::ReachTarget::RightBottom),
+        lfd::task::Task::Reach(lfd::task::ReachTarget::RightBottom),
         2,
         1,
     )

@@ -34,7 +34,7 @@ fn main() {
             let robot = smart5_urdf::RobotModel::smart5();
             let demos: Vec<_> = lfd::synth::demonstrations(
                 &robot,
-                lfd::synth::Task::Reach(lfd::task::ReachTarget::RightBottom),
+                lfd::task::Task::Reach(lfd::task::ReachTarget::RightBottom),
                 15,
                 1,
             )

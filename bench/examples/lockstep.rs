@@ -5,8 +5,9 @@
 //! `cargo run --release -p smart5-bench --example lockstep [CYCLES]`
 
 use firmware_core::{Config, Controller};
-use host_sim::drive::{Drive, DriveConfig};
-use host_sim::runner::{self, RunLength};
+use host_sim::drive::DriveConfig;
+use host_sim::run::RunLength;
+use host_sim::session::Session;
 use smart5_trace::candump::TraceWriter;
 use std::time::Instant;
 
@@ -15,19 +16,16 @@ fn run(cycles: u32, trace: Option<&mut TraceWriter>) -> (f64, u64) {
     let mut buf = [0u8; firmware_core::selftest::MODEL_LEN];
     let n = firmware_core::selftest::fixed_model(&mut buf).expect("model");
     // a long trajectory: every cycle is a running one
-    let mut ctl =
-        Controller::<3>::from_model(&buf[..n], Config::<3>::new(1e6)).expect("controller");
-    let mut d = Drive::new(DriveConfig::default());
-    let t = Instant::now();
-    let s = runner::run_in_process(
-        &mut ctl,
-        &mut d,
+    let ctl = Controller::<3>::from_model(&buf[..n], Config::<3>::new(1e6)).expect("controller");
+    let mut session = Session::from_parts(
+        ctl,
+        DriveConfig::default(),
         RunLength::fixed(cycles),
-        1_000_000,
-        trace,
-        |_, _| {},
+        host_sim::config::DEFAULT_BITRATE,
     )
-    .expect("run");
+    .expect("one period");
+    let t = Instant::now();
+    let (s, _) = session.run_in_process(trace, |_, _| {}).expect("run");
     (f64::from(s.cycles) / t.elapsed().as_secs_f64(), s.frames)
 }
 

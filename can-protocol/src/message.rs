@@ -320,6 +320,23 @@ pub struct Status {
 }
 
 /// Every message of the protocol.
+///
+/// A message becomes one frame with its alive counter (and CRC) and comes back from it; a frame
+/// that was tampered with is refused:
+///
+/// ```
+/// use can_protocol::message::{Group, Position};
+/// use can_protocol::{Message, NodeIds};
+///
+/// let ids = NodeIds::default();
+/// let q = [Position::from_rad(0.5).expect("in range"), Position::from_rad(-1.0).expect("in range")];
+/// let m = Message::Setpoint { group: Group::A, q, limited: [0, 0] };
+/// let frame = m.encode(&ids, 3);
+/// assert_eq!(Message::decode(&ids, &frame).expect("valid"), (m, 3));
+/// let mut bad = frame;
+/// bad.data[0] ^= 1;
+/// assert!(Message::decode(&ids, &bad).is_err());
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Message {
     /// Controller → drive command.

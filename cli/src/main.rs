@@ -45,7 +45,7 @@ enum Cmd {
     /// Report on skeleton demonstrations: timing, clamps, jumps, singular share, mirroring, verdict.
     Check(cmd::learn::CheckArgs),
     /// Train the GMM (EM, K by BIC) on joint demonstrations and export the controller's model file.
-    Train(cmd::learn::TrainArgs),
+    Train(cmd::train::TrainArgs),
     /// Reproduce the seed paper's experiments in simulation (reach three boxes; push a box 45 cm).
     Experiment(cmd::experiment::ExperimentArgs),
     /// Inspect setpoint traces (candump log format): decode, summary, plot, diff.
@@ -68,7 +68,7 @@ fn main() -> ExitCode {
         Cmd::Import(a) => cmd::import::import_cmd(a),
         Cmd::Retarget(a) => cmd::learn::retarget_cmd(a),
         Cmd::Check(a) => cmd::learn::check_cmd(a),
-        Cmd::Train(a) => cmd::learn::train_cmd(a),
+        Cmd::Train(a) => cmd::train::train_cmd(a),
         Cmd::Experiment(a) => cmd::experiment::experiment_cmd(a),
         Cmd::Trace(c) => cmd::trace::trace_cmd(c),
         Cmd::Record(a) => cmd::trace::record_cmd(a),

@@ -3,7 +3,8 @@
 //! recording ships with the project).
 
 use lfd::import::{self, Format, TimeBase};
-use lfd::synth::{self, DEMONSTRATORS, Quirks, Task, TrackerNoise};
+use lfd::synth::{self, DEMONSTRATORS, Quirks, TrackerNoise};
+use lfd::task::Task;
 use std::path::Path;
 use std::process::Command;
 

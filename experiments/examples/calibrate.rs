@@ -1,8 +1,8 @@
 //! How many of the people's demonstrations lead to a correct task, by outcome (the one figure
-//! `lfd::people::NOISE_SCALE` is fitted to: about 107 of 180), and what one training and one
+//! `smart5_experiments::people::NOISE_SCALE` is fitted to: about 107 of 180), and what one training and one
 //! reproduction cost. `cargo run --release -p smart5-experiments --example calibrate [SEED]`.
 
-use lfd::synth::Task;
+use lfd::task::Task;
 use lfd::task::{ReachTarget, push};
 use smart5_experiments::{self as ex, Outcome, Tamper, Variation};
 use smart5_urdf::RobotModel;

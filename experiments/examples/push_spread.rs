@@ -2,7 +2,7 @@
 //! `smart5 experiment push` learns it), 25 reproductions with all the variations, then with one
 //! source at a time. `cargo run --release -p smart5-experiments --example push_spread [SEED]`.
 
-use lfd::synth::Task;
+use lfd::task::Task;
 use lfd::task::push;
 use rand::{SeedableRng, rngs::StdRng};
 use smart5_experiments::{self as ex, Tamper, Variation};

@@ -1,7 +1,7 @@
 //! The experiments' judges, the demonstration player, and small end-to-end runs with the world.
 
 use lfd::retarget::JointTrajectory;
-use lfd::synth::Task;
+use lfd::task::Task;
 use lfd::task::{self, ReachTarget, push};
 use nalgebra::{Vector2, Vector3};
 use smart5_experiments::{self as ex, Outcome, Tamper, Variation, block_of, judge, scene};

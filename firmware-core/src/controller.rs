@@ -25,8 +25,8 @@ pub const COMMAND_REPEAT_CYCLES: u32 = 10;
 pub struct Config<const O: usize> {
     /// Node IDs on the bus.
     pub ids: NodeIds,
-    /// Control period, s.
-    pub dt: f32,
+    /// Control period.
+    pub period: crate::Period,
     /// Execution duration at full speed, s: the model's time span is scaled to it (0: the model's
     /// own span). Where the limits need it the trajectory's clock slows, so a run can take longer.
     pub duration: f32,
@@ -59,7 +59,7 @@ impl<const O: usize> Config<O> {
         hold[4] = core::f32::consts::FRAC_PI_2;
         Self {
             ids: NodeIds::default(),
-            dt: crate::DEFAULT_DT,
+            period: crate::Period::DEFAULT,
             duration,
             axes,
             hold,
@@ -75,8 +75,6 @@ impl<const O: usize> Config<O> {
 /// A controller configuration that cannot run, naming the field.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ConfigError {
-    /// The control period is not a finite value in (0, 0.1] s.
-    Dt,
     /// The execution duration is negative or not finite.
     Duration,
     /// Model output `output` names an axis beyond the sixth, or one another output drives too.
@@ -106,7 +104,6 @@ pub enum ConfigError {
 impl core::fmt::Display for ConfigError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match *self {
-            ConfigError::Dt => write!(f, "control period dt must be in (0, 0.1] s"),
             ConfigError::Duration => write!(f, "duration must be finite and >= 0"),
             ConfigError::Axis { output } => write!(
                 f,
@@ -138,9 +135,6 @@ impl core::error::Error for ConfigError {}
 impl<const O: usize> Config<O> {
     /// Check every field; [`Controller::new`] refuses a configuration that fails.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 0.1) {
-            return Err(ConfigError::Dt);
-        }
         if !(self.duration.is_finite() && self.duration >= 0.0) {
             return Err(ConfigError::Duration);
         }
@@ -253,8 +247,35 @@ pub struct StepReport {
 }
 
 /// The controller core for a model of time in, `O` outputs (any K up to [`crate::MAX_COMPONENTS`]).
+///
+/// Load a model, then step once per control period on a bus; here the loopback bus, whose ideal
+/// drive answers at once:
+///
+/// ```
+/// use can_protocol::message::Position;
+/// use firmware_core::loopback::{Loopback, Released};
+/// use firmware_core::{Config, Controller, Phase};
+///
+/// let mut model = [0u8; firmware_core::selftest::MODEL_LEN];
+/// let n = firmware_core::selftest::fixed_model(&mut model).expect("the built-in model");
+/// let cfg = Config::<3>::new(0.0); // 1 kHz, the model's own time span, Table I
+/// let mut ctl = Controller::from_model(&model[..n], cfg).expect("a valid model");
+/// let mut hold = [Position::from_rad(0.0).expect("in range"); 6];
+/// hold[2] = Position::from_rad(-std::f64::consts::FRAC_PI_2).expect("in range");
+/// hold[4] = Position::from_rad(std::f64::consts::FRAC_PI_2).expect("in range");
+/// let mut bus = Loopback::new(cfg.ids, hold);
+/// let mut cycles = 0;
+/// while ctl.phase() != Phase::Finished && cycles < 100_000 {
+///     let r = ctl.step(&mut bus, &mut Released); // the e-stop input: released
+///     assert!(!matches!(r.phase, Phase::Stopped(_)));
+///     cycles += 1;
+/// }
+/// assert_eq!(ctl.phase(), Phase::Finished);
+/// ```
 pub struct Controller<const O: usize> {
     cfg: Config<O>,
+    /// The period in seconds, computed once.
+    dt: f32,
     gmr: ControllerGmr<O>,
     phase: Phase,
     limiter: Option<Limiter<AXES>>,
@@ -299,6 +320,7 @@ impl<const O: usize> Controller<O> {
             path_at(&gmr, &cfg, tau).map(|(_, slope, _)| slope)
         });
         Ok(Self {
+            dt: cfg.period.secs_f32(),
             cfg,
             gmr,
             phase: Phase::Startup,
@@ -587,10 +609,11 @@ impl<const O: usize> Controller<O> {
             return;
         };
         let (_, t1) = self.gmr.time_span();
-        let u = nominal_rate(&self.gmr, &self.cfg) * self.cfg.dt;
+        let dt = self.dt;
+        let u = nominal_rate(&self.gmr, &self.cfg) * dt;
         let (gmr, cfg) = (&self.gmr, &self.cfg);
         let mut ood = false;
-        let target = player.next(&cfg.limits, cfg.dt, t1, u, &self.profile, |tau| {
+        let target = player.next(&cfg.limits, dt, t1, u, &self.profile, |tau| {
             path_at(gmr, cfg, tau).map(|(q, slope, in_dist)| {
                 ood = !in_dist;
                 (q, slope)
@@ -605,7 +628,7 @@ impl<const O: usize> Controller<O> {
             Stage::End => Phase::Finished,
         };
         let desired = target.q;
-        let q = match limiter.step(&desired, self.cfg.dt) {
+        let q = match limiter.step(&desired, dt) {
             Ok((q, active)) => {
                 report.active = active;
                 q

@@ -222,6 +222,22 @@ impl<const N: usize, const I: usize, const O: usize> Query<N, I, O> {
 }
 
 /// A loaded GMR model with room for `N` components.
+///
+/// ```
+/// use firmware_core::ControllerGmr;
+/// use nalgebra::SVector;
+///
+/// let mut model = [0u8; firmware_core::selftest::MODEL_LEN];
+/// let n = firmware_core::selftest::fixed_model(&mut model).expect("the built-in model");
+/// let gmr = ControllerGmr::<3>::from_bytes(&model[..n]).expect("a valid model file");
+/// let (t0, t1) = gmr.time_span();
+/// let at = |t: f32| gmr.eval(&SVector::<f32, 1>::new(t)).expect("finite input").mean;
+/// // the conditional mean over the model's time span: three axes, finite everywhere
+/// for i in 0..=10 {
+///     let q = at(t0 + (t1 - t0) * i as f32 / 10.0);
+///     assert!(q.iter().all(|v| v.is_finite()));
+/// }
+/// ```
 #[derive(Clone, Debug)]
 pub struct Gmr<const N: usize, const I: usize, const O: usize> {
     k: usize,

@@ -22,6 +22,7 @@ pub mod controller;
 pub mod gmr;
 pub mod limits;
 pub mod loopback;
+mod period;
 /// The model file format (the `smart5-model` crate, shared with `lfd`).
 pub use smart5_model as model;
 pub mod selftest;
@@ -30,11 +31,7 @@ pub mod timing;
 pub use controller::{Config, ConfigError, Controller, LoadError, Phase, StepReport, StopReason};
 pub use gmr::{Gmr, GmrCovariance, GmrOutput};
 pub use limits::{Active, AxisLimits, Limiter, TABLE_I};
-
-/// The default control period, µs (1 kHz). Controller and drive take it from one setting.
-pub const DEFAULT_PERIOD_US: u32 = 1000;
-/// [`DEFAULT_PERIOD_US`] in seconds.
-pub const DEFAULT_DT: f32 = DEFAULT_PERIOD_US as f32 / 1e6;
+pub use period::Period;
 
 /// Most GMM components the controller holds: its model's `K` is read at run time, up to this.
 /// Worst-case evaluation time and the controller's memory are those of this capacity. Defined in

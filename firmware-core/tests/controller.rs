@@ -428,8 +428,6 @@ fn when_configuration_invalid_expect_typed_error_naming_the_field() {
         Controller::from_model(&bytes, c).err()
     };
     let cfg = |e| Some(LoadError::Config(e));
-    assert_eq!(with(&|c| c.dt = 0.0), cfg(ConfigError::Dt));
-    assert_eq!(with(&|c| c.dt = f32::NAN), cfg(ConfigError::Dt));
     assert_eq!(with(&|c| c.duration = -1.0), cfg(ConfigError::Duration));
     assert_eq!(
         with(&|c| c.axes = [0, 0, 2]),
@@ -540,7 +538,7 @@ proptest! {
         let (mut ctl, mut bus, mut drive) = (controller(0.5), Bus::new(), Drive::at(hold()));
         let mut last: Option<[Position; AXES]> = None;
         let mut stopped = false;
-        let dt = ctl.config().dt;
+        let dt = ctl.config().period.secs_f32();
         for (frames, pin) in cycles {
             for n in frames {
                 bus.rx.push_back(match n {

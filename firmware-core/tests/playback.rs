@@ -106,7 +106,7 @@ fn when_model_needs_twice_table_i_speed_expect_path_kept_clock_stretched_and_no_
     let rate = 2.0 * TABLE_I[0].v_max;
     let bytes = line_model(span, rate);
     let cfg = Config::<3>::new(0.0); // the model's own time span
-    let dt = cfg.dt;
+    let dt = cfg.period.secs_f32();
     let reports = play(&bytes, cfg, cfg.hold);
     let clamped = reports
         .iter()
@@ -173,13 +173,13 @@ fn when_start_is_60_degrees_away_expect_approach_within_its_profile_time_then_th
         &TABLE_I,
         firmware_core::timing::ACCEL_MARGIN,
     );
-    let approach_s = approach as f32 * cfg.dt;
+    let approach_s = approach as f32 * cfg.period.secs_f32();
     println!(
         "approach: {approach_s:.3} s for 60 deg on axis 1 (profile {:.3} s)",
         profile.duration()
     );
     assert!(
-        (approach_s - profile.duration()).abs() <= 2.0 * cfg.dt,
+        (approach_s - profile.duration()).abs() <= 2.0 * cfg.period.secs_f32(),
         "approach took {approach_s} s, the profile {} s",
         profile.duration()
     );
@@ -218,7 +218,7 @@ fn when_model_is_feasible_expect_it_played_at_full_speed_on_its_own_time_span() 
         .iter()
         .filter(|r| r.phase == Phase::Running)
         .collect();
-    let played = running.len() as f32 * cfg.dt;
+    let played = running.len() as f32 * cfg.period.secs_f32();
     let slow = running.iter().filter(|r| r.s < 0.999).count();
     println!(
         "feasible model: span {} s played in {played:.3} s, {slow} cycles below s = 1",
@@ -289,7 +289,7 @@ fn when_path_stops_abruptly_expect_slowing_ahead_of_it_not_a_clamp_at_it() {
     let min_s = running.iter().map(|r| r.s).fold(1.0, f32::min);
     println!(
         "ramp then hold: played in {:.3} s, lowest s {min_s:.3}, path deviation {deviation:.2e} rad, clamps {clamped}",
-        running.len() as f32 * cfg.dt
+        running.len() as f32 * cfg.period.secs_f32()
     );
     assert_eq!(clamped, 0, "the limiter shaped {clamped} cycles");
     assert!(deviation <= 1e-3, "path deviation {deviation} rad");

@@ -49,6 +49,8 @@ pub const MIN_PERIOD_US: u32 = 500;
 pub const MAX_PERIOD_US: u32 = 100_000;
 /// Bit rates accepted, bit/s (classic CAN).
 pub const BITRATES: std::ops::RangeInclusive<u32> = 10_000..=1_000_000;
+/// The bit rate `bus.bitrate` defaults to, bit/s (the fastest classic CAN).
+pub const DEFAULT_BITRATE: u32 = 1_000_000;
 
 /// The largest configuration file read, bytes.
 const MAX_FILE: u64 = 1 << 20;
@@ -79,8 +81,8 @@ impl Default for Bus {
             lockstep: false,
             controller_node: 1,
             drive_node: 2,
-            period_us: firmware_core::DEFAULT_PERIOD_US,
-            bitrate: 1_000_000,
+            period_us: firmware_core::Period::DEFAULT.us(),
+            bitrate: DEFAULT_BITRATE,
         }
     }
 }
@@ -209,7 +211,17 @@ impl Settings {
         Self::parse(&text, &p)
     }
 
-    /// Parse and check a configuration's text; `path` names it in errors.
+    /// Parse and check a configuration's text; `path` names it in errors. What a file leaves out
+    /// keeps its default; a value out of range is refused with its name:
+    ///
+    /// ```
+    /// use host_sim::config::Settings;
+    /// let s = Settings::parse("[bus]\nperiod_us = 2000\n", "run.toml").expect("valid");
+    /// assert_eq!(s.period().us(), 2000);
+    /// assert_eq!(s.drive_config().period, s.controller_config().period);
+    /// let e = Settings::parse("[bus]\nperiod_us = 50\n", "run.toml").unwrap_err();
+    /// assert!(e.to_string().contains("period_us"));
+    /// ```
     pub fn parse(text: &str, path: &str) -> Result<Self, ConfigError> {
         let s: Settings = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: path.to_string(),
@@ -346,32 +358,27 @@ impl Settings {
             .unwrap_or_default()
     }
 
-    /// The control period, s.
-    pub fn dt(&self) -> f64 {
-        f64::from(self.bus.period_us) / 1e6
+    /// The control period (of validated settings; the default for a period out of range).
+    pub fn period(&self) -> firmware_core::Period {
+        firmware_core::Period::from_us(self.bus.period_us).unwrap_or_default()
     }
 
     /// How long a run of a model spanning `span` s of its own time lasts: until `control.settle`
-    /// after the trajectory's end, at most 20 times its nominal duration plus 30 s (the approach, a
-    /// clock slowed by the limits).
-    pub fn run_length(&self, span: f32) -> crate::runner::RunLength {
+    /// after the trajectory's end ([`crate::run::RunLength::of`]).
+    pub fn run_length(&self, span: f32) -> crate::run::RunLength {
         let nominal = if self.control.duration > 0.0 {
             self.control.duration
         } else {
             span
         };
-        let cycles = |s: f64| (s / self.dt()).ceil().min(f64::from(u32::MAX)) as u32;
-        crate::runner::RunLength {
-            max_cycles: cycles(20.0 * f64::from(nominal) + 30.0),
-            after_end: cycles(f64::from(self.control.settle)),
-        }
+        crate::run::RunLength::of(self.period(), nominal, self.control.settle)
     }
 
     /// The controller configuration these settings describe (axes 1-3 from the model).
     pub fn controller_config(&self) -> firmware_core::Config<3> {
         let mut c = firmware_core::Config::<3>::new(self.control.duration);
         c.ids = self.ids();
-        c.dt = self.dt() as f32;
+        c.period = self.period();
         c.feedback_timeout_cycles = self.control.feedback_timeout_cycles;
         c
     }
@@ -380,7 +387,7 @@ impl Settings {
     pub fn drive_config(&self) -> crate::drive::DriveConfig {
         let mut d = crate::drive::DriveConfig {
             ids: self.ids(),
-            dt: self.dt(),
+            period: self.period(),
             ..Default::default()
         };
         d.bandwidth_hz = self.drive.bandwidth_hz;
@@ -466,8 +473,8 @@ mod tests {
         // the controller and drive built from settings share one period
         let mut s = Settings::default();
         s.bus.period_us = 2000;
-        assert_eq!(s.drive_config().dt, 0.002);
-        assert_eq!(s.controller_config().dt, 0.002);
+        assert_eq!(s.drive_config().period.us(), 2000);
+        assert_eq!(s.controller_config().period.us(), 2000);
     }
 
     #[test]

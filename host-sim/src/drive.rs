@@ -20,8 +20,8 @@ use firmware_core::limits::{AxisLimits, TABLE_I};
 pub struct DriveConfig {
     /// Node IDs.
     pub ids: NodeIds,
-    /// Control period, s.
-    pub dt: f64,
+    /// Control period.
+    pub period: firmware_core::Period,
     /// Servo bandwidth, Hz.
     pub bandwidth_hz: f64,
     /// Limits (Table I from the URDF; acceleration limits).
@@ -65,7 +65,7 @@ impl Default for DriveConfig {
         }
         Self {
             ids: NodeIds::default(),
-            dt: f64::from(firmware_core::DEFAULT_PERIOD_US) / 1e6,
+            period: firmware_core::Period::DEFAULT,
             bandwidth_hz: 15.0,
             limits,
             q0: [
@@ -308,14 +308,14 @@ impl Drive {
             }
             if let Some(prev) = self.last_setpoint {
                 let step = (sp[j] - prev[j]).abs();
-                if step > f64::from(l.v_max) * self.cfg.dt * (1.0 + 1e-4) + 2.0 * tol {
+                if step > f64::from(l.v_max) * self.cfg.period.secs() * (1.0 + 1e-4) + 2.0 * tol {
                     self.raise(fault_code::SPEED_LIMIT, j as u8 + 1);
                     return;
                 }
             }
         }
         self.v_ff = match self.last_setpoint {
-            Some(prev) => core::array::from_fn(|j| (sp[j] - prev[j]) / self.cfg.dt),
+            Some(prev) => core::array::from_fn(|j| (sp[j] - prev[j]) / self.cfg.period.secs()),
             None => [0.0; AXES],
         };
         self.last_setpoint = Some(sp);
@@ -332,7 +332,7 @@ impl Drive {
 
     /// [`Drive::advance`], appending the period's frames to `out` (a buffer the caller reuses).
     pub fn advance_into(&mut self, out: &mut Vec<RawFrame>) {
-        let dt = self.cfg.dt;
+        let dt = self.cfg.period.secs();
         // the watchdog is armed by the first setpoint set after enable, as an RPDO timeout is
         if self.state == DriveState::OperationEnabled && self.last_setpoint.is_some() {
             self.periods_without_setpoint += 1;

@@ -9,7 +9,8 @@
 //! sockets and keeps the delay queue. Every fault injected is written to the log
 //! ([`smart5_trace::faultlog`]), the ground truth a scenario's verdict is checked against.
 
-use crate::runner::{RunError, from_socketcan, open_iface};
+use crate::RunError;
+use crate::bus::socketcan::{from_socketcan, open_iface, write_with_retry};
 use can_protocol::{Function, NodeIds, RawFrame};
 use rand::{Rng, SeedableRng, rngs::StdRng};
 pub use smart5_trace::faultlog::{FaultKind, Injected, UnknownFaultKind};
@@ -236,14 +237,15 @@ impl FaultPolicy {
 }
 
 /// Forward between `controller_iface` and `drive_iface` with `plan`, logging injected faults, until
-/// no frame arrived for `idle_exit`. Returns the number of faults injected.
+/// `until` says (a silence, a stop request) and no delayed frame is left to send. Returns the number
+/// of faults injected.
 pub fn run(
     controller_iface: &str,
     drive_iface: &str,
     plan: &Plan,
     ids: &NodeIds,
     log: &mut dyn Write,
-    idle_exit: Duration,
+    until: crate::idle::Until,
 ) -> Result<u64, RunError> {
     let a = open_iface(controller_iface)?;
     let b = open_iface(drive_iface)?;
@@ -259,7 +261,7 @@ pub fn run(
     };
     let names = [controller_iface, drive_iface];
     let send = |to: usize, f: &RawFrame| -> Result<(), RunError> {
-        crate::runner::write_with_retry(socks[to], f).map_err(|e| err(names[to], e))
+        write_with_retry(socks[to], f).map_err(|e| err(names[to], e))
     };
     let mut out = Vec::with_capacity(4);
     loop {
@@ -302,7 +304,7 @@ pub fn run(
         }
         if idle {
             let _ = log.flush();
-            if silence.idle() > idle_exit && delayed.is_empty() {
+            if until.due(silence.idle()) && delayed.is_empty() {
                 return Ok(injected);
             }
             std::thread::sleep(Duration::from_micros(20));

@@ -8,7 +8,25 @@
 //! one step of the process's own loop (its poll timeout, with room to spare), so a gap the process
 //! slept through counts as one step.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+
+/// When a serving process (the drive, the gateway) ends: after so long a silence, or when asked
+/// (Ctrl-C sets the flag), whichever comes first. Neither: it serves until its process is killed.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Until {
+    /// After this long without a frame, counted by an [`IdleClock`].
+    pub idle: Option<Duration>,
+    /// Once this is set.
+    pub stop: Option<&'static AtomicBool>,
+}
+
+impl Until {
+    /// Whether it is time to end, the bus having been silent for `quiet`.
+    pub fn due(&self, quiet: Duration) -> bool {
+        self.idle.is_some_and(|d| quiet > d) || self.stop.is_some_and(|s| s.load(Ordering::Relaxed))
+    }
+}
 
 /// Silence on the bus, counted while the process runs (see the module).
 #[derive(Clone, Copy, Debug)]

@@ -15,7 +15,7 @@
 
 use crate::retarget::L_AXIS2;
 use crate::skeleton::{Demonstration, Frame, SensorToRobot, joint};
-use crate::task::{self, ReachTarget, push};
+use crate::task::{self, Task, push};
 use nalgebra::{Rotation3, Vector3};
 use rand::{Rng, SeedableRng, rngs::StdRng};
 use rand_distr::{Distribution, Normal};
@@ -50,15 +50,6 @@ pub const DEMONSTRATORS: [Demonstrator; 3] = [
         aim_sd: 0.045,
     },
 ];
-
-/// Which task.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Task {
-    /// Reach a box.
-    Reach(ReachTarget),
-    /// Push the box 45 cm.
-    Push,
-}
 
 /// Tracker noise.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -128,7 +119,8 @@ impl Quirks {
 /// The rest pose every demonstration starts from (axes 1-3): upright, hand in front of the belly.
 pub const REST: [f64; 3] = [0.0, 0.0, -2.6];
 
-pub(crate) fn min_jerk(s: f64) -> f64 {
+/// The minimum-jerk profile: 0 at s = 0, 1 at s = 1, with zero speed and acceleration at both ends.
+pub fn min_jerk(s: f64) -> f64 {
     let s = s.clamp(0.0, 1.0);
     s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 }
@@ -274,7 +266,7 @@ pub fn demonstrate_with(
 
 /// What the tracker makes of a person of `who`'s build moving their body along the robot-angle
 /// `path`: skeleton frames (sensor frame, mm) and the path at the written frames' times.
-pub(crate) fn observe(
+pub fn observe(
     path: &[(f64, [f64; 3])],
     who: &Demonstrator,
     noise: &TrackerNoise,
@@ -384,6 +376,7 @@ pub fn demonstrations(
 mod tests {
     use super::*;
     use crate::retarget::{retarget, retarget_unfiltered};
+    use crate::task::ReachTarget;
 
     #[test]
     fn when_noise_free_expect_retargeting_to_recover_the_planned_angles() {

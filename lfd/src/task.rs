@@ -13,6 +13,15 @@
 use nalgebra::Vector3;
 use smart5_urdf::RobotModel;
 
+/// Which task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Task {
+    /// Reach a box.
+    Reach(ReachTarget),
+    /// Push the box 45 cm.
+    Push,
+}
+
 /// Box edge, m.
 pub const BOX: f64 = 0.20;
 /// Front faces of the stacks, m.

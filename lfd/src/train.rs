@@ -104,6 +104,18 @@ pub struct Trained {
     pub clamped: usize,
 }
 
+impl Trained {
+    /// The chosen model as the controller's model file (the GMR over the time span).
+    pub fn model_file(&self) -> Result<Vec<u8>, smart5_model::ModelError> {
+        crate::gmr::export(&self.fit.gmm, self.span.0, self.span.1)
+    }
+
+    /// The chosen K.
+    pub fn k(&self) -> usize {
+        self.fit.gmm.weights.len()
+    }
+}
+
 /// Resample each demonstration to `points` samples on a common time axis (0..the mean duration),
 /// clamp every point to Table I (a spline overshoots where its samples were clamped, so no training
 /// point may leave the robot's range) and stack them as (t, q1, q2, q3) rows.
@@ -242,7 +254,7 @@ mod tests {
         let robot = smart5_urdf::RobotModel::smart5();
         crate::synth::demonstrations(
             &robot,
-            crate::synth::Task::Reach(crate::task::ReachTarget::RightBottom),
+            crate::task::Task::Reach(crate::task::ReachTarget::RightBottom),
             per,
             3,
         )

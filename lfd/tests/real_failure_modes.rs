@@ -6,8 +6,9 @@
 use lfd::import::{self, Format, TimeBase};
 use lfd::retarget::{RetargetError, RetargetOptions, retarget_checked};
 use lfd::skeleton::{Demonstration, SensorToRobot, joint};
-use lfd::synth::{self, DEMONSTRATORS, Quirks, Task, TrackerNoise};
+use lfd::synth::{self, DEMONSTRATORS, Quirks, TrackerNoise};
 use lfd::task::ReachTarget;
+use lfd::task::Task;
 use smart5_urdf::RobotModel;
 
 const TASKS: [Task; 3] = [

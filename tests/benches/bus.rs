@@ -11,7 +11,7 @@ use can_protocol::message::Position;
 use can_protocol::{Command, Function, Message, NodeIds};
 use firmware_core::{Config, Controller};
 use host_sim::drive::{Drive, DriveConfig};
-use host_sim::runner;
+use host_sim::run::{self as runner, RunLength};
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame, Socket, StandardId};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -33,12 +33,15 @@ fn controller() -> Controller<3> {
 fn drive_thread() -> std::thread::JoinHandle<()> {
     let h = std::thread::spawn(|| {
         let mut d = Drive::new(DriveConfig::default());
-        let _ = runner::serve_drive(
+        let _ = host_sim::serve::serve_drive(
             &mut d,
             "vcan0",
             true,
             None,
-            Some(Duration::from_millis(500)),
+            host_sim::idle::Until {
+                idle: Some(Duration::from_millis(500)),
+                stop: None,
+            },
             None,
         );
     });
@@ -114,8 +117,10 @@ fn main() {
         let s = CanSocket::open("vcan0").expect("open");
         s.set_read_timeout(Duration::from_secs(1)).expect("timeout");
         let send = |m: Message, c: u8| {
-            s.write_frame(&runner::to_socketcan(&m.encode(&ids, c)).expect("frame"))
-                .expect("write")
+            s.write_frame(
+                &host_sim::bus::socketcan::to_socketcan(&m.encode(&ids, c)).expect("frame"),
+            )
+            .expect("write")
         };
         let fb_c = ids.id(Function::FeedbackC, false);
         let wait_fb = || loop {
@@ -164,17 +169,15 @@ fn main() {
         let drive = drive_thread();
         let mut ctl = controller();
         let mut pin = firmware_core::loopback::Released;
-        let mut timing = runner::Timing::default();
         let t = Instant::now();
         let cycles = 3000;
-        let s = runner::run_socketcan(
+        let (s, _) = runner::run_socketcan(
             &mut ctl,
             "vcan0",
-            runner::RunLength::fixed(cycles),
+            RunLength::fixed(cycles),
             true,
             &mut pin,
             None,
-            &mut timing,
         )
         .expect("run");
         let rate = f64::from(cycles) / t.elapsed().as_secs_f64();
@@ -195,8 +198,8 @@ fn main() {
     runner::run_in_process(
         &mut ctl,
         &mut d,
-        runner::RunLength::fixed(cycles),
-        1_000_000,
+        RunLength::fixed(cycles),
+        host_sim::config::DEFAULT_BITRATE,
         None,
         |_, _| {
             times.push(last.elapsed().as_secs_f64() * 1e6);

@@ -91,6 +91,8 @@ pub fn learn_small_model(dir: &Path) -> PathBuf {
 pub const PROBE: &str = "7FF#50524F4245";
 /// See [`PROBE`].
 pub const SENTINEL: &str = "77F#454E44";
+/// Like [`PROBE`], sent on one side of a gateway until it shows on the other: the gateway forwards.
+pub const THROUGH: &str = "7FF#54485255";
 
 /// Send one frame (can-utils' cansend).
 ///
@@ -105,32 +107,56 @@ pub fn cansend(iface: &str, frame: &str) {
 }
 
 /// Wait until the frame `frame` (`ID#DATA`) is in the trace at `path`, calling `poke` between looks.
-/// The deadline only ends a test that would otherwise hang; it is not a guess of the machine's pace.
 ///
 /// # Panics
 /// After 600 s without it.
-pub fn wait_for_frame(path: &Path, frame: &str, mut poke: impl FnMut()) {
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
+pub fn wait_for_frame(path: &Path, frame: &str, poke: impl FnMut()) {
     let needle = format!(" {frame}");
+    wait_until(
+        &format!("frame {frame} in {}", path.display()),
+        poke,
+        || std::fs::read_to_string(path).is_ok_and(|t| t.contains(&needle)),
+    );
+}
+
+/// Wait until `ready()` holds (looking every 200 ms, calling `poke` between looks). The 600 s
+/// deadline only ends a test that would otherwise hang; it is not a guess of the machine's pace.
+///
+/// # Panics
+/// After 600 s without `what`.
+pub fn wait_until(what: &str, mut poke: impl FnMut(), mut ready: impl FnMut() -> bool) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
     loop {
-        if std::fs::read_to_string(path).is_ok_and(|t| t.contains(&needle)) {
+        if ready() {
             return;
         }
         assert!(
             std::time::Instant::now() < deadline,
-            "no frame {frame} in {} after 600 s",
-            path.display()
+            "no {what} after 600 s"
         );
         poke();
         std::thread::sleep(std::time::Duration::from_millis(200));
     }
 }
 
+/// Ask a started `smart5` to end as Ctrl-C does (SIGINT) and wait for it: (exit code, output).
+///
+/// # Panics
+/// If the signal cannot be sent.
+pub fn interrupt(c: Child) -> (Option<i32>, String) {
+    let st = Command::new("kill")
+        .args(["-INT", &c.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(st.success(), "kill -INT {}", c.id());
+    finish_code(c)
+}
+
 /// A trace's text without the probe and sentinel frames.
 pub fn without_markers(text: &str) -> String {
     let is = |l: &str, f: &str| l.trim_end().ends_with(&format!(" {f}"));
     text.lines()
-        .filter(|l| !is(l, PROBE) && !is(l, SENTINEL))
+        .filter(|l| !is(l, PROBE) && !is(l, SENTINEL) && !is(l, THROUGH))
         .map(|l| format!("{l}\n"))
         .collect()
 }
@@ -179,6 +205,11 @@ pub fn start_recorder(iface: &str, out: &Path) -> Recorder {
 }
 
 impl Recorder {
+    /// Where the trace is while the recording runs (its partial name).
+    pub fn partial(&self) -> &Path {
+        &self.partial
+    }
+
     /// Send the sentinel, wait until it is recorded (so every frame sent before it is too, or is
     /// counted as dropped), then stop the recorder (SIGINT): (success, its output).
     ///
@@ -187,11 +218,7 @@ impl Recorder {
     pub fn stop(self) -> (bool, String) {
         cansend(&self.iface, SENTINEL);
         wait_for_frame(&self.partial, SENTINEL, || {});
-        let st = Command::new("kill")
-            .args(["-INT", &self.child.id().to_string()])
-            .status()
-            .expect("kill");
-        assert!(st.success(), "kill -INT the recorder");
-        finish(self.child)
+        let (code, out) = interrupt(self.child);
+        (code == Some(0), out)
     }
 }

@@ -205,11 +205,11 @@ fn trace_seed() -> Vec<u8> {
         firmware_core::Controller::<3>::from_model(&buf[..n], firmware_core::Config::<3>::new(0.0))
             .expect("controller");
     let mut drive = host_sim::drive::Drive::new(host_sim::drive::DriveConfig::default());
-    host_sim::runner::run_in_process(
+    host_sim::run::run_in_process(
         &mut ctl,
         &mut drive,
-        host_sim::runner::RunLength::fixed(30),
-        1_000_000,
+        host_sim::run::RunLength::fixed(30),
+        host_sim::config::DEFAULT_BITRATE,
         Some(&mut w),
         |_, _| {},
     )
@@ -375,7 +375,7 @@ fn skeleton_seed() -> Vec<u8> {
     let robot = smart5_urdf::RobotModel::smart5();
     let (d, _) = lfd::synth::demonstrate(
         &robot,
-        lfd::synth::Task::Push,
+        lfd::task::Task::Push,
         &lfd::synth::DEMONSTRATORS[0],
         &lfd::synth::TrackerNoise::default(),
         1,
@@ -412,7 +412,7 @@ fn joint_files() {
     let robot = smart5_urdf::RobotModel::smart5();
     let (d, _) = lfd::synth::demonstrate(
         &robot,
-        lfd::synth::Task::Push,
+        lfd::task::Task::Push,
         &lfd::synth::DEMONSTRATORS[1],
         &lfd::synth::TrackerNoise::default(),
         2,
@@ -462,7 +462,7 @@ fn tracker_recordings() {
     let robot = smart5_urdf::RobotModel::smart5();
     let (d, _) = lfd::synth::demonstrate(
         &robot,
-        lfd::synth::Task::Push,
+        lfd::task::Task::Push,
         &lfd::synth::DEMONSTRATORS[2],
         &lfd::synth::TrackerNoise::default(),
         3,

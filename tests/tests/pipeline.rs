@@ -4,8 +4,9 @@
 use firmware_core::ControllerGmr;
 use lfd::retarget::retarget;
 use lfd::skeleton::SensorToRobot;
-use lfd::synth::{self, Task};
+use lfd::synth::{self};
 use lfd::task::ReachTarget;
+use lfd::task::Task;
 use lfd::train::{TrainConfig, train};
 use nalgebra::SVector;
 use smart5_urdf::RobotModel;

@@ -8,12 +8,12 @@
 
 use smart5_tests::can::open_or_skip;
 use smart5_tests::smart5::{
-    finish, finish_code, learn_small_model, spawn, start_recorder, without_markers,
+    THROUGH, cansend, finish, finish_code, interrupt, learn_small_model, spawn, start_recorder,
+    wait_for_frame, wait_until, without_markers,
 };
 use smart5_trace::faultlog::FaultKind;
 use smart5_trace::scenario::{self, Detected, Motion, Timed};
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 #[derive(Clone, Copy, PartialEq)]
 enum Action {
@@ -38,8 +38,6 @@ struct Outcome {
     control_out: String,
 }
 
-/// Wait until the run is well under way: about 500 control cycles in the controller-side recording
-/// (it is flushed every 64 frames), whatever the machine's speed.
 /// How long the lockstep drive waits for a complete setpoint set before it advances anyway (and its
 /// watchdog counts a period without setpoints), ms. Long enough that a controller stalled by a busy
 /// machine (both cores taken, under emulation) is not taken for a lost one; a delayed frame is
@@ -47,18 +45,27 @@ struct Outcome {
 /// periods) and the processes' idle exits are longer still.
 const LOCKSTEP_TIMEOUT_MS: &str = "1000";
 
-fn mid_run(dir: &Path) {
-    let t0 = std::time::Instant::now();
-    while t0.elapsed() < Duration::from_secs(60) {
-        // a recording in progress is at its partial name until the recorder ends
-        let lines = std::fs::read_to_string(dir.join("controller-side.partial.log"))
-            .map_or(0, |t| t.lines().count());
-        if lines >= 3000 {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    panic!("the run did not get under way within 60 s");
+/// Wait until the run is well under way: about 500 control cycles in the controller-side recording
+/// (it is flushed every 64 frames), whatever the machine's speed.
+fn mid_run(controller_side: &Path) {
+    wait_until(
+        "run under way (3,000 frames recorded)",
+        || {},
+        || std::fs::read_to_string(controller_side).is_ok_and(|t| t.lines().count() >= 3000),
+    );
+}
+
+/// Whether the drive's recording holds, past its first `from` frames, a status frame saying Fault.
+fn drive_faulted(drive_side: &Path, from: usize) -> bool {
+    use can_protocol::Message;
+    use can_protocol::message::DriveState;
+    let ids = can_protocol::NodeIds::default();
+    let text = std::fs::read_to_string(drive_side).unwrap_or_default();
+    scenario::frames(&text).iter().skip(from).any(|(_, f, _)| {
+        f.as_ref().is_some_and(|f| {
+            matches!(Message::decode(&ids, f), Ok((Message::Status(s), _)) if s.state == DriveState::Fault)
+        })
+    })
 }
 
 /// A model that asks for more than Table I allows: axis 1 swings 2.5 rad in 0.4 s (6 rad/s; the
@@ -108,6 +115,7 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
     // both recorders listen before anything else starts, and are stopped once they hold every frame
     let rec0 = start_recorder("vcan0", &dir.join("controller-side.log"));
     let rec1 = start_recorder("vcan1", &dir.join("drive-side.log"));
+    // the drive and the gateway serve until they are told to end (SIGINT), after the controller
     let drive_args = [
         "drive",
         "--iface",
@@ -118,9 +126,8 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         "--watchdog",
         "2",
         "--idle-exit",
-        "7",
+        "0",
     ];
-    let mut drive = spawn(&drive_args);
     let mut gw_args = vec![
         "gateway",
         "--controller-iface",
@@ -128,14 +135,18 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         "--drive-iface",
         "vcan1",
         "--idle-exit",
-        "7.5",
+        "0",
         "--log",
     ];
     let gw_log = p("gateway.log");
     gw_args.push(&gw_log);
     gw_args.extend(&s.gateway);
+    // the gateway forwards before the drive starts (a frame sent on the drive's side reaches the
+    // controller's), and the controller starts once the drive's boot-up has come through it
     let gateway = spawn(&gw_args);
-    std::thread::sleep(Duration::from_millis(300));
+    wait_for_frame(rec0.partial(), THROUGH, || cansend("vcan1", THROUGH));
+    let mut drive = spawn(&drive_args);
+    wait_for_frame(rec0.partial(), "702#", || {});
     let model_s = model.display().to_string();
     let estop_s = estop.display().to_string();
     let control_args = [
@@ -157,21 +168,27 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
     match s.action {
         Action::None => {}
         Action::RestartDrive => {
-            mid_run(dir);
+            mid_run(rec0.partial());
             let _ = drive.kill();
             let _ = finish(drive);
             drive = spawn(&drive_args);
         }
         Action::RestartController => {
-            mid_run(dir);
+            mid_run(rec0.partial());
+            let seen =
+                std::fs::read_to_string(rec1.partial()).map_or(0, |t| scenario::frames(&t).len());
             let _ = control.kill();
             control_out = finish(control).1;
             // the drive's watchdog stops it; a new controller brings it back (fault reset) and runs
-            std::thread::sleep(Duration::from_millis(3500));
+            wait_until(
+                "the drive's watchdog fault",
+                || {},
+                || drive_faulted(rec1.partial(), seen),
+            );
             control = spawn(&control_args);
         }
         Action::EStop => {
-            mid_run(dir);
+            mid_run(rec0.partial());
             std::fs::write(&estop, b"pressed").expect("press e-stop");
         }
     }
@@ -186,8 +203,8 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         s.name
     );
     for c in [drive, gateway] {
-        let (ok, out) = finish(c);
-        assert!(ok, "{}: a process failed: {out}", s.name);
+        let (code, out) = interrupt(c);
+        assert_eq!(code, Some(0), "{}: a process failed: {out}", s.name);
     }
     for r in [rec0, rec1] {
         let (ok, out) = r.stop();

@@ -2,7 +2,7 @@
 
 use smart5_tests::can::open_or_skip;
 use smart5_tests::smart5::{
-    finish, finish_code, learn_small_model, run, spawn, start_recorder, wait_for_frame,
+    finish_code, interrupt, learn_small_model, run, spawn, start_recorder, wait_for_frame,
     without_markers,
 };
 use socketcan::{CanFrame, EmbeddedFrame, Frame, Socket, StandardId};
@@ -91,7 +91,7 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
         "vcan0",
         "--lockstep",
         "--idle-exit",
-        "1.5",
+        "0",
         "--trace",
         &p("drive.log"),
     ]);
@@ -114,7 +114,9 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
         &p("control.log"),
     ]);
     let elapsed = t0.elapsed();
-    let (drive_ok, d_out) = finish(drive);
+    // the drive serves until told to end (no idle exit to guess)
+    let (drive_code, d_out) = interrupt(drive);
+    let drive_ok = drive_code == Some(0);
     println!(
         "{c_out}{d_out}controller run took {:.2} s of wall time (12 s of control time)",
         elapsed.as_secs_f64()
@@ -186,17 +188,24 @@ fn real_time_mode_over_vcan0_prints_cycle_period_and_jitter() {
     )
     .expect("config");
     let cfg = cfg.display().to_string();
+    let dir = std::env::temp_dir().join(format!("smart5-rt-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let drive_trace = dir.join("drive.log").display().to_string();
     let drive = spawn(&[
         "drive",
         "--iface",
         "vcan0",
         "--realtime",
         "--idle-exit",
-        "1",
+        "0",
         "--config",
         &cfg,
+        "--trace",
+        &drive_trace,
     ]);
-    std::thread::sleep(Duration::from_millis(300));
+    // the controller starts once the drive listens (its boot-up frame is in its trace)
+    wait_for_frame(&dir.join("drive.partial.log"), "702#", || {});
     let (code, c_out) = finish_code(spawn(&[
         "control",
         "--iface",
@@ -217,8 +226,9 @@ fn real_time_mode_over_vcan0_prints_cycle_period_and_jitter() {
         code == Some(0) || (code == Some(4) && timed_out),
         "control exit {code:?}:\n{c_out}"
     );
-    let (_, d_out) = finish(drive);
+    let (d_code, d_out) = interrupt(drive);
     println!("{c_out}{d_out}");
+    assert_eq!(d_code, Some(0), "drive: {d_out}");
     // measured, printed, not asserted: this may run under QEMU's TCG emulation
     let line = c_out
         .lines()

@@ -532,6 +532,36 @@ const BLOCK: usize = 64 * 1024;
 /// what is left goes when [`TraceWriter::flush`] is called — once per control cycle by the
 /// SocketCAN runners (a crash loses at most that cycle's frames), at the end by the in-process
 /// runner — or when the writer is dropped. Memory is bounded.
+///
+/// ```
+/// use can_protocol::RawFrame;
+/// use smart5_trace::candump::{LineFrame, TraceWriter, parse_line};
+/// use std::io::Write;
+/// use std::sync::{Arc, Mutex};
+///
+/// // a sink the example can read back
+/// #[derive(Clone, Default)]
+/// struct Shared(Arc<Mutex<Vec<u8>>>);
+/// impl Write for Shared {
+///     fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+///         self.0.lock().unwrap().extend_from_slice(b);
+///         Ok(b.len())
+///     }
+///     fn flush(&mut self) -> std::io::Result<()> {
+///         Ok(())
+///     }
+/// }
+/// let out = Shared::default();
+/// let mut w = TraceWriter::new(Box::new(out.clone()), "vcan0");
+/// let f = RawFrame::new(0x182, &[0xDE, 0xAD]).expect("11-bit, <= 8 bytes");
+/// w.record(1_700_000_000_123_456, &f).expect("written");
+/// w.flush().expect("flushed");
+/// let text = String::from_utf8(out.0.lock().unwrap().clone()).expect("text");
+/// assert_eq!(text, "(1700000000.123456) vcan0 182#DEAD\n");
+/// // and back
+/// let line = parse_line(1, text.as_bytes()).expect("a candump line");
+/// assert_eq!((line.t_us, line.iface, line.frame), (1_700_000_000_123_456, "vcan0", LineFrame::Classic(f)));
+/// ```
 pub struct TraceWriter {
     out: Box<dyn Write + Send>,
     block: Vec<u8>,

@@ -4,12 +4,9 @@ use crate::fail::{Fail, Result};
 use crate::plot::{self, Panel};
 use crate::term::{note, say, say_raw};
 use lfd::retarget::JointTrajectory;
-use lfd::synth::Task;
+use lfd::task::Task;
 use lfd::task::{ReachTarget, push};
-use smart5_experiments::{
-    self as experiment, Control, CurvePoint, ExperimentConfig, Outcome, Protocol, SubtaskReport,
-    Tamper,
-};
+use smart5_experiments::{self as experiment, ExperimentConfig, Protocol, SubtaskReport};
 use smart5_urdf::RobotModel;
 use std::path::{Path, PathBuf};
 
@@ -203,7 +200,8 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result {
         );
     }
     let controls = if user.is_none() {
-        negative_controls(&robot, a.which, &rows, &a, &cfg)?
+        experiment::negative_controls(&robot, &rows, &cfg, a.per_person as usize, a.seed)
+            .map_err(|e| Fail::from(e.to_string()))?
     } else {
         Vec::new()
     };
@@ -275,86 +273,6 @@ fn figure_names(which: Which) -> Vec<String> {
     names.iter().map(|n| format!("{w}-{n}")).collect()
 }
 
-fn negative_controls(
-    robot: &RobotModel,
-    which: Which,
-    rows: &[SubtaskReport],
-    a: &ExperimentArgs,
-    cfg: &ExperimentConfig,
-) -> Result<Vec<Control>> {
-    let run = |model: &[u8], t: Task, n: usize, tamper: Tamper| {
-        experiment::reproductions(robot, model, t, n, a.seed ^ 0x5EED, &tamper)
-            .map_err(|e| Fail::from(e.to_string()))
-    };
-    let mut out = Vec::new();
-    match which {
-        Which::Reach => {
-            let t = Task::Reach(ReachTarget::RightBottom);
-            if let Some(r) = rows.iter().find(|r| r.task == t) {
-                out.push(Control {
-                    name: "reach right-bottom, the right and centre stacks swapped after training"
-                        .into(),
-                    expect: Outcome::WrongBox,
-                    runs: run(
-                        &r.model,
-                        t,
-                        cfg.reproductions,
-                        Tamper {
-                            swap_stacks: Some((1, 2)),
-                            ..Tamper::default()
-                        },
-                    )?,
-                });
-                out.push(Control {
-                    name: "reach right-bottom, axis 1 turning the opposite way".into(),
-                    expect: Outcome::WrongBox,
-                    runs: run(
-                        &r.model,
-                        t,
-                        cfg.reproductions,
-                        Tamper {
-                            flip_axis1: true,
-                            ..Tamper::default()
-                        },
-                    )?,
-                });
-            }
-        }
-        Which::Push => {
-            let demos = experiment::people_demonstrations(
-                robot,
-                Task::Push,
-                a.per_person as usize,
-                0.35,
-                a.seed ^ 35,
-            );
-            let paths: Vec<JointTrajectory> = demos.into_iter().map(|(_, j)| j).collect();
-            let (model, _) = experiment::learn(&paths, &cfg.train).map_err(|e| e.to_string())?;
-            out.push(Control {
-                name: "push, the model learned from 35 cm pushes".into(),
-                expect: Outcome::NotProperlyMoved,
-                runs: run(&model, Task::Push, cfg.reproductions, Tamper::default())?,
-            });
-        }
-    }
-    Ok(out)
-}
-
-/// Pool curves point by point: (n, successes, runs).
-fn pooled(curves: &[&Vec<CurvePoint>]) -> Vec<(usize, usize, usize)> {
-    let n = curves.iter().map(|c| c.len()).max().unwrap_or(0);
-    (0..n)
-        .map(|i| {
-            let pts: Vec<&CurvePoint> = curves.iter().filter_map(|c| c.get(i)).collect();
-            (
-                pts.first().map_or(i + 1, |p| p.n),
-                pts.iter().map(|p| p.successes).sum(),
-                pts.iter().map(|p| p.runs).sum(),
-            )
-        })
-        .collect()
-}
-
 /// Draw the figures at `stems` (partial stems, in the order of [`figure_names`]).
 fn figures(rows: &[SubtaskReport], stems: &[PathBuf]) -> Result {
     let stem = |s: &str| {
@@ -372,7 +290,7 @@ fn figures(rows: &[SubtaskReport], stems: &[PathBuf]) -> Result {
             p.background
                 .push(c.iter().map(|c| (c.n as f64, c.p())).collect());
         }
-        let all = pooled(&r.several.iter().collect::<Vec<_>>());
+        let all = experiment::pooled(&r.several.iter().collect::<Vec<_>>());
         p.lines.push((
             0,
             "everyone (pooled over orderings)".into(),
@@ -389,7 +307,7 @@ fn figures(rows: &[SubtaskReport], stems: &[PathBuf]) -> Result {
                 .collect(),
         );
         if !r.single.is_empty() {
-            let one = pooled(&r.single.iter().map(|(_, c)| c).collect::<Vec<_>>());
+            let one = experiment::pooled(&r.single.iter().map(|(_, c)| c).collect::<Vec<_>>());
             p.lines.push((
                 1,
                 "one person (pooled over people and orderings)".into(),

@@ -7,10 +7,10 @@ use crate::term::say;
 use indicatif::{ProgressBar, ProgressStyle};
 use lfd::retarget::{JointTrajectory, Report, RetargetOptions, retarget_checked};
 use lfd::skeleton::{Demonstration, SensorToRobot};
-use lfd::synth::{self, Task};
+use lfd::synth;
 use lfd::task::ReachTarget;
+use lfd::task::Task;
 use lfd::tracker::TrackerPose;
-use lfd::train::{Select, TrainConfig, Trained};
 use smart5_urdf::RobotModel;
 use std::path::{Path, PathBuf};
 
@@ -171,61 +171,13 @@ pub struct CheckArgs {
     force: super::ForceArg,
 }
 
-/// How `train` chooses K.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum SelectArg {
-    /// The lowest BIC on the demonstrations' own frames.
-    Bic,
-    /// The best log-likelihood of held-out demonstrations.
-    Cv,
-}
-
-/// `smart5 train`.
-#[derive(clap::Args)]
-pub struct TrainArgs {
-    /// Joint CSV files (t,q1,q2,q3) or folders of them.
-    #[arg(required = true)]
-    inputs: Vec<PathBuf>,
-    /// Model file to write.
-    #[arg(long, default_value = "out/model.s5gm")]
-    out: PathBuf,
-    /// Points per demonstration after resampling, 10..=100,000.
-    #[arg(long, default_value_t = lfd::resample::DEFAULT_T, value_parser = super::points)]
-    points: usize,
-    /// Smallest K tried.
-    #[arg(long, default_value_t = 1)]
-    k_min: usize,
-    /// Largest K tried [default: the controller's capacity, 12].
-    #[arg(long, default_value_t = firmware_core::MAX_COMPONENTS)]
-    k_max: usize,
-    /// How K is chosen: bic (the lowest BIC on the demonstrations' own frames) or cv (the best
-    /// log-likelihood of held-out demonstrations). Both are printed.
-    #[arg(long, value_enum, default_value = "bic")]
-    select: SelectArg,
-    /// Folds of demonstrations for the held-out score, 2..=100 and at most one per demonstration
-    /// [default: 5, or one per demonstration if there are fewer].
-    #[arg(long, value_parser = clap::value_parser!(u16).range(2..=100))]
-    folds: Option<u16>,
-    /// EM restarts per K, 1..=100.
-    #[arg(long, default_value_t = 2, value_parser = super::restarts)]
-    n_init: usize,
-    /// EM seed.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Write the figure (PNG and SVG) with this path stem.
-    #[arg(long)]
-    plot: Option<PathBuf>,
-    #[command(flatten)]
-    force: super::ForceArg,
-}
-
 /// A path's file name, for messages and output names.
 fn file_name(p: &Path) -> String {
     p.file_name()
         .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
 }
 
-fn files_in(inputs: &[PathBuf], ext: &str) -> Result<Vec<PathBuf>> {
+pub fn files_in(inputs: &[PathBuf], ext: &str) -> Result<Vec<PathBuf>> {
     let out = list_inputs(inputs, |f| f.extension().is_some_and(|x| x == ext))?;
     if out.is_empty() {
         let given: Vec<String> = inputs.iter().map(|p| p.display().to_string()).collect();
@@ -256,7 +208,7 @@ pub fn list_inputs(inputs: &[PathBuf], keep: impl Fn(&Path) -> bool) -> Result<V
     Ok(out)
 }
 
-fn bar(n: usize, what: &str) -> ProgressBar {
+pub fn bar(n: usize, what: &str) -> ProgressBar {
     let b = ProgressBar::new(n as u64);
     b.set_style(
         ProgressStyle::with_template("{msg:>12} [{bar:30}] {pos}/{len} {elapsed}")
@@ -437,220 +389,6 @@ pub fn read_joints(files: &[PathBuf]) -> Result<Vec<JointTrajectory>> {
         .collect()
 }
 
-/// Refuse demonstrations longer than a model can span ([`firmware_core::model::MAX_MODEL_TIME_S`]:
-/// the progress frame's model time), naming the file; times far beyond it are likely ms or µs.
-pub fn check_model_time(files: &[PathBuf], demos: &[JointTrajectory]) -> Result {
-    let max = f64::from(firmware_core::model::MAX_MODEL_TIME_S);
-    for (f, d) in files.iter().zip(demos) {
-        let (Some(first), Some(last)) = (d.t.first(), d.t.last()) else {
-            continue;
-        };
-        let span = last - first;
-        if span > max {
-            let hint = if span > 1000.0 * max / 60.0 {
-                " (are the times in milliseconds or microseconds? the t column is in seconds)"
-            } else {
-                ""
-            };
-            return Err(Fail::input(format!(
-                "{}: the demonstration lasts {span:.3} s; a model spans at most {max} s of its own \
-                 time (the controller's progress frame){hint}",
-                f.display()
-            )));
-        }
-    }
-    Ok(())
-}
-
-/// Train, print the BIC table, write the model to `out` (named `name` in messages) and the figure
-/// at `plot_stem`; returns the model file's bytes.
-pub fn train_to(
-    demos: &[JointTrajectory],
-    cfg: &TrainConfig,
-    out: &Path,
-    name: &Path,
-    plot_stem: Option<&Path>,
-) -> Result<Vec<u8>> {
-    let b = bar(lfd::train::fits_needed(demos.len(), cfg), "EM sweep");
-    let trained = lfd::train::train(demos, cfg, || b.inc(1)).map_err(Fail::input)?;
-    b.finish_and_clear();
-    print_selection(&trained, demos.len(), cfg);
-    let chosen = trained.fit.gmm.weights.len();
-    let bytes =
-        lfd::gmr::export(&trained.fit.gmm, trained.span.0, trained.span.1).map_err(Fail::input)?;
-    if let Some(d) = out.parent() {
-        std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
-    }
-    std::fs::write(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))?;
-    if trained.clamped > 0 {
-        say!(
-            "train: {} resampled coordinates clamped back into Table I (spline overshoot at clamped samples)",
-            trained.clamped
-        );
-    }
-    say!(
-        "model: {} (K = {chosen}, {} demonstrations x {} points, {} bytes)",
-        name.display(),
-        demos.len(),
-        cfg.points,
-        bytes.len()
-    );
-    if let Some(stem) = plot_stem {
-        model_figure(&trained, stem)?;
-    }
-    Ok(bytes)
-}
-
-/// The K table: both selectors' scores, the chosen K marked, and a plain statement when the best K
-/// is the top of the range.
-fn print_selection(t: &Trained, demos: usize, cfg: &TrainConfig) {
-    let n = t.data.n();
-    say!(
-        "{demos} demonstrations, {n} points; BIC counts N = {} tracker frames (the demonstrations' own samples){}",
-        t.n_eff,
-        if t.folds >= 2 {
-            format!(
-                "; held-out log-likelihood over {} folds of demonstrations",
-                t.folds
-            )
-        } else {
-            String::new()
-        }
-    );
-    if cfg.select == Select::Cv && t.folds < 2 {
-        say!("cross-validation needs 2 demonstrations or more: K chosen by BIC");
-    }
-    say!(
-        "{:>3} {:>12} {:>7} {:>16} {:>14} {:>20} {:>5}",
-        "K",
-        "mean loglik",
-        "params",
-        "Eq. 8 (N=points)",
-        "BIC (N=frames)",
-        "held-out loglik (sd)",
-        "iter"
-    );
-    let chosen = t.fit.gmm.weights.len();
-    let best_bic = t
-        .table
-        .iter()
-        .min_by(|a, b| a.bic.total_cmp(&b.bic))
-        .map_or(0, |r| r.k);
-    let best_cv = if t.folds >= 2 {
-        lfd::train::cv_choice(&t.table, t.folds).map(|i| t.table[i].k)
-    } else {
-        None
-    };
-    for r in &t.table {
-        let cv = match (r.cv_ll, r.cv_sd) {
-            (Some(m), Some(sd)) => format!("{m:.4} ({sd:.4})"),
-            _ => "-".into(),
-        };
-        let mut marks = Vec::new();
-        if r.k == chosen {
-            marks.push("<- chosen".to_string());
-        }
-        if r.k == best_bic && t.select != Select::Bic {
-            marks.push("(BIC's best)".into());
-        }
-        if Some(r.k) == best_cv && t.select != Select::Cv {
-            marks.push("(held-out choice)".into());
-        }
-        say!(
-            "{:>3} {:>12.4} {:>7} {:>16.1} {:>14.1} {:>20} {:>5}  {}",
-            r.k,
-            r.mean_ll,
-            r.params,
-            r.bic_points,
-            r.bic,
-            cv,
-            r.iterations,
-            marks.join(" ")
-        );
-    }
-    let by = match t.select {
-        Select::Bic => format!("the lowest BIC on {} frames", t.n_eff),
-        Select::Cv => format!(
-            "the smallest K within one standard error of the best held-out log-likelihood over {} folds",
-            t.folds
-        ),
-    };
-    say!("K = {chosen}: {by}");
-    if chosen == cfg.k_max {
-        say!(
-            "note: K = {chosen} is the top of the range tried ({}..={}): the score still improves there, so this \
-             is the range's limit, not a choice{}",
-            cfg.k_min,
-            cfg.k_max,
-            if cfg.k_max >= firmware_core::MAX_COMPONENTS {
-                " (the controller holds at most this many components)"
-            } else {
-                "; try a larger --k-max"
-            }
-        );
-    }
-}
-
-/// The seed's Figure 8: per axis, demonstrations, GMM components (2-sigma ellipses in (t, q)), GMR mean +- 2 sigma.
-pub fn model_figure(t: &Trained, stem: &Path) -> Result {
-    let d = &t.data;
-    let n = d.n();
-    let mut panels = Vec::new();
-    let robot = RobotModel::smart5();
-    let limits = robot.limits();
-    for a in 0..3 {
-        let mut p = Panel::new(format!("axis {}", a + 1), "rad");
-        // demonstrations: split where time restarts
-        let mut cur = Vec::new();
-        for i in 0..n {
-            let (tt, q) = (d.x[i * 4], d.x[i * 4 + 1 + a]);
-            if tt == 0.0 && !cur.is_empty() {
-                p.background.push(std::mem::take(&mut cur));
-            }
-            cur.push((tt, q));
-        }
-        p.background.push(cur);
-        for k in 0..t.fit.gmm.weights.len() {
-            let m = &t.fit.gmm.means[k];
-            let c = &t.fit.gmm.covs[k];
-            p.outlines.push(plot::ellipse(
-                m[0],
-                m[1 + a],
-                c[(0, 0)],
-                c[(0, 1 + a)],
-                c[(1 + a, 1 + a)],
-            ));
-        }
-        let steps = 200;
-        let mut mean = Vec::new();
-        let mut band = Vec::new();
-        for s in 0..=steps {
-            let x = t.span.0 + (t.span.1 - t.span.0) * s as f64 / steps as f64;
-            if let Some(r) = lfd::gmr::regress(&t.fit.gmm, 1, &[x]) {
-                let sd = r.cov[(a, a)].max(0.0).sqrt();
-                mean.push((x, r.mean[a]));
-                band.push((x, r.mean[a] - 2.0 * sd, r.mean[a] + 2.0 * sd));
-            }
-        }
-        p.lines.push((0, "GMR mean".into(), mean));
-        p.band = Some(band);
-        p.band_label = "GMR mean +- 2 sigma".into();
-        p.limits = limits.get(a).map(|(_, l)| (l.lower, l.upper));
-        panels.push(p);
-    }
-    let demos = panels.first().map_or(0, |p| p.background.len());
-    plot::write(
-        stem,
-        &format!(
-            "{demos} demonstrations, GMM K = {} (BIC), GMR mean +- 2 sigma",
-            t.fit.gmm.weights.len()
-        ),
-        &panels,
-        "t (s)",
-    )?;
-    Ok(())
-}
-
 /// `smart5 synth`.
 pub fn synth_cmd(a: SynthArgs) -> Result {
     let mut outs = Outputs::new(&[], a.force.force);
@@ -732,51 +470,6 @@ pub fn check_cmd(a: CheckArgs) -> Result {
     say!("check: {} demonstrations, {suspect} suspect", files.len());
     if let Some(d) = &a.plot_dir {
         say!("figures: {}/*.png / .svg", d.display());
-    }
-    Ok(())
-}
-
-/// `smart5 train`.
-pub fn train_cmd(a: TrainArgs) -> Result {
-    let cap = firmware_core::MAX_COMPONENTS;
-    if a.k_min == 0 || a.k_min > a.k_max || a.k_max > cap {
-        return Err(Fail::usage(format!(
-            "K range {}..={} must be within 1..={cap} (the controller's capacity)",
-            a.k_min, a.k_max
-        )));
-    }
-    let files = files_in(&a.inputs, "csv")?;
-    // the outputs are checked (and their partial files made) before the inputs are read
-    let mut outs = Outputs::new(&[a.inputs.clone(), files.clone()].concat(), a.force.force);
-    let model = outs.file(&a.out)?;
-    let stem = a.plot.as_ref().map(|p| outs.figure(p)).transpose()?;
-    if let Some(f) = a.folds.filter(|f| usize::from(*f) > files.len()) {
-        return Err(Fail::usage(format!(
-            "--folds {f}: there are {} demonstrations, and a fold holds at least one",
-            files.len()
-        )));
-    }
-    let demos = read_joints(&files)?;
-    check_model_time(&files, &demos)?;
-    let cfg = TrainConfig {
-        points: a.points,
-        k_min: a.k_min,
-        k_max: a.k_max,
-        em: lfd::gmm::EmConfig {
-            n_init: a.n_init,
-            seed: a.seed,
-            ..Default::default()
-        },
-        select: match a.select {
-            SelectArg::Bic => Select::Bic,
-            SelectArg::Cv => Select::Cv,
-        },
-        folds: a.folds.map_or(5, usize::from),
-    };
-    train_to(&demos, &cfg, &model, &a.out, stem.as_deref())?;
-    outs.commit()?;
-    if let Some(p) = &a.plot {
-        say!("figure: {}.png / .svg", p.display());
     }
     Ok(())
 }

@@ -6,9 +6,20 @@ pub mod learn;
 pub mod model;
 pub mod run;
 pub mod trace;
+pub mod train;
 
 use host_sim::config::Settings;
 use std::path::PathBuf;
+
+static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// A flag Ctrl-C (SIGINT) sets, for the commands that serve until asked to end (`record`, `drive`,
+/// `gateway`): they finish what they hold, write their outputs and exit as at any other end.
+pub fn interrupt_flag() -> &'static std::sync::atomic::AtomicBool {
+    // one handler per process; a second install fails harmlessly and the first still sets the flag
+    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, std::sync::atomic::Ordering::Relaxed));
+    &INTERRUPTED
+}
 
 /// `--force`, for every command that writes.
 #[derive(clap::Args, Clone, Copy, Debug, Default)]

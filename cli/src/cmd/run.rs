@@ -5,11 +5,13 @@ use super::{BusArgs, fmt6};
 use crate::fail::{Fail, Result};
 use crate::out::Outputs;
 use crate::term::{note, say, say_raw};
-use firmware_core::{Controller, Phase};
+use firmware_core::Phase;
 use host_sim::config::Settings;
+use host_sim::deviation::PathDeviation;
 use host_sim::drive::Drive;
 use host_sim::gateway::{Direction, FaultKind};
-use host_sim::runner::{self, RunSummary, Timing};
+use host_sim::run::RunSummary;
+use host_sim::session::Session;
 use smart5_trace::candump::TraceWriter;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -46,7 +48,7 @@ pub struct DemoArgs {
     model: Option<PathBuf>,
     /// Task to learn: push, reach:centre-top, reach:right-bottom, reach:left-middle.
     #[arg(long, default_value = "reach:right-bottom", value_parser = super::learn::parse_task)]
-    task: lfd::synth::Task,
+    task: lfd::task::Task,
     /// Demonstrations per demonstrator (3 demonstrators), 1..=1000.
     #[arg(long, default_value_t = 5, value_parser = super::per_demonstrator)]
     per_demonstrator: usize,
@@ -78,7 +80,7 @@ pub struct DemoArgs {
 pub struct DriveArgs {
     #[command(flatten)]
     bus: BusArgs,
-    /// Exit after this long without a frame, s (0: never).
+    /// Exit after this long without a frame, s (0: never; Ctrl-C ends it at any time).
     #[arg(long, default_value_t = 2.0, value_parser = super::seconds)]
     idle_exit: f64,
     /// Record every frame the drive sends and receives (candump log format).
@@ -182,7 +184,7 @@ pub fn demo(a: DemoArgs) -> Result {
         s.bus.bitrate = b;
     }
     a.timing.apply(&mut s)?;
-    let dt = s.dt();
+    let dt = s.period().secs();
     // a given model is read and checked before anything is written
     let given = match &a.model {
         Some(m) => {
@@ -199,7 +201,7 @@ pub fn demo(a: DemoArgs) -> Result {
     let dir = outs.folder(&a.out, "demo")?;
     let at = |n: &str| dir.join(n);
     if let Some(iface) = &a.iface {
-        runner::open_iface(iface).map_err(|e| Fail::from(e.to_string()))?;
+        host_sim::bus::socketcan::open_iface(iface).map_err(|e| Fail::from(e.to_string()))?;
     }
     let model = match given {
         Some(m) => {
@@ -226,7 +228,7 @@ pub fn demo(a: DemoArgs) -> Result {
                 cfg.k_min,
                 cfg.k_max
             );
-            let bytes = learn::train_to(
+            let bytes = super::train::train_to(
                 &joints,
                 &cfg,
                 &at("model.s5gm"),
@@ -252,11 +254,12 @@ pub fn demo(a: DemoArgs) -> Result {
         }
     };
     say!("[5/5] trace summary and plots");
-    let mut deviation = super::trace::PathDeviation::from_bytes(&model.bytes, &model.name)?;
+    let mut deviation = PathDeviation::from_model(&model.bytes)
+        .map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
     let summary =
         super::trace::summarize_file(&trace_path, s.bus.bitrate, dt, Some(&mut deviation))?;
     say_raw!("{}", smart5_trace::inspect::summary_table(&summary));
-    let bound = super::trace::PATH_BOUND_RAD;
+    let bound = host_sim::deviation::PATH_BOUND_RAD;
     say!(
         "path deviation: {:.2e} rad (largest distance of a trajectory setpoint from the model's path, axes 1-3; bound {bound:.0e})",
         deviation.max
@@ -296,25 +299,17 @@ pub fn run_in_process(model: &LoadedModel, s: &Settings, trace_path: &Path) -> R
     let bitrate = s.bus.bitrate;
     let mut trace = TraceWriter::create(trace_path, "inproc0")
         .map_err(|e| format!("{}: {e}", trace_path.display()))?;
-    let mut drive = Drive::new(s.drive_config());
-    let cycles = s.run_length(model.span);
     say!(
         "controller <-> drive: model {} ({}), then {} s settle, in-process bus, lockstep",
         model.name,
         timing_text(s, model.span),
         s.control.settle
     );
-    let mut ctl = Controller::<3>::from_model(&model.bytes, s.controller_config())
-        .map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
-    let summary = runner::run_in_process(
-        &mut ctl,
-        &mut drive,
-        cycles,
-        bitrate,
-        Some(&mut trace),
-        |_, _| {},
-    )
-    .map_err(|e| e.to_string())?;
+    let mut session =
+        Session::new(s, &model.bytes).map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
+    let (summary, drive) = session
+        .run_in_process(Some(&mut trace), |_, _| {})
+        .map_err(|e| e.to_string())?;
     print_summary(&summary, bitrate);
     say!(
         "drive position (rad): {}   state {:?}",
@@ -351,14 +346,13 @@ pub fn drive(a: DriveArgs) -> Result {
         },
         d.state()
     );
-    let idle = (a.idle_exit > 0.0).then(|| Duration::from_secs_f64(a.idle_exit));
     let timeout = (a.lockstep_timeout_ms > 0).then(|| Duration::from_millis(a.lockstep_timeout_ms));
-    let run = runner::serve_drive(
+    let run = host_sim::serve::serve_drive(
         &mut d,
         &s.bus.iface,
         s.bus.lockstep,
         timeout,
-        idle,
+        until(a.idle_exit),
         trace.as_mut(),
     )
     .map_err(|e| e.to_string())?;
@@ -400,29 +394,21 @@ fn run_control(
     estop_file: Option<PathBuf>,
     trace: Option<&mut TraceWriter>,
 ) -> Result<Result> {
-    let cycles = s.run_length(model.span);
-    let mut timing = Timing::default();
     // no e-stop file given: a path that never exists, so the input reads released
-    let mut estop = runner::FileEstop(
+    let mut estop = host_sim::run::FileEstop(
         estop_file.unwrap_or_else(|| PathBuf::from("/nonexistent/smart5-no-estop")),
     );
-    let mut ctl = Controller::<3>::from_model(&model.bytes, s.controller_config())
-        .map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
-    let summary = runner::run_socketcan(
-        &mut ctl,
-        &s.bus.iface,
-        cycles,
-        s.bus.lockstep,
-        &mut estop,
-        trace,
-        &mut timing,
-    )
-    .map_err(|e| e.to_string())?;
+    let mut session =
+        Session::new(s, &model.bytes).map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
+    let (summary, timing) = session
+        .run_socketcan(&s.bus.iface, s.bus.lockstep, &mut estop, trace)
+        .map_err(|e| e.to_string())?;
     print_summary(&summary, s.bus.bitrate);
     if !s.bus.lockstep {
         let (p50, p99, max) = timing.percentiles();
         say!(
-            "cycle period (us): p50 {p50:.1}  p99 {p99:.1}  max {max:.1}  (target 1000, {} cycles, {} deadlines skipped)",
+            "cycle period (us): p50 {p50:.1}  p99 {p99:.1}  max {max:.1}  (target {}, {} cycles, {} deadlines skipped)",
+            session.period().us(),
             timing.periods_us.len(),
             timing.overruns
         );
@@ -469,9 +455,17 @@ pub struct GatewayArgs {
     log: PathBuf,
     #[command(flatten)]
     force: super::ForceArg,
-    /// Exit after this long without a frame, s.
+    /// Exit after this long without a frame, s (0: never; Ctrl-C ends it at any time).
     #[arg(long, default_value_t = 2.0, value_parser = super::seconds)]
     idle_exit: f64,
+}
+
+/// A serving command's end: `idle_exit` s of silence (0: none) or Ctrl-C.
+fn until(idle_exit: f64) -> host_sim::idle::Until {
+    host_sim::idle::Until {
+        idle: (idle_exit > 0.0).then(|| Duration::from_secs_f64(idle_exit)),
+        stop: Some(super::interrupt_flag()),
+    }
 }
 
 fn parse_fault(s: &str) -> std::result::Result<FaultKind, String> {
@@ -506,7 +500,7 @@ pub fn gateway(a: GatewayArgs) -> Result {
         &plan,
         &can_protocol::NodeIds::default(),
         &mut log,
-        Duration::from_secs_f64(a.idle_exit),
+        until(a.idle_exit),
     )
     .map_err(|e| e.to_string())?;
     std::io::Write::flush(&mut log).map_err(|e| e.to_string())?;

@@ -5,6 +5,7 @@ use crate::fail::{Fail, Result};
 use crate::out::Outputs;
 use crate::plot::{self, Panel};
 use crate::term::{note, say};
+use host_sim::deviation::PathDeviation;
 use smart5_trace::candump::TraceWriter;
 use smart5_trace::inspect::{self, Trace};
 use std::io::Write;
@@ -45,7 +46,7 @@ pub struct SummaryArgs {
     #[arg(long)]
     pub json: bool,
     /// Bit rate for the bus load, bit/s (10,000..=1,000,000: classic CAN).
-    #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
+    #[arg(long, default_value_t = host_sim::config::DEFAULT_BITRATE, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
     pub bitrate: u32,
     /// The run's control period, µs, 100..=100,000 [default: the setpoint frames' median period
     /// in the trace].
@@ -370,11 +371,7 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
                 Some(us) => inspect::Summarizer::new(f64::from(us) / 1e6),
                 None => inspect::Summarizer::period_from_trace(),
             };
-            let mut dev = a
-                .model
-                .as_ref()
-                .map(|m| PathDeviation::new(m))
-                .transpose()?;
+            let mut dev = a.model.as_ref().map(|m| path_deviation(m)).transpose()?;
             while let Some(row) = r.next_row().map_err(io_fail(&a.file))? {
                 sum.push(&row);
                 if let Some(d) = dev.as_mut() {
@@ -487,107 +484,12 @@ fn decode_into<R: std::io::BufRead>(
     Ok(())
 }
 
-/// The largest joint-space distance (axes 1-3) of a trajectory setpoint from the path of a model
-/// (a polyline through 20,000 points of its time span), built one row at a time.
-pub struct PathDeviation {
-    path: Vec<[f64; 3]>,
-    t0: f64,
-    span: f64,
-    /// The largest distance so far, rad.
-    pub max: f64,
-    /// The last model time a progress frame gave, and the advance between the last two.
-    last_tau: f64,
-    advance: f64,
+/// The path deviation of the run a trace holds against the model file `model`.
+fn path_deviation(model: &Path) -> Result<PathDeviation> {
+    let bytes = lfd::text::read_input_max(model, super::model::MAX_MODEL_FILE)
+        .map_err(|e| Fail::input(format!("cannot read model file {}: {e}", model.display())))?;
+    PathDeviation::from_model(&bytes).map_err(|e| Fail::input(format!("{}: {e}", model.display())))
 }
-
-/// The largest path deviation a run may show and still count as having played its model, rad
-/// (0.06°; a run that holds its path shows about 1e-5, the wire's rounding).
-pub const PATH_BOUND_RAD: f64 = 1e-3;
-
-/// Points of the model's path polyline.
-const PATH_POINTS: usize = 20_000;
-
-impl PathDeviation {
-    fn new(model: &Path) -> Result<Self> {
-        let bytes = lfd::text::read_input_max(model, super::model::MAX_MODEL_FILE)
-            .map_err(|e| Fail::input(format!("cannot read model file {}: {e}", model.display())))?;
-        Self::from_bytes(&bytes, &model.display().to_string())
-    }
-
-    /// The path of the model file `bytes` (named `name` in errors).
-    pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Self> {
-        let g = firmware_core::ControllerGmr::<3>::from_bytes(bytes)
-            .map_err(|e| Fail::input(format!("{name}: {e}")))?;
-        let (t0, t1) = g.time_span();
-        let n = PATH_POINTS;
-        let path = (0..=n)
-            .filter_map(|i| {
-                let t = t0 + (t1 - t0) * i as f32 / n as f32;
-                let m = g.eval(&nalgebra::SVector::<f32, 1>::new(t)).ok()?.mean;
-                Some([f64::from(m[0]), f64::from(m[1]), f64::from(m[2])])
-            })
-            .collect();
-        Ok(Self {
-            path,
-            t0: f64::from(t0),
-            span: f64::from(t1 - t0).max(1e-9),
-            max: 0.0,
-            last_tau: f64::NAN,
-            advance: f64::NAN,
-        })
-    }
-
-    /// Take in the next row.
-    pub fn push(&mut self, r: &inspect::CycleRow) {
-        if r.phase != "Running" || self.path.len() < 2 {
-            return;
-        }
-        // distance from q to the segment a-b
-        let to_segment = |q: &[f64], a: &[f64; 3], b: &[f64; 3]| {
-            let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            let len2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
-            let t = if len2 > 0.0 {
-                (((q[0] - a[0]) * ab[0] + (q[1] - a[1]) * ab[1] + (q[2] - a[2]) * ab[2]) / len2)
-                    .clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            (0..3)
-                .map(|i| (q[i] - (a[i] + t * ab[i])).powi(2))
-                .sum::<f64>()
-                .sqrt()
-        };
-        let n = self.path.len() - 1;
-        // the row's model time comes from a progress frame at most 10 cycles old: the true one lies
-        // within the advance between two progress frames of it (the last advance seen, twice over)
-        if r.model_time.is_finite() && r.model_time != self.last_tau {
-            if self.last_tau.is_finite() {
-                self.advance = (r.model_time - self.last_tau).abs();
-            }
-            self.last_tau = r.model_time;
-        }
-        let (lo, hi) = if r.model_time.is_finite() {
-            let h = self.span / n as f64;
-            let w = if self.advance.is_finite() {
-                2.0 * self.advance + 2.0 * h
-            } else {
-                0.05
-            };
-            let at = |t: f64| (((t - self.t0) / self.span * n as f64).max(0.0) as usize).min(n);
-            (at(r.model_time - w), at(r.model_time + w).max(1))
-        } else {
-            (0, n)
-        };
-        let d = self.path[lo.min(n - 1)..=hi.min(n)]
-            .windows(2)
-            .map(|w| to_segment(&r.setpoint, &w[0], &w[1]))
-            .fold(f64::INFINITY, f64::min);
-        self.max = self.max.max(d);
-    }
-}
-
-/// Set by Ctrl-C while `smart5 record` runs: the recording then ends normally.
-static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// `smart5 record`: every frame on the interface, flushed as it comes, at the trace's partial name
 /// until the recording ends (by --duration, --idle-exit or Ctrl-C).
@@ -599,16 +501,15 @@ pub fn record_cmd(a: RecordArgs) -> Result {
     let info_tmp = outs.file(&smart5_trace::candump::info_path(&a.out))?;
     let mut trace = TraceWriter::create(&tmp, &s.bus.iface)
         .map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-    let _ = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed));
-    let until = host_sim::runner::RecordUntil {
+    let until = host_sim::record::RecordUntil {
         duration: a.duration.map(Duration::from_secs_f64),
         idle: (a.idle_exit > 0.0).then(|| Duration::from_secs_f64(a.idle_exit)),
-        stop: Some(&STOP),
+        stop: Some(super::interrupt_flag()),
         receive_buffer: a.rcvbuf_mib as usize * (1 << 20),
     };
     note!("smart5 record: {} -> {}", s.bus.iface, a.out.display());
     let run =
-        host_sim::runner::record(&s.bus.iface, &mut trace, until).map_err(|e| e.to_string())?;
+        host_sim::record::record(&s.bus.iface, &mut trace, until).map_err(|e| e.to_string())?;
     drop(trace);
     let info = smart5_trace::candump::RecorderInfo {
         frames: run.frames,

@@ -551,7 +551,7 @@ mod tests {
         let robot = smart5_urdf::RobotModel::smart5();
         let who = &crate::synth::DEMONSTRATORS[1];
         let quiet = crate::synth::TrackerNoise::none();
-        crate::synth::demonstrate(&robot, crate::synth::Task::Push, who, &quiet, 3).0
+        crate::synth::demonstrate(&robot, crate::task::Task::Push, who, &quiet, 3).0
     }
 
     #[test]

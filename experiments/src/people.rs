@@ -1,5 +1,5 @@
 //! People-like demonstrators for the experiments. **The data they make is synthetic**, like
-//! [`crate::synth`]'s, but it imitates what people do that a clean demonstrator does not:
+//! [`lfd::synth`]'s, but it imitates what people do that a clean demonstrator does not:
 //!
 //! - **a bias of their own**: where a person's neck-to-hand line points is not where they look, and
 //!   each person compensates differently when watching the robot mimic them — a constant offset on
@@ -18,9 +18,10 @@
 //! demonstrations lead to a correct task (the paper: 107 of 180). Everything the experiments then
 //! report — how many demonstrations are needed, the push distances — is a prediction.
 
-use crate::skeleton::Demonstration;
-use crate::synth::{self, Demonstrator, Quirks, REST, Task, TrackerNoise, min_jerk};
-use crate::task::{self, push};
+use lfd::skeleton::Demonstration;
+use lfd::synth::{self, Demonstrator, Quirks, REST, TrackerNoise, min_jerk};
+use lfd::task::Task;
+use lfd::task::{self, push};
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng, rngs::StdRng};
 use rand_distr::{Distribution, Normal};
@@ -244,9 +245,9 @@ pub fn demonstrate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::retarget::retarget;
-    use crate::skeleton::SensorToRobot;
-    use crate::task::ReachTarget;
+    use lfd::retarget::retarget;
+    use lfd::skeleton::SensorToRobot;
+    use lfd::task::ReachTarget;
 
     #[test]
     fn when_the_same_seed_expect_the_same_demonstration_and_when_another_a_different_one() {
