@@ -42,6 +42,13 @@ pub struct Fail {
 }
 
 impl Fail {
+    /// A failure of the system: a file that could not be written, an interface, the bus.
+    pub fn system(message: impl fmt::Display) -> Self {
+        Self {
+            kind: Kind::System,
+            message: message.to_string(),
+        }
+    }
     /// A usage error.
     pub fn usage(message: impl Into<String>) -> Self {
         Self {
@@ -82,11 +89,25 @@ impl Fail {
     }
 }
 
-impl From<String> for Fail {
-    fn from(message: String) -> Self {
-        Self {
-            kind: Kind::System,
-            message,
+/// A failure of a run on a bus: the interface, the socket, the trace are the system's (exit 1); a
+/// run put together with two periods is a bad setting (exit 3).
+impl From<host_sim::RunError> for Fail {
+    fn from(e: host_sim::RunError) -> Self {
+        match e {
+            host_sim::RunError::PeriodMismatch { .. } => Self::input(e),
+            _ => Self::system(e),
+        }
+    }
+}
+
+/// An experiment that could not run: demonstrations it cannot learn from are bad input (exit 3),
+/// a failed run is the system's (exit 1).
+impl From<smart5_experiments::ExperimentError> for Fail {
+    fn from(e: smart5_experiments::ExperimentError) -> Self {
+        use smart5_experiments::ExperimentError as E;
+        match e {
+            E::Run(r) => r.into(),
+            E::Train(_) | E::Export(_) | E::Controller(_) | E::NoDemonstrations => Self::input(e),
         }
     }
 }

@@ -79,7 +79,7 @@ fn main() -> ExitCode {
     };
     // a failure to write standard output counts after the outputs are in place
     let r = match (r, term::finish()) {
-        (Ok(()), Some(lost)) => Err(fail::Fail::from(lost)),
+        (Ok(()), Some(lost)) => Err(fail::Fail::system(lost)),
         (r, _) => r,
     };
     match r {

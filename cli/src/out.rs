@@ -259,7 +259,7 @@ impl Outputs {
         let made = make_parent(dest)?;
         self.made.extend(made);
         std::fs::File::create(&tmp)
-            .map_err(|e| Fail::from(format!("cannot write {}: {e}", tmp.display())))?;
+            .map_err(|e| Fail::system(format!("cannot write {}: {e}", tmp.display())))?;
         self.items.push(Item::File {
             tmp: tmp.clone(),
             dest: dest.to_path_buf(),
@@ -310,7 +310,7 @@ impl Outputs {
         match std::fs::symlink_metadata(&tmp) {
             // a partial folder a killed run left: ours if it carries the marker
             Ok(m) if m.is_dir() && marked_files(&tmp).is_some() => std::fs::remove_dir_all(&tmp)
-                .map_err(|e| Fail::from(format!("cannot remove {}: {e}", tmp.display())))?,
+                .map_err(|e| Fail::system(format!("cannot remove {}: {e}", tmp.display())))?,
             Ok(_) => {
                 return Err(Fail::usage(format!(
                     "{} is in the way of the partial output and is not smart5's; move it",
@@ -323,7 +323,7 @@ impl Outputs {
         self.made.extend(made);
         std::fs::create_dir(&tmp)
             .and_then(|()| std::fs::write(tmp.join(MARKER), marker_text(command, &[])))
-            .map_err(|e| Fail::from(format!("cannot write {}: {e}", tmp.display())))?;
+            .map_err(|e| Fail::system(format!("cannot write {}: {e}", tmp.display())))?;
         self.items.push(Item::Folder {
             tmp: tmp.clone(),
             dest: dest.to_path_buf(),
@@ -345,14 +345,18 @@ impl Outputs {
             match item {
                 Item::File { tmp, dest } => {
                     if dest.is_dir() {
-                        return Err(Fail::from(format!(
+                        return Err(Fail::system(format!(
                             "{} became a folder during the run; the output stays at {}",
                             dest.display(),
                             tmp.display()
                         )));
                     }
                     std::fs::rename(tmp, dest).map_err(|e| {
-                        format!("cannot move {} to {}: {e}", tmp.display(), dest.display())
+                        Fail::system(format!(
+                            "cannot move {} to {}: {e}",
+                            tmp.display(),
+                            dest.display()
+                        ))
                     })?;
                 }
                 Item::Folder { tmp, dest, command } => {
@@ -382,7 +386,8 @@ fn make_parent(dest: &Path) -> Result<Vec<PathBuf>> {
         .take_while(|a| !a.as_os_str().is_empty() && !a.exists())
         .map(Path::to_path_buf)
         .collect();
-    std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
+    std::fs::create_dir_all(d)
+        .map_err(|e| Fail::system(format!("cannot create {}: {e}", d.display())))?;
     Ok(created)
 }
 
@@ -390,7 +395,7 @@ fn make_parent(dest: &Path) -> Result<Vec<PathBuf>> {
 /// loses only the files its marker lists.
 fn commit_folder(tmp: &Path, dest: &Path, command: &str, force: bool) -> Result {
     let sys = |what: &str, p: &Path, e: std::io::Error| {
-        Fail::from(format!("{what} {}: {e}", p.display()))
+        Fail::system(format!("{what} {}: {e}", p.display()))
     };
     let (mut files, _) = listing(tmp).map_err(|e| sys("cannot read", tmp, e))?;
     files.retain(|f| f != Path::new(MARKER));

@@ -234,7 +234,11 @@ where
 }
 
 /// Write `stem.png` and `stem.svg` with the panels stacked.
-pub fn write(stem: &Path, title: &str, panels: &[Panel], x_label: &str) -> Result<(), String> {
+pub fn write(stem: &Path, title: &str, panels: &[Panel], x_label: &str) -> crate::fail::Result {
+    write_both(stem, title, panels, x_label).map_err(crate::fail::Fail::system)
+}
+
+fn write_both(stem: &Path, title: &str, panels: &[Panel], x_label: &str) -> Result<(), String> {
     ensure_font()?;
     let h = 260 * panels.len() as u32 + 40;
     let png = with_ext(stem, "png");

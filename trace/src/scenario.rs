@@ -234,7 +234,13 @@ pub fn motion(drive_side: &[Timed], controller_side: &[Timed], ids: &NodeIds, dt
         });
         m.periods_to_rest = rest.map(|r| r - k);
     }
-    // setpoints as sent
+    setpoint_steps(controller_side, ids, dt, tol, &mut m);
+    m
+}
+
+/// The setpoints as the controller sent them (`controller_side`): steps beyond Table I's speeds,
+/// those after a stop or a fault, and the clamped ones, into `m`.
+fn setpoint_steps(controller_side: &[Timed], ids: &NodeIds, dt: f64, tol: f64, m: &mut Motion) {
     let mut prev: Option<[f64; AXES]> = None;
     let mut sp = [f64::NAN; AXES];
     let mut stopped = false;
@@ -273,7 +279,6 @@ pub fn motion(drive_side: &[Timed], controller_side: &[Timed], ids: &NodeIds, dt
             prev = Some(sp);
         }
     }
-    m
 }
 
 #[cfg(test)]

@@ -165,12 +165,18 @@ fn finite3(element: &str, field: &'static str, v: &[f64; 3]) -> Result<(), UrdfE
 }
 
 impl RobotModel {
-    /// The committed Comau Smart5 SiX model.
+    /// The committed Comau Smart5 SiX model (parsed once per process, then copied).
     pub fn smart5() -> Self {
-        // The committed file is checked by this crate's tests; failing here would be a build defect.
-        #[allow(clippy::expect_used)]
-        Self::from_urdf_str(crate::SMART5_URDF)
-            .expect("the committed Smart5 URDF is valid (tested)")
+        static MODEL: std::sync::OnceLock<RobotModel> = std::sync::OnceLock::new();
+        MODEL
+            .get_or_init(|| {
+                // The committed file is checked by this crate's tests; failing here would be a
+                // build defect.
+                #[allow(clippy::expect_used)]
+                Self::from_urdf_str(crate::SMART5_URDF)
+                    .expect("the committed Smart5 URDF is valid (tested)")
+            })
+            .clone()
     }
 
     /// Load and check a URDF file.

@@ -123,26 +123,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result {
         },
         usize::from,
     );
-    let tasks: Vec<Task> = match (a.which, &a.demos, &a.target) {
-        (Which::Reach, Some(_), None) => {
-            return Err(Fail::usage(
-                "--demos with reach needs --target (centre-top, right-bottom or left-middle)",
-            ));
-        }
-        (Which::Reach, _, Some(t)) => vec![Task::Reach(
-            ReachTarget::ALL
-                .into_iter()
-                .find(|r| r.name() == t)
-                .ok_or_else(|| {
-                    Fail::usage(format!(
-                        "--target {t}: not one of centre-top, right-bottom, left-middle"
-                    ))
-                })?,
-        )],
-        (Which::Reach, None, None) => ReachTarget::ALL.iter().map(|t| Task::Reach(*t)).collect(),
-        (Which::Push, _, Some(_)) => return Err(Fail::usage("--target is for reach only")),
-        (Which::Push, _, None) => vec![Task::Push],
-    };
+    let tasks = tasks_of(&a)?;
     let user = match &a.demos {
         Some(d) => Some(read_demos(d)?),
         None => None,
@@ -194,14 +175,11 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result {
                 a.seed,
             ),
         };
-        rows.push(
-            experiment::run_subtask(*t, &demos, &cfg, |l| note!("{l}"))
-                .map_err(|e| e.to_string())?,
-        );
+        rows.push(experiment::run_subtask(*t, &demos, &cfg, |l| note!("{l}"))?);
     }
     let controls = if user.is_none() {
         experiment::negative_controls(&robot, &rows, &cfg, a.per_person as usize, a.seed)
-            .map_err(|e| Fail::from(e.to_string()))?
+            .map_err(Fail::system)?
     } else {
         Vec::new()
     };
@@ -227,7 +205,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result {
             Some((before, after)) => format!("{before}{block}{after}"),
             None => format!("{block}\n"),
         };
-        std::fs::write(tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
+        std::fs::write(tmp, text).map_err(|e| Fail::system(format!("{}: {e}", tmp.display())))?;
     }
     outs.commit()?;
     if let Some(d) = &a.figures {
@@ -237,6 +215,31 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result {
         say!("results: {}", p.display());
     }
     Ok(())
+}
+
+/// The subtasks an experiment runs: reach's three boxes (or the one `--target` names, which
+/// `--demos` needs), push's one.
+fn tasks_of(a: &ExperimentArgs) -> Result<Vec<Task>> {
+    Ok(match (a.which, &a.demos, &a.target) {
+        (Which::Reach, Some(_), None) => {
+            return Err(Fail::usage(
+                "--demos with reach needs --target (centre-top, right-bottom or left-middle)",
+            ));
+        }
+        (Which::Reach, _, Some(t)) => vec![Task::Reach(
+            ReachTarget::ALL
+                .into_iter()
+                .find(|r| r.name() == t)
+                .ok_or_else(|| {
+                    Fail::usage(format!(
+                        "--target {t}: not one of centre-top, right-bottom, left-middle"
+                    ))
+                })?,
+        )],
+        (Which::Reach, None, None) => ReachTarget::ALL.iter().map(|t| Task::Reach(*t)).collect(),
+        (Which::Push, _, Some(_)) => return Err(Fail::usage("--target is for reach only")),
+        (Which::Push, _, None) => vec![Task::Push],
+    })
 }
 
 /// An existing results file's text before and after this experiment's block, which a run replaces
@@ -282,7 +285,16 @@ fn figures(rows: &[SubtaskReport], stems: &[PathBuf]) -> Result {
             .unwrap_or(0);
         stems.get(i).cloned().unwrap_or_default()
     };
-    // p(n): everyone pooled over orderings with its Wilson band, one person pooled, each ordering grey
+    figure_pn(rows, &stem("pn"))?;
+    figure_topdown(rows, &stem("topdown"))?;
+    if stems.len() > 2 {
+        figure_distance(rows, &stem("distance"))?;
+    }
+    Ok(())
+}
+
+/// p(n): everyone pooled over orderings with its Wilson band, one person pooled, each ordering grey.
+fn figure_pn(rows: &[SubtaskReport], stem: &Path) -> Result {
     let mut panels = Vec::new();
     for r in rows {
         let mut p = Panel::new(experiment::task_name(r.task), "p(n)");
@@ -323,12 +335,16 @@ fn figures(rows: &[SubtaskReport], stems: &[PathBuf]) -> Result {
         panels.push(p);
     }
     plot::write(
-        &stem("pn"),
+        stem,
         "Success rate p(n) learning from the first n demonstrations",
         &panels,
         "demonstrations learned from, n",
     )?;
-    // top-down: boxes at the start (grey) and the end, flange paths of the first reproductions
+    Ok(())
+}
+
+/// Top-down: boxes at the start (grey) and the end, flange paths of the first reproductions.
+fn figure_topdown(rows: &[SubtaskReport], stem: &Path) -> Result {
     let mut panels = Vec::new();
     for r in rows {
         let mut p = Panel::new(
@@ -361,64 +377,61 @@ fn figures(rows: &[SubtaskReport], stems: &[PathBuf]) -> Result {
         }
         panels.push(p);
     }
-    plot::write(
-        &stem("topdown"),
-        "Top-down (X forward, Y left)",
-        &panels,
-        "X, m",
-    )?;
-    if stems.len() > 2 {
-        let mut panels = Vec::new();
-        for r in rows {
-            let d: Vec<f64> = experiment::push_distances(r)
-                .iter()
-                .map(|x| x * 100.0)
-                .collect();
-            let mut p = Panel::new(
-                format!(
-                    "{}: box pushed over {} reproductions",
-                    experiment::task_name(r.task),
-                    d.len()
-                ),
-                "reproductions",
-            );
-            let bin = 0.2;
-            let lo =
-                (d.iter().copied().fold(f64::INFINITY, f64::min).min(43.0) / bin).floor() * bin;
-            let hi = d
-                .iter()
-                .copied()
-                .fold(f64::NEG_INFINITY, f64::max)
-                .max(47.0);
-            let mut x = lo;
-            while x <= hi {
-                let n = d.iter().filter(|v| **v >= x && **v < x + bin).count() as f64;
-                if n > 0.0 {
-                    p.outlines.push(vec![
-                        (x, 0.0),
-                        (x, n),
-                        (x + bin, n),
-                        (x + bin, 0.0),
-                        (x, 0.0),
-                    ]);
-                } else {
-                    p.background.push(vec![(x, 0.0), (x + bin, 0.0)]);
-                }
-                x += bin;
+    plot::write(stem, "Top-down (X forward, Y left)", &panels, "X, m")?;
+    Ok(())
+}
+
+/// The push distances' histogram against the judge's 45 +- 2 cm.
+fn figure_distance(rows: &[SubtaskReport], stem: &Path) -> Result {
+    let mut panels = Vec::new();
+    for r in rows {
+        let d: Vec<f64> = experiment::push_distances(r)
+            .iter()
+            .map(|x| x * 100.0)
+            .collect();
+        let mut p = Panel::new(
+            format!(
+                "{}: box pushed over {} reproductions",
+                experiment::task_name(r.task),
+                d.len()
+            ),
+            "reproductions",
+        );
+        let bin = 0.2;
+        let lo = (d.iter().copied().fold(f64::INFINITY, f64::min).min(43.0) / bin).floor() * bin;
+        let hi = d
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
+            .max(47.0);
+        let mut x = lo;
+        while x <= hi {
+            let n = d.iter().filter(|v| **v >= x && **v < x + bin).count() as f64;
+            if n > 0.0 {
+                p.outlines.push(vec![
+                    (x, 0.0),
+                    (x, n),
+                    (x + bin, n),
+                    (x + bin, 0.0),
+                    (x, 0.0),
+                ]);
+            } else {
+                p.background.push(vec![(x, 0.0), (x + bin, 0.0)]);
             }
-            p.events = vec![
-                (43.0, "43 cm".into()),
-                (45.0, "45 cm".into()),
-                (47.0, "47 cm".into()),
-            ];
-            panels.push(p);
+            x += bin;
         }
-        plot::write(
-            &stem("distance"),
-            "Push distance (the judge: 45 +- 2 cm)",
-            &panels,
-            "box moved along the push line, cm",
-        )?;
+        p.events = vec![
+            (43.0, "43 cm".into()),
+            (45.0, "45 cm".into()),
+            (47.0, "47 cm".into()),
+        ];
+        panels.push(p);
     }
+    plot::write(
+        stem,
+        "Push distance (the judge: 45 +- 2 cm)",
+        &panels,
+        "box moved along the push line, cm",
+    )?;
     Ok(())
 }

@@ -346,7 +346,8 @@ pub fn import_cmd(a: ImportArgs) -> Result {
             c.what,
             d.frames.len()
         );
-        std::fs::write(&o, head + &csv).map_err(|e| format!("{}: {e}", o.display()))?;
+        std::fs::write(&o, head + &csv)
+            .map_err(|e| Fail::system(format!("{}: {e}", o.display())))?;
         say!(
             "wrote   {:<28} {}: {} frames, {dur:.2} s",
             c.name,

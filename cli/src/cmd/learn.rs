@@ -221,7 +221,8 @@ pub fn bar(n: usize, what: &str) -> ProgressBar {
 
 /// Synthesize demonstrations into `out`; returns the files.
 pub fn synth_to(task: Task, per: usize, seed: u64, out: &Path) -> Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| Fail::system(format!("cannot create {}: {e}", out.display())))?;
     let robot = RobotModel::smart5();
     let b = bar(3 * per, "synthesize");
     let mut files = Vec::new();
@@ -234,7 +235,7 @@ pub fn synth_to(task: Task, per: usize, seed: u64, out: &Path) -> Result<Vec<Pat
                 "# SYNTHETIC demonstration (smart5 synth, task {task:?}, demonstrator {w}, seed {s})\n{}",
                 d.to_csv()
             );
-            std::fs::write(&f, text).map_err(|e| format!("{}: {e}", f.display()))?;
+            std::fs::write(&f, text).map_err(|e| Fail::system(format!("{}: {e}", f.display())))?;
             files.push(f);
             b.inc(1);
         }
@@ -272,7 +273,8 @@ fn retarget_files(
     out: &Path,
     tracker: &TrackerArgs,
 ) -> Result<Vec<(PathBuf, JointTrajectory, Report)>> {
-    std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| Fail::system(format!("cannot create {}: {e}", out.display())))?;
     let robot = RobotModel::smart5();
     let sensor = SensorToRobot::from(tracker.pose()?);
     let b = bar(files.len(), "retarget");
@@ -280,7 +282,8 @@ fn retarget_files(
     for f in files {
         let (j, r) = retarget_file(f, &sensor, &robot, tracker)?;
         let o = out.join(f.file_name().unwrap_or_default());
-        std::fs::write(&o, j.to_csv()).map_err(|e| format!("{}: {e}", o.display()))?;
+        std::fs::write(&o, j.to_csv())
+            .map_err(|e| Fail::system(format!("{}: {e}", o.display())))?;
         res.push((o, j, r));
         b.inc(1);
     }

@@ -39,8 +39,7 @@ impl ModelArgs {
                 .map_err(|e| Fail::input(format!("cannot read model file {}: {e}", p.display())))?,
             None => {
                 let mut buf = [0u8; firmware_core::selftest::MODEL_LEN];
-                let n =
-                    firmware_core::selftest::fixed_model(&mut buf).map_err(|e| e.to_string())?;
+                let n = firmware_core::selftest::fixed_model(&mut buf).map_err(Fail::system)?;
                 buf[..n].to_vec()
             }
         };

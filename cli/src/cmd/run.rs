@@ -137,7 +137,7 @@ fn open_trace(outs: &mut Outputs, p: &Option<PathBuf>, iface: &str) -> Result<Op
     let tmp = outs.file(p)?;
     TraceWriter::create(&tmp, iface)
         .map(Some)
-        .map_err(|e| Fail::from(format!("cannot write trace {}: {e}", tmp.display())))
+        .map_err(|e| Fail::system(format!("cannot write trace {}: {e}", tmp.display())))
 }
 
 fn print_summary(s: &RunSummary, bitrate: u32) {
@@ -201,12 +201,12 @@ pub fn demo(a: DemoArgs) -> Result {
     let dir = outs.folder(&a.out, "demo")?;
     let at = |n: &str| dir.join(n);
     if let Some(iface) = &a.iface {
-        host_sim::bus::socketcan::open_iface(iface).map_err(|e| Fail::from(e.to_string()))?;
+        host_sim::bus::socketcan::open_iface(iface).map_err(Fail::system)?;
     }
     let model = match given {
         Some(m) => {
             std::fs::write(at("model.s5gm"), &m.bytes)
-                .map_err(|e| format!("{}: {e}", at("model.s5gm").display()))?;
+                .map_err(|e| Fail::system(format!("{}: {e}", at("model.s5gm").display())))?;
             m
         }
         None => {
@@ -248,8 +248,9 @@ pub fn demo(a: DemoArgs) -> Result {
         Some(iface) => {
             s.bus.iface = iface.clone();
             s.bus.lockstep = true;
-            let mut trace = TraceWriter::create(&trace_path, iface)
-                .map_err(|e| format!("cannot write trace {}: {e}", trace_path.display()))?;
+            let mut trace = TraceWriter::create(&trace_path, iface).map_err(|e| {
+                Fail::system(format!("cannot write trace {}: {e}", trace_path.display()))
+            })?;
             run_control(&model, &s, None, Some(&mut trace))?
         }
     };
@@ -298,7 +299,7 @@ pub fn demo(a: DemoArgs) -> Result {
 pub fn run_in_process(model: &LoadedModel, s: &Settings, trace_path: &Path) -> Result<Result> {
     let bitrate = s.bus.bitrate;
     let mut trace = TraceWriter::create(trace_path, "inproc0")
-        .map_err(|e| format!("{}: {e}", trace_path.display()))?;
+        .map_err(|e| Fail::system(format!("{}: {e}", trace_path.display())))?;
     say!(
         "controller <-> drive: model {} ({}), then {} s settle, in-process bus, lockstep",
         model.name,
@@ -307,9 +308,7 @@ pub fn run_in_process(model: &LoadedModel, s: &Settings, trace_path: &Path) -> R
     );
     let mut session =
         Session::new(s, &model.bytes).map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
-    let (summary, drive) = session
-        .run_in_process(Some(&mut trace), |_, _| {})
-        .map_err(|e| e.to_string())?;
+    let (summary, drive) = session.run_in_process(Some(&mut trace), |_, _| {})?;
     print_summary(&summary, bitrate);
     say!(
         "drive position (rad): {}   state {:?}",
@@ -354,8 +353,7 @@ pub fn drive(a: DriveArgs) -> Result {
         timeout,
         until(a.idle_exit),
         trace.as_mut(),
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     drop(trace);
     outs.commit()?;
     say!("drive final position (rad): {}", fmt6(&d.position()));
@@ -400,9 +398,8 @@ fn run_control(
     );
     let mut session =
         Session::new(s, &model.bytes).map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
-    let (summary, timing) = session
-        .run_socketcan(&s.bus.iface, s.bus.lockstep, &mut estop, trace)
-        .map_err(|e| e.to_string())?;
+    let (summary, timing) =
+        session.run_socketcan(&s.bus.iface, s.bus.lockstep, &mut estop, trace)?;
     print_summary(&summary, s.bus.bitrate);
     if !s.bus.lockstep {
         let (p50, p99, max) = timing.percentiles();
@@ -492,7 +489,7 @@ pub fn gateway(a: GatewayArgs) -> Result {
     let mut outs = Outputs::new(&[], a.force.force);
     let tmp = outs.file(&a.log)?;
     let mut log = std::io::BufWriter::new(
-        std::fs::File::create(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?,
+        std::fs::File::create(&tmp).map_err(|e| Fail::system(format!("{}: {e}", tmp.display())))?,
     );
     let n = host_sim::gateway::run(
         &a.controller_iface,
@@ -501,9 +498,9 @@ pub fn gateway(a: GatewayArgs) -> Result {
         &can_protocol::NodeIds::default(),
         &mut log,
         until(a.idle_exit),
-    )
-    .map_err(|e| e.to_string())?;
-    std::io::Write::flush(&mut log).map_err(|e| e.to_string())?;
+    )?;
+    std::io::Write::flush(&mut log)
+        .map_err(|e| Fail::system(format!("{}: {e}", a.log.display())))?;
     drop(log);
     outs.commit()?;
     say!(

@@ -254,7 +254,7 @@ pub fn summarize_file(
 fn print_out(text: &str) -> Result {
     match std::io::stdout().write_all(text.as_bytes()) {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        r => r.map_err(|e| Fail::from(e.to_string())),
+        r => r.map_err(Fail::system),
     }
 }
 
@@ -340,125 +340,138 @@ pub fn figure(tr: &Trace, axes: &[usize], stem: &Path, title: &str) -> Result {
 /// `smart5 trace ...`.
 pub fn trace_cmd(c: TraceCmd) -> Result {
     match c {
-        TraceCmd::Decode(a) => {
-            let mut outs = Outputs::new(std::slice::from_ref(&a.file), a.force.force);
-            let tmp = a.out.as_ref().map(|p| outs.file(p)).transpose()?;
-            let r = open(&a.file, false)?;
-            let sink: Box<dyn Write> = match &tmp {
-                Some(tmp) => Box::new(
-                    std::fs::File::create(tmp).map_err(|e| format!("{}: {e}", tmp.display()))?,
-                ),
-                None => Box::new(std::io::stdout().lock()),
-            };
-            let mut w = std::io::BufWriter::with_capacity(1 << 20, sink);
-            let mut r = r;
-            let res = decode_into(&mut r, &mut w).and_then(|()| w.flush());
-            match res {
-                // a reader that stopped early (`| head`) is not an error
-                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe && a.out.is_none() => {
-                    return Ok(());
-                }
-                Err(e) => return Err(Fail::from(format!("decode {}: {e}", a.file.display()))),
-                Ok(()) => {}
-            }
-            drop(w);
-            check_read(&a.file, r.stats())?;
-            outs.commit()
+        TraceCmd::Decode(a) => decode(a),
+        TraceCmd::Summary(a) => summary(a),
+        TraceCmd::Plot(a) => plot(a),
+        TraceCmd::Diff(a) => diff(a),
+    }
+}
+
+/// `smart5 trace decode`: the rows as CSV, to a file or standard output.
+fn decode(a: One) -> Result {
+    let mut outs = Outputs::new(std::slice::from_ref(&a.file), a.force.force);
+    let tmp = a.out.as_ref().map(|p| outs.file(p)).transpose()?;
+    let r = open(&a.file, false)?;
+    let sink: Box<dyn Write> = match &tmp {
+        Some(tmp) => Box::new(
+            std::fs::File::create(tmp)
+                .map_err(|e| Fail::system(format!("{}: {e}", tmp.display())))?,
+        ),
+        None => Box::new(std::io::stdout().lock()),
+    };
+    let mut w = std::io::BufWriter::with_capacity(1 << 20, sink);
+    let mut r = r;
+    let res = decode_into(&mut r, &mut w).and_then(|()| w.flush());
+    match res {
+        // a reader that stopped early (`| head`) is not an error
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe && a.out.is_none() => {
+            return Ok(());
         }
-        TraceCmd::Summary(a) => {
-            let mut r = open(&a.file, true)?;
-            let mut sum = match a.period_us {
-                Some(us) => inspect::Summarizer::new(f64::from(us) / 1e6),
-                None => inspect::Summarizer::period_from_trace(),
-            };
-            let mut dev = a.model.as_ref().map(|m| path_deviation(m)).transpose()?;
-            while let Some(row) = r.next_row().map_err(io_fail(&a.file))? {
-                sum.push(&row);
-                if let Some(d) = dev.as_mut() {
-                    d.push(&row);
-                }
-            }
-            check_read(&a.file, r.stats())?;
-            let mut s = sum.finish(r.stats(), a.bitrate);
-            s.recorder = recorder_info(&a.file);
-            let deviation = dev.map(|d| d.max);
-            let text = if a.json {
-                let mut v = serde_json::to_value(&s).map_err(|e| Fail::from(e.to_string()))?;
-                if let (Some(d), Some(o)) = (deviation, v.as_object_mut()) {
-                    o.insert("path_deviation_rad".into(), d.into());
-                }
-                serde_json::to_string_pretty(&v).map_err(|e| Fail::from(e.to_string()))? + "\n"
-            } else {
-                let mut t = inspect::summary_table(&s);
-                if let Some(d) = deviation {
-                    t += &format!(
-                        "path deviation: {d:.2e} rad (largest distance of a trajectory setpoint from the model's path, axes 1-3)\n"
-                    );
-                }
-                t
-            };
-            print_out(&text)
-        }
-        TraceCmd::Plot(a) => {
-            let stem = a.out.unwrap_or_else(|| a.file.with_extension(""));
-            let mut outs = Outputs::new(std::slice::from_ref(&a.file), a.force.force);
-            let tmp = outs.figure(&stem)?;
-            let tr = load(&a.file)?;
-            if tr.rows.is_empty() {
-                return Err(Fail::input(format!(
-                    "{}: no setpoint cycles to plot",
-                    a.file.display()
-                )));
-            }
-            figure(&tr, &a.axes, &tmp, &format!("trace {}", a.file.display()))?;
-            outs.commit()?;
-            say!("{}.png / .svg", stem.display());
-            Ok(())
-        }
-        TraceCmd::Diff(a) => {
-            if !(a.tol.is_finite() && (0.0..=0.1).contains(&a.tol)) {
-                return Err(Fail::usage(format!(
-                    "--tol {} must be a finite number of radians in 0..=0.1",
-                    a.tol
-                )));
-            }
-            let (ra, rb) = (open(&a.a, false)?, open(&a.b, false)?);
-            let (d, sa, sb) = inspect::diff_stream(ra, rb, a.tol)
-                .map_err(|e| Fail::input(format!("cannot read a trace: {e}")))?;
-            for (st, p, n) in [(&sa, &a.a, d.cycles.0), (&sb, &a.b, d.cycles.1)] {
-                check_read(p, st)?;
-                if n == 0 {
-                    return Err(Fail::input(format!(
-                        "{}: no setpoint cycles to compare ({} frames, {} unreadable lines)",
-                        p.display(),
-                        st.frames,
-                        st.bad_line_count
-                    )));
-                }
-            }
-            match d.first_cycle {
-                None => say!("identical within {} rad: {} cycles", a.tol, d.cycles.0),
-                Some(c) => say!(
-                    "diverge at cycle {c} (t = {:.6} s in A); cycles {} vs {}",
-                    d.first_time.unwrap_or(f64::NAN),
-                    d.cycles.0,
-                    d.cycles.1
-                ),
-            }
-            say!(
-                "max |setpoint A - B| (rad): {:?}",
-                d.max_setpoint_diff.map(|v| (v * 1e6).round() / 1e6)
-            );
-            say!(
-                "max |actual A - B|   (rad): {:?}",
-                d.max_actual_diff.map(|v| (v * 1e6).round() / 1e6)
-            );
-            if d.first_cycle.is_some() {
-                return Err(Fail::differ("the traces differ"));
-            }
-            Ok(())
+        Err(e) => return Err(Fail::system(format!("decode {}: {e}", a.file.display()))),
+        Ok(()) => {}
+    }
+    drop(w);
+    check_read(&a.file, r.stats())?;
+    outs.commit()
+}
+
+/// `smart5 trace summary`: the summary table (or JSON), with the path deviation given a model.
+fn summary(a: SummaryArgs) -> Result {
+    let mut r = open(&a.file, true)?;
+    let mut sum = match a.period_us {
+        Some(us) => inspect::Summarizer::new(f64::from(us) / 1e6),
+        None => inspect::Summarizer::period_from_trace(),
+    };
+    let mut dev = a.model.as_ref().map(|m| path_deviation(m)).transpose()?;
+    while let Some(row) = r.next_row().map_err(io_fail(&a.file))? {
+        sum.push(&row);
+        if let Some(d) = dev.as_mut() {
+            d.push(&row);
         }
     }
+    check_read(&a.file, r.stats())?;
+    let mut s = sum.finish(r.stats(), a.bitrate);
+    s.recorder = recorder_info(&a.file);
+    let deviation = dev.map(|d| d.max);
+    let text = if a.json {
+        let mut v = serde_json::to_value(&s).map_err(Fail::system)?;
+        if let (Some(d), Some(o)) = (deviation, v.as_object_mut()) {
+            o.insert("path_deviation_rad".into(), d.into());
+        }
+        serde_json::to_string_pretty(&v).map_err(Fail::system)? + "\n"
+    } else {
+        let mut t = inspect::summary_table(&s);
+        if let Some(d) = deviation {
+            t += &format!(
+                "path deviation: {d:.2e} rad (largest distance of a trajectory setpoint from the model's path, axes 1-3)\n"
+            );
+        }
+        t
+    };
+    print_out(&text)
+}
+
+/// `smart5 trace plot`: the trace figure.
+fn plot(a: PlotArgs) -> Result {
+    let stem = a.out.unwrap_or_else(|| a.file.with_extension(""));
+    let mut outs = Outputs::new(std::slice::from_ref(&a.file), a.force.force);
+    let tmp = outs.figure(&stem)?;
+    let tr = load(&a.file)?;
+    if tr.rows.is_empty() {
+        return Err(Fail::input(format!(
+            "{}: no setpoint cycles to plot",
+            a.file.display()
+        )));
+    }
+    figure(&tr, &a.axes, &tmp, &format!("trace {}", a.file.display()))?;
+    outs.commit()?;
+    say!("{}.png / .svg", stem.display());
+    Ok(())
+}
+
+/// `smart5 trace diff`: where two traces first part (exit 5 when they do).
+fn diff(a: DiffArgs) -> Result {
+    if !(a.tol.is_finite() && (0.0..=0.1).contains(&a.tol)) {
+        return Err(Fail::usage(format!(
+            "--tol {} must be a finite number of radians in 0..=0.1",
+            a.tol
+        )));
+    }
+    let (ra, rb) = (open(&a.a, false)?, open(&a.b, false)?);
+    let (d, sa, sb) = inspect::diff_stream(ra, rb, a.tol)
+        .map_err(|e| Fail::input(format!("cannot read a trace: {e}")))?;
+    for (st, p, n) in [(&sa, &a.a, d.cycles.0), (&sb, &a.b, d.cycles.1)] {
+        check_read(p, st)?;
+        if n == 0 {
+            return Err(Fail::input(format!(
+                "{}: no setpoint cycles to compare ({} frames, {} unreadable lines)",
+                p.display(),
+                st.frames,
+                st.bad_line_count
+            )));
+        }
+    }
+    match d.first_cycle {
+        None => say!("identical within {} rad: {} cycles", a.tol, d.cycles.0),
+        Some(c) => say!(
+            "diverge at cycle {c} (t = {:.6} s in A); cycles {} vs {}",
+            d.first_time.unwrap_or(f64::NAN),
+            d.cycles.0,
+            d.cycles.1
+        ),
+    }
+    say!(
+        "max |setpoint A - B| (rad): {:?}",
+        d.max_setpoint_diff.map(|v| (v * 1e6).round() / 1e6)
+    );
+    say!(
+        "max |actual A - B|   (rad): {:?}",
+        d.max_actual_diff.map(|v| (v * 1e6).round() / 1e6)
+    );
+    if d.first_cycle.is_some() {
+        return Err(Fail::differ("the traces differ"));
+    }
+    Ok(())
 }
 
 fn decode_into<R: std::io::BufRead>(
@@ -500,7 +513,7 @@ pub fn record_cmd(a: RecordArgs) -> Result {
     let tmp = outs.file(&a.out)?;
     let info_tmp = outs.file(&smart5_trace::candump::info_path(&a.out))?;
     let mut trace = TraceWriter::create(&tmp, &s.bus.iface)
-        .map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
+        .map_err(|e| Fail::system(format!("cannot write {}: {e}", tmp.display())))?;
     let until = host_sim::record::RecordUntil {
         duration: a.duration.map(Duration::from_secs_f64),
         idle: (a.idle_exit > 0.0).then(|| Duration::from_secs_f64(a.idle_exit)),
@@ -508,8 +521,7 @@ pub fn record_cmd(a: RecordArgs) -> Result {
         receive_buffer: a.rcvbuf_mib as usize * (1 << 20),
     };
     note!("smart5 record: {} -> {}", s.bus.iface, a.out.display());
-    let run =
-        host_sim::record::record(&s.bus.iface, &mut trace, until).map_err(|e| e.to_string())?;
+    let run = host_sim::record::record(&s.bus.iface, &mut trace, until)?;
     drop(trace);
     let info = smart5_trace::candump::RecorderInfo {
         frames: run.frames,
@@ -519,7 +531,7 @@ pub fn record_cmd(a: RecordArgs) -> Result {
         ended: Some(run.ended),
     };
     std::fs::write(&info_tmp, info.to_text())
-        .map_err(|e| format!("{}: {e}", info_tmp.display()))?;
+        .map_err(|e| Fail::system(format!("{}: {e}", info_tmp.display())))?;
     outs.commit()?;
     say!(
         "record: {} frames in {}; kernel drops (SO_RXQ_OVFL): {} (receive buffer {} KiB, {} timestamps)",

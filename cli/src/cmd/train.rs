@@ -100,9 +100,10 @@ pub fn train_to(
     let chosen = trained.k();
     let bytes = trained.model_file().map_err(Fail::input)?;
     if let Some(d) = out.parent() {
-        std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
+        std::fs::create_dir_all(d)
+            .map_err(|e| Fail::system(format!("cannot create {}: {e}", d.display())))?;
     }
-    std::fs::write(out, &bytes).map_err(|e| format!("{}: {e}", out.display()))?;
+    std::fs::write(out, &bytes).map_err(|e| Fail::system(format!("{}: {e}", out.display())))?;
     if trained.clamped > 0 {
         say!(
             "train: {} resampled coordinates clamped back into Table I (spline overshoot at clamped samples)",
