@@ -196,6 +196,15 @@ macro_rules! code_enum {
             pub fn from_code(c: u8) -> Option<Self> {
                 match c { $($c => Some($name::$v),)+ _ => None }
             }
+            /// Its name: the DBC's value-table name (what users and tools see).
+            pub const fn name(self) -> &'static str {
+                match self { $($name::$v => stringify!($v),)+ }
+            }
+        }
+        impl core::fmt::Display for $name {
+            fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                f.write_str(self.name())
+            }
         }
     };
 }
@@ -290,6 +299,34 @@ pub mod fault_code {
     pub const HEARTBEAT: u16 = 0x8130;
     /// Quick stop requested by the controller (generic, 0x1000 = generic error is not used).
     pub const QUICK_STOP: u16 = 0x5441;
+
+    /// A fault code's name: the DBC's `FaultCode` value-table name; `None` for a code the protocol
+    /// does not define.
+    pub const fn name(code: u16) -> Option<&'static str> {
+        Some(match code {
+            NONE => "None",
+            FOLLOWING_ERROR => "FollowingError",
+            POSITION_LIMIT => "PositionLimit",
+            SPEED_LIMIT => "SpeedLimit",
+            PROTOCOL => "Protocol",
+            SETPOINT_TIMEOUT => "SetpointTimeout",
+            HEARTBEAT => "HeartbeatLost",
+            QUICK_STOP => "QuickStop",
+            _ => return None,
+        })
+    }
+
+    /// How a fault reads in messages: its name and code in hex, as `FollowingError (0x8611)`.
+    pub struct Shown(pub u16);
+
+    impl core::fmt::Display for Shown {
+        fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+            match name(self.0) {
+                Some(n) => write!(f, "{n} (0x{:04X})", self.0),
+                None => write!(f, "0x{:04X}", self.0),
+            }
+        }
+    }
 }
 
 /// What the 2-bit limit code of a setpoint says (for traces: where the controller clamped).

@@ -126,6 +126,28 @@ fn bump(c: &mut u64, n: u64) {
     *c = c.saturating_add(n);
 }
 
+/// As `ok 1200, late 3, tx dropped 1`: the usable frames and every count that is not zero.
+impl core::fmt::Display for RxStats {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "ok {}", self.ok)?;
+        for (name, n) in self.e2e_events() {
+            if n > 0 {
+                write!(f, ", {name} {n}")?;
+            }
+        }
+        for (name, n) in [
+            ("foreign", self.foreign),
+            ("tx dropped", self.tx_dropped),
+            ("rx errors", self.rx_errors),
+        ] {
+            if n > 0 {
+                write!(f, ", {name} {n}")?;
+            }
+        }
+        Ok(())
+    }
+}
+
 impl RxStats {
     /// Count one classified frame.
     pub fn count(&mut self, k: RxKind) {

@@ -352,6 +352,17 @@ fn dbc_names_are_unique_value_tables_match_the_code_and_cycle_times_are_declared
         "NMT",
     );
     same(&table(0x702, "DriveNmtState"), NmtState::from_code, "NMT");
+    // the names users see are the DBC's
+    for (code, name) in table(0x102, "FaultCode") {
+        assert_eq!(
+            fault_code::name(u16::try_from(code).expect("16-bit")),
+            Some(name.as_str()),
+            "fault 0x{code:04X}"
+        );
+    }
+    for s in DriveState::ALL {
+        assert_eq!(s.name(), format!("{s:?}"));
+    }
     let faults: Vec<i64> = table(0x102, "FaultCode").iter().map(|v| v.0).collect();
     for c in [
         fault_code::NONE,

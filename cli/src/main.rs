@@ -53,6 +53,9 @@ enum Cmd {
     Trace(cmd::trace::TraceCmd),
     /// Record every frame on a SocketCAN interface (candump log format).
     Record(cmd::trace::RecordArgs),
+    /// Look inside a model file: K, span, components, its path against Table I.
+    #[command(subcommand)]
+    Model(cmd::model::ModelCmd),
     /// Print the configuration file's defaults (TOML) for --config.
     Config,
 }
@@ -72,6 +75,7 @@ fn main() -> ExitCode {
         Cmd::Experiment(a) => cmd::experiment::experiment_cmd(a),
         Cmd::Trace(c) => cmd::trace::trace_cmd(c),
         Cmd::Record(a) => cmd::trace::record_cmd(a),
+        Cmd::Model(c) => cmd::model::model_cmd(c),
         Cmd::Config => {
             term::say_raw!("{}", host_sim::config::Settings::defaults_toml());
             Ok(())

@@ -18,11 +18,18 @@ static FONT: OnceLock<Result<(), String>> = OnceLock::new();
 pub fn ensure_font() -> Result<(), String> {
     FONT.get_or_init(|| {
         let path = FONT_PATHS.iter().find(|p| Path::new(p).exists()).ok_or_else(|| {
-            format!("plots need a TrueType font: none of {FONT_PATHS:?} exists (apt-get install fonts-dejavu-core)")
+            format!(
+                "plots need a TrueType font: none of {} exists (apt-get install fonts-dejavu-core)",
+                FONT_PATHS.join(", ")
+            )
         })?;
         let bytes = std::fs::read(path).map_err(|e| format!("{path}: {e}"))?;
-        plotters::style::register_font("sans-serif", FontStyle::Normal, Box::leak(bytes.into_boxed_slice()))
-            .map_err(|_| format!("{path}: not a usable font"))
+        plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            Box::leak(bytes.into_boxed_slice()),
+        )
+        .map_err(|_| format!("{path}: not a usable font"))
     })
     .clone()
 }

@@ -232,3 +232,33 @@ fn when_experiment_scores_your_own_demonstrations_expect_their_table_and_clear_r
     let (ok, msg) = smart5(&["experiment", "push", "--demos", &s(&empty)]);
     assert!(!ok && msg.contains("no .csv demonstrations"), "{msg}");
 }
+
+#[test]
+fn model_show_says_what_the_file_holds_and_refuses_a_damaged_one() {
+    let dir = std::env::temp_dir().join(format!("smart5-show-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let m = model_file(&dir, 5, 3);
+    let (ok, out) = smart5(&["model", "show", &m]);
+    assert!(ok, "{out}");
+    assert!(out.contains("K = 5 components"), "{out}");
+    assert!(out.contains("time span 0.000..1.000 s"), "{out}");
+    // one row per component, with its prior
+    assert_eq!(out.matches(" 0.2000 ").count(), 5, "{out}");
+    let (ok, json) = smart5(&["model", "show", &m, "--json"]);
+    assert!(ok, "{json}");
+    let v: serde_json::Value = serde_json::from_str(&json).expect("JSON");
+    assert_eq!(v["components"], 5);
+    assert_eq!(v["component"].as_array().map(Vec::len), Some(5));
+    assert_eq!(v["span_s"][1], 1.0);
+    // a damaged file: bad input, exit 3
+    let mut bytes = std::fs::read(&m).expect("read");
+    bytes[12] ^= 0x40;
+    let bad = dir.join("bad.s5gm");
+    std::fs::write(&bad, bytes).expect("write");
+    let out = Command::new(env!("CARGO_BIN_EXE_smart5"))
+        .args(["model", "show", &bad.display().to_string()])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(3));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -46,7 +46,7 @@ impl Direction {
 
 /// A name that is not a [`Direction`].
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown direction {0:?} (to-drive, to-controller, both)")]
+#[error("unknown direction '{0}' (to-drive, to-controller, both)")]
 pub struct UnknownDirection(pub String);
 
 impl std::str::FromStr for Direction {

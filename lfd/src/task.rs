@@ -22,6 +22,16 @@ pub enum Task {
     Push,
 }
 
+/// In the words `--task` takes: `push`, `reach:centre-top`, `reach:right-bottom`, `reach:left-middle`.
+impl std::fmt::Display for Task {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Task::Reach(r) => write!(f, "reach:{}", r.name()),
+            Task::Push => f.write_str("push"),
+        }
+    }
+}
+
 /// Box edge, m.
 pub const BOX: f64 = 0.20;
 /// Front faces of the stacks, m.

@@ -183,7 +183,7 @@ fn main() {
         let rate = f64::from(cycles) / t.elapsed().as_secs_f64();
         rows.push((
             "vcan0 lockstep cycles per second (controller + drive processes' loops)".into(),
-            format!("{rate:.0} ({:?})", s.phase),
+            format!("{rate:.0} ({})", s.phase),
         ));
         let _ = drive.join();
     }

@@ -221,7 +221,7 @@ fn real_time_mode_over_vcan0_prints_cycle_period_and_jitter() {
     // real time under emulation on a busy machine can miss the drive's 50 ms watchdog: that run
     // ends in the drive's setpoint-timeout fault (exit 4), which is timing, not a failure of the
     // code; anything else is
-    let timed_out = c_out.contains("DriveFault { code: 33360");
+    let timed_out = c_out.contains("drive fault SetpointTimeout (0x8250)");
     assert!(
         code == Some(0) || (code == Some(4) && timed_out),
         "control exit {code:?}:\n{c_out}"

@@ -1,6 +1,6 @@
 //! smart5 traces: every frame of a run in the candump log format, and what is read from them.
 //!
-//! Place in the data flow: at the end of it. The runners (`host-sim`) and `smart5 record` write every
+//! Place in the data flow: at the end of it. The runs (`host-sim`) and `smart5 record` write every
 //! frame on the bus with [`candump`]; [`inspect`] decodes a trace (ours, or one candump, python-can or
 //! cantools wrote) into per-cycle rows — setpoints, the drive's actual positions, limit codes, drive
 //! state, E2E events — and summarises and compares them; [`scenario`] judges a hardware-in-the-loop

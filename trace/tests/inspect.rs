@@ -49,7 +49,7 @@ fn when_hand_edited_trace_expect_rows_unknowns_error_frames_and_skipped_lines_re
     assert_eq!(csv.lines().count(), tr.rows.len() + 1);
     let table = summary_table(&summarize(&tr, 1_000_000, 1e-3));
     assert!(
-        table.contains("error frames: 1") && table.contains("\"123\": 1"),
+        table.contains("error frames: 1") && table.contains("unknown frames: 123 (1)"),
         "{table}"
     );
     assert!(table.contains("a truncated last line"), "{table}");

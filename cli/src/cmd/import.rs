@@ -89,7 +89,10 @@ fn files_in(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
                 .is_some_and(|n| n.to_string_lossy().to_lowercase().contains("label"))
     })?;
     if out.is_empty() {
-        return Err(Fail::input(format!("no recordings in {inputs:?}")));
+        return Err(Fail::input(format!(
+            "no recordings in {}",
+            super::shown_paths(inputs)
+        )));
     }
     Ok(out)
 }
@@ -339,7 +342,7 @@ pub fn import_cmd(a: ImportArgs) -> Result {
         let d = &c.demo;
         let dur = d.frames.last().map_or(0.0, |l| l.t);
         let head = format!(
-            "# imported by smart5 import from {} ({}, time base {:?}): {}, {} frames over {dur:.2} s\n",
+            "# imported by smart5 import from {} ({}, time base {}): {}, {} frames over {dur:.2} s\n",
             f.display(),
             format.name(),
             a.time_base,

@@ -180,10 +180,9 @@ fn file_name(p: &Path) -> String {
 pub fn files_in(inputs: &[PathBuf], ext: &str) -> Result<Vec<PathBuf>> {
     let out = list_inputs(inputs, |f| f.extension().is_some_and(|x| x == ext))?;
     if out.is_empty() {
-        let given: Vec<String> = inputs.iter().map(|p| p.display().to_string()).collect();
         return Err(Fail::input(format!(
             "no .{ext} files in {}",
-            given.join(", ")
+            super::shown_paths(inputs)
         )));
     }
     Ok(out)
@@ -232,7 +231,7 @@ pub fn synth_to(task: Task, per: usize, seed: u64, out: &Path) -> Result<Vec<Pat
             let (d, _) = synth::demonstrate(&robot, task, who, &synth::TrackerNoise::default(), s);
             let f = out.join(format!("demonstrator{w}_{i:02}.csv"));
             let text = format!(
-                "# SYNTHETIC demonstration (smart5 synth, task {task:?}, demonstrator {w}, seed {s})\n{}",
+                "# SYNTHETIC demonstration (smart5 synth, task {task}, demonstrator {w}, seed {s})\n{}",
                 d.to_csv()
             );
             std::fs::write(&f, text).map_err(|e| Fail::system(format!("{}: {e}", f.display())))?;
@@ -399,7 +398,7 @@ pub fn synth_cmd(a: SynthArgs) -> Result {
     let files = synth_to(a.task, a.per_demonstrator, a.seed, &tmp)?;
     outs.commit()?;
     say!(
-        "synth: {} SYNTHETIC demonstrations of {:?} in {}",
+        "synth: {} SYNTHETIC demonstrations of {} in {}",
         files.len(),
         a.task,
         a.out.display()

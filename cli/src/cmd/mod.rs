@@ -138,7 +138,16 @@ pub fn restarts(s: &str) -> std::result::Result<usize, String> {
     count_in(s, 1, 100)
 }
 
-/// Format six values.
+/// Paths as a user reads them: `a, b/c`.
+pub fn shown_paths(paths: &[PathBuf]) -> String {
+    paths
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Six values as the summaries print them.
 pub fn fmt6(v: &[f64; 6]) -> String {
     v.iter()
         .map(|x| format!("{x:+.5}"))

@@ -1,7 +1,7 @@
 //! Loading a model file: read, checked in full, its path compared with Table I.
 
 use crate::fail::{Fail, Result};
-use crate::term::note;
+use crate::term::{note, say_raw};
 use std::path::PathBuf;
 
 /// The model a controller runs.
@@ -118,4 +118,171 @@ pub fn beyond_table_i(g: &firmware_core::ControllerGmr<3>) -> Vec<String> {
             ))
         })
         .collect()
+}
+
+/// `smart5 model`.
+#[derive(clap::Subcommand)]
+pub enum ModelCmd {
+    /// What a model file holds: K, the time span, each component (prior, mean, spread), and its
+    /// path against Table I.
+    Show(ShowArgs),
+}
+
+/// `smart5 model show`.
+#[derive(clap::Args)]
+pub struct ShowArgs {
+    /// Model file (`smart5 train`'s output).
+    file: PathBuf,
+    /// JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// One component as `model show` prints it.
+struct ShownComponent {
+    prior: f32,
+    /// (t, q1, q2, q3): s, rad.
+    mean: Vec<f32>,
+    /// Standard deviations of (t, q1, q2, q3): the covariance's diagonal, square-rooted.
+    sd: Vec<f32>,
+}
+
+/// `model show` in full.
+struct Shown {
+    file: String,
+    bytes: usize,
+    format_version: u16,
+    components: usize,
+    inputs: u8,
+    outputs: u8,
+    span_s: (f32, f32),
+    component: Vec<ShownComponent>,
+    /// Per axis: the lowest and highest point of the GMR mean over the span, rad, and Table I's range.
+    path_range: Vec<((f32, f32), (f32, f32))>,
+    /// Where the path leaves Table I (empty: nowhere).
+    beyond_table_i: Vec<String>,
+    /// Who trained it from what: version 1 of the format carries none.
+    provenance: Option<String>,
+}
+
+/// Run `smart5 model ...`.
+pub fn model_cmd(c: ModelCmd) -> Result {
+    let ModelCmd::Show(a) = c;
+    let m = ModelArgs {
+        model: Some(a.file.clone()),
+    }
+    .load()?;
+    let (h, values) = firmware_core::model::parse(&m.bytes)
+        .map_err(|e| Fail::input(format!("{}: {e}", m.name)))?;
+    let g = firmware_core::ControllerGmr::<3>::from_bytes(&m.bytes)
+        .map_err(|e| Fail::input(format!("{}: {e}", m.name)))?;
+    let (k, d) = (usize::from(h.k), usize::from(h.i) + usize::from(h.o));
+    let v = |i: usize| firmware_core::model::value(values, i).unwrap_or(f32::NAN);
+    let component = (0..k)
+        .map(|c| {
+            let base = k + c * (d + d * d);
+            ShownComponent {
+                prior: v(c),
+                mean: (0..d).map(|j| v(base + j)).collect(),
+                sd: (0..d)
+                    .map(|j| v(base + d + j * d + j).max(0.0).sqrt())
+                    .collect(),
+            }
+        })
+        .collect();
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for i in 0..=PATH_CHECK_POINTS {
+        let t = h.t0 + (h.t1 - h.t0) * i as f32 / PATH_CHECK_POINTS as f32;
+        if let Ok(out) = g.eval(&nalgebra::SVector::<f32, 1>::new(t)) {
+            for a in 0..3 {
+                lo[a] = lo[a].min(out.mean[a]);
+                hi[a] = hi[a].max(out.mean[a]);
+            }
+        }
+    }
+    let shown = Shown {
+        file: m.name.clone(),
+        bytes: m.bytes.len(),
+        format_version: h.version,
+        components: k,
+        inputs: h.i,
+        outputs: h.o,
+        span_s: (h.t0, h.t1),
+        component,
+        path_range: (0..3)
+            .map(|a| {
+                let l = firmware_core::TABLE_I[a];
+                ((lo[a], hi[a]), (l.lower, l.upper))
+            })
+            .collect(),
+        beyond_table_i: beyond_table_i(&g),
+        provenance: None,
+    };
+    if a.json {
+        let text = serde_json::to_string_pretty(&show_json(&shown)).map_err(Fail::system)?;
+        say_raw!("{text}\n");
+        return Ok(());
+    }
+    say_raw!("{}", show_text(&shown));
+    Ok(())
+}
+
+/// `model show --json`.
+fn show_json(s: &Shown) -> serde_json::Value {
+    serde_json::json!({
+        "file": s.file,
+        "bytes": s.bytes,
+        "format_version": s.format_version,
+        "components": s.components,
+        "inputs": s.inputs,
+        "outputs": s.outputs,
+        "span_s": [s.span_s.0, s.span_s.1],
+        "component": s.component.iter().map(|c| serde_json::json!({
+            "prior": c.prior, "mean": c.mean, "sd": c.sd,
+        })).collect::<Vec<_>>(),
+        "path_range_rad": s.path_range.iter().map(|((lo, hi), (l, u))| serde_json::json!({
+            "min": lo, "max": hi, "table_i": [l, u],
+        })).collect::<Vec<_>>(),
+        "beyond_table_i": s.beyond_table_i,
+        "provenance": s.provenance,
+    })
+}
+
+/// The table `model show` prints.
+fn show_text(s: &Shown) -> String {
+    let mut o = format!(
+        "{}: {} bytes, format version {}, checksum ok\nK = {} components, {} input (t) and {} outputs (axes 1-3), time span {:.3}..{:.3} s\n",
+        s.file,
+        s.bytes,
+        s.format_version,
+        s.components,
+        s.inputs,
+        s.outputs,
+        s.span_s.0,
+        s.span_s.1
+    );
+    o += "  k   prior     t (s)   q1 (rad)   q2 (rad)   q3 (rad)   sd: t      q1      q2      q3\n";
+    for (i, c) in s.component.iter().enumerate() {
+        let mean: String = c.mean.iter().map(|x| format!(" {x:>9.4}")).collect();
+        let sd: String = c.sd.iter().map(|x| format!(" {x:>7.4}")).collect();
+        o += &format!("{:>3} {:>7.4}{mean}  {sd}\n", i + 1, c.prior);
+    }
+    o += "path (GMR mean over the span) against Table I:\n";
+    for (a, ((lo, hi), (l, u))) in s.path_range.iter().enumerate() {
+        o += &format!(
+            "  axis {}: {lo:+.4} .. {hi:+.4} rad ({:+.1} .. {:+.1} deg); range {l:+.4} .. {u:+.4} rad\n",
+            a + 1,
+            lo.to_degrees(),
+            hi.to_degrees()
+        );
+    }
+    if s.beyond_table_i.is_empty() {
+        o += "within Table I's ranges over the whole span\n";
+    }
+    for w in &s.beyond_table_i {
+        o += &format!("  {w}\n");
+    }
+    o += "provenance: none recorded (format version 1 carries no training record)\n";
+    o
 }

@@ -142,7 +142,7 @@ fn open_trace(outs: &mut Outputs, p: &Option<PathBuf>, iface: &str) -> Result<Op
 
 fn print_summary(s: &RunSummary, bitrate: u32) {
     say!(
-        "cycles {}  frames {}  bus load {:.1}% at {} kbit/s  final phase {:?}",
+        "cycles {}  frames {}  bus load {:.1}% at {} kbit/s  final phase {}",
         s.cycles,
         s.frames,
         100.0 * s.bus_load(bitrate),
@@ -161,10 +161,10 @@ fn run_verdict(phase: Phase, drive_fault: Option<String>) -> Result {
     match (phase, drive_fault) {
         (Phase::Finished, None) => Ok(()),
         (p, Some(f)) => Err(Fail::run(format!(
-            "the run ended in a drive fault ({f}); controller phase {p:?}"
+            "the run ended in a drive fault ({f}); controller phase {p}"
         ))),
         (p, None) => Err(Fail::run(format!(
-            "the run ended with the controller in phase {p:?}, not Finished"
+            "the run ended with the controller in phase {p}, not Finished"
         ))),
     }
 }
@@ -211,7 +211,7 @@ pub fn demo(a: DemoArgs) -> Result {
         }
         None => {
             say!(
-                "[1/5] synthesize {} demonstrations of {:?} (SYNTHETIC data)",
+                "[1/5] synthesize {} demonstrations of {} (SYNTHETIC data)",
                 3 * a.per_demonstrator,
                 a.task
             );
@@ -311,13 +311,18 @@ pub fn run_in_process(model: &LoadedModel, s: &Settings, trace_path: &Path) -> R
     let (summary, drive) = session.run_in_process(Some(&mut trace), |_, _| {})?;
     print_summary(&summary, bitrate);
     say!(
-        "drive position (rad): {}   state {:?}",
+        "drive position (rad): {}   state {}",
         fmt6(&drive.position()),
         drive.state()
     );
     say!("trace: {} frames", trace.frames);
-    let fault = (drive.fault().0 != 0)
-        .then(|| format!("code 0x{:04X} on axis {}", drive.fault().0, drive.fault().1));
+    let fault = (drive.fault().0 != 0).then(|| {
+        format!(
+            "{} on axis {}",
+            can_protocol::message::fault_code::Shown(drive.fault().0),
+            drive.fault().1
+        )
+    });
     Ok(run_verdict(summary.phase, fault))
 }
 
@@ -336,7 +341,7 @@ pub fn drive(a: DriveArgs) -> Result {
     let mut trace = open_trace(&mut outs, &a.trace, &s.bus.iface)?;
     let mut d = Drive::new(s.drive_config());
     note!(
-        "smart5 drive: on {} ({}), state {:?}",
+        "smart5 drive: on {} ({}), state {}",
         s.bus.iface,
         if s.bus.lockstep {
             "lockstep"
@@ -358,9 +363,9 @@ pub fn drive(a: DriveArgs) -> Result {
     outs.commit()?;
     say!("drive final position (rad): {}", fmt6(&d.position()));
     say!(
-        "drive final state {:?}, fault 0x{:04X} axis {}; {} periods, {} frames received, {} sent; {:?}",
+        "drive final state {}, fault {} axis {}; {} periods, {} frames received, {} sent; received: {}",
         d.state(),
-        d.fault().0,
+        can_protocol::message::fault_code::Shown(d.fault().0),
         d.fault().1,
         run.periods,
         run.received,
@@ -504,7 +509,7 @@ pub fn gateway(a: GatewayArgs) -> Result {
     drop(log);
     outs.commit()?;
     say!(
-        "gateway: {n} faults injected ({:?}), log {}",
+        "gateway: {n} faults injected ({}), log {}",
         a.fault,
         a.log.display()
     );

@@ -461,12 +461,12 @@ fn diff(a: DiffArgs) -> Result {
         ),
     }
     say!(
-        "max |setpoint A - B| (rad): {:?}",
-        d.max_setpoint_diff.map(|v| (v * 1e6).round() / 1e6)
+        "max |setpoint A - B| (rad): {}",
+        super::fmt6(&d.max_setpoint_diff)
     );
     say!(
-        "max |actual A - B|   (rad): {:?}",
-        d.max_actual_diff.map(|v| (v * 1e6).round() / 1e6)
+        "max |actual A - B|   (rad): {}",
+        super::fmt6(&d.max_actual_diff)
     );
     if d.first_cycle.is_some() {
         return Err(Fail::differ("the traces differ"));

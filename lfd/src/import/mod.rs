@@ -183,6 +183,19 @@ pub enum TimeBase {
     Stamps(f64),
 }
 
+/// In the words `--time-base` takes: `frame:30`, `s`, `ms`, `us` (or `stamps x0.01`).
+impl std::fmt::Display for TimeBase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            TimeBase::Frames(r) => write!(f, "frame:{r}"),
+            TimeBase::Stamps(1.0) => f.write_str("s"),
+            TimeBase::Stamps(1e-3) => f.write_str("ms"),
+            TimeBase::Stamps(1e-6) => f.write_str("us"),
+            TimeBase::Stamps(x) => write!(f, "stamps x{x}"),
+        }
+    }
+}
+
 impl Default for TimeBase {
     /// Frame numbers at 30 frames/s, the Kinect cameras' rate.
     fn default() -> Self {

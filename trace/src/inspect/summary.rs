@@ -317,7 +317,7 @@ pub fn summary_table(s: &Summary) -> String {
         if s.e2e.is_empty() {
             "none".to_string()
         } else {
-            format!("{:?}", s.e2e)
+            counts(&s.e2e)
         }
     );
     o += &format!(
@@ -325,7 +325,11 @@ pub fn summary_table(s: &Summary) -> String {
         if s.unknown.is_empty() {
             "none".to_string()
         } else {
-            format!("{:?}", s.unknown)
+            s.unknown
+                .iter()
+                .map(|(id, n)| format!("{id} ({n})"))
+                .collect::<Vec<_>>()
+                .join(", ")
         },
         s.error_frames
     );
@@ -334,8 +338,11 @@ pub fn summary_table(s: &Summary) -> String {
     }
     for f in &s.faults {
         o += &format!(
-            "fault at {:.4} s: code 0x{:04X} axis {} ({})\n",
-            f.t, f.code, f.axis, f.state
+            "fault at {:.4} s: {} axis {} ({})\n",
+            f.t,
+            can_protocol::message::fault_code::Shown(f.code),
+            f.axis,
+            f.state
         );
     }
     if let Some(r) = &s.recorder {
@@ -370,4 +377,12 @@ pub fn summary_table(s: &Summary) -> String {
         );
     }
     o
+}
+
+/// Counts by name, as `late 300, crc 2`.
+fn counts<K: std::fmt::Display>(m: &BTreeMap<K, u64>) -> String {
+    m.iter()
+        .map(|(k, n)| format!("{k} {n}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
