@@ -25,23 +25,91 @@ pub enum TraceCmd {
     Diff(DiffArgs),
 }
 
-/// One trace file.
+/// `trace decode`.
 #[derive(clap::Args)]
 pub struct One {
-    /// The trace (candump log format).
+    /// The trace (candump log format); `-`: standard input.
     pub file: PathBuf,
     /// Write here instead of standard output.
     #[arg(long)]
     pub out: Option<PathBuf>,
     #[command(flatten)]
     pub force: super::ForceArg,
+    #[command(flatten)]
+    pub filter: FilterArgs,
+    /// Keep reading as the trace grows (as `tail -f`), each cycle written as it completes, until
+    /// Ctrl-C.
+    #[arg(long)]
+    pub follow: bool,
+    /// Times as stamped (`absolute`: since the epoch in a capture) or since the first row
+    /// (`relative`).
+    #[arg(long, value_enum, default_value = "absolute")]
+    pub time: TimeArg,
+    /// Angles in degrees and speeds in deg/s (the columns say `_deg`), instead of radians.
+    #[arg(long)]
+    pub deg: bool,
+}
+
+/// How `trace decode` writes times.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TimeArg {
+    /// As stamped.
+    Absolute,
+    /// Since the first row.
+    Relative,
+}
+
+/// Which frames of a trace are read.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct FilterArgs {
+    /// Only frames with these identifiers (hex, comma separated, as candump writes them: 182,202).
+    #[arg(long, value_delimiter = ',', value_parser = parse_id)]
+    pub ids: Vec<u32>,
+    /// Only frames from this many seconds after the trace's first frame.
+    #[arg(long, value_parser = super::seconds)]
+    pub from: Option<f64>,
+    /// Only frames up to this many seconds after the trace's first frame.
+    #[arg(long, value_parser = super::seconds)]
+    pub to: Option<f64>,
+}
+
+impl FilterArgs {
+    fn filter(&self) -> Result<inspect::FrameFilter> {
+        if let (Some(f), Some(t)) = (self.from, self.to)
+            && f > t
+        {
+            return Err(Fail::usage(format!("--from {f} is after --to {t}")));
+        }
+        let us = |s: f64| (s * 1e6).round() as u64;
+        let mut f = inspect::FrameFilter::default();
+        f.from_us = self.from.map(us);
+        f.to_us = self.to.map(us);
+        if !self.ids.is_empty() {
+            f = f.only_ids(&self.ids);
+        }
+        Ok(f)
+    }
+}
+
+/// An 11-bit identifier in hex (`182`, `0x182`).
+fn parse_id(s: &str) -> std::result::Result<u32, String> {
+    let h = s.trim().trim_start_matches("0x").trim_start_matches("0X");
+    match u32::from_str_radix(h, 16) {
+        Ok(id) if id < 0x800 => Ok(id),
+        Ok(id) => Err(format!("identifier {id:X} is not an 11-bit one (000..7FF)")),
+        Err(_) => Err(format!(
+            "'{s}' is not a hexadecimal identifier (as candump writes them: 182)"
+        )),
+    }
 }
 
 /// `trace summary`.
 #[derive(clap::Args)]
 pub struct SummaryArgs {
-    /// The trace.
+    /// The trace; `-`: standard input.
     pub file: PathBuf,
+    #[command(flatten)]
+    pub filter: FilterArgs,
     /// JSON instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -114,12 +182,77 @@ pub fn open(
 ) -> Result<inspect::Reader<std::io::BufReader<std::fs::File>>> {
     let f = std::fs::File::open(p)
         .map_err(|e| Fail::input(format!("cannot read trace {}: {e}", p.display())))?;
-    let mut o = inspect::ReadOptions::new(&can_protocol::NodeIds::default(), 0.003);
-    o.count_bits = count_bits;
     Ok(inspect::Reader::new(
         std::io::BufReader::with_capacity(1 << 20, f),
-        o,
+        read_options(count_bits, inspect::FrameFilter::default()),
     ))
+}
+
+fn read_options(count_bits: bool, filter: inspect::FrameFilter) -> inspect::ReadOptions {
+    let mut o = inspect::ReadOptions::new(&can_protocol::NodeIds::default(), 0.003);
+    o.count_bits = count_bits;
+    o.filter = filter;
+    o
+}
+
+/// Whether `p` names standard input.
+fn is_stdin(p: &Path) -> bool {
+    p.as_os_str() == "-"
+}
+
+/// A trace's bytes as it grows: at the end of what is written so far it waits (100 ms at a time)
+/// for more, and ends only when Ctrl-C is pressed, as `tail -f` does.
+struct Follow {
+    f: std::fs::File,
+    stop: &'static std::sync::atomic::AtomicBool,
+}
+
+impl std::io::Read for Follow {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        loop {
+            let n = self.f.read(buf)?;
+            if n > 0 || self.stop.load(std::sync::atomic::Ordering::Relaxed) {
+                return Ok(n);
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+/// A streaming reader of the trace `p` (a file, `-` for standard input, or a file followed as it
+/// grows), reading only what `filter` keeps.
+fn open_any(
+    p: &Path,
+    count_bits: bool,
+    filter: inspect::FrameFilter,
+    follow: bool,
+) -> Result<inspect::Reader<Box<dyn std::io::BufRead>>> {
+    let o = read_options(count_bits, filter);
+    let src: Box<dyn std::io::BufRead> = if is_stdin(p) {
+        Box::new(std::io::BufReader::with_capacity(1 << 20, std::io::stdin()))
+    } else {
+        let f = std::fs::File::open(p)
+            .map_err(|e| Fail::input(format!("cannot read trace {}: {e}", p.display())))?;
+        if follow {
+            let stop = super::interrupt_flag();
+            Box::new(std::io::BufReader::with_capacity(
+                64 << 10,
+                Follow { f, stop },
+            ))
+        } else {
+            Box::new(std::io::BufReader::with_capacity(1 << 20, f))
+        }
+    };
+    Ok(inspect::Reader::new(src, o))
+}
+
+/// The inputs a command reads, for its outputs' checks (standard input is none).
+fn inputs_of(p: &Path) -> Vec<PathBuf> {
+    if is_stdin(p) {
+        Vec::new()
+    } else {
+        vec![p.to_path_buf()]
+    }
 }
 
 /// Judge what was read of trace `p`: a file with no frame in it is not a trace (exit 3, naming what
@@ -349,9 +482,14 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
 
 /// `smart5 trace decode`: the rows as CSV, to a file or standard output.
 fn decode(a: One) -> Result {
-    let mut outs = Outputs::new(std::slice::from_ref(&a.file), a.force.force);
+    if a.follow && is_stdin(&a.file) {
+        return Err(Fail::usage(
+            "--follow follows a file as it grows; standard input is read to its end anyway",
+        ));
+    }
+    let mut outs = Outputs::new(&inputs_of(&a.file), a.force.force);
     let tmp = a.out.as_ref().map(|p| outs.file(p)).transpose()?;
-    let r = open(&a.file, false)?;
+    let r = open_any(&a.file, false, a.filter.filter()?, a.follow)?;
     let sink: Box<dyn Write> = match &tmp {
         Some(tmp) => Box::new(
             std::fs::File::create(tmp)
@@ -361,7 +499,11 @@ fn decode(a: One) -> Result {
     };
     let mut w = std::io::BufWriter::with_capacity(1 << 20, sink);
     let mut r = r;
-    let res = decode_into(&mut r, &mut w).and_then(|()| w.flush());
+    let format = inspect::RowFormat {
+        since_us: (a.time == TimeArg::Relative).then_some(0),
+        degrees: a.deg,
+    };
+    let res = inspect::decode_into(&mut r, &mut w, format, a.follow).and_then(|_| w.flush());
     match res {
         // a reader that stopped early (`| head`) is not an error
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe && a.out.is_none() => {
@@ -377,7 +519,7 @@ fn decode(a: One) -> Result {
 
 /// `smart5 trace summary`: the summary table (or JSON), with the path deviation given a model.
 fn summary(a: SummaryArgs) -> Result {
-    let mut r = open(&a.file, true)?;
+    let mut r = open_any(&a.file, true, a.filter.filter()?, false)?;
     let mut sum = match a.period_us {
         Some(us) => inspect::Summarizer::new(f64::from(us) / 1e6),
         None => inspect::Summarizer::period_from_trace(),
@@ -470,29 +612,6 @@ fn diff(a: DiffArgs) -> Result {
     );
     if d.first_cycle.is_some() {
         return Err(Fail::differ("the traces differ"));
-    }
-    Ok(())
-}
-
-fn decode_into<R: std::io::BufRead>(
-    r: &mut inspect::Reader<R>,
-    w: &mut impl Write,
-) -> std::io::Result<()> {
-    // the header comes with the first row (or at the end of a trace with frames but no cycles):
-    // a file that is not a trace writes nothing
-    let mut header = false;
-    let mut line = String::with_capacity(512);
-    while let Some(row) = r.next_row()? {
-        if !header {
-            w.write_all(inspect::csv_header().as_bytes())?;
-            header = true;
-        }
-        line.clear();
-        inspect::write_row(&mut line, &row);
-        w.write_all(line.as_bytes())?;
-    }
-    if !header && r.stats().frames > 0 {
-        w.write_all(inspect::csv_header().as_bytes())?;
     }
     Ok(())
 }

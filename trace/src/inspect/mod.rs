@@ -112,6 +112,8 @@ pub const MAX_KEPT: usize = 1000;
 pub struct TraceStats {
     /// Frames read.
     pub frames: u64,
+    /// Frames a [`FrameFilter`] skipped.
+    pub filtered: u64,
     /// Frames not of this protocol (foreign identifiers, extended, FD, remote), by identifier.
     pub unknown: BTreeMap<String, u64>,
     /// Error frames (CAN_ERR_FLAG identifiers).

@@ -17,6 +17,41 @@ pub struct ReadOptions {
     pub deadline_us: u64,
     /// Count the frames' bits on the wire (for the bus load; decode and diff do not need it).
     pub count_bits: bool,
+    /// Which frames are read at all (the rest are skipped, counted in [`TraceStats::filtered`]).
+    pub filter: FrameFilter,
+}
+
+/// Which frames of a trace are read: by identifier, and by time since the trace's first frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FrameFilter {
+    /// Only these 11-bit identifiers (a bit per identifier); `None`: every frame.
+    ids: Option<[u64; 32]>,
+    /// From this long after the first frame, µs.
+    pub from_us: Option<u64>,
+    /// Up to this long after the first frame, µs.
+    pub to_us: Option<u64>,
+}
+
+impl FrameFilter {
+    /// Keep only the frames with these 11-bit identifiers (a larger one is ignored: nothing of
+    /// this protocol has it).
+    pub fn only_ids(mut self, ids: &[u32]) -> Self {
+        let mut set = [0u64; 32];
+        for &id in ids.iter().filter(|id| **id < 0x800) {
+            set[(id / 64) as usize] |= 1 << (id % 64);
+        }
+        self.ids = Some(set);
+        self
+    }
+
+    /// Whether a frame with identifier `id` (`extended`: 29-bit) stamped `dt_us` after the
+    /// trace's first frame is read.
+    pub fn keeps(&self, id: u32, extended: bool, dt_us: u64) -> bool {
+        let id_ok = self.ids.is_none_or(|set| {
+            !extended && id < 0x800 && set[(id / 64) as usize] & (1 << (id % 64)) != 0
+        });
+        id_ok && self.from_us.is_none_or(|f| dt_us >= f) && self.to_us.is_none_or(|t| dt_us <= t)
+    }
 }
 
 impl ReadOptions {
@@ -26,6 +61,7 @@ impl ReadOptions {
             ids: *ids,
             deadline_us: (deadline_s * 1e6) as u64,
             count_bits: true,
+            filter: FrameFilter::default(),
         }
     }
 }
@@ -87,6 +123,8 @@ pub struct Reader<R> {
     cyclic_from: Option<u64>,
     done: bool,
     bits: BitCounter,
+    /// The trace's first frame's time, µs (filtered or not).
+    first_us: Option<u64>,
 }
 
 fn bump(m: &mut BTreeMap<String, u64>, key: &str) {
@@ -126,6 +164,7 @@ impl<R: BufRead> Reader<R> {
             cyclic_from: None,
             done: false,
             bits: BitCounter::new(opts.count_bits),
+            first_us: None,
         }
     }
 
@@ -192,6 +231,19 @@ impl<R: BufRead> Reader<R> {
             }
         };
         let t_us = parsed.t_us;
+        let first = *self.first_us.get_or_insert(t_us);
+        let (id, extended) = match parsed.frame {
+            LineFrame::Classic(f) => (u32::from(f.id), false),
+            LineFrame::Other { id, extended, .. } => (id, extended),
+        };
+        if !self
+            .opts
+            .filter
+            .keeps(id, extended, t_us.saturating_sub(first))
+        {
+            self.stats.filtered = self.stats.filtered.saturating_add(1);
+            return None;
+        }
         if self.stats.frames == 0 {
             self.stats.span_us.0 = t_us;
         } else if t_us < self.stats.span_us.1 {
