@@ -11,6 +11,8 @@ use can_protocol::{Message, NodeIds, RawFrame, RxKind};
 use embedded_hal::digital::InputPin;
 use nalgebra::SVector;
 
+mod shown;
+
 /// Most frames read from the bus in one cycle (keeps the cycle's time bounded).
 pub const MAX_RX_PER_CYCLE: usize = 32;
 
@@ -209,23 +211,6 @@ pub enum StopReason {
     SetpointUnencodable,
 }
 
-impl core::fmt::Display for StopReason {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        use can_protocol::message::fault_code::Shown;
-        match *self {
-            StopReason::DriveFault { code, axis: 0 } => write!(f, "drive fault {}", Shown(code)),
-            StopReason::DriveFault { code, axis } => {
-                write!(f, "drive fault {} on axis {axis}", Shown(code))
-            }
-            StopReason::FeedbackLost => f.write_str("feedback lost"),
-            StopReason::DriveRestarted => f.write_str("the drive restarted"),
-            StopReason::EStop => f.write_str("e-stop"),
-            StopReason::BadStart => f.write_str("the drive started outside the range"),
-            StopReason::SetpointUnencodable => f.write_str("a setpoint could not be encoded"),
-        }
-    }
-}
-
 /// Where the controller is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Phase {
@@ -239,18 +224,6 @@ pub enum Phase {
     Finished,
     /// Stopped; a quick stop has been commanded.
     Stopped(StopReason),
-}
-
-impl core::fmt::Display for Phase {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Phase::Startup => f.write_str("Startup"),
-            Phase::Approach => f.write_str("Approach"),
-            Phase::Running => f.write_str("Running"),
-            Phase::Finished => f.write_str("Finished"),
-            Phase::Stopped(r) => write!(f, "Stopped ({r})"),
-        }
-    }
 }
 
 /// Counts of what was received (and what could not be sent), for supervision and traces.

@@ -184,7 +184,6 @@ pub fn demo(a: DemoArgs) -> Result {
         s.bus.bitrate = b;
     }
     a.timing.apply(&mut s)?;
-    let dt = s.period().secs();
     // a given model is read and checked before anything is written
     let given = match &a.model {
         Some(m) => {
@@ -255,24 +254,7 @@ pub fn demo(a: DemoArgs) -> Result {
         }
     };
     say!("[5/5] trace summary and plots");
-    let mut deviation = PathDeviation::from_model(&model.bytes)
-        .map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
-    let summary =
-        super::trace::summarize_file(&trace_path, s.bus.bitrate, dt, Some(&mut deviation))?;
-    say_raw!("{}", smart5_trace::inspect::summary_table(&summary));
-    let bound = host_sim::deviation::PATH_BOUND_RAD;
-    say!(
-        "path deviation: {:.2e} rad (largest distance of a trajectory setpoint from the model's path, axes 1-3; bound {bound:.0e})",
-        deviation.max
-    );
-    // a run that did not play its model's path has not finished it, whatever the controller says
-    let verdict = match verdict {
-        Ok(()) if deviation.max > bound => Err(Fail::run(format!(
-            "the setpoints left the model's path by {:.3} rad (bound {bound} rad): the run did not play its model",
-            deviation.max
-        ))),
-        v => v,
-    };
+    let verdict = summary_and_path(&model, &s, &trace_path, verdict)?;
     let tr = super::trace::load(&trace_path)?;
     super::trace::figure(
         &tr,
@@ -292,6 +274,38 @@ pub fn demo(a: DemoArgs) -> Result {
         start.elapsed().as_secs_f64()
     );
     verdict
+}
+
+/// The demo's trace summary, and its verdict judged by the path deviation too: a run that did not
+/// play its model's path has not finished it, whatever the controller says.
+fn summary_and_path(
+    model: &LoadedModel,
+    s: &Settings,
+    trace_path: &Path,
+    verdict: Result,
+) -> Result<Result> {
+    let mut deviation = PathDeviation::from_model(&model.bytes)
+        .map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
+    let summary = super::trace::summarize_file(
+        trace_path,
+        s.bus.bitrate,
+        s.period().secs(),
+        Some(&mut deviation),
+    )?;
+    say_raw!("{}", smart5_trace::inspect::summary_table(&summary));
+    let bound = host_sim::deviation::PATH_BOUND_RAD;
+    say!(
+        "path deviation: {:.2e} rad (largest distance of a trajectory setpoint from the model's path, axes 1-3; bound {bound:.0e})",
+        deviation.max
+    );
+    let verdict = match verdict {
+        Ok(()) if deviation.max > bound => Err(Fail::run(format!(
+            "the setpoints left the model's path by {:.3} rad (bound {bound} rad): the run did not play its model",
+            deviation.max
+        ))),
+        v => v,
+    };
+    Ok(verdict)
 }
 
 /// The in-process run behind `demo` (and the experiments): controller and drive in lockstep, every
