@@ -459,15 +459,16 @@ fn fault_scenarios_keep_the_robot_safe() {
                     fail("the limiter never clamped".into());
                 }
             }
-            // noticing the lost drive is what counts: its boot-up (DriveRestarted) or, if the new drive
-            // process is slow to start, the missing feedback before it (FeedbackLost)
+            // noticing the lost drive is what counts: its boot-up (the drive restarted) or, if the new
+            // drive process is slow to start, the missing feedback before it (feedback lost); the
+            // words are StopReason's Display
             "drive restarts mid-run"
-                if !(o.control_out.contains("DriveRestarted")
-                    || o.control_out.contains("FeedbackLost")) =>
+                if !(o.control_out.contains("Stopped (the drive restarted)")
+                    || o.control_out.contains("Stopped (feedback lost)")) =>
             {
                 fail(format!("controller did not notice: {}", o.control_out))
             }
-            "e-stop input" if !o.control_out.contains("EStop") => fail(format!(
+            "e-stop input" if !o.control_out.contains("Stopped (e-stop)") => fail(format!(
                 "controller did not stop on the e-stop: {}",
                 o.control_out
             )),
