@@ -1,7 +1,7 @@
 //! Running the `smart5` program from tests.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 
 /// The `smart5` binary next to the running test (`scripts/test` builds it first).
 ///
@@ -22,25 +22,64 @@ pub fn bin() -> PathBuf {
     bin
 }
 
+/// A started `smart5` that cannot outlive its test: if the test fails (panics) before waiting
+/// for it, dropping it kills the process, so a drive or recorder left running never sends into
+/// the next test on the same bus.
+pub struct Proc(Option<Child>);
+
+impl Proc {
+    /// Its process ID.
+    pub fn id(&self) -> u32 {
+        self.0.as_ref().map_or(0, Child::id)
+    }
+
+    /// Its exit status if it has ended, without waiting.
+    pub fn try_wait(&mut self) -> Option<ExitStatus> {
+        self.0.as_mut().and_then(|c| c.try_wait().ok().flatten())
+    }
+
+    /// End it at once (SIGKILL); [`finish`] then collects its output.
+    pub fn kill(&mut self) {
+        if let Some(c) = self.0.as_mut() {
+            let _ = c.kill();
+        }
+    }
+
+    fn take(mut self) -> Child {
+        self.0.take().expect("a started smart5 is waited for once")
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
 /// Start `smart5 args...` with its output captured.
-pub fn spawn(args: &[&str]) -> Child {
-    Command::new(bin())
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn smart5")
+pub fn spawn(args: &[&str]) -> Proc {
+    Proc(Some(
+        Command::new(bin())
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn smart5"),
+    ))
 }
 
 /// Wait for a started `smart5`: (success, stdout and stderr).
-pub fn finish(c: Child) -> (bool, String) {
+pub fn finish(c: Proc) -> (bool, String) {
     let (code, out) = finish_code(c);
     (code == Some(0), out)
 }
 
 /// Wait for a started `smart5`: (exit code, None if killed by a signal; stdout and stderr).
-pub fn finish_code(c: Child) -> (Option<i32>, String) {
-    let o = c.wait_with_output().expect("wait for smart5");
+pub fn finish_code(c: Proc) -> (Option<i32>, String) {
+    let o = c.take().wait_with_output().expect("wait for smart5");
     (
         o.status.code(),
         format!(
@@ -143,7 +182,7 @@ pub fn wait_until(what: &str, mut poke: impl FnMut(), mut ready: impl FnMut() ->
 ///
 /// # Panics
 /// If the signal cannot be sent.
-pub fn interrupt(c: Child) -> (Option<i32>, String) {
+pub fn interrupt(c: Proc) -> (Option<i32>, String) {
     let st = Command::new("kill")
         .args(["-INT", &c.id().to_string()])
         .status()
@@ -164,7 +203,7 @@ pub fn without_markers(text: &str) -> String {
 /// A `smart5 record` that is known to listen, and ends when told to, with every frame sent before
 /// then: no idle exit, no guess of how long starting or sending takes.
 pub struct Recorder {
-    child: Child,
+    child: Proc,
     iface: String,
     partial: PathBuf,
 }
@@ -192,7 +231,7 @@ pub fn start_recorder(iface: &str, out: &Path) -> Recorder {
     let mut exited = None;
     wait_for_frame(&partial, PROBE, || {
         if exited.is_none() {
-            exited = child.try_wait().ok().flatten();
+            exited = child.try_wait();
         }
         assert!(exited.is_none(), "the recorder ended at once ({exited:?})");
         cansend(iface, PROBE);

@@ -169,7 +169,7 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
         Action::None => {}
         Action::RestartDrive => {
             mid_run(rec0.partial());
-            let _ = drive.kill();
+            drive.kill();
             let _ = finish(drive);
             drive = spawn(&drive_args);
         }
@@ -177,7 +177,7 @@ fn run(s: &Scenario, model: &Path, dir: &Path) -> Outcome {
             mid_run(rec0.partial());
             let seen =
                 std::fs::read_to_string(rec1.partial()).map_or(0, |t| scenario::frames(&t).len());
-            let _ = control.kill();
+            control.kill();
             control_out = finish(control).1;
             // the drive's watchdog stops it; a new controller brings it back (fault reset) and runs
             wait_until(
