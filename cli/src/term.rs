@@ -14,9 +14,31 @@ use std::sync::atomic::{AtomicBool, Ordering};
 static STDOUT_LOST: AtomicBool = AtomicBool::new(false);
 static STDOUT_ERROR: Mutex<Option<std::io::Error>> = Mutex::new(None);
 static STDERR_LOST: AtomicBool = AtomicBool::new(false);
+static STDOUT_IS_DATA: AtomicBool = AtomicBool::new(false);
 
-/// Print to standard output, remembering the first failure.
+/// Standard output carries data (a trace for a pipe) from now on: what the command says goes to
+/// standard error instead.
+pub fn stdout_is_data() {
+    STDOUT_IS_DATA.store(true, Ordering::Relaxed);
+}
+
+/// Copy `src` to standard output (the data of [`stdout_is_data`]); a reader that stopped early
+/// ends the copy quietly, any other failure is remembered as [`out`]'s are.
+pub fn data(mut src: impl std::io::Read) {
+    if STDOUT_LOST.load(Ordering::Relaxed) {
+        return;
+    }
+    if let Err(e) = std::io::copy(&mut src, &mut std::io::stdout().lock()) {
+        lost_stdout(e);
+    }
+}
+
+/// Print to standard output (standard error once [`stdout_is_data`]), remembering the first
+/// failure.
 pub fn out(args: std::fmt::Arguments<'_>) {
+    if STDOUT_IS_DATA.load(Ordering::Relaxed) {
+        return err(args);
+    }
     if STDOUT_LOST.load(Ordering::Relaxed) {
         return;
     }

@@ -266,6 +266,26 @@ fn every_subcommand_on_hostile_files_and_folders_fails_clearly_and_changes_nothi
             INPUT,
             "trace",
         );
+        for ext in ["mcap", "asc"] {
+            add(
+                args(&[
+                    "trace",
+                    "export",
+                    &f("log"),
+                    "--out",
+                    &new_out(&format!("x.{ext}")),
+                ]),
+                &work,
+                INPUT,
+                "trace",
+            );
+        }
+        add(
+            args(&["model", "show", &f("s5gm")]),
+            &work,
+            INPUT,
+            &name("s5gm"),
+        );
         add(
             args(&["retarget", &f("csv"), "--out", &new_out("j")]),
             &work,
@@ -336,6 +356,9 @@ fn every_subcommand_on_hostile_files_and_folders_fails_clearly_and_changes_nothi
         args(&["train", &w.ps("joints"), "--out", &user]),
         args(&["trace", "decode", &trace, "--out", &user]),
         args(&["trace", "plot", &trace, "--out", &w.ps("user/fig")]),
+        args(&[
+            "trace", "export", &trace, "--out", &user, "--format", "mcap",
+        ]),
         args(&["record", "--out", &user, "--iface", "nosuch0"]),
         args(&["drive", "--trace", &user, "--iface", "nosuch0"]),
         args(&[
@@ -429,7 +452,14 @@ fn every_subcommand_on_hostile_files_and_folders_fails_clearly_and_changes_nothi
         assert!(!msg.contains("panicked"), "{what}: {msg}");
         assert!(msg.len() < 4000, "{what}: a {} byte message", msg.len());
         assert_same(&before, &w.root, &what);
-        commands.insert(c.args[..if c.args[0] == "trace" { 2 } else { 1 }].join(" "));
+        commands.insert(
+            c.args[..if ["trace", "model"].contains(&c.args[0].as_str()) {
+                2
+            } else {
+                1
+            }]
+                .join(" "),
+        );
     }
     let peak = children_peak_rss_mib();
     let files = before.values().filter(|v| v.is_some()).count();

@@ -1,5 +1,6 @@
 //! The trace tools as a user pipes and filters them: standard input, `--follow` on a file another
-//! process grows, `--ids`/`--from`/`--to`, `--time relative`, `--deg`.
+//! process grows, `--ids`/`--from`/`--to`, `--time relative`, `--deg`, `demo --trace-stdout | trace
+//! summary -`, and `trace export` to MCAP and ASC.
 
 use std::io::{BufRead, Read, Write};
 use std::path::{Path, PathBuf};
@@ -76,6 +77,141 @@ fn standard_input_reads_as_the_file_does() {
         run(&["trace", "decode", "-"], Some(&bytes)),
         run(&["trace", "decode", &ts], None)
     );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn demo_pipes_its_trace_into_summary() {
+    let d = tmp("pipe");
+    let model = demo_trace(&d).with_file_name("model.s5gm");
+    let out = d.join("piped");
+    // smart5 demo --trace-stdout | smart5 trace summary -
+    let mut demo = smart5()
+        .args([
+            "demo",
+            "--model",
+            &model.display().to_string(),
+            "--settle",
+            "0.2",
+        ])
+        .args(["--out", &out.display().to_string(), "--trace-stdout"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("demo");
+    let summary = smart5()
+        .args(["trace", "summary", "-"])
+        .stdin(demo.stdout.take().expect("demo's stdout"))
+        .output()
+        .expect("summary");
+    let demo = demo.wait_with_output().expect("demo");
+    assert!(
+        demo.status.success(),
+        "{}",
+        String::from_utf8_lossy(&demo.stderr)
+    );
+    assert!(
+        summary.status.success(),
+        "{}",
+        String::from_utf8_lossy(&summary.stderr)
+    );
+    // the demo's own words went to standard error; the summary is the file's
+    assert!(String::from_utf8_lossy(&demo.stderr).contains("[4/5] run controller"));
+    let file = run(
+        &[
+            "trace",
+            "summary",
+            &out.join("trace.log").display().to_string(),
+        ],
+        None,
+    );
+    assert_eq!(String::from_utf8_lossy(&summary.stdout), file);
+    assert!(file.contains("cycles "));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Frames per identifier (3 or 8 hex digits as candump writes them) of a candump trace.
+fn frames_per_id(text: &str) -> std::collections::BTreeMap<String, u64> {
+    let mut m = std::collections::BTreeMap::new();
+    for l in text.lines() {
+        let id = l
+            .split(' ')
+            .nth(2)
+            .and_then(|f| f.split('#').next())
+            .expect("a frame");
+        *m.entry(id.to_string()).or_insert(0) += 1;
+    }
+    m
+}
+
+#[test]
+fn export_writes_every_frame_kept_as_mcap_channels_and_asc_lines() {
+    let d = tmp("export");
+    let t = demo_trace(&d);
+    let text = std::fs::read_to_string(&t).expect("trace");
+    let per_id = frames_per_id(&text);
+    // MCAP from standard input, only setpoint A and feedback A: two channels, every frame of each
+    let mcap = d.join("a.mcap");
+    let said = run(
+        &[
+            "trace",
+            "export",
+            "-",
+            "--out",
+            &mcap.display().to_string(),
+            "--ids",
+            "182,302",
+        ],
+        Some(text.as_bytes()),
+    );
+    assert!(said.contains("messages on 2 channels"), "{said}");
+    let bytes = std::fs::read(&mcap).expect("mcap");
+    let mut topics = std::collections::BTreeMap::<String, u64>::new();
+    let mut last = 0;
+    for m in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
+        let m = m.expect("a message");
+        *topics.entry(m.channel.topic.clone()).or_insert(0) += 1;
+        assert!(m.log_time >= last, "log times in the trace's order");
+        last = m.log_time;
+        let v: serde_json::Value = serde_json::from_slice(&m.data).expect("JSON");
+        assert!(v.is_object());
+    }
+    assert_eq!(
+        topics,
+        [
+            ("/smart5/FeedbackA".to_string(), per_id["302"]),
+            ("/smart5/SetpointA".to_string(), per_id["182"])
+        ]
+        .into_iter()
+        .collect()
+    );
+    // ASC of the whole trace: a line per frame, in order, after the header
+    let asc = d.join("t.asc");
+    run(
+        &[
+            "trace",
+            "export",
+            &t.display().to_string(),
+            "--out",
+            &asc.display().to_string(),
+        ],
+        None,
+    );
+    let asc = std::fs::read_to_string(&asc).expect("asc");
+    let frames: Vec<&str> = asc.lines().filter(|l| l.contains(" Rx ")).collect();
+    assert_eq!(frames.len() as u64, per_id.values().sum::<u64>());
+    let first = text
+        .lines()
+        .next()
+        .expect("a frame")
+        .split(' ')
+        .nth(2)
+        .expect("frame");
+    let (id, data) = first.split_once('#').expect("id#data");
+    let f: Vec<&str> = frames[0].split_whitespace().collect();
+    assert_eq!((f[0], f[2], f[4]), ("0.000000", id, "d"));
+    assert_eq!(f[6..].concat(), data);
+    assert!(asc.ends_with("End TriggerBlock\n"));
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -8,7 +8,12 @@
 - python-can reads every frame of the trace, standard ids as standard, with the same data;
 - cantools loads the DBC strictly, with its value tables, and decodes every protocol frame;
 - canmatrix exports the DBC to ARXML (AUTOSAR 3.2.3), and cantools loads that strictly too, every
-  signal kept.
+  signal kept;
+- `smart5 trace export --format mcap` opens in the mcap package: a channel per message the trace
+  holds, as many messages on it as the trace has frames of it, every JSON field equal to what
+  cantools decodes from the same frame, log times the trace's; foreign frames on /can/undecoded;
+- `smart5 trace export --format asc` reads in python-can's ASC reader with every frame equal
+  (time since the first, identifier, 29-bit flag, data, error frames).
 
 Exits non-zero, saying what failed, on the first failure.
 """
@@ -16,8 +21,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import json
+
 import can
 import cantools
+from mcap.reader import make_reader
 
 
 def fail(msg):
@@ -117,6 +125,83 @@ def main():
         fail(f"ARXML signals differ: {set(names(db)) ^ set(names(ax))}")
     print(f"interop: canmatrix's ARXML export loads in cantools strictly, all "
           f"{len(names(ax))} signals")
+
+    check_exports(smart5, db, trace, work)
+
+
+def check_exports(smart5, db, trace, work):
+    """MCAP and ASC exports of the trace with foreign frames mixed in, against cantools/python-can."""
+    text = trace.read_text().splitlines()
+    stamp = text[10].split()[0]
+    foreign = [f"{stamp} inproc0 7F5#A5A5A5A5A5A5A5A5", f"{stamp} inproc0 12345678#DEAD",
+               f"{stamp} inproc0 20000004#0004000000000000"]
+    mixed = work / "mixed.log"
+    mixed.write_text("\n".join(text[:11] + foreign + text[11:]) + "\n")
+    lines = candump_lines(mixed)
+    out = work / "export.mcap"
+    subprocess.run([smart5, "trace", "export", str(mixed), "--out", str(out), "--force"],
+                   check=True, capture_output=True)
+    want = {}
+    for _, ident, _ in lines:
+        try:
+            name = "/smart5/" + db.get_message_by_frame_id(int(ident, 16)).name if len(ident) == 3 else None
+        except KeyError:
+            name = None
+        name = name or "/can/undecoded"
+        want[name] = want.get(name, 0) + 1
+    got = {}
+    schemas = set()
+    checked = 0
+    with open(out, "rb") as f:
+        reader = make_reader(f)
+        counts = reader.get_summary().statistics.channel_message_counts
+        channels = reader.get_summary().channels
+        for schema, channel, message in reader.iter_messages():
+            got[channel.topic] = got.get(channel.topic, 0) + 1
+            if schema is None or schema.encoding != "jsonschema" or channel.message_encoding != "json":
+                fail(f"MCAP channel {channel.topic}: schema {schema}, encoding {channel.message_encoding}")
+            schemas.add(schema.name)
+            t, ident, data = lines[checked]
+            if message.log_time != t * 1000:
+                fail(f"MCAP message {checked}: log time {message.log_time}, trace {t * 1000} ns")
+            fields = json.loads(message.data)
+            if channel.topic == "/can/undecoded":
+                if fields["id"] != ident or fields["data"] != data.upper():
+                    fail(f"MCAP undecoded {fields} for {ident}#{data}")
+            else:
+                ref = db.get_message_by_frame_id(int(ident, 16)).decode(bytes.fromhex(data),
+                                                                        decode_choices=False)
+                ref = {k: v for k, v in ref.items() if not k.endswith("CRC")}
+                if set(ref) != set(fields) or any(abs(ref[k] - fields[k]) > 1e-9 * max(1, abs(ref[k]))
+                                                  for k in ref):
+                    fail(f"MCAP {channel.topic} at {t}: {fields}, cantools: {ref}")
+            checked += 1
+    if got != want:
+        fail(f"MCAP messages per channel {got}, the trace's frames per message {want}")
+    by_id = {channels[c].topic: n for c, n in counts.items()}
+    if by_id != want:
+        fail(f"MCAP statistics {by_id}, the trace's {want}")
+    print(f"interop: mcap reads the MCAP export: {len(got)} channels, {checked} messages, as many "
+          f"per channel as the trace has frames of each message, every field equal to cantools' "
+          f"decoding, times the trace's; {want.get('/can/undecoded', 0)} foreign frames undecoded")
+
+    asc = work / "export.asc"
+    subprocess.run([smart5, "trace", "export", str(mixed), "--out", str(asc), "--force"],
+                   check=True, capture_output=True)
+    msgs = list(can.ASCReader(str(asc)))
+    if len(msgs) != len(lines):
+        fail(f"python-can's ASC reader read {len(msgs)} of {len(lines)} frames")
+    t0 = lines[0][0]
+    for m, (t, ident, data) in zip(msgs, lines):
+        error = len(ident) == 8 and int(ident, 16) & 0x20000000
+        same = abs(m.timestamp - (t - t0) * 1e-6) < 1e-7 and (
+            m.is_error_frame if error else
+            (m.arbitration_id == int(ident, 16) and m.is_extended_id == (len(ident) == 8)
+             and m.data.hex().upper() == data.upper()))
+        if not same:
+            fail(f"ASC export: python-can reads {m} for {ident}#{data} at {(t - t0) * 1e-6:.6f} s")
+    print(f"interop: python-can's ASC reader reads the ASC export: {len(msgs)} frames, every frame "
+          f"equal (time since the first, identifier, data, error frame)")
 
 
 if __name__ == "__main__":

@@ -284,7 +284,7 @@ pub enum ParseError {
 
 /// The frame of a candump line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum LineFrame {
+pub enum LineFrame<'a> {
     /// A classic data frame with an 11-bit identifier: what the protocol uses, decoded by readers.
     Classic(RawFrame),
     /// Anything else candump writes — 29-bit identifiers, remote frames, error frames, CAN FD —
@@ -296,7 +296,61 @@ pub enum LineFrame {
         extended: bool,
         /// An error frame.
         error: bool,
+        /// The line's text after the identifier's `#`: data in hex, `R` and a length, or `#`, the
+        /// FD flags and data ([`LineFrame::any`] reads it).
+        text: &'a [u8],
     },
+}
+
+impl LineFrame<'_> {
+    /// The frame itself, its data in `buf`; `None` for a CAN FD frame, or an `Other` frame whose
+    /// text is not candump's (more than 8 data bytes, odd or non-hex digits).
+    pub fn any<'b>(&self, buf: &'b mut [u8; 8]) -> Option<AnyFrame<'b>> {
+        match *self {
+            LineFrame::Classic(f) => {
+                let n = f.payload().len();
+                buf[..n].copy_from_slice(f.payload());
+                Some(AnyFrame::Data {
+                    id: u32::from(f.id),
+                    extended: false,
+                    data: &buf[..n],
+                })
+            }
+            LineFrame::Other {
+                id,
+                extended,
+                error,
+                text,
+            } => {
+                if text.first() == Some(&b'#') {
+                    return None;
+                }
+                if let Some(len) = text.strip_prefix(b"R") {
+                    let dlc = match len {
+                        [] => 0,
+                        [d @ b'0'..=b'8'] => d - b'0',
+                        _ => return None,
+                    };
+                    return Some(AnyFrame::Remote { id, extended, dlc });
+                }
+                if text.len() % 2 != 0 || text.len() > 16 {
+                    return None;
+                }
+                for (b, pair) in buf.iter_mut().zip(text.chunks_exact(2)) {
+                    *b = hex_digit(pair[0])? << 4 | hex_digit(pair[1])?;
+                }
+                let data = &buf[..text.len() / 2];
+                Some(if error {
+                    AnyFrame::Error {
+                        class: id & !ERROR_FLAG,
+                        data,
+                    }
+                } else {
+                    AnyFrame::Data { id, extended, data }
+                })
+            }
+        }
+    }
 }
 
 /// A parsed candump line.
@@ -307,7 +361,7 @@ pub struct Line<'a> {
     /// Interface name.
     pub iface: &'a str,
     /// The frame.
-    pub frame: LineFrame,
+    pub frame: LineFrame<'a>,
 }
 
 fn hex_digit(c: u8) -> Option<u8> {
@@ -391,6 +445,7 @@ pub fn parse_line(line_no: usize, line: &[u8]) -> Result<Line<'_>, ParseError> {
                 id,
                 extended: id_s.len() == 8,
                 error: id_s.len() == 8 && id & ERROR_FLAG != 0,
+                text: data,
             },
         });
     }
@@ -764,10 +819,25 @@ mod tests {
             (error, true),
         ] {
             let l = line(f);
+            let parsed = parse_line(1, l.as_bytes()).expect("reads back");
             assert!(
-                matches!(parse_line(1, l.as_bytes()), Ok(Line { frame: LineFrame::Other { error: e, .. }, .. }) if e == error),
+                matches!(parsed.frame, LineFrame::Other { error: e, .. } if e == error),
                 "{l}"
             );
+            // and the frame itself comes back whole
+            let mut buf = [0u8; 8];
+            assert_eq!(parsed.frame.any(&mut buf), Some(f), "{l}");
+        }
+        let mut buf = [0u8; 8];
+        for (l, why) in [
+            ("(1.000000) can0 123##1DEAD", "CAN FD"),
+            ("(1.000000) can0 12345678#0", "odd digits"),
+            ("(1.000000) can0 12345678#000000000000000000", "9 bytes"),
+            ("(1.000000) can0 12345678#ZZ", "not hex"),
+            ("(1.000000) can0 123#R9", "remote length 9"),
+        ] {
+            let parsed = parse_line(1, l.as_bytes()).expect("counted as another frame");
+            assert_eq!(parsed.frame.any(&mut buf), None, "{why}: {l}");
         }
     }
 

@@ -10,6 +10,7 @@
 //! No SocketCAN here: a trace can be read on any machine.
 
 pub mod candump;
+pub mod export;
 pub mod faultlog;
 pub mod inspect;
 pub mod scenario;

@@ -73,6 +73,10 @@ pub struct DemoArgs {
     /// control period must carry a cycle's frames at it [config bus.bitrate; default 1,000,000].
     #[arg(long, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
     bitrate: Option<u32>,
+    /// Also write the trace to standard output once the run is done (the rest of what the demo
+    /// says goes to standard error): `smart5 demo --trace-stdout | smart5 trace summary -`.
+    #[arg(long)]
+    trace_stdout: bool,
 }
 
 /// `smart5 drive`.
@@ -175,6 +179,9 @@ fn run_verdict(phase: Phase, drive_fault: Option<String>) -> Result {
 pub fn demo(a: DemoArgs) -> Result {
     use super::learn;
     let start = std::time::Instant::now();
+    if a.trace_stdout {
+        crate::term::stdout_is_data();
+    }
     let mut s = BusArgs {
         config: a.config.clone(),
         ..Default::default()
@@ -273,6 +280,12 @@ pub fn demo(a: DemoArgs) -> Result {
         },
         start.elapsed().as_secs_f64()
     );
+    if a.trace_stdout {
+        let p = a.out.join("trace.log");
+        let f = std::fs::File::open(&p)
+            .map_err(|e| Fail::system(format!("cannot read {}: {e}", p.display())))?;
+        crate::term::data(std::io::BufReader::with_capacity(1 << 20, f));
+    }
     verdict
 }
 

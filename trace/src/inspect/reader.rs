@@ -107,8 +107,23 @@ fn read_line_bounded<R: BufRead>(
     }
 }
 
+/// Sees every frame a [`Reader`] keeps (after its filter), in the trace's order, as it is read:
+/// what an exporter needs beside the rows.
+pub trait Tap {
+    /// The frame `f` stamped `t_us`.
+    fn frame(&mut self, t_us: u64, f: &LineFrame<'_>);
+}
+
+/// A reader without a [`Tap`].
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoTap;
+
+impl Tap for NoTap {
+    fn frame(&mut self, _: u64, _: &LineFrame<'_>) {}
+}
+
 /// A streaming trace reader: [`Reader::next_row`] hands out one cycle at a time.
-pub struct Reader<R> {
+pub struct Reader<R, T: Tap = NoTap> {
     src: R,
     buf: Vec<u8>,
     line_no: usize,
@@ -125,6 +140,7 @@ pub struct Reader<R> {
     bits: BitCounter,
     /// The trace's first frame's time, µs (filtered or not).
     first_us: Option<u64>,
+    tap: T,
 }
 
 fn bump(m: &mut BTreeMap<String, u64>, key: &str) {
@@ -165,7 +181,56 @@ impl<R: BufRead> Reader<R> {
             done: false,
             bits: BitCounter::new(opts.count_bits),
             first_us: None,
+            tap: NoTap,
         }
+    }
+
+    /// The same reader, showing every frame it keeps from now on to `tap` (before the first row:
+    /// every frame).
+    pub fn tap<U: Tap>(self, tap: U) -> Reader<R, U> {
+        let Reader {
+            src,
+            buf,
+            line_no,
+            opts,
+            stats,
+            checkers,
+            cur,
+            state,
+            velocity,
+            progress,
+            last_sp_a,
+            cyclic_from,
+            done,
+            bits,
+            first_us,
+            tap: NoTap,
+        } = self;
+        Reader {
+            src,
+            buf,
+            line_no,
+            opts,
+            stats,
+            checkers,
+            cur,
+            state,
+            velocity,
+            progress,
+            last_sp_a,
+            cyclic_from,
+            done,
+            bits,
+            first_us,
+            tap,
+        }
+    }
+}
+
+impl<R: BufRead, T: Tap> Reader<R, T> {
+    /// The tap, once reading is done.
+    pub fn into_tap(self) -> T {
+        self.tap
     }
 
     /// What has been read so far (all of it once [`Reader::next_row`] returned `None`).
@@ -251,6 +316,7 @@ impl<R: BufRead> Reader<R> {
         }
         self.stats.span_us.1 = t_us;
         self.stats.frames = self.stats.frames.saturating_add(1);
+        self.tap.frame(t_us, &parsed.frame);
         let f = match parsed.frame {
             LineFrame::Classic(f) => f,
             LineFrame::Other { error: true, .. } => {

@@ -1,4 +1,6 @@
-//! `smart5 trace decode|summary|plot|diff` and `smart5 record`.
+//! `smart5 trace decode|summary|plot|diff|export` and `smart5 record`.
+
+mod export;
 
 use super::BusArgs;
 use crate::fail::{Fail, Result};
@@ -23,6 +25,8 @@ pub enum TraceCmd {
     Plot(PlotArgs),
     /// Where two traces diverge, and by how much.
     Diff(DiffArgs),
+    /// MCAP for Foxglove Studio and PlotJuggler (a JSON channel per message, the DBC's signal names), or Vector ASC.
+    Export(export::ExportArgs),
 }
 
 /// `trace decode`.
@@ -477,6 +481,7 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
         TraceCmd::Summary(a) => summary(a),
         TraceCmd::Plot(a) => plot(a),
         TraceCmd::Diff(a) => diff(a),
+        TraceCmd::Export(a) => export::export(a),
     }
 }
 
