@@ -3,6 +3,7 @@
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -37,7 +38,8 @@ pub fn ensure_font() -> Result<(), String> {
 /// A series: (x, y) points.
 pub type Series = Vec<(f64, f64)>;
 
-/// One panel's content.
+/// One panel's content. Everything drawn is named in the panel's legend, which sits in a column
+/// of its own to the right of the data, never over it.
 pub struct Panel {
     /// Title.
     pub title: String,
@@ -45,18 +47,35 @@ pub struct Panel {
     pub y_label: String,
     /// Grey lines (e.g. demonstrations).
     pub background: Vec<Series>,
+    /// The grey lines' legend label ("" for none).
+    pub background_label: String,
     /// Closed outlines (e.g. GMM ellipses).
     pub outlines: Vec<Series>,
-    /// Main lines with a colour index and a legend label.
+    /// The outlines' legend label ("" for none).
+    pub outlines_label: String,
+    /// Main lines, solid, with a colour index and a legend label.
     pub lines: Vec<(usize, String, Series)>,
+    /// Lines drawn dashed over the solid ones (a commanded value over what was done).
+    pub dashed: Vec<(usize, String, Series)>,
     /// A band (lower, upper) over x.
     pub band: Option<Vec<(f64, f64, f64)>>,
     /// The band's legend label.
     pub band_label: String,
-    /// Horizontal shaded ranges outside [lo, hi] (e.g. the Table I range): drawn as limit lines.
+    /// A range of y (e.g. Table I's) shaded outside, on scale when it is near the data; when it
+    /// is far, the legend says how far instead.
     pub limits: Option<(f64, f64)>,
+    /// What the limits are ("Table I range").
+    pub limits_label: String,
     /// Vertical event markers (x, label).
     pub events: Vec<(f64, String)>,
+    /// Shaded x spans (from, to, label, colour index into [`SPAN_COLOURS`]): phases of a run.
+    pub spans: Vec<(f64, f64, String, usize)>,
+    /// One unit of x as long as one unit of y on the page (maps).
+    pub equal_aspect: bool,
+    /// The x range is at least this wide (a run that ended at once still gets readable labels).
+    pub min_x_span: f64,
+    /// The x range holds at least this one (a trace's whole span, frames without rows included).
+    pub x_range: Option<(f64, f64)>,
 }
 
 impl Panel {
@@ -66,68 +85,238 @@ impl Panel {
             title: title.into(),
             y_label: y_label.into(),
             background: Vec::new(),
+            background_label: String::new(),
             outlines: Vec::new(),
+            outlines_label: String::new(),
             lines: Vec::new(),
+            dashed: Vec::new(),
             band: None,
             band_label: String::new(),
             limits: None,
+            limits_label: "limits".into(),
             events: Vec::new(),
+            spans: Vec::new(),
+            equal_aspect: false,
+            min_x_span: 0.0,
+            x_range: None,
         }
     }
 }
 
-fn bounds(p: &Panel) -> (f64, f64, f64, f64) {
-    let mut xs = Vec::new();
-    let mut ys = Vec::new();
-    for l in p
-        .background
-        .iter()
-        .chain(&p.outlines)
-        .chain(p.lines.iter().map(|(_, _, l)| l))
-    {
-        for (x, y) in l {
-            xs.push(*x);
-            ys.push(*y);
-        }
-    }
-    if let Some(b) = &p.band {
-        for (x, lo, hi) in b {
-            xs.push(*x);
-            ys.push(*lo);
-            ys.push(*hi);
-        }
-    }
-    let fin = |v: &Vec<f64>, f: fn(f64, f64) -> f64, init: f64| {
-        v.iter().copied().filter(|x| x.is_finite()).fold(init, f)
+/// The shades of [`Panel::spans`].
+pub const SPAN_COLOURS: [RGBColor; 5] = [
+    RGBColor(70, 130, 220),
+    RGBColor(60, 170, 90),
+    RGBColor(150, 150, 150),
+    RGBColor(220, 40, 40),
+    RGBColor(230, 160, 40),
+];
+
+/// A panel's ranges, and whether its limits are on scale.
+struct Bounds {
+    x: (f64, f64),
+    y: (f64, f64),
+    /// The data's own y range.
+    data_y: (f64, f64),
+    /// Whether the lower and the upper limit are on scale.
+    limits_shown: (bool, bool),
+}
+
+fn finite_range(v: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    let (lo, hi) = v
+        .filter(|x| x.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+    (lo <= hi).then_some((lo, hi))
+}
+
+fn bounds(p: &Panel) -> Bounds {
+    let series = || {
+        p.background
+            .iter()
+            .chain(&p.outlines)
+            .chain(p.lines.iter().chain(&p.dashed).map(|(_, _, l)| l))
+            .flatten()
     };
-    let (x0, x1) = (
-        fin(&xs, f64::min, f64::INFINITY),
-        fin(&xs, f64::max, f64::NEG_INFINITY),
-    );
-    let (mut y0, mut y1) = (
-        fin(&ys, f64::min, f64::INFINITY),
-        fin(&ys, f64::max, f64::NEG_INFINITY),
-    );
-    if !(y0.is_finite() && y1.is_finite()) {
-        // no finite value on this panel (an axis the trace never reports): a plain unit range,
-        // not (+inf, -inf), which the plotting library loops on
-        (y0, y1) = (-1.0, 1.0);
-    }
+    let band = || p.band.iter().flatten();
+    let xs = series()
+        .map(|(x, _)| *x)
+        .chain(band().map(|(x, _, _)| *x))
+        .chain(p.events.iter().map(|(x, _)| *x))
+        .chain(p.x_range.iter().flat_map(|(a, b)| [*a, *b]));
+    let ys = series()
+        .map(|(_, y)| *y)
+        .chain(band().flat_map(|(_, lo, hi)| [*lo, *hi]));
+    let (x0, mut x1) = finite_range(xs).unwrap_or((0.0, 1.0));
+    // no finite value on this panel (an axis the trace never reports): a plain unit range, not
+    // (+inf, -inf), which the plotting library loops on
+    let data_y = finite_range(ys).unwrap_or((-1.0, 1.0));
+    let (mut y0, mut y1) = data_y;
+    let mut limits_shown = (false, false);
     if let Some((lo, hi)) = p.limits {
-        // show the limits if they are near the data
+        // each on scale when it is within one data span of the data
         let span = (y1 - y0).max(0.1);
         if lo > y0 - span {
             y0 = y0.min(lo);
+            limits_shown.0 = true;
         }
         if hi < y1 + span {
             y1 = y1.max(hi);
+            limits_shown.1 = true;
         }
     }
+    x1 = x1.max(x0 + p.min_x_span.max(1e-9));
     let pad = ((y1 - y0) * 0.08).max(1e-3);
-    if !(x0.is_finite() && x1.is_finite()) {
-        return (0.0, 1.0, 0.0, 1.0);
+    Bounds {
+        x: (x0, x1),
+        y: (y0 - pad, y1 + pad),
+        data_y,
+        limits_shown,
     }
-    (x0, x1.max(x0 + 1e-9), y0 - pad, y1 + pad)
+}
+
+/// Widen the shorter range so one unit is as long on x as on y in a `w` x `h` pixel area.
+fn equalize(b: &mut Bounds, w: f64, h: f64) {
+    let (dx, dy) = (b.x.1 - b.x.0, b.y.1 - b.y.0);
+    let per_px = (dx / w).max(dy / h);
+    let grow = |r: &mut (f64, f64), want: f64| {
+        let extra = (want - (r.1 - r.0)) / 2.0;
+        *r = (r.0 - extra, r.1 + extra);
+    };
+    grow(&mut b.x, per_px * w);
+    grow(&mut b.y, per_px * h);
+}
+
+/// The legend label of limits: their values, and for those off scale how far the data stay.
+fn limits_text(
+    p: &Panel,
+    (lo, hi): (f64, f64),
+    (d0, d1): (f64, f64),
+    shown: (bool, bool),
+) -> String {
+    let t = format!("{} {lo:.2}..{hi:.2} {}", p.limits_label, p.y_label);
+    let unit = &p.y_label;
+    match shown {
+        (true, true) => t,
+        (false, false) => format!(
+            "{t}: off scale, the data {:.2} {unit} inside",
+            (d0 - lo).min(hi - d1).max(0.0)
+        ),
+        (false, true) => format!(
+            "{t}; {lo:.2} off scale, {:.2} {unit} below the data",
+            d0 - lo
+        ),
+        (true, false) => format!(
+            "{t}; {hi:.2} off scale, {:.2} {unit} above the data",
+            hi - d1
+        ),
+    }
+}
+
+/// Pixels of the legend column, and of the axes' label areas.
+const LEGEND_W: u32 = 210;
+const Y_LABEL_W: u32 = 60;
+const X_LABEL_H: u32 = 30;
+
+/// One legend entry's mark.
+enum Mark {
+    Line(RGBAColor, bool),
+    Fill(RGBAColor),
+}
+
+fn legend_entries(p: &Panel, b: &Bounds) -> Vec<(Mark, String)> {
+    let mut v = Vec::new();
+    for (c, name, _) in &p.lines {
+        v.push((
+            Mark::Line(Palette99::pick(*c).to_rgba(), false),
+            name.clone(),
+        ));
+    }
+    for (c, name, _) in &p.dashed {
+        v.push((
+            Mark::Line(Palette99::pick(*c).to_rgba(), true),
+            name.clone(),
+        ));
+    }
+    if p.band.is_some() && !p.band_label.is_empty() {
+        v.push((Mark::Fill(BLUE.mix(0.15)), p.band_label.clone()));
+    }
+    if !p.background.is_empty() && !p.background_label.is_empty() {
+        v.push((
+            Mark::Line(BLACK.mix(0.35), false),
+            p.background_label.clone(),
+        ));
+    }
+    if !p.outlines.is_empty() && !p.outlines_label.is_empty() {
+        v.push((Mark::Line(GREEN.mix(0.9), false), p.outlines_label.clone()));
+    }
+    if let Some(l) = p.limits {
+        v.push((
+            Mark::Fill(RED.mix(0.15)),
+            limits_text(p, l, b.data_y, b.limits_shown),
+        ));
+    }
+    let mut seen = Vec::new();
+    for (_, _, label, c) in &p.spans {
+        if !seen.contains(label) {
+            seen.push(label.clone());
+            v.push((
+                Mark::Fill(SPAN_COLOURS[c % SPAN_COLOURS.len()].mix(0.18)),
+                label.clone(),
+            ));
+        }
+    }
+    v
+}
+
+/// `text` cut into lines of at most `n` characters at spaces.
+fn wrap(text: &str, n: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for w in text.split(' ') {
+        match lines.last_mut() {
+            Some(l) if l.len() + 1 + w.len() <= n => {
+                l.push(' ');
+                l.push_str(w);
+            }
+            _ => lines.push(w.to_string()),
+        }
+    }
+    lines
+}
+
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[(Mark, String)],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let font = ("sans-serif", 12).into_font();
+    let mut y = 34;
+    for (mark, text) in entries {
+        match mark {
+            Mark::Line(c, dashed) => {
+                if *dashed {
+                    for x in [4, 12, 20] {
+                        area.draw(&PathElement::new(
+                            vec![(x, y + 6), (x + 5, y + 6)],
+                            c.stroke_width(2),
+                        ))?;
+                    }
+                } else {
+                    area.draw(&PathElement::new(
+                        vec![(4, y + 6), (26, y + 6)],
+                        c.stroke_width(2),
+                    ))?;
+                }
+            }
+            Mark::Fill(c) => area.draw(&Rectangle::new([(4, y), (26, y + 12)], c.filled()))?,
+        }
+        for line in wrap(text, 28) {
+            area.draw(&Text::new(line, (32, y), font.clone()))?;
+            y += 15;
+        }
+        y += 4;
+    }
+    Ok(())
 }
 
 fn draw<DB: DrawingBackend>(
@@ -144,100 +333,148 @@ where
     let root = root.titled(title, ("sans-serif", 22)).map_err(e)?;
     let areas = root.split_evenly((panels.len(), 1));
     for (area, p) in areas.iter().zip(panels) {
-        let (x0, x1, y0, y1) = bounds(p);
-        let mut chart = ChartBuilder::on(area)
-            .caption(&p.title, ("sans-serif", 16))
-            .margin(8)
-            .x_label_area_size(30)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc(x_label)
-            .y_desc(&p.y_label)
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(e)?;
-        if let Some((lo, hi)) = p.limits {
-            for v in [lo, hi] {
-                if v >= y0 && v <= y1 {
-                    chart
-                        .draw_series(std::iter::once(Rectangle::new(
-                            if v == lo {
-                                [(x0, y0), (x1, v)]
-                            } else {
-                                [(x0, v), (x1, y1)]
-                            },
-                            RED.mix(0.08).filled(),
-                        )))
-                        .map_err(e)?;
-                    chart
-                        .draw_series(LineSeries::new([(x0, v), (x1, v)], RED.mix(0.6)))
-                        .map_err(e)?;
-                }
-            }
-        }
-        if let Some(b) = &p.band {
-            chart
-                .draw_series(std::iter::once(Polygon::new(
-                    b.iter()
-                        .map(|(x, lo, _)| (*x, *lo))
-                        .chain(b.iter().rev().map(|(x, _, hi)| (*x, *hi)))
-                        .collect::<Vec<_>>(),
-                    BLUE.mix(0.15).filled(),
-                )))
-                .map_err(e)?
-                .label(p.band_label.clone())
-                .legend(|(x, y)| {
-                    Rectangle::new([(x, y - 4), (x + 14, y + 4)], BLUE.mix(0.15).filled())
-                });
-        }
-        for l in &p.background {
-            chart
-                .draw_series(LineSeries::new(l.iter().copied(), BLACK.mix(0.18)))
-                .map_err(e)?;
-        }
-        for o in &p.outlines {
-            chart
-                .draw_series(LineSeries::new(
-                    o.iter().copied(),
-                    GREEN.mix(0.9).stroke_width(1),
-                ))
-                .map_err(e)?;
-        }
-        for (c, name, l) in &p.lines {
-            let color = Palette99::pick(*c).to_rgba();
-            chart
-                .draw_series(LineSeries::new(l.iter().copied(), color.stroke_width(2)))
-                .map_err(e)?
-                .label(name.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 14, y)], color.stroke_width(2))
-                });
-        }
-        for (x, label) in &p.events {
-            chart
-                .draw_series(LineSeries::new([(*x, y0), (*x, y1)], MAGENTA.mix(0.7)))
-                .map_err(e)?;
-            chart
-                .draw_series(std::iter::once(Text::new(
-                    label.clone(),
-                    (*x, y1),
-                    ("sans-serif", 11).into_font().color(&MAGENTA),
-                )))
-                .map_err(e)?;
-        }
-        if !p.lines.is_empty() || p.band.is_some() {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK.mix(0.3))
-                .draw()
-                .map_err(e)?;
-        }
+        draw_panel(area, p, x_label).map_err(e)?;
     }
     root.present().map_err(e)
+}
+
+/// One panel: its chart on the left, its legend in a column on the right.
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: &Panel,
+    x_label: &str,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let (w, h) = area.dim_in_pixel();
+    let (plot_area, legend_area) = area.split_horizontally(w.saturating_sub(LEGEND_W));
+    let mut b = bounds(p);
+    if p.equal_aspect {
+        // the data's pixels: the area less the margins, label areas and caption
+        let pw = f64::from(w.saturating_sub(LEGEND_W + Y_LABEL_W + 16).max(1));
+        let ph = f64::from(h.saturating_sub(X_LABEL_H + 16 + 24).max(1));
+        equalize(&mut b, pw, ph);
+    }
+    let ((x0, x1), (y0, y1)) = (b.x, b.y);
+    let mut chart = ChartBuilder::on(&plot_area)
+        .caption(&p.title, ("sans-serif", 16))
+        .margin(8)
+        .x_label_area_size(X_LABEL_H)
+        .y_label_area_size(Y_LABEL_W)
+        .build_cartesian_2d(x0..x1, y0..y1)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(&p.y_label)
+        .light_line_style(WHITE.mix(0.0))
+        .draw()?;
+    for (s0, s1, _, c) in &p.spans {
+        let colour = SPAN_COLOURS[c % SPAN_COLOURS.len()].mix(0.12);
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(*s0, y0), (*s1, y1)],
+            colour.filled(),
+        )))?;
+    }
+    if let Some((lo, hi)) = p.limits {
+        let on = [b.limits_shown.0, b.limits_shown.1];
+        let both = [(lo, [(x0, y0), (x1, lo)]), (hi, [(x0, hi), (x1, y1)])];
+        for (_, (v, rect)) in on.iter().zip(both).filter(|(on, _)| **on) {
+            chart.draw_series(std::iter::once(Rectangle::new(
+                rect,
+                RED.mix(0.08).filled(),
+            )))?;
+            chart.draw_series(LineSeries::new([(x0, v), (x1, v)], RED.mix(0.6)))?;
+        }
+    }
+    if let Some(band) = &p.band {
+        chart.draw_series(std::iter::once(Polygon::new(
+            band.iter()
+                .map(|(x, lo, _)| (*x, *lo))
+                .chain(band.iter().rev().map(|(x, _, hi)| (*x, *hi)))
+                .collect::<Vec<_>>(),
+            BLUE.mix(0.15).filled(),
+        )))?;
+    }
+    for l in &p.background {
+        chart.draw_series(LineSeries::new(l.iter().copied(), BLACK.mix(0.18)))?;
+    }
+    for o in &p.outlines {
+        chart.draw_series(LineSeries::new(
+            o.iter().copied(),
+            GREEN.mix(0.9).stroke_width(1),
+        ))?;
+    }
+    for (c, _, l) in &p.lines {
+        let colour = Palette99::pick(*c).to_rgba();
+        chart.draw_series(LineSeries::new(l.iter().copied(), colour.stroke_width(3)))?;
+        if l.len() < 3 {
+            // too short to show as a line
+            chart.draw_series(l.iter().map(|p| Circle::new(*p, 4, colour.filled())))?;
+        }
+    }
+    let dash = ((x1 - x0) / 150.0, (x1 - x0) / 300.0);
+    for (c, _, l) in &p.dashed {
+        let colour = Palette99::pick(*c).to_rgba();
+        chart.draw_series(
+            dashed(l, dash).map(|seg| PathElement::new(seg, colour.stroke_width(2))),
+        )?;
+    }
+    let font = ("sans-serif", 11).into_font();
+    for (s0, s1, label, _) in &p.spans {
+        // labelled where the span is wide enough to hold its name
+        if (s1 - s0) > (x1 - x0) * 0.08 {
+            chart.draw_series(std::iter::once(Text::new(
+                label.clone(),
+                ((s0 + s1) / 2.0, y1),
+                font.color(&BLACK.mix(0.6))
+                    .pos(Pos::new(HPos::Center, VPos::Top)),
+            )))?;
+        }
+    }
+    let mut last_label: Option<f64> = None;
+    let mut row = 0;
+    for (x, label) in &p.events {
+        chart.draw_series(LineSeries::new([(*x, y0), (*x, y1)], MAGENTA.mix(0.7)))?;
+        // labels near each other go one under the other; each on the side with room, never
+        // cut off at the right edge
+        row = match last_label {
+            Some(l) if (x - l).abs() < (x1 - x0) * 0.15 => (row + 1) % 4,
+            _ => 0,
+        };
+        last_label = Some(*x);
+        let right = *x > x0 + (x1 - x0) * 0.75;
+        let pos = Pos::new(if right { HPos::Right } else { HPos::Left }, VPos::Top);
+        chart.draw_series(std::iter::once(Text::new(
+            format!(" {label} "),
+            (*x, y1 - (y1 - y0) * (0.08 + 0.1 * f64::from(row))),
+            font.color(&MAGENTA).pos(pos),
+        )))?;
+    }
+    draw_legend(&legend_area, &legend_entries(p, &b))?;
+    Ok(())
+}
+
+/// The pieces of a dashed line along `points`: `on` long, `off` apart, in x units (for a line
+/// over time; a vertical step stays one piece).
+fn dashed(points: &[(f64, f64)], (on, off): (f64, f64)) -> impl Iterator<Item = Vec<(f64, f64)>> {
+    let mut pieces = Vec::new();
+    let mut cur = Vec::new();
+    let period = on + off;
+    for &(x, y) in points {
+        let phase = if period > 0.0 {
+            (x.rem_euclid(period)) < on
+        } else {
+            true
+        };
+        if phase {
+            cur.push((x, y));
+        } else if !cur.is_empty() {
+            cur.push((x, y));
+            pieces.push(std::mem::take(&mut cur));
+        }
+    }
+    if !cur.is_empty() {
+        pieces.push(cur);
+    }
+    pieces.into_iter()
 }
 
 /// Write `stem.png` and `stem.svg` with the panels stacked.

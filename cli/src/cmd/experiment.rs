@@ -329,6 +329,7 @@ fn figure_pn(rows: &[SubtaskReport], stem: &Path) -> Result {
             ));
         }
         p.band_label = "Wilson 95 % interval (everyone)".into();
+        p.background_label = "each ordering".into();
         let last = all.last().map_or(1.0, |x| x.0 as f64);
         p.lines
             .push((3, "p = 0.95".into(), vec![(1.0, 0.95), (last, 0.95)]));
@@ -368,6 +369,9 @@ fn figure_topdown(rows: &[SubtaskReport], stem: &Path) -> Result {
                 p.outlines.push(ring(b.corners()));
             }
         }
+        p.background_label = "boxes at the start".into();
+        p.outlines_label = "boxes at the end (run 1)".into();
+        p.equal_aspect = true;
         for (i, run) in r.runs.iter().take(6).enumerate() {
             p.lines.push((
                 i % 6,

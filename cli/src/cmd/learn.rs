@@ -362,6 +362,7 @@ fn demonstration_figure(j: &JointTrajectory, r: &Report, name: &str, stem: &Path
             j.t.iter().zip(&j.q).map(|(t, q)| (*t, q[a])).collect(),
         ));
         p.limits = limits.get(a).map(|(_, l)| (l.lower, l.upper));
+        p.limits_label = "Table I range".into();
         panels.push(p);
     }
     let why = r.verdict();

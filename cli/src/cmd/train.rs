@@ -257,7 +257,10 @@ pub fn model_figure(t: &Trained, stem: &Path) -> Result {
         p.lines.push((0, "GMR mean".into(), mean));
         p.band = Some(band);
         p.band_label = "GMR mean +- 2 sigma".into();
+        p.background_label = format!("demonstrations ({})", p.background.len());
+        p.outlines_label = format!("GMM components, 2 sigma (K = {})", t.fit.gmm.weights.len());
         p.limits = limits.get(a).map(|(_, l)| (l.lower, l.upper));
+        p.limits_label = "Table I range".into();
         panels.push(p);
     }
     let demos = panels.first().map_or(0, |p| p.background.len());

@@ -1,15 +1,17 @@
 //! `smart5 trace decode|summary|plot|diff|export` and `smart5 record`.
 
 mod export;
+mod figure;
+
+pub use figure::{figure, load};
 
 use super::BusArgs;
 use crate::fail::{Fail, Result};
 use crate::out::Outputs;
-use crate::plot::{self, Panel};
 use crate::term::{note, say};
 use host_sim::deviation::PathDeviation;
 use smart5_trace::candump::TraceWriter;
-use smart5_trace::inspect::{self, Trace};
+use smart5_trace::inspect;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -337,37 +339,6 @@ fn io_fail(p: &Path) -> impl Fn(std::io::Error) -> Fail + '_ {
     move |e| Fail::input(format!("cannot read trace {}: {e}", p.display()))
 }
 
-/// At most about this many rows are kept for a figure (far more than its 1000 pixels' width).
-pub const PLOT_ROWS: usize = 100_000;
-
-/// Read a trace file for a figure: every row if it has at most [`PLOT_ROWS`], else every k-th
-/// (k chosen so about that many remain) plus every row where an axis's limit code changes, so the
-/// clamps' marks stay where they are. Two streaming passes; memory bounded whatever the size.
-pub fn load(p: &Path) -> Result<Trace> {
-    let mut count = open(p, false)?;
-    let mut n = 0usize;
-    while count.next_row().map_err(io_fail(p))?.is_some() {
-        n += 1;
-    }
-    let stride = n.div_ceil(PLOT_ROWS).max(1);
-    let mut r = open(p, false)?;
-    let mut rows = Vec::with_capacity(n.min(PLOT_ROWS * 2));
-    let mut prev_limited = None;
-    let mut i = 0usize;
-    while let Some(row) = r.next_row().map_err(io_fail(p))? {
-        if i.is_multiple_of(stride) || prev_limited != Some(row.limited) {
-            prev_limited = Some(row.limited);
-            rows.push(row);
-        }
-        i += 1;
-    }
-    check_read(p, r.stats())?;
-    Ok(Trace {
-        rows,
-        stats: r.stats().clone(),
-    })
-}
-
 /// Summarise a trace file as it streams by.
 pub fn summarize_file(
     p: &Path,
@@ -402,84 +373,12 @@ fn recorder_info(p: &Path) -> Option<smart5_trace::candump::RecorderInfo> {
     smart5_trace::candump::RecorderInfo::parse(&text)
 }
 
-/// The trace figure.
-pub fn figure(tr: &Trace, axes: &[usize], stem: &Path, title: &str) -> Result {
-    let mut panels = Vec::new();
-    let t0 = tr.rows.first().map_or(0.0, |r| r.t);
-    let mut events: Vec<(f64, String)> = tr
-        .stats
-        .faults
-        .iter()
-        .map(|f| (f.t - t0, format!("fault 0x{:04X}", f.code)))
-        .collect();
-    for a in axes {
-        let Some(ax) = a.checked_sub(1).filter(|a| *a < 6) else {
-            return Err(Fail::usage(format!("--axes {a}: axes are 1..=6")));
-        };
-        let lim = firmware_core::TABLE_I[ax];
-        let mut p = Panel::new(format!("axis {a}: setpoint and actual"), "rad");
-        p.lines.push((
-            0,
-            "setpoint".into(),
-            tr.rows.iter().map(|r| (r.t - t0, r.setpoint[ax])).collect(),
-        ));
-        p.lines.push((
-            1,
-            "actual".into(),
-            tr.rows
-                .iter()
-                .filter(|r| r.actual[ax].is_finite())
-                .map(|r| (r.t - t0, r.actual[ax]))
-                .collect(),
-        ));
-        p.limits = Some((f64::from(lim.lower), f64::from(lim.upper)));
-        // mark where the limiter started clamping
-        let mut was = false;
-        let mut marks = events.clone();
-        for r in &tr.rows {
-            let on = r.limited[ax] != 0;
-            if on && !was && marks.len() < 12 {
-                marks.push((
-                    r.t - t0,
-                    ["", "range", "speed", "braking"][usize::from(r.limited[ax].min(3))]
-                        .to_string(),
-                ));
-            }
-            was = on;
-        }
-        p.events = marks;
-        panels.push(p);
-        let mut v = Panel::new(format!("axis {a}: speed"), "rad/s");
-        v.lines.push((
-            2,
-            "drive velocity".into(),
-            tr.rows.iter().map(|r| (r.t - t0, r.velocity[ax])).collect(),
-        ));
-        let sp: Vec<(f64, f64)> = tr
-            .rows
-            .windows(2)
-            .map(|w| {
-                (
-                    w[1].t - t0,
-                    (w[1].setpoint[ax] - w[0].setpoint[ax]) / (w[1].t - w[0].t).max(1e-3),
-                )
-            })
-            .collect();
-        v.lines.push((3, "setpoint speed".into(), sp));
-        v.limits = Some((-f64::from(lim.v_max), f64::from(lim.v_max)));
-        panels.push(v);
-    }
-    events.clear();
-    plot::write(stem, title, &panels, "t (s)")?;
-    Ok(())
-}
-
 /// `smart5 trace ...`.
 pub fn trace_cmd(c: TraceCmd) -> Result {
     match c {
         TraceCmd::Decode(a) => decode(a),
         TraceCmd::Summary(a) => summary(a),
-        TraceCmd::Plot(a) => plot(a),
+        TraceCmd::Plot(a) => figure::plot(a),
         TraceCmd::Diff(a) => diff(a),
         TraceCmd::Export(a) => export::export(a),
     }
@@ -556,24 +455,6 @@ fn summary(a: SummaryArgs) -> Result {
         t
     };
     print_out(&text)
-}
-
-/// `smart5 trace plot`: the trace figure.
-fn plot(a: PlotArgs) -> Result {
-    let stem = a.out.unwrap_or_else(|| a.file.with_extension(""));
-    let mut outs = Outputs::new(std::slice::from_ref(&a.file), a.force.force);
-    let tmp = outs.figure(&stem)?;
-    let tr = load(&a.file)?;
-    if tr.rows.is_empty() {
-        return Err(Fail::input(format!(
-            "{}: no setpoint cycles to plot",
-            a.file.display()
-        )));
-    }
-    figure(&tr, &a.axes, &tmp, &format!("trace {}", a.file.display()))?;
-    outs.commit()?;
-    say!("{}.png / .svg", stem.display());
-    Ok(())
 }
 
 /// `smart5 trace diff`: where two traces first part (exit 5 when they do).
