@@ -262,3 +262,39 @@ fn model_show_says_what_the_file_holds_and_refuses_a_damaged_one() {
     assert_eq!(out.status.code(), Some(3));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn train_by_bic_fits_the_sweep_once_and_folds_add_the_held_out_score() {
+    let dir = std::env::temp_dir().join(format!("smart5-folds-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let p = |n: &str| dir.join(n).display().to_string();
+    let (demos, joints) = (p("demos"), p("joints"));
+    for a in [
+        &["synth", "--per-demonstrator", "2", "--out", &demos][..],
+        &["retarget", &demos, "--out", &joints],
+    ] {
+        let (ok, out) = smart5(a);
+        assert!(ok, "{out}");
+    }
+    let train = |extra: &[&str], out: &str| {
+        let mut a = vec!["train", &joints, "--points", "300", "--k-max", "4"];
+        let o = p(out);
+        a.extend_from_slice(&["--out", &o]);
+        a.extend_from_slice(extra);
+        let (ok, text) = smart5(&a);
+        assert!(ok, "{text}");
+        (text, std::fs::read(&o).expect("model"))
+    };
+    let (bic, m_bic) = train(&[], "bic.s5gm");
+    assert!(!bic.contains("held-out log-likelihood over"), "{bic}");
+    let (both, m_both) = train(&["--folds", "3"], "both.s5gm");
+    assert!(
+        both.contains("held-out log-likelihood over 3 folds"),
+        "{both}"
+    );
+    // the held-out score changes nothing BIC chooses
+    assert_eq!(m_bic, m_both);
+    let (cv, _) = train(&["--select", "cv"], "cv.s5gm");
+    assert!(cv.contains("held-out log-likelihood over 5 folds"), "{cv}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -900,6 +900,16 @@ fn when_counts_times_or_folds_cannot_work_expect_refusal() {
             "--folds 4: there are 3 demonstrations",
         ),
         (
+            args(&["train", &w.ps("joints"), "--select", "cv", "--folds", "0"]),
+            USAGE,
+            "--folds 0: --select cv needs at least 2 folds",
+        ),
+        (
+            args(&["train", &w.ps("joints"), "--folds", "1"]),
+            USAGE,
+            "--folds 1: a held-out score needs at least 2 folds (0: none)",
+        ),
+        (
             args(&["trace", "summary", &w.ps("empty.log")]),
             INPUT,
             "cannot read trace",

@@ -39,12 +39,13 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = firmware_core::MAX_COMPONENTS)]
     k_max: usize,
     /// How K is chosen: bic (the lowest BIC on the demonstrations' own frames) or cv (the best
-    /// log-likelihood of held-out demonstrations). Both are printed.
+    /// log-likelihood of held-out demonstrations); with --folds, both scores are printed.
     #[arg(long, value_enum, default_value = "bic")]
     select: SelectArg,
-    /// Folds of demonstrations for the held-out score, 2..=100 and at most one per demonstration
-    /// [default: 5, or one per demonstration if there are fewer].
-    #[arg(long, value_parser = clap::value_parser!(u16).range(2..=100))]
+    /// Folds of demonstrations for the held-out score, 2..=100 and at most one per demonstration;
+    /// 0: no held-out score [default: 5 (or one per demonstration if there are fewer) with
+    /// --select cv; 0 with --select bic, which does not use it].
+    #[arg(long, value_parser = clap::value_parser!(u16).range(0..=100))]
     folds: Option<u16>,
     /// EM restarts per K, 1..=100.
     #[arg(long, default_value_t = 2, value_parser = super::restarts)]
@@ -290,6 +291,21 @@ pub fn train_cmd(a: TrainArgs) -> Result {
     let mut outs = Outputs::new(&[a.inputs.clone(), files.clone()].concat(), a.force.force);
     let model = outs.file(&a.out)?;
     let stem = a.plot.as_ref().map(|p| outs.figure(p)).transpose()?;
+    let folds = match (a.select, a.folds) {
+        (SelectArg::Cv, Some(f @ (0 | 1))) => {
+            return Err(Fail::usage(format!(
+                "--folds {f}: --select cv needs at least 2 folds"
+            )));
+        }
+        (SelectArg::Bic, Some(1)) => {
+            return Err(Fail::usage(
+                "--folds 1: a held-out score needs at least 2 folds (0: none)",
+            ));
+        }
+        (SelectArg::Bic, None) => 0,
+        (SelectArg::Cv, None) => 5,
+        (_, Some(f)) => usize::from(f),
+    };
     if let Some(f) = a.folds.filter(|f| usize::from(*f) > files.len()) {
         return Err(Fail::usage(format!(
             "--folds {f}: there are {} demonstrations, and a fold holds at least one",
@@ -311,7 +327,7 @@ pub fn train_cmd(a: TrainArgs) -> Result {
             SelectArg::Bic => Select::Bic,
             SelectArg::Cv => Select::Cv,
         },
-        folds: a.folds.map_or(5, usize::from),
+        folds,
     };
     train_to(&demos, &cfg, &model, &a.out, stem.as_deref())?;
     outs.commit()?;
