@@ -57,12 +57,12 @@ for key in sorted(k for k in c if not k.startswith("gmr/") and not k.startswith(
 
 def m4_run(image):
     return subprocess.run(["qemu-system-arm", "-cpu", "cortex-m4", "-machine", "mps2-an386", "-nographic", "-semihosting-config",
-                           "enable=on,target=native", "-icount", "shift=0", "-kernel", f"target/thumbv7em-none-eabihf/release/{image}"],
+                           "enable=on,target=native", "-icount", "shift=0", "-kernel", f"target/thumbv7em-none-eabihf/m4/{image}"],
                           check=True, capture_output=True, text=True).stdout
 
 m4 = m4_run("smart5-m4") + m4_run("smart5-m4-controller")
 out += ["", "## The controller core on an emulated Cortex-M4 (QEMU mps2-an386, -icount shift=0)", "",
-        "`cargo build -p smart5-m4 --release --target thumbv7em-none-eabihf`, then each image in QEMU: `smart5-m4` (the cost",
+        "`cargo build -p smart5-m4 --profile m4 --target thumbv7em-none-eabihf`, then each image in QEMU: `smart5-m4` (the cost",
         "probes: SysTick counts instructions, one tick per 40) and `smart5-m4-controller` (the controller image alone: no probes,",
         "no float formatting). Both print the host build's setpoint stream bit for bit (`firmware-core/m4/tests`).", "", "```"]
 out += [l for l in m4.splitlines() if l.startswith(("COST", "MEM"))] + ["```", "",

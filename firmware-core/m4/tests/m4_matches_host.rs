@@ -9,8 +9,8 @@ use std::process::Command;
 #[test]
 fn m4_setpoint_stream_equals_host_stream() {
     let Ok(elf) = std::env::var("SMART5_M4_ELF") else {
-        let why = "SMART5_M4_ELF not set: build with `cargo build -p smart5-m4 --release --target thumbv7em-none-eabihf` \
-                   and set it to target/thumbv7em-none-eabihf/release/smart5-m4 (scripts/test does)";
+        let why = "SMART5_M4_ELF not set: build with `cargo build -p smart5-m4 --profile m4 --target thumbv7em-none-eabihf` \
+                   and set it to target/thumbv7em-none-eabihf/m4/smart5-m4 (scripts/test does)";
         if std::env::var("CI").is_ok_and(|v| v == "true") {
             panic!("{why}");
         }
