@@ -81,6 +81,39 @@ fn standard_input_reads_as_the_file_does() {
 }
 
 #[test]
+fn summary_in_degrees_is_the_radians_table_converted() {
+    let d = tmp("sumdeg");
+    let t = demo_trace(&d).display().to_string();
+    let rad = run(&["trace", "summary", &t], None);
+    let deg = run(&["trace", "summary", &t, "--deg"], None);
+    assert!(
+        deg.contains("max |err| deg") && deg.contains("peak deg/s"),
+        "{deg}"
+    );
+    let row = |text: &str| -> Vec<f64> {
+        let l = text.lines().nth(3).expect("axis 3's row");
+        l.split_whitespace()
+            .map(|v| v.parse().expect("number"))
+            .collect()
+    };
+    let (r, g) = (row(&rad), row(&deg));
+    // peak speed and Table I's limit, converted; time at the limit and clamps unchanged
+    for i in [2, 3, 4] {
+        assert!(
+            (g[i] - r[i].to_degrees()).abs() < 1e-3 * r[i].to_degrees().abs().max(1.0),
+            "{rad}{deg}"
+        );
+    }
+    assert_eq!((g[5], g[6]), (r[5], r[6]));
+    // the rest of the summary is the same
+    assert_eq!(
+        rad.lines().skip(7).collect::<Vec<_>>(),
+        deg.lines().skip(7).collect::<Vec<_>>()
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
 fn demo_pipes_its_trace_into_summary() {
     let d = tmp("pipe");
     let model = demo_trace(&d).with_file_name("model.s5gm");

@@ -269,19 +269,35 @@ pub fn summarize_stream<R: BufRead>(
 
 /// The summary as a terminal table.
 pub fn summary_table(s: &Summary) -> String {
+    summary_table_as(s, false)
+}
+
+/// [`summary_table`] with the per-axis angles and speeds in degrees (`degrees`) or radians.
+pub fn summary_table_as(s: &Summary, degrees: bool) -> String {
     let mut o = String::new();
+    let (k, unit) = if degrees {
+        (180.0 / std::f64::consts::PI, "deg")
+    } else {
+        (1.0, "rad")
+    };
     o += &format!(
         "{:>4} {:>14} {:>12} {:>12} {:>10} {:>10} {:>7}\n",
-        "axis", "max |err| rad", "peak rad/s", "sp rad/s", "limit", "t@limit s", "clamps"
+        "axis",
+        format!("max |err| {unit}"),
+        format!("peak {unit}/s"),
+        format!("sp {unit}/s"),
+        "limit",
+        "t@limit s",
+        "clamps"
     );
     for a in &s.axes {
         o += &format!(
             "{:>4} {:>14.6} {:>12.4} {:>12.4} {:>10.4} {:>10.3} {:>7}\n",
             a.axis,
-            a.max_tracking_error,
-            a.peak_speed,
-            a.peak_setpoint_speed,
-            a.speed_limit,
+            a.max_tracking_error * k,
+            a.peak_speed * k,
+            a.peak_setpoint_speed * k,
+            a.speed_limit * k,
             a.time_at_limit,
             a.clamps
         );

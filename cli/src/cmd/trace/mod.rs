@@ -119,6 +119,10 @@ pub struct SummaryArgs {
     /// JSON instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// The table's angles and speeds in degrees and deg/s (JSON stays in radians, as its field
+    /// names say).
+    #[arg(long)]
+    pub deg: bool,
     /// Bit rate for the bus load, bit/s (10,000..=1,000,000: classic CAN).
     #[arg(long, default_value_t = host_sim::config::DEFAULT_BITRATE, value_parser = clap::value_parser!(u32).range(10_000..=1_000_000))]
     pub bitrate: u32,
@@ -446,7 +450,7 @@ fn summary(a: SummaryArgs) -> Result {
         }
         serde_json::to_string_pretty(&v).map_err(Fail::system)? + "\n"
     } else {
-        let mut t = inspect::summary_table(&s);
+        let mut t = inspect::summary_table_as(&s, a.deg);
         if let Some(d) = deviation {
             t += &format!(
                 "path deviation: {d:.2e} rad (largest distance of a trajectory setpoint from the model's path, axes 1-3)\n"
