@@ -2,6 +2,7 @@
 //! mean +- 2 sigma per axis, like the seed's Figure 8) and setpoint traces.
 
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
@@ -324,6 +325,7 @@ fn draw<DB: DrawingBackend>(
     title: &str,
     panels: &[Panel],
     x_label: &str,
+    joinless: bool,
 ) -> Result<(), String>
 where
     DB::ErrorType: 'static,
@@ -333,7 +335,7 @@ where
     let root = root.titled(title, ("sans-serif", 22)).map_err(e)?;
     let areas = root.split_evenly((panels.len(), 1));
     for (area, p) in areas.iter().zip(panels) {
-        draw_panel(area, p, x_label).map_err(e)?;
+        draw_panel(area, p, x_label, joinless).map_err(e)?;
     }
     root.present().map_err(e)
 }
@@ -343,6 +345,7 @@ fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     p: &Panel,
     x_label: &str,
+    joinless: bool,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let (w, h) = area.dim_in_pixel();
     let (plot_area, legend_area) = area.split_horizontally(w.saturating_sub(LEGEND_W));
@@ -402,9 +405,17 @@ fn draw_panel<DB: DrawingBackend>(
             GREEN.mix(0.9).stroke_width(1),
         ))?;
     }
+    let buckets = 2 * (w.saturating_sub(LEGEND_W + Y_LABEL_W + 16)).max(1) as usize;
     for (c, _, l) in &p.lines {
-        let colour = Palette99::pick(*c).to_rgba();
-        chart.draw_series(LineSeries::new(l.iter().copied(), colour.stroke_width(3)))?;
+        let colour = Palette99::pick(*c).to_rgba().stroke_width(3);
+        let l = thin(l, (x0, x1), buckets);
+        if joinless {
+            // one path per segment: the bitmap backend joins a thick path's segments with
+            // unbounded mitres, which turn every reversal of a noisy line into a long spike
+            chart.draw_series(l.windows(2).map(|s| PathElement::new(s.to_vec(), colour)))?;
+        } else {
+            chart.draw_series(LineSeries::new(l.iter().copied(), colour))?;
+        }
         if l.len() < 3 {
             // too short to show as a line
             chart.draw_series(l.iter().map(|p| Circle::new(*p, 4, colour.filled())))?;
@@ -412,11 +423,31 @@ fn draw_panel<DB: DrawingBackend>(
     }
     let dash = ((x1 - x0) / 150.0, (x1 - x0) / 300.0);
     for (c, _, l) in &p.dashed {
-        let colour = Palette99::pick(*c).to_rgba();
-        chart.draw_series(
-            dashed(l, dash).map(|seg| PathElement::new(seg, colour.stroke_width(2))),
-        )?;
+        let colour = Palette99::pick(*c).to_rgba().stroke_width(2);
+        let l = thin(l, (x0, x1), buckets);
+        if joinless {
+            chart.draw_series(dashed(&l, dash).flat_map(|piece| {
+                piece
+                    .windows(2)
+                    .map(|s| PathElement::new(s.to_vec(), colour))
+                    .collect::<Vec<_>>()
+            }))?;
+        } else {
+            chart.draw_series(dashed(&l, dash).map(|piece| PathElement::new(piece, colour)))?;
+        }
     }
+    draw_labels(&mut chart, p, b.x, b.y)?;
+    draw_legend(&legend_area, &legend_entries(p, &b))?;
+    Ok(())
+}
+
+/// The spans' names and the events' lines and labels on a panel's chart.
+fn draw_labels<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    p: &Panel,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let font = ("sans-serif", 11).into_font();
     for (s0, s1, label, _) in &p.spans {
         // labelled where the span is wide enough to hold its name
@@ -448,8 +479,44 @@ fn draw_panel<DB: DrawingBackend>(
             font.color(&MAGENTA).pos(pos),
         )))?;
     }
-    draw_legend(&legend_area, &legend_entries(p, &b))?;
     Ok(())
+}
+
+/// `points` (in x order) with at most four per bucket of x: the first, lowest, highest and last
+/// of each, in x order, so a line too dense for its pixels keeps its envelope and its ends. A
+/// series of at most `4 * buckets` points is returned as it is.
+fn thin(points: &[(f64, f64)], (x0, x1): (f64, f64), buckets: usize) -> Vec<(f64, f64)> {
+    if points.len() <= 4 * buckets || x1 <= x0 {
+        return points.to_vec();
+    }
+    let bucket = |x: f64| (((x - x0) / (x1 - x0) * buckets as f64) as usize).min(buckets - 1);
+    let mut out = Vec::with_capacity(4 * buckets);
+    let mut i = 0;
+    while i < points.len() {
+        let b = bucket(points[i].0);
+        let mut j = i;
+        let (mut lo, mut hi) = (i, i);
+        while j < points.len() && bucket(points[j].0) == b {
+            if points[j].1 < points[lo].1 {
+                lo = j;
+            }
+            if points[j].1 > points[hi].1 {
+                hi = j;
+            }
+            j += 1;
+        }
+        let mut keep = [i, lo, hi, j - 1];
+        keep.sort_unstable();
+        let mut last = usize::MAX;
+        for k in keep {
+            if k != last {
+                out.push(points[k]);
+                last = k;
+            }
+        }
+        i = j;
+    }
+    out
 }
 
 /// The pieces of a dashed line along `points`: `on` long, `off` apart, in x units (for a line
@@ -492,6 +559,7 @@ fn write_both(stem: &Path, title: &str, panels: &[Panel], x_label: &str) -> Resu
         title,
         panels,
         x_label,
+        true,
     )
     .map_err(|e| format!("{}: {e}", png.display()))?;
     draw(
@@ -499,6 +567,7 @@ fn write_both(stem: &Path, title: &str, panels: &[Panel], x_label: &str) -> Resu
         title,
         panels,
         x_label,
+        false,
     )
     .map_err(|e| format!("{}: {e}", svg.display()))?;
     Ok(())
@@ -525,4 +594,34 @@ pub fn ellipse(mx: f64, my: f64, cxx: f64, cxy: f64, cyy: f64) -> Vec<(f64, f64)
             (mx + v[0], my + v[1])
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thinning_keeps_each_buckets_envelope_and_the_ends() {
+        // a noisy line: 100,000 points, a spike of 5 at x = 0.5
+        let pts: Vec<(f64, f64)> = (0..100_000)
+            .map(|i| {
+                let x = f64::from(i) / 99_999.0;
+                (
+                    x,
+                    if i == 50_000 {
+                        5.0
+                    } else {
+                        f64::from(i % 7) * 0.1
+                    },
+                )
+            })
+            .collect();
+        let t = thin(&pts, (0.0, 1.0), 500);
+        assert!(t.len() <= 2000, "{} points", t.len());
+        assert_eq!((t[0], t[t.len() - 1]), (pts[0], pts[99_999]));
+        assert!(t.iter().any(|p| p.1 == 5.0), "the spike stays");
+        assert!(t.windows(2).all(|w| w[0].0 <= w[1].0), "in x order");
+        let short = &pts[..1000];
+        assert_eq!(thin(short, (0.0, 1.0), 500), short);
+    }
 }

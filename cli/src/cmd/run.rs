@@ -261,8 +261,7 @@ pub fn demo(a: DemoArgs) -> Result {
         }
     };
     say!("[5/5] trace summary and plots");
-    let verdict = summary_and_path(&model, &s, &trace_path, verdict)?;
-    let tr = super::trace::load(&trace_path)?;
+    let (verdict, tr) = summary_and_path(&model, &s, &trace_path, verdict)?;
     super::trace::figure(
         &tr,
         &[1, 2, 3],
@@ -290,16 +289,17 @@ pub fn demo(a: DemoArgs) -> Result {
 }
 
 /// The demo's trace summary, and its verdict judged by the path deviation too: a run that did not
-/// play its model's path has not finished it, whatever the controller says.
+/// play its model's path has not finished it, whatever the controller says. Also the rows of the
+/// trace its figure needs (one pass over the trace for all three).
 fn summary_and_path(
     model: &LoadedModel,
     s: &Settings,
     trace_path: &Path,
     verdict: Result,
-) -> Result<Result> {
+) -> Result<(Result, smart5_trace::inspect::Trace)> {
     let mut deviation = PathDeviation::from_model(&model.bytes)
         .map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
-    let summary = super::trace::summarize_file(
+    let (summary, trace) = super::trace::summarize_file(
         trace_path,
         s.bus.bitrate,
         s.period().secs(),
@@ -318,7 +318,7 @@ fn summary_and_path(
         ))),
         v => v,
     };
-    Ok(verdict)
+    Ok((verdict, trace))
 }
 
 /// The in-process run behind `demo` (and the experiments): controller and drive in lockstep, every

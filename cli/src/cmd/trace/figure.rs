@@ -6,36 +6,67 @@ use crate::fail::{Fail, Result};
 use crate::out::Outputs;
 use crate::plot::{self, Panel};
 use crate::term::say;
-use smart5_trace::inspect::Trace;
+use smart5_trace::inspect::{CycleRow, Trace};
 use std::path::Path;
 
 /// At most about this many rows are kept for a figure (far more than its 1000 pixels' width).
 pub const PLOT_ROWS: usize = 100_000;
 
-/// Read a trace file for a figure: every row if it has at most [`PLOT_ROWS`], else every k-th
-/// (k chosen so about that many remain) plus every row where an axis's limit code changes, so the
-/// clamps' marks stay where they are. Two streaming passes; memory bounded whatever the size.
-pub fn load(p: &Path) -> Result<Trace> {
-    let mut count = open(p, false)?;
-    let mut n = 0usize;
-    while count.next_row().map_err(io_fail(p))?.is_some() {
-        n += 1;
-    }
-    let stride = n.div_ceil(PLOT_ROWS).max(1);
-    let mut r = open(p, false)?;
-    let mut rows = Vec::with_capacity(n.min(PLOT_ROWS * 2));
-    let mut prev_limited = None;
-    let mut i = 0usize;
-    while let Some(row) = r.next_row().map_err(io_fail(p))? {
-        if i.is_multiple_of(stride) || prev_limited != Some(row.limited) {
-            prev_limited = Some(row.limited);
-            rows.push(row);
+/// The rows of a trace a figure keeps, chosen as they stream by: every row while there are at
+/// most [`PLOT_ROWS`], then every k-th (k doubling whenever twice that many are kept) plus every
+/// row where an axis's limit code changes, so the clamps' marks stay where they are. Memory stays
+/// bounded whatever the trace's size.
+#[derive(Default)]
+pub struct PlotRows {
+    stride: usize,
+    i: usize,
+    /// (row index, a limit code changed there, the row)
+    rows: Vec<(usize, bool, CycleRow)>,
+    on_stride: usize,
+    prev_limited: Option<[u8; 6]>,
+}
+
+impl PlotRows {
+    /// Keep `row` if the figure needs it.
+    pub fn push(&mut self, row: &CycleRow) {
+        self.stride = self.stride.max(1);
+        let changed = self.prev_limited.is_some_and(|p| p != row.limited);
+        self.prev_limited = Some(row.limited);
+        let on = self.i.is_multiple_of(self.stride);
+        if on || changed {
+            self.rows.push((self.i, changed, row.clone()));
+            self.on_stride += usize::from(on);
         }
-        i += 1;
+        self.i += 1;
+        if self.on_stride > PLOT_ROWS * 2 {
+            self.stride *= 2;
+            let s = self.stride;
+            self.rows
+                .retain(|(i, changed, _)| *changed || i.is_multiple_of(s));
+            self.on_stride = self
+                .rows
+                .iter()
+                .filter(|(i, _, _)| i.is_multiple_of(s))
+                .count();
+        }
+    }
+
+    /// The rows kept, in order.
+    pub fn finish(self) -> Vec<CycleRow> {
+        self.rows.into_iter().map(|(_, _, r)| r).collect()
+    }
+}
+
+/// Read a trace file for a figure ([`PlotRows`]): one streaming pass.
+pub fn load(p: &Path) -> Result<Trace> {
+    let mut r = open(p, false)?;
+    let mut rows = PlotRows::default();
+    while let Some(row) = r.next_row().map_err(io_fail(p))? {
+        rows.push(&row);
     }
     check_read(p, r.stats())?;
     Ok(Trace {
-        rows,
+        rows: rows.finish(),
         stats: r.stats().clone(),
     })
 }
@@ -225,4 +256,50 @@ pub fn plot(a: PlotArgs) -> Result {
     outs.commit()?;
     say!("{}.png / .svg", stem.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(i: usize, limited: u8) -> CycleRow {
+        CycleRow {
+            t: i as f64 * 1e-3,
+            t_us: i as u64 * 1000,
+            setpoint: [0.0; 6],
+            limited: [limited, 0, 0, 0, 0, 0],
+            actual: [0.0; 6],
+            velocity: [0.0; 6],
+            state: "OperationEnabled",
+            e2e: "ok",
+            phase: "Running",
+            s: 1.0,
+            model_time: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_short_trace_keeps_every_row_and_a_long_one_a_bounded_stride_and_every_clamp() {
+        let mut short = PlotRows::default();
+        for i in 0..1000 {
+            short.push(&row(i, 0));
+        }
+        assert_eq!(short.finish().len(), 1000);
+        // 1.1 M rows, the limit code switching on at 700,001 and off at 700,003
+        let n = 1_100_000;
+        let mut long = PlotRows::default();
+        for i in 0..n {
+            long.push(&row(i, u8::from((700_001..700_003).contains(&i))));
+        }
+        let kept = long.finish();
+        assert!(kept.len() <= 2 * PLOT_ROWS + 2, "{} rows kept", kept.len());
+        assert!(kept.len() >= PLOT_ROWS, "{} rows kept", kept.len());
+        let at = |us: u64| kept.iter().any(|r| r.t_us == us);
+        assert!(
+            at(700_001_000) && at(700_003_000),
+            "both changes of the limit code kept"
+        );
+        assert!(kept.windows(2).all(|w| w[0].t_us < w[1].t_us), "in order");
+        assert_eq!(kept[0].t_us, 0);
+    }
 }
