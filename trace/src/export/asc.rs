@@ -2,9 +2,8 @@
 //! relative to the trigger block's start, which is the trace's first frame), channel 1, received.
 //! CAN FD frames are not written (the ASC spelling of FD is not produced here); they are counted.
 
-use super::{Counts, ExportError, FirstError, push_hex};
+use super::{Counts, Export, ExportError, FirstError, push_hex};
 use crate::candump::{AnyFrame, LineFrame};
-use crate::inspect::Tap;
 use std::fmt::Write as _;
 use std::io::Write;
 
@@ -40,13 +39,27 @@ pub fn asc_date(t_us: u64) -> String {
     )
 }
 
+/// `id` in hex as ASC spells it (`x` after a 29-bit one), padded to 15 columns, onto `line`.
+fn push_id(line: &mut String, id: u32, extended: bool) {
+    let start = line.len();
+    let _ = write!(line, "{id:X}");
+    if extended {
+        line.push('x');
+    }
+    while line.len() < start + 15 {
+        line.push(' ');
+    }
+}
+
 /// An ASC log being written from a trace's frames (a [`Tap`]).
 pub struct AscExport<W: Write> {
     out: W,
     source: String,
     start_us: Option<u64>,
     line: String,
-    counts: Counts,
+    /// Frames written, and CAN FD frames left out.
+    frames: u64,
+    fd: u64,
     err: FirstError,
 }
 
@@ -59,7 +72,8 @@ impl<W: Write> AscExport<W> {
             source: source.to_string(),
             start_us: None,
             line: String::with_capacity(96),
-            counts: Counts::new(),
+            frames: 0,
+            fd: 0,
             err: FirstError::default(),
         }
     }
@@ -74,13 +88,10 @@ impl<W: Write> AscExport<W> {
         )
     }
 
-    fn frame_in(&mut self, t_us: u64, f: &LineFrame<'_>) -> Result<(), ExportError> {
+    fn line_of(&mut self, t_us: u64, f: &LineFrame<'_>) -> Result<(), ExportError> {
         let mut buf = [0u8; 8];
         let Some(any) = f.any(&mut buf) else {
-            *self
-                .counts
-                .entry("not written (CAN FD)".into())
-                .or_insert(0) += 1;
+            self.fd += 1;
             return Ok(());
         };
         let start = match self.start_us {
@@ -96,30 +107,22 @@ impl<W: Write> AscExport<W> {
         let _ = write!(self.line, "{:4}.{:06} 1  ", dt / 1_000_000, dt % 1_000_000);
         match any {
             AnyFrame::Data { id, extended, data } => {
-                let id = if extended {
-                    format!("{id:X}x")
-                } else {
-                    format!("{id:X}")
-                };
-                let _ = write!(self.line, "{id:<15} Rx   d {:X}", data.len());
+                push_id(&mut self.line, id, extended);
+                let _ = write!(self.line, " Rx   d {:X}", data.len());
                 for b in data {
                     self.line.push(' ');
                     push_hex(&mut self.line, &[*b]);
                 }
             }
             AnyFrame::Remote { id, extended, dlc } => {
-                let id = if extended {
-                    format!("{id:X}x")
-                } else {
-                    format!("{id:X}")
-                };
-                let _ = write!(self.line, "{id:<15} Rx   r {dlc:X}");
+                push_id(&mut self.line, id, extended);
+                let _ = write!(self.line, " Rx   r {dlc:X}");
             }
             AnyFrame::Error { .. } => self.line.push_str("ErrorFrame"),
         }
         self.line.push('\n');
         self.out.write_all(self.line.as_bytes())?;
-        *self.counts.entry("frames".into()).or_insert(0) += 1;
+        self.frames += 1;
         Ok(())
     }
 
@@ -135,16 +138,21 @@ impl<W: Write> AscExport<W> {
         }
         self.out.write_all(b"End TriggerBlock\n")?;
         self.out.flush()?;
-        Ok((self.counts, self.out))
+        let mut counts = Counts::from([("frames".to_string(), self.frames)]);
+        if self.fd > 0 {
+            counts.insert("not written (CAN FD)".into(), self.fd);
+        }
+        Ok((counts, self.out))
     }
 }
 
-impl<W: Write> Tap for AscExport<W> {
-    fn frame(&mut self, t_us: u64, f: &LineFrame<'_>) {
-        if !self.err.failed() {
-            let r = self.frame_in(t_us, f);
-            self.err.keep(r);
-        }
+impl<W: Write> Export for AscExport<W> {
+    fn frame_in(&mut self, t_us: u64, f: &LineFrame<'_>) -> Result<(), ExportError> {
+        self.line_of(t_us, f)
+    }
+
+    fn first_error(&mut self) -> &mut FirstError {
+        &mut self.err
     }
 }
 
@@ -211,7 +219,7 @@ mod tests {
         text.push_str("(6.600000) can0 123##1DEAD\n");
         let ids = can_protocol::NodeIds::default();
         let ex = AscExport::new(Vec::new(), "t.log");
-        let mut r = Reader::new(text.as_bytes(), ReadOptions::new(&ids, 0.003)).tap(ex);
+        let mut r = Reader::with_tap(text.as_bytes(), ReadOptions::new(&ids, 0.003), ex);
         while r.next_row().expect("read").is_some() {}
         let (counts, out) = r.into_tap().finish().expect("finish");
         let out = String::from_utf8(out).expect("text");

@@ -3,9 +3,10 @@
 //! decode (foreign identifiers, CRC errors, error, remote and FD frames) on `/can/undecoded` with
 //! its identifier, data and the reason. Log and publish times are the trace's, in ns.
 
-use super::{Counts, ExportError, FirstError, Kind, Value, other_reason, push_hex, signals};
+use super::{
+    Counts, Export, ExportError, FirstError, Kind, Value, other_reason, push_hex, signals,
+};
 use crate::candump::LineFrame;
-use crate::inspect::Tap;
 use can_protocol::{Message, NodeIds};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -68,7 +69,8 @@ pub struct McapExport<W: Write + Seek> {
     channels: [Option<(u16, u32)>; 14],
     names: Vec<Vec<String>>,
     json: String,
-    counts: Counts,
+    /// Messages written per slot (as `channels`).
+    counts: [u64; 14],
     err: FirstError,
 }
 
@@ -97,7 +99,7 @@ impl<W: Write + Seek> McapExport<W> {
                 .map(|k| k.fields().into_iter().map(|f| f.name).collect())
                 .collect(),
             json: String::with_capacity(256),
-            counts: Counts::new(),
+            counts: [0; 14],
             err: FirstError::default(),
         })
     }
@@ -111,7 +113,21 @@ impl<W: Write + Seek> McapExport<W> {
         self.out.finish()?;
         let mut w = self.out.into_inner();
         w.flush()?;
-        Ok((self.counts, w))
+        let counts = self
+            .counts
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| **n > 0)
+            .map(|(slot, n)| {
+                (
+                    Kind::ALL
+                        .get(slot)
+                        .map_or(UNDECODED.to_string(), |&k| topic(k)),
+                    *n,
+                )
+            })
+            .collect();
+        Ok((counts, w))
     }
 
     /// The channel of slot `slot` (made on its first message), and the message's sequence number.
@@ -149,14 +165,11 @@ impl<W: Write + Seek> McapExport<W> {
         };
         self.out
             .write_to_known_channel(&header, self.json.as_bytes())?;
-        let topic = Kind::ALL
-            .get(slot)
-            .map_or(UNDECODED.to_string(), |&k| topic(k));
-        *self.counts.entry(topic).or_insert(0) += 1;
+        self.counts[slot] += 1;
         Ok(())
     }
 
-    fn frame_in(&mut self, t_us: u64, f: &LineFrame<'_>) -> Result<(), ExportError> {
+    fn message(&mut self, t_us: u64, f: &LineFrame<'_>) -> Result<(), ExportError> {
         self.json.clear();
         let decoded = match f {
             LineFrame::Classic(raw) => Message::decode(&self.ids, raw).map_err(|e| e.to_string()),
@@ -211,12 +224,13 @@ impl<W: Write + Seek> McapExport<W> {
     }
 }
 
-impl<W: Write + Seek> Tap for McapExport<W> {
-    fn frame(&mut self, t_us: u64, f: &LineFrame<'_>) {
-        if !self.err.failed() {
-            let r = self.frame_in(t_us, f);
-            self.err.keep(r);
-        }
+impl<W: Write + Seek> Export for McapExport<W> {
+    fn frame_in(&mut self, t_us: u64, f: &LineFrame<'_>) -> Result<(), ExportError> {
+        self.message(t_us, f)
+    }
+
+    fn first_error(&mut self) -> &mut FirstError {
+        &mut self.err
     }
 }
 
@@ -273,7 +287,7 @@ mod tests {
         let ids = NodeIds::default();
         let text = trace(&ids);
         let ex = McapExport::new(std::io::Cursor::new(Vec::new()), ids, "t.log").expect("start");
-        let mut r = Reader::new(text.as_bytes(), ReadOptions::new(&ids, 0.003)).tap(ex);
+        let mut r = Reader::with_tap(text.as_bytes(), ReadOptions::new(&ids, 0.003), ex);
         while r.next_row().expect("read").is_some() {}
         let (counts, sink) = r.into_tap().finish().expect("finish");
         let sink = sink.into_inner();
@@ -324,7 +338,7 @@ mod tests {
             let ids = NodeIds::default();
             let opts = ReadOptions::new(&ids, 0.003);
             let ex = McapExport::new(std::io::Cursor::new(Vec::new()), ids, "p").expect("start");
-            let mut r = Reader::new(text.as_bytes(), opts).tap(ex);
+            let mut r = Reader::with_tap(text.as_bytes(), opts, ex);
             while r.next_row().expect("read").is_some() {}
             let frames = r.stats().frames;
             let (counts, w) = r.into_tap().finish().expect("finish");
@@ -333,7 +347,7 @@ mod tests {
             proptest::prop_assert_eq!(n, frames);
             proptest::prop_assert_eq!(counts.values().sum::<u64>(), frames);
             let ex = crate::export::asc::AscExport::new(Vec::new(), "p");
-            let mut r = Reader::new(text.as_bytes(), opts).tap(ex);
+            let mut r = Reader::with_tap(text.as_bytes(), opts, ex);
             while r.next_row().expect("read").is_some() {}
             r.into_tap().finish().expect("finish");
         }

@@ -51,6 +51,24 @@ impl FirstError {
     }
 }
 
+/// An export as a [`crate::inspect::Tap`]: each frame written until the first error, which
+/// [`Export::first_error`] keeps for the export's `finish`.
+trait Export {
+    /// Write one frame.
+    fn frame_in(&mut self, t_us: u64, f: &LineFrame<'_>) -> Result<(), ExportError>;
+    /// Where the first error is kept.
+    fn first_error(&mut self) -> &mut FirstError;
+}
+
+impl<E: Export> crate::inspect::Tap for E {
+    fn frame(&mut self, t_us: u64, f: &LineFrame<'_>) {
+        if !self.first_error().failed() {
+            let r = self.frame_in(t_us, f);
+            self.first_error().keep(r);
+        }
+    }
+}
+
 /// Why a frame of a trace is not one of the protocol's messages, for frames candump writes but
 /// the protocol has no use for.
 fn other_reason(f: &LineFrame<'_>) -> &'static str {

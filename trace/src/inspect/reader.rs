@@ -165,6 +165,13 @@ fn id_text(buf: &mut [u8; 8], id: u32, extended: bool) -> &str {
 impl<R: BufRead> Reader<R> {
     /// Read from `src`.
     pub fn new(src: R, opts: ReadOptions) -> Self {
+        Reader::with_tap(src, opts, NoTap)
+    }
+}
+
+impl<R: BufRead, T: Tap> Reader<R, T> {
+    /// Read from `src`, showing every frame it keeps to `tap`.
+    pub fn with_tap(src: R, opts: ReadOptions, tap: T) -> Self {
         Self {
             src,
             buf: Vec::with_capacity(128),
@@ -181,53 +188,10 @@ impl<R: BufRead> Reader<R> {
             done: false,
             bits: BitCounter::new(opts.count_bits),
             first_us: None,
-            tap: NoTap,
-        }
-    }
-
-    /// The same reader, showing every frame it keeps from now on to `tap` (before the first row:
-    /// every frame).
-    pub fn tap<U: Tap>(self, tap: U) -> Reader<R, U> {
-        let Reader {
-            src,
-            buf,
-            line_no,
-            opts,
-            stats,
-            checkers,
-            cur,
-            state,
-            velocity,
-            progress,
-            last_sp_a,
-            cyclic_from,
-            done,
-            bits,
-            first_us,
-            tap: NoTap,
-        } = self;
-        Reader {
-            src,
-            buf,
-            line_no,
-            opts,
-            stats,
-            checkers,
-            cur,
-            state,
-            velocity,
-            progress,
-            last_sp_a,
-            cyclic_from,
-            done,
-            bits,
-            first_us,
             tap,
         }
     }
-}
 
-impl<R: BufRead, T: Tap> Reader<R, T> {
     /// The tap, once reading is done.
     pub fn into_tap(self) -> T {
         self.tap

@@ -1,6 +1,6 @@
 //! `smart5 trace export`: a trace as MCAP (Foxglove Studio, PlotJuggler) or Vector ASC.
 
-use super::{FilterArgs, check_read, inputs_of, open_any};
+use super::{FilterArgs, check_read, inputs_of, open_tapped};
 use crate::fail::{Fail, Result};
 use crate::out::Outputs;
 use crate::term::say;
@@ -71,14 +71,14 @@ pub fn export(a: ExportArgs) -> Result {
     let (counts, stats): (Counts, _) = match format {
         ExportFormat::Mcap => {
             let tap = McapExport::new(sink, ids, &source).map_err(written)?;
-            let mut r = open_any(&a.file, false, filter, false)?.tap(tap);
+            let mut r = open_tapped(&a.file, false, filter, false, tap)?;
             while r.next_row().map_err(read)?.is_some() {}
             let stats = r.stats().clone();
             (r.into_tap().finish().map_err(written)?.0, stats)
         }
         ExportFormat::Asc => {
             let tap = AscExport::new(sink, &source);
-            let mut r = open_any(&a.file, false, filter, false)?.tap(tap);
+            let mut r = open_tapped(&a.file, false, filter, false, tap)?;
             while r.next_row().map_err(read)?.is_some() {}
             let stats = r.stats().clone();
             (r.into_tap().finish().map_err(written)?.0, stats)

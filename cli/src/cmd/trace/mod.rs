@@ -237,6 +237,17 @@ fn open_any(
     filter: inspect::FrameFilter,
     follow: bool,
 ) -> Result<inspect::Reader<Box<dyn std::io::BufRead>>> {
+    open_tapped(p, count_bits, filter, follow, inspect::NoTap)
+}
+
+/// [`open_any`], every frame read shown to `tap`.
+fn open_tapped<T: inspect::Tap>(
+    p: &Path,
+    count_bits: bool,
+    filter: inspect::FrameFilter,
+    follow: bool,
+    tap: T,
+) -> Result<inspect::Reader<Box<dyn std::io::BufRead>, T>> {
     let o = read_options(count_bits, filter);
     let src: Box<dyn std::io::BufRead> = if is_stdin(p) {
         Box::new(std::io::BufReader::with_capacity(1 << 20, std::io::stdin()))
@@ -253,7 +264,7 @@ fn open_any(
             Box::new(std::io::BufReader::with_capacity(1 << 20, f))
         }
     };
-    Ok(inspect::Reader::new(src, o))
+    Ok(inspect::Reader::with_tap(src, o, tap))
 }
 
 /// The inputs a command reads, for its outputs' checks (standard input is none).
