@@ -51,7 +51,7 @@ fn push_id(line: &mut String, id: u32, extended: bool) {
     }
 }
 
-/// An ASC log being written from a trace's frames (a [`Tap`]).
+/// An ASC log being written from a trace's frames (a [`Tap`](crate::inspect::Tap)).
 pub struct AscExport<W: Write> {
     out: W,
     source: String,

@@ -61,7 +61,7 @@ fn undecoded_schema() -> serde_json::Value {
     })
 }
 
-/// An MCAP file being written from a trace's frames (a [`Tap`]).
+/// An MCAP file being written from a trace's frames (a [`Tap`](crate::inspect::Tap)).
 pub struct McapExport<W: Write + Seek> {
     out: ::mcap::Writer<W>,
     ids: NodeIds,
