@@ -95,6 +95,11 @@ out += ["", "## The trace tools on an hour of trace", "",
 out += run([sys.executable, "bench/trace_bench.py", "target/release/smart5", "can-protocol/smart5.dbc",
             "target/trace-bench"]).strip().splitlines()
 
+out += ["", "## `smart5 train` end to end", "",
+        "`python3 bench/train_bench.py target/release/smart5 target/train-bench` (natively; 45 synthetic reach demonstrations,",
+        "1750 points each, K = 1..12; the mean log-likelihood is the chosen K's row, scored on every point)", ""]
+out += run([sys.executable, "bench/train_bench.py", "target/release/smart5", "target/train-bench"]).strip().splitlines()
+
 out += ["", "## EM training against scikit-learn", "", "`python3 bench/em_compare.py` (45 demonstrations x 1750 points x D = 4; K = 1..10; tol 1e-3, max_iter 100, n_init 1)", ""]
 out += run([sys.executable, "bench/em_compare.py"]).strip().splitlines()
 out += ["", "## GMR against the Python gmr package and NumPy", "", "`python3 bench/gmr_compare.py` (1000 queries, 20 repetitions)", ""]

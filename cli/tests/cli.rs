@@ -287,6 +287,35 @@ fn train_by_bic_fits_the_sweep_once_and_folds_add_the_held_out_score() {
     };
     let (bic, m_bic) = train(&[], "bic.s5gm");
     assert!(!bic.contains("held-out log-likelihood over"), "{bic}");
+    // standard error is a pipe here: a line per fit, not a bar
+    for k in 1..=4 {
+        assert!(
+            bic.contains(&format!("train: fit {k}/4: K = {k}, mean loglik")),
+            "{bic}"
+        );
+    }
+    // aligned by default, and the fidelity report on all 6 demonstrations, every axis
+    assert!(
+        bic.contains("aligned in time: 6 demonstrations warped by DTW"),
+        "{bic}"
+    );
+    assert!(
+        bic.contains("fidelity: the model's path against the 6 demonstrations"),
+        "{bic}"
+    );
+    for q in ["max", "min", "start", "end"] {
+        assert_eq!(
+            bic.lines()
+                .filter(|l| l.split_whitespace().nth(1) == Some(q))
+                .count(),
+            3,
+            "{q}: {bic}"
+        );
+    }
+    assert!(bic.contains("DTW distance (RMS over the warp, deg): model to each demonstration"));
+    let (none, m_none) = train(&["--align", "none"], "none.s5gm");
+    assert!(!none.contains("aligned in time"), "{none}");
+    assert_ne!(m_none, m_bic, "alignment changes the training data");
     let (both, m_both) = train(&["--folds", "3"], "both.s5gm");
     assert!(
         both.contains("held-out log-likelihood over 3 folds"),
@@ -297,4 +326,90 @@ fn train_by_bic_fits_the_sweep_once_and_folds_add_the_held_out_score() {
     let (cv, _) = train(&["--select", "cv"], "cv.s5gm");
     assert!(cv.contains("held-out log-likelihood over 5 folds"), "{cv}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_suspect_demonstration_carries_its_verdict_and_train_leaves_it_out_by_name() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let p = |n: &str| dir.path().join(n).display().to_string();
+    let (demos, joints) = (p("demos"), p("joints"));
+    let (ok, out) = smart5(&["synth", "--per-demonstrator", "1", "--out", &demos]);
+    assert!(ok, "{out}");
+    // a tracking gap: 0.8 s of one demonstration's frames gone
+    let mut files: Vec<_> = std::fs::read_dir(&demos)
+        .expect("demos")
+        .map(|e| e.expect("entry").path())
+        .filter(|f| f.extension().is_some_and(|e| e == "csv"))
+        .collect();
+    files.sort();
+    let victim = &files[1];
+    let text = std::fs::read_to_string(victim).expect("read");
+    let lines: Vec<&str> = text.lines().collect();
+    let data: Vec<usize> = (0..lines.len())
+        .filter(|&i| lines[i].starts_with(|c: char| c.is_ascii_digit()))
+        .collect();
+    let t = |i: usize| -> f64 { lines[i].split(',').next().expect("t").parse().expect("t") };
+    let from = data[data.len() / 3];
+    let gone: Vec<usize> = data
+        .iter()
+        .copied()
+        .filter(|&i| i > from && t(i) < t(from) + 0.8)
+        .collect();
+    assert!(!gone.is_empty());
+    let kept: Vec<&str> = (0..lines.len())
+        .filter(|i| !gone.contains(i))
+        .map(|i| lines[i])
+        .collect();
+    std::fs::write(victim, kept.join("\n") + "\n").expect("write");
+    let (ok, out) = smart5(&["retarget", &demos, "--out", &joints]);
+    assert!(ok, "{out}");
+    assert!(out.contains("1 of 3 demonstrations suspect"), "{out}");
+    let name = victim
+        .file_name()
+        .expect("name")
+        .to_string_lossy()
+        .to_string();
+    let head = std::fs::read_to_string(dir.path().join("joints").join(&name)).expect("joints");
+    assert!(
+        head.starts_with("# smart5 retarget: SUSPECT\n# reason: a 0."),
+        "{head}"
+    );
+    let (ok, out) = smart5(&[
+        "train",
+        &joints,
+        "--points",
+        "200",
+        "--k-max",
+        "3",
+        "--out",
+        &p("m.s5gm"),
+    ]);
+    assert!(ok, "{out}");
+    assert!(
+        out.contains(&format!(
+            "left out {}",
+            dir.path().join("joints").join(&name).display()
+        )),
+        "{out}"
+    );
+    assert!(out.contains("gap in the tracking"), "{out}");
+    assert!(
+        out.contains("1 of 3 demonstrations left out as SUSPECT"),
+        "{out}"
+    );
+    assert!(out.contains("2 demonstrations, 400 points"), "{out}");
+    let (ok, out) = smart5(&[
+        "train",
+        &joints,
+        "--points",
+        "200",
+        "--k-max",
+        "3",
+        "--out",
+        &p("m2.s5gm"),
+        "--include-suspect",
+    ]);
+    assert!(ok, "{out}");
+    assert!(!out.contains("left out"), "{out}");
+    assert!(out.contains("3 demonstrations, 600 points"), "{out}");
 }

@@ -47,7 +47,7 @@ fn main() -> Result<(), smart5_experiments::ExperimentError> {
         println!("{t:?}: {by:?}");
         let js: Vec<_> = demos.iter().map(|(_, j)| j.clone()).collect();
         let s = Instant::now();
-        let (m, k) = ex::learn(&js[..5], &lfd::train::TrainConfig::default())?;
+        let (m, k) = ex::learn(&js[..5], &ex::paper_training())?;
         let learn_t = s.elapsed();
         let s = Instant::now();
         let r = ex::reproduce(&robot, &m, t, &Variation::nominal(), &Tamper::default())?;

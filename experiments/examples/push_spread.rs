@@ -19,7 +19,7 @@ fn main() -> Result<(), smart5_experiments::ExperimentError> {
     let robot = RobotModel::smart5();
     let demos = ex::people_demonstrations(&robot, Task::Push, 15, push::DISTANCE, seed);
     let paths: Vec<_> = demos.into_iter().map(|(_, j)| j).collect();
-    let (model, _) = ex::learn(&paths, &lfd::train::TrainConfig::default())?;
+    let (model, _) = ex::learn(&paths, &ex::paper_training())?;
     let nominal = Variation::nominal();
     let only: [(&str, Pick); 6] = [
         ("all sources", |v, _| *v),

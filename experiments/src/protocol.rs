@@ -10,6 +10,15 @@ use rand::{SeedableRng, rngs::StdRng};
 use rayon::prelude::*;
 use smart5_urdf::RobotModel;
 
+/// The training the experiments use: the seed paper's protocol, each demonstration on its own
+/// clock (no time alignment); otherwise `smart5 train`'s defaults.
+pub fn paper_training() -> TrainConfig {
+    TrainConfig {
+        align: lfd::align::Align::None,
+        ..TrainConfig::default()
+    }
+}
+
 /// Learn a model from demonstrations: (model file bytes, K).
 pub fn learn(
     demos: &[JointTrajectory],
@@ -18,7 +27,7 @@ pub fn learn(
     if demos.is_empty() {
         return Err(ExperimentError::NoDemonstrations);
     }
-    let t = train(demos, cfg, || {})?;
+    let t = train(demos, cfg, |_| {})?;
     Ok((t.model_file()?, t.k()))
 }
 

@@ -122,7 +122,7 @@ fn small_train() -> lfd::train::TrainConfig {
         points: 400,
         k_min: 1,
         k_max: 6,
-        ..Default::default()
+        ..ex::paper_training()
     }
 }
 

@@ -65,7 +65,48 @@ pub struct JointFileError {
     pub message: String,
 }
 
+/// The first line of a joint file `smart5 retarget` wrote: this, then `usable` or `SUSPECT`; a
+/// SUSPECT file's reasons follow, one per line after [`REASON_PREFIX`].
+pub const VERDICT_PREFIX: &str = "# smart5 retarget: ";
+/// A reason's line in a joint file's header.
+pub const REASON_PREFIX: &str = "# reason: ";
+
+/// The verdict a joint file's header carries: None when it has none (a file smart5 did not write,
+/// or from before verdicts travelled), else the reasons it is suspect (empty: usable).
+pub fn file_verdict(text: &str) -> Option<Vec<String>> {
+    let mut lines = text.lines().take_while(|l| l.starts_with('#'));
+    let v = lines.next()?.strip_prefix(VERDICT_PREFIX)?.trim();
+    let reasons: Vec<String> = lines
+        .filter_map(|l| l.strip_prefix(REASON_PREFIX))
+        .map(|r| r.trim().to_string())
+        .collect();
+    match v {
+        "usable" => Some(Vec::new()),
+        // a SUSPECT file whose reasons were cut off is still suspect
+        _ if reasons.is_empty() => Some(vec![format!("marked {v} with no reason given")]),
+        _ => Some(reasons),
+    }
+}
+
 impl JointTrajectory {
+    /// The joint file `smart5 retarget` writes: the verdict's header ([`VERDICT_PREFIX`]; `reasons`
+    /// empty: usable), then [`JointTrajectory::to_csv`].
+    pub fn to_csv_with_verdict(&self, reasons: &[String]) -> String {
+        let mut s = String::from(VERDICT_PREFIX);
+        if reasons.is_empty() {
+            s += "usable\n";
+        } else {
+            s += "SUSPECT\n";
+            for r in reasons {
+                // one line per reason, whatever it holds
+                s += REASON_PREFIX;
+                s += &r.replace(['\n', '\r'], " ");
+                s += "\n";
+            }
+        }
+        s + &self.to_csv()
+    }
+
     /// CSV: `t,q1,q2,q3` (s, rad).
     pub fn to_csv(&self) -> String {
         let mut s = String::from("t,q1,q2,q3\n");
@@ -95,13 +136,18 @@ impl JointTrajectory {
             column,
             message,
         };
-        let mut lines = text.lines().enumerate();
+        // header comments (the verdict [`JointTrajectory::to_csv_with_verdict`] writes) come first
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .skip_while(|(_, l)| l.starts_with('#'));
         match lines.next() {
             Some((_, h)) if h.trim() == "t,q1,q2,q3" => {}
-            Some((_, h)) => {
-                crate::text::check_separator(h, 1).map_err(|e| at(e.line, e.column, e.message))?;
+            Some((n, h)) => {
+                crate::text::check_separator(h, n + 1)
+                    .map_err(|e| at(e.line, e.column, e.message))?;
                 return Err(at(
-                    1,
+                    n + 1,
                     1,
                     format!(
                         "header is '{}', expected 't,q1,q2,q3'",
@@ -609,4 +655,49 @@ pub fn retarget_unfiltered(
         report.dropouts = steps.iter().filter(|&&x| x > gap).count();
     }
     (out, report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn when_a_joint_file_carries_its_verdict_expect_it_read_back_with_the_samples() {
+        let j = JointTrajectory {
+            t: vec![0.0, 0.1, 0.2, 0.3],
+            q: vec![
+                [0.1, 0.2, -1.0],
+                [0.2, 0.3, -1.1],
+                [0.2, 0.3, -1.2],
+                [0.2, 0.3, -1.3],
+            ],
+            clamped: 0,
+        };
+        let why = vec![
+            "a 0.60 s gap in the tracking".to_string(),
+            "two\nlines".into(),
+        ];
+        let text = j.to_csv_with_verdict(&why);
+        assert_eq!(
+            file_verdict(&text),
+            Some(vec![
+                "a 0.60 s gap in the tracking".into(),
+                "two lines".into()
+            ])
+        );
+        let back = JointTrajectory::from_csv(&text, "x.csv").expect("read");
+        assert_eq!((back.t.len(), back.q[1]), (4, [0.2, 0.3, -1.1]));
+        let ok = j.to_csv_with_verdict(&[]);
+        assert_eq!(file_verdict(&ok), Some(Vec::new()));
+        // no header: no verdict; a SUSPECT header cut before its reasons is still suspect
+        assert_eq!(file_verdict(&j.to_csv()), None);
+        assert_eq!(
+            file_verdict("# smart5 retarget: SUSPECT\nt,q1,q2,q3\n").map(|r| r.len()),
+            Some(1)
+        );
+        // a bad header after the comments is named at its own line
+        let e = JointTrajectory::from_csv("# smart5 retarget: usable\nt;q1;q2;q3\n", "y.csv")
+            .expect_err("semicolons");
+        assert_eq!(e.line, 2, "{e:?}");
+    }
 }

@@ -14,7 +14,18 @@
 //! fold `i mod folds`). For each fold a sweep is fitted on the others, and the mean
 //! log-likelihood per point of the held-out demonstrations is scored. The chosen K is the smallest
 //! whose mean over folds is within one standard error of the best ([`cv_choice`]).
+//!
+//! **Thinned sweep.** The sweep over K (and each fold's) fits every
+//! [`TrainConfig::sweep_stride`]-th resampled point of each demonstration (4 by default): the
+//! points are interpolated between the tracker's frames, so a quarter of them still holds every
+//! frame several times over, and EM's cost is linear in the points. Every score in the table (mean
+//! log-likelihood, both BICs, the held-out likelihood) is then computed on every point, and the
+//! chosen K's fit is run on by EM over every point to `tol / 10` ([`gmm::refine`]): the model
+//! file is EM's fixed point on all the data, as with stride 1. The test
+//! `when_the_sweep_is_thinned_expect_the_same_k_and_likelihood` holds both to the same K and
+//! the same likelihood within 1e-3.
 
+use crate::align::{Align, Alignment};
 use crate::gmm::{self, Data, EmConfig, Fit, GmmError};
 use crate::resample::resample;
 use crate::retarget::JointTrajectory;
@@ -35,6 +46,12 @@ pub struct TrainConfig {
     /// Cross-validation folds over demonstrations (0: no cross-validation unless `select` is
     /// [`Select::Cv`], which then uses 5).
     pub folds: usize,
+    /// The sweep fits every `sweep_stride`-th resampled point of each demonstration (1: every
+    /// point); the table's scores and the chosen model are then computed on every point (module
+    /// doc, "Thinned sweep").
+    pub sweep_stride: usize,
+    /// How the demonstrations are aligned in time before the GMM.
+    pub align: Align,
 }
 
 /// How K is chosen.
@@ -58,6 +75,8 @@ impl Default for TrainConfig {
             },
             select: Select::Bic,
             folds: 0,
+            sweep_stride: DEFAULT_SWEEP_STRIDE,
+            align: Align::Dtw,
         }
     }
 }
@@ -102,6 +121,8 @@ pub struct Trained {
     pub data: Data,
     /// Resampled coordinates clamped back into Table I.
     pub clamped: usize,
+    /// The demonstrations' warps onto their common clock (None: each on its own).
+    pub alignment: Option<Alignment>,
 }
 
 impl Trained {
@@ -116,16 +137,40 @@ impl Trained {
     }
 }
 
+/// The default [`TrainConfig::sweep_stride`]: 1750 points from a demonstration's 6-100 tracker
+/// frames are still 4-70 points per frame at a quarter of them.
+pub const DEFAULT_SWEEP_STRIDE: usize = 4;
+
+/// Every `stride`-th row of each demonstration's `per` rows in `data` for which `keep(demo)`.
+fn rows_of(data: &Data, per: usize, stride: usize, keep: impl Fn(usize) -> bool) -> Data {
+    let d = data.d;
+    let demos = data.n() / per.max(1);
+    Data {
+        x: (0..demos)
+            .filter(|&i| keep(i))
+            .flat_map(|i| (i * per..(i + 1) * per).step_by(stride.max(1)))
+            .flat_map(|r| data.x[r * d..(r + 1) * d].iter().copied())
+            .collect(),
+        d,
+    }
+}
+
 /// Resample each demonstration to `points` samples on a common time axis (0..the mean duration),
 /// clamp every point to Table I (a spline overshoots where its samples were clamped, so no training
-/// point may leave the robot's range) and stack them as (t, q1, q2, q3) rows.
+/// point may leave the robot's range) and stack them as (t, q1, q2, q3) rows. Each on its own clock
+/// (the seed paper's protocol, [`Align::None`]).
 pub fn dataset(demos: &[JointTrajectory], points: usize) -> (Data, f64) {
-    let (data, dur, _) = dataset_clamped(demos, points);
+    let (data, dur, _, _) = dataset_clamped(demos, points, Align::None);
     (data, dur)
 }
 
-/// [`dataset`], and how many resampled coordinates were clamped back into Table I.
-pub fn dataset_clamped(demos: &[JointTrajectory], points: usize) -> (Data, f64, usize) {
+/// [`dataset`], aligned in time by `align` ([`crate::align`]; with fewer than two demonstrations
+/// there is nothing to align), and how many resampled coordinates were clamped back into Table I.
+pub fn dataset_clamped(
+    demos: &[JointTrajectory],
+    points: usize,
+    align: Align,
+) -> (Data, f64, usize, Option<Alignment>) {
     let lim = crate::task::axis_ranges(&smart5_urdf::RobotModel::smart5());
     let mut clamped = 0;
     let durations: Vec<f64> = demos
@@ -133,11 +178,22 @@ pub fn dataset_clamped(demos: &[JointTrajectory], points: usize) -> (Data, f64, 
         .filter_map(|d| Some(d.t.last()? - d.t.first()?))
         .collect();
     let mean_dur = durations.iter().sum::<f64>() / durations.len().max(1) as f64;
+    let alignment = match align {
+        Align::Dtw if demos.len() >= 2 => crate::align::align(demos),
+        _ => None,
+    };
+    let phase = |i: usize| i as f64 / (points.max(2) - 1) as f64;
     let mut rows: Vec<[f64; 4]> = Vec::with_capacity(points * demos.len());
-    for d in demos {
-        let (_, q) = resample(&d.t, &d.q, points);
+    for (n, d) in demos.iter().enumerate() {
+        let q = match &alignment {
+            Some(a) => crate::align::warped(d, &a.warps[n], points),
+            None => resample(&d.t, &d.q, points).1,
+        };
         for (i, q) in q.iter().enumerate() {
-            let t = mean_dur * i as f64 / (points.max(2) - 1) as f64;
+            let t = mean_dur
+                * alignment
+                    .as_ref()
+                    .map_or(phase(i), |a| crate::align::at(&a.timing, phase(i)));
             let q: [f64; 3] = core::array::from_fn(|k| {
                 let c = q[k].clamp(lim[k].0, lim[k].1);
                 clamped += usize::from(c != q[k]);
@@ -146,7 +202,7 @@ pub fn dataset_clamped(demos: &[JointTrajectory], points: usize) -> (Data, f64, 
             rows.push([t, q[0], q[1], q[2]]);
         }
     }
-    (Data::from_rows(&rows), mean_dur, clamped)
+    (Data::from_rows(&rows), mean_dur, clamped, alignment)
 }
 
 /// Cross-validation's K: the smallest K whose held-out score is within one standard error of the
@@ -174,28 +230,61 @@ fn effective_folds(demos: usize, cfg: &TrainConfig) -> usize {
     if f < 2 { 0 } else { f }
 }
 
+/// Which fit [`train`]'s progress callback has just seen.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    /// Components.
+    pub k: usize,
+    /// The cross-validation fold it was fitted without (`None`: the sweep on all demonstrations).
+    pub fold: Option<usize>,
+    /// Its mean log-likelihood per point on the data it was fitted to.
+    pub mean_ll: f64,
+}
+
 /// Train: dataset, the EM sweep over `k_min..=k_max`, BIC on the frames, cross-validation if asked;
 /// K by `cfg.select`. `progress` is called after each fit ([`fits_needed`] in all).
 pub fn train(
     demos: &[JointTrajectory],
     cfg: &TrainConfig,
-    mut progress: impl FnMut(),
+    mut progress: impl FnMut(Progress),
 ) -> Result<Trained, GmmError> {
-    let (data, dur, clamped) = dataset_clamped(demos, cfg.points);
+    let (data, dur, clamped, alignment) = dataset_clamped(demos, cfg.points, cfg.align);
     let n_eff: usize = demos.iter().map(|d| d.t.len()).sum::<usize>().max(1);
-    let d = data.d;
-    let fits = gmm::sweep(&data, cfg.k_min..=cfg.k_max, &cfg.em, |_, _| progress())?;
+    let (d, per, stride) = (data.d, cfg.points, cfg.sweep_stride.max(1));
+    let thinned = |keep: &dyn Fn(usize) -> bool| rows_of(&data, per, stride, keep);
+    let sweep_data = if stride > 1 {
+        thinned(&|_| true)
+    } else {
+        data.clone()
+    };
+    let mut fits = gmm::sweep(&sweep_data, cfg.k_min..=cfg.k_max, &cfg.em, |k, f| {
+        progress(Progress {
+            k,
+            fold: None,
+            mean_ll: f.mean_ll(),
+        })
+    })?;
+    // every score on every point: the thinned sweep's own likelihoods differ from them by the
+    // thinning's sampling error, which is not the models' difference
+    let mean_ll: Vec<f64> = if stride > 1 {
+        fits.iter()
+            .map(|f| gmm::mean_log_likelihood(&f.gmm, &data))
+            .collect::<Result<_, _>>()?
+    } else {
+        fits.iter().map(Fit::mean_ll).collect()
+    };
     let mut table: Vec<Row> = fits
         .iter()
+        .zip(&mean_ll)
         .enumerate()
-        .map(|(i, f)| {
+        .map(|(i, (f, &ll))| {
             let k = cfg.k_min + i;
             Row {
                 k,
-                mean_ll: f.mean_ll(),
+                mean_ll: ll,
                 params: gmm::free_parameters(k, d),
-                bic_points: gmm::bic(f.mean_ll(), data.n(), k, d),
-                bic: gmm::bic(f.mean_ll(), n_eff, k, d),
+                bic_points: gmm::bic(ll, data.n(), k, d),
+                bic: gmm::bic(ll, n_eff, k, d),
                 cv_ll: None,
                 cv_sd: None,
                 iterations: f.history.len(),
@@ -204,19 +293,17 @@ pub fn train(
         .collect();
     let folds = effective_folds(demos.len(), cfg);
     if folds >= 2 {
-        let per = cfg.points;
-        let rows_of = |keep: &dyn Fn(usize) -> bool| Data {
-            x: (0..demos.len())
-                .filter(|&i| keep(i))
-                .flat_map(|i| data.x[i * per * d..(i + 1) * per * d].iter().copied())
-                .collect(),
-            d,
-        };
         let mut scores = vec![Vec::new(); table.len()];
         for f in 0..folds {
-            let train = rows_of(&|i| i % folds != f);
-            let test = rows_of(&|i| i % folds == f);
-            let fold_fits = gmm::sweep(&train, cfg.k_min..=cfg.k_max, &cfg.em, |_, _| progress())?;
+            let train = thinned(&|i| i % folds != f);
+            let test = rows_of(&data, per, 1, |i| i % folds == f);
+            let fold_fits = gmm::sweep(&train, cfg.k_min..=cfg.k_max, &cfg.em, |k, ff| {
+                progress(Progress {
+                    k,
+                    fold: Some(f),
+                    mean_ll: ff.mean_ll(),
+                })
+            })?;
             for (i, ff) in fold_fits.iter().enumerate() {
                 scores[i].push(gmm::mean_log_likelihood(&ff.gmm, &test)?);
             }
@@ -234,8 +321,13 @@ pub fn train(
         Select::Cv => cv_choice(&table, folds),
     }
     .ok_or(GmmError::TooFewSamples { n: data.n(), k: 0 })?;
+    let mut fit = fits.swap_remove(best);
+    if stride > 1 {
+        // the chosen model is EM's fixed point on every point, from where the thinned sweep left it
+        fit = gmm::refine(fit, &data, &cfg.em)?;
+    }
     Ok(Trained {
-        fit: fits[best].clone(),
+        fit,
         table,
         select,
         n_eff,
@@ -243,6 +335,7 @@ pub fn train(
         span: (0.0, dur),
         data,
         clamped,
+        alignment,
     })
 }
 
@@ -278,10 +371,12 @@ mod tests {
                 k_max: 12,
                 select,
                 folds: 3,
+                // 200 points a demonstration: every point (the thinned sweep is tested below)
+                sweep_stride: 1,
                 ..TrainConfig::default()
             };
             let mut calls = 0;
-            let t = train(&demos, &cfg, || calls += 1).expect("train");
+            let t = train(&demos, &cfg, |_| calls += 1).expect("train");
             assert_eq!(calls, fits_needed(demos.len(), &cfg));
             assert_eq!(t.n_eff, frames);
             assert_eq!(t.folds, 3);
@@ -312,6 +407,86 @@ mod tests {
     }
 
     #[test]
+    fn when_the_sweep_is_thinned_expect_the_same_k_and_likelihood() {
+        // 45 demonstrations and the CLI's defaults. (On 9 demonstrations BIC's minimum is flat
+        // enough that the full sweep's own K moves with the EM seed, 7 or 9, and so does the
+        // thinned one's: docs/training.md.)
+        let demos = reach_demos(15);
+        let cfg = |sweep_stride| TrainConfig {
+            sweep_stride,
+            ..TrainConfig::default()
+        };
+        let full = train(&demos, &cfg(1), |_| {}).expect("stride 1");
+        let thin = train(&demos, &cfg(4), |_| {}).expect("stride 4");
+        assert_eq!(thin.k(), full.k(), "{:?}\nvs\n{:?}", thin.table, full.table);
+        // the chosen models on every point
+        let ll = |t: &Trained| gmm::mean_log_likelihood(&t.fit.gmm, &full.data).expect("ll");
+        assert!(
+            (ll(&thin) - ll(&full)).abs() < 1e-3,
+            "{} vs {}",
+            ll(&thin),
+            ll(&full)
+        );
+        // the table is scored on every point: the same data, so the same n
+        assert_eq!(thin.data.n(), full.data.n());
+        for (a, b) in thin.table.iter().zip(&full.table) {
+            assert!(
+                (a.mean_ll - b.mean_ll).abs() < 0.05,
+                "K = {}: {a:?} vs {b:?}",
+                a.k
+            );
+        }
+    }
+
+    /// A take: rest at the arm's hanging pose, a push peaking (axis 3 up by `h`, axis 2 by
+    /// `h / 3`) at `peak` of its length, rest.
+    fn push_take(peak: f64, frames: usize, dur: f64) -> JointTrajectory {
+        let t: Vec<f64> = (0..frames)
+            .map(|i| dur * i as f64 / (frames - 1) as f64)
+            .collect();
+        let q = t
+            .iter()
+            .map(|&t| {
+                let z = (t / dur - peak) / 0.15;
+                let b = (-z * z).exp();
+                [0.2, -0.3 + 0.4 * b, -2.8 + 1.2 * b]
+            })
+            .collect();
+        JointTrajectory { t, q, clamped: 0 }
+    }
+
+    #[test]
+    fn when_two_takes_are_shifted_in_time_expect_aligned_training_to_keep_their_peak() {
+        let demos = [push_take(0.3, 60, 2.0), push_take(0.7, 60, 2.0)];
+        let peak = |align| {
+            let cfg = TrainConfig {
+                points: 500,
+                k_max: 8,
+                align,
+                ..TrainConfig::default()
+            };
+            let t = train(&demos, &cfg, |_| {}).expect("train");
+            let f = crate::fidelity::fidelity(&t.fit.gmm, t.span, &demos).expect("fidelity");
+            (f.axes[2][0], f.axes[1][0])
+        };
+        let (q3, q2) = peak(Align::Dtw);
+        // the takes' own peaks: -1.6 and 0.1 rad; the model's within 3° (GMR's few components
+        // still round the peak a little: 2.5° here)
+        assert!((q3.demos.median - -1.6).abs() < 0.01, "{q3:?}");
+        assert!(
+            (q3.model - q3.demos.median).abs() < 3f64.to_radians(),
+            "{q3:?}"
+        );
+        assert!(
+            (q2.model - q2.demos.median).abs() < 3f64.to_radians(),
+            "{q2:?}"
+        );
+        // each on its own clock the peaks are averaged with rests: far short
+        let (q3, _) = peak(Align::None);
+        assert!(q3.demos.median - q3.model > 10f64.to_radians(), "{q3:?}");
+    }
+
+    #[test]
     fn when_one_demonstration_asks_for_cv_expect_bic_instead() {
         let demos = reach_demos(1).into_iter().take(1).collect::<Vec<_>>();
         let cfg = TrainConfig {
@@ -320,7 +495,7 @@ mod tests {
             select: Select::Cv,
             ..TrainConfig::default()
         };
-        let t = train(&demos, &cfg, || {}).expect("train");
+        let t = train(&demos, &cfg, |_| {}).expect("train");
         assert_eq!((t.select, t.folds), (Select::Bic, 0));
         assert!(t.table.iter().all(|r| r.cv_ll.is_none()));
     }
@@ -339,7 +514,7 @@ mod tests {
         };
         let (_, q) = crate::resample::resample(&demo.t, &demo.q, 500);
         assert!(q.iter().any(|r| r[2] > 0.0), "the spline alone overshoots");
-        let (data, _, clamped) = dataset_clamped(&[demo], 500);
+        let (data, _, clamped, _) = dataset_clamped(&[demo], 500, Align::None);
         assert!(clamped > 0);
         let lim = crate::task::axis_ranges(&smart5_urdf::RobotModel::smart5());
         for i in 0..data.n() {

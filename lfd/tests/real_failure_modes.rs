@@ -128,7 +128,8 @@ fn when_real_failure_modes_are_imported_and_retargeted_expect_no_flip_no_swing_a
                     );
                 }
                 // resampling then clamping keeps every training point in Table I
-                let (data, _, _) = lfd::train::dataset_clamped(&[j], 400);
+                let (data, _, _, _) =
+                    lfd::train::dataset_clamped(&[j], 400, lfd::align::Align::None);
                 for i in 0..data.n() {
                     for k in 0..3 {
                         let v = data.x[i * 4 + 1 + k];

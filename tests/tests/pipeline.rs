@@ -24,7 +24,7 @@ fn synthetic_reach_demonstrations_train_to_a_model_the_firmware_evaluates_like_t
         k_max: 6,
         ..Default::default()
     };
-    let trained = train(&demos, &cfg, || {}).expect("train");
+    let trained = train(&demos, &cfg, |_| {}).expect("train");
     let k = trained.fit.gmm.weights.len();
     println!(
         "BIC picked K = {k}: {:?}",

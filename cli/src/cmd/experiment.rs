@@ -145,7 +145,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result {
         }
         outs.absorb(figs);
     }
-    let train = lfd::train::TrainConfig::default();
+    let train = experiment::paper_training();
     let cfg = ExperimentConfig {
         reproductions: reps,
         orderings: a.orderings as usize,

@@ -167,6 +167,10 @@ pub struct CheckArgs {
     /// (new or empty, or one smart5 wrote: --force).
     #[arg(long)]
     plot_dir: Option<PathBuf>,
+    /// Also compare this model file's path (as the controller evaluates it) with the
+    /// demonstrations: the fidelity report `train` prints.
+    #[arg(long)]
+    model: Option<PathBuf>,
     #[command(flatten)]
     force: super::ForceArg,
 }
@@ -281,7 +285,8 @@ fn retarget_files(
     for f in files {
         let (j, r) = retarget_file(f, &sensor, &robot, tracker)?;
         let o = out.join(f.file_name().unwrap_or_default());
-        std::fs::write(&o, j.to_csv())
+        // the verdict travels with the file: `train` leaves SUSPECT ones out
+        std::fs::write(&o, j.to_csv_with_verdict(&r.verdict()))
             .map_err(|e| Fail::system(format!("{}: {e}", o.display())))?;
         res.push((o, j, r));
         b.inc(1);
@@ -380,14 +385,20 @@ fn demonstration_figure(j: &JointTrajectory, r: &Report, name: &str, stem: &Path
     Ok(())
 }
 
-/// Read joint files.
-pub fn read_joints(files: &[PathBuf]) -> Result<Vec<JointTrajectory>> {
+/// Read joint files with the verdict each one's header carries ([`lfd::retarget::file_verdict`]:
+/// None for a file without one).
+pub fn read_joint_files(files: &[PathBuf]) -> Result<Vec<(JointTrajectory, Option<Vec<String>>)>> {
     files
         .iter()
         .map(|f| {
             let bytes = lfd::text::read_input(f)
                 .map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
-            JointTrajectory::from_bytes(&bytes, &f.display().to_string()).map_err(Fail::input)
+            let j = JointTrajectory::from_bytes(&bytes, &f.display().to_string())
+                .map_err(Fail::input)?;
+            let v = std::str::from_utf8(&bytes)
+                .ok()
+                .and_then(|t| lfd::retarget::file_verdict(t.trim_start_matches('\u{feff}')));
+            Ok((j, v))
         })
         .collect()
 }
@@ -451,7 +462,19 @@ pub fn check_cmd(a: CheckArgs) -> Result {
         .as_ref()
         .map(|d| outs.folder(d, "check"))
         .transpose()?;
+    // the model is read and checked before any work
+    let model = a
+        .model
+        .as_ref()
+        .map(|m| {
+            super::model::ModelArgs {
+                model: Some(m.clone()),
+            }
+            .load()
+        })
+        .transpose()?;
     let mut rows = Vec::new();
+    let mut joints = Vec::new();
     let mut suspect = 0;
     for f in &files {
         let (j, r) = retarget_file(f, &sensor, &robot, &a.tracker)?;
@@ -464,6 +487,7 @@ pub fn check_cmd(a: CheckArgs) -> Result {
         if let Some(d) = &dir {
             demonstration_figure(&j, &r, &name, &d.join(&name))?;
         }
+        joints.push(j);
     }
     outs.commit()?;
     say!("{}", report_header());
@@ -471,6 +495,14 @@ pub fn check_cmd(a: CheckArgs) -> Result {
         say!("{r}");
     }
     say!("check: {} demonstrations, {suspect} suspect", files.len());
+    if let Some(m) = &model {
+        let path = super::model::path(m)?;
+        say!("model: {}", m.name);
+        match lfd::fidelity::of_path(&path, &joints) {
+            Some(f) => super::train::print_fidelity(&f),
+            None => say!("fidelity: nothing to compare (no samples)"),
+        }
+    }
     if let Some(d) = &a.plot_dir {
         say!("figures: {}/*.png / .svg", d.display());
     }

@@ -75,6 +75,22 @@ impl ModelArgs {
     }
 }
 
+/// The model's path as the controller evaluates it: the GMR mean at [`lfd::align::GRID`] evenly
+/// spaced times over its span, rad.
+pub fn path(m: &LoadedModel) -> Result<Vec<[f64; 3]>> {
+    let g = firmware_core::ControllerGmr::<3>::from_bytes(&m.bytes)
+        .map_err(|e| Fail::input(format!("{}: {e}", m.name)))?;
+    let (t0, t1) = g.time_span();
+    let n = lfd::align::GRID;
+    Ok((0..n)
+        .filter_map(|i| {
+            let t = t0 + (t1 - t0) * i as f32 / (n - 1) as f32;
+            let o = g.eval(&nalgebra::SVector::<f32, 1>::new(t)).ok()?;
+            Some(core::array::from_fn(|a| f64::from(o.mean[a])))
+        })
+        .collect())
+}
+
 /// For each axis whose GMR mean leaves Table I's range over the model's time span: which bound, how
 /// far (rad and degrees) and at which model time.
 pub fn beyond_table_i(g: &firmware_core::ControllerGmr<3>) -> Vec<String> {

@@ -1,14 +1,15 @@
 //! `smart5 train`: the EM sweep over K, the choice of K (BIC or held-out likelihood) printed as a
 //! table, the model file, and the model's figure (the seed's Figure 8).
 
-use super::learn::{bar, files_in, read_joints};
+use super::learn::{bar, files_in, read_joint_files};
 use crate::fail::{Fail, Result};
 use crate::out::Outputs;
 use crate::plot::{self, Panel};
-use crate::term::say;
+use crate::term::{note, say};
 use lfd::retarget::JointTrajectory;
 use lfd::train::{Select, TrainConfig, Trained};
 use smart5_urdf::RobotModel;
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 /// How `train` chooses K.
@@ -18,6 +19,16 @@ pub enum SelectArg {
     Bic,
     /// The best log-likelihood of held-out demonstrations.
     Cv,
+}
+
+/// How `train` aligns the demonstrations in time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum AlignArg {
+    /// Dynamic time warping onto the demonstrations' barycentre, on the clock of their mean
+    /// timing (docs/training.md).
+    Dtw,
+    /// Each on its own clock, scaled to the mean duration (the seed paper's protocol).
+    None,
 }
 
 /// `smart5 train`.
@@ -47,15 +58,27 @@ pub struct TrainArgs {
     /// --select cv; 0 with --select bic, which does not use it].
     #[arg(long, value_parser = clap::value_parser!(u16).range(0..=100))]
     folds: Option<u16>,
+    /// Time alignment before the GMM: dtw (people do not move in step; their peaks are kept) or
+    /// none (the seed paper's protocol).
+    #[arg(long, value_enum, default_value = "dtw")]
+    align: AlignArg,
     /// EM restarts per K, 1..=100.
     #[arg(long, default_value_t = 2, value_parser = super::restarts)]
     n_init: usize,
     /// EM seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// The sweep over K fits every Nth resampled point, 1..=100 (1: every point); scores and the
+    /// chosen model are computed on every point.
+    #[arg(long, default_value_t = lfd::train::DEFAULT_SWEEP_STRIDE as u16, value_parser = clap::value_parser!(u16).range(1..=100))]
+    sweep_stride: u16,
     /// Write the figure (PNG and SVG) with this path stem.
     #[arg(long)]
     plot: Option<PathBuf>,
+    /// Train on demonstrations `smart5 retarget` marked SUSPECT too (by default they are left out
+    /// and named, with their reasons).
+    #[arg(long)]
+    include_suspect: bool,
     #[command(flatten)]
     force: super::ForceArg,
 }
@@ -94,10 +117,41 @@ pub fn train_to(
     name: &Path,
     plot_stem: Option<&Path>,
 ) -> Result<Vec<u8>> {
-    let b = bar(lfd::train::fits_needed(demos.len(), cfg), "EM sweep");
-    let trained = lfd::train::train(demos, cfg, || b.inc(1)).map_err(Fail::input)?;
+    let fits = lfd::train::fits_needed(demos.len(), cfg);
+    let b = bar(fits, "EM sweep");
+    // a bar draws only on a terminal: otherwise (a pipe, a log) one line per fit on standard error
+    let lines = !std::io::stderr().is_terminal();
+    let start = std::time::Instant::now();
+    let mut done = 0;
+    let trained = lfd::train::train(demos, cfg, |p| {
+        b.inc(1);
+        done += 1;
+        if lines {
+            let fold = p
+                .fold
+                .map_or(String::new(), |f| format!(" without fold {}", f + 1));
+            note!(
+                "train: fit {done}/{fits}: K = {}{fold}, mean loglik {:.4} ({:.1} s)",
+                p.k,
+                p.mean_ll,
+                start.elapsed().as_secs_f64()
+            );
+        }
+    })
+    .map_err(Fail::input)?;
     b.finish_and_clear();
     print_selection(&trained, demos.len(), cfg);
+    if let Some(a) = &trained.alignment {
+        say!(
+            "aligned in time: {} demonstrations warped by DTW onto their barycentre (from demonstration {}), \
+             on the clock of their mean timing (--align none: each on its own clock)",
+            a.warps.len(),
+            a.medoid + 1
+        );
+    }
+    if let Some(f) = lfd::fidelity::fidelity(&trained.fit.gmm, trained.span, demos) {
+        print_fidelity(&f);
+    }
     let chosen = trained.k();
     let bytes = trained.model_file().map_err(Fail::input)?;
     if let Some(d) = out.parent() {
@@ -122,6 +176,60 @@ pub fn train_to(
         model_figure(&trained, stem)?;
     }
     Ok(bytes)
+}
+
+/// The fidelity report: per axis the model path's extremes, start and end against the
+/// demonstrations' median and interquartile range (degrees), the DTW distances, and a plain
+/// statement of each way the model is worse than the demonstrations' own spread.
+pub fn print_fidelity(f: &lfd::fidelity::Fidelity) {
+    let deg = f64::to_degrees;
+    say!(
+        "fidelity: the model's path against the {} demonstrations (deg; demonstrations: median [interquartile range])",
+        f.demos
+    );
+    say!(
+        "  axis  {:<5}  {:>7}  {:>7}  {:>17}",
+        "",
+        "model",
+        "median",
+        "IQR"
+    );
+    for (a, row) in f.axes.iter().enumerate() {
+        for (c, what) in row.iter().zip(lfd::fidelity::QUANTITIES) {
+            say!(
+                "  {:>4}  {what:<5}  {:>7.1}  {:>7.1}  [{:>6.1}, {:>6.1}]{}",
+                a + 1,
+                deg(c.model),
+                deg(c.demos.median),
+                deg(c.demos.q1),
+                deg(c.demos.q3),
+                if c.demos.outside(c.model) {
+                    "  outside"
+                } else {
+                    ""
+                }
+            );
+        }
+    }
+    if let Some(m) = f.model_spread() {
+        say!(
+            "  DTW distance (RMS over the warp, deg): model to each demonstration {:.1} [{:.1}, {:.1}]; \
+             demonstrations to each other {:.1} [{:.1}, {:.1}]",
+            deg(m.median),
+            deg(m.q1),
+            deg(m.q3),
+            deg(f.demo_pairs.median),
+            deg(f.demo_pairs.q1),
+            deg(f.demo_pairs.q3)
+        );
+    }
+    let worse = f.worse();
+    if worse.is_empty() {
+        say!("fidelity: within the demonstrations' own spread on every count");
+    }
+    for w in worse {
+        say!("fidelity: {w}");
+    }
 }
 
 /// The K table: both selectors' scores, the chosen K marked, and a plain statement when the best K
@@ -306,14 +414,45 @@ pub fn train_cmd(a: TrainArgs) -> Result {
         (SelectArg::Cv, None) => 5,
         (_, Some(f)) => usize::from(f),
     };
-    if let Some(f) = a.folds.filter(|f| usize::from(*f) > files.len()) {
-        return Err(Fail::usage(format!(
-            "--folds {f}: there are {} demonstrations, and a fold holds at least one",
+    let read = read_joint_files(&files)?;
+    let (mut kept, mut demos) = (Vec::new(), Vec::new());
+    let mut left_out = 0;
+    for (f, (j, verdict)) in files.iter().zip(read) {
+        match verdict.filter(|why| !why.is_empty()) {
+            Some(why) if !a.include_suspect => {
+                left_out += 1;
+                say!(
+                    "train: left out {} (SUSPECT: {})",
+                    f.display(),
+                    why.join("; ")
+                );
+            }
+            _ => {
+                kept.push(f.clone());
+                demos.push(j);
+            }
+        }
+    }
+    if left_out > 0 {
+        say!(
+            "train: {left_out} of {} demonstrations left out as SUSPECT (--include-suspect takes them in)",
+            files.len()
+        );
+    }
+    if demos.is_empty() {
+        return Err(Fail::input(format!(
+            "every one of the {} demonstrations is SUSPECT (the reasons are above): fix the \
+             recordings or the import, or train on them anyway with --include-suspect",
             files.len()
         )));
     }
-    let demos = read_joints(&files)?;
-    check_model_time(&files, &demos)?;
+    if let Some(f) = a.folds.filter(|f| usize::from(*f) > demos.len()) {
+        return Err(Fail::usage(format!(
+            "--folds {f}: there are {} demonstrations to train on, and a fold holds at least one",
+            demos.len()
+        )));
+    }
+    check_model_time(&kept, &demos)?;
     let cfg = TrainConfig {
         points: a.points,
         k_min: a.k_min,
@@ -328,6 +467,11 @@ pub fn train_cmd(a: TrainArgs) -> Result {
             SelectArg::Cv => Select::Cv,
         },
         folds,
+        sweep_stride: usize::from(a.sweep_stride),
+        align: match a.align {
+            AlignArg::Dtw => lfd::align::Align::Dtw,
+            AlignArg::None => lfd::align::Align::None,
+        },
     };
     train_to(&demos, &cfg, &model, &a.out, stem.as_deref())?;
     outs.commit()?;

@@ -22,6 +22,8 @@ use rayon::prelude::*;
 
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
 const BLOCK: usize = 2048;
+/// Below this, `f64::exp` is exactly 0 (the smallest subnormal is e^-744.44, and e^-745.2 rounds to 0).
+const EXP_UNDERFLOW: f64 = -745.2;
 
 /// A fitted mixture.
 #[derive(Clone, Debug, PartialEq)]
@@ -282,7 +284,9 @@ fn block_stats<const D: usize>(p: &Prepared, data: &Data, rows: std::ops::Range<
         // one exp per component: the responsibilities are exp(lj - max) / their sum
         let mut sum = 0.0;
         for v in lj.iter_mut() {
-            *v = (*v - m).exp();
+            // exp underflows to exactly 0 below -745.13: skip libm's slow underflow path there
+            let z = *v - m;
+            *v = if z < EXP_UNDERFLOW { 0.0 } else { z.exp() };
             sum += *v;
         }
         s.ll += m + sum.ln();
@@ -470,6 +474,21 @@ fn polish(f: Fit, data: &Data, cfg: &EmConfig) -> Result<Fit, GmmError> {
     if more.mean_ll() < f.mean_ll() {
         return Ok(f);
     }
+    let mut h = f.history;
+    h.append(&mut more.history);
+    more.history = h;
+    Ok(more)
+}
+
+/// `f` run on by EM over `data` (other data than it was fitted to, such as every point of a thinned
+/// sweep's data) until its mean log-likelihood changes by less than `tol / 10` per iteration, for
+/// at most `cfg.max_iter` iterations. The history is `f`'s, then the new iterations'.
+pub fn refine(f: Fit, data: &Data, cfg: &EmConfig) -> Result<Fit, GmmError> {
+    let tight = EmConfig {
+        tol: cfg.tol / 10.0,
+        ..*cfg
+    };
+    let mut more = run_em(f.gmm, data, &tight)?;
     let mut h = f.history;
     h.append(&mut more.history);
     more.history = h;
