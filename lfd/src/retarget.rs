@@ -317,6 +317,10 @@ pub struct Report {
     pub limited: [usize; 3],
     /// The largest step between consecutive samples, per axis, rad.
     pub max_step: [f64; 3],
+    /// Per axis the largest single-frame jump of the tracked angle (before the step limit), rad,
+    /// counting only steps of at least [`JUMP_ANGLE`] at more than [`JUMP_RATE`] (for axis 1 only
+    /// between well-conditioned frames); 0: none.
+    pub jump: [f64; 3],
     /// Share of frames near a singular configuration (axis 1 partly or wholly held).
     pub singular_share: f64,
     /// Frames whose skeleton is mirrored: left and right the wrong way round for a person facing
@@ -380,6 +384,16 @@ impl Report {
                 ));
             }
         }
+        for (k, &j) in self.jump.iter().enumerate() {
+            if j > 0.0 {
+                why.push(format!(
+                    "axis {}: the tracked angle jumps {:.0}° in one frame (the tracker lost or \
+                     swapped a joint there: cut the take before it, or re-record)",
+                    k + 1,
+                    j.to_degrees()
+                ));
+            }
+        }
         if self.singular_share > 0.5 {
             why.push(format!(
                 "{:.0} % of frames near a singular configuration (arm hanging or hand on the neck's vertical)",
@@ -389,6 +403,12 @@ impl Report {
         why
     }
 }
+
+/// A single-frame step of a tracked angle this large (rad, 30°) ...
+pub const JUMP_ANGLE: f64 = 0.523_598_775_598_298_8;
+/// ... and faster than this (rad/s, about 860°/s, beyond a person's arm) is a tracker jump, a
+/// reason of its own in the verdict.
+pub const JUMP_RATE: f64 = 15.0;
 
 /// No step is faster than Table I speed unless the person's own motion ([`own_motion`]) in the
 /// same interval was: a step is at most the larger of the two, the person's times this gain.
@@ -620,6 +640,12 @@ pub fn retarget_unfiltered(
                 let own = own_motion(&d.frames[i - 1], f, sensor, [prev[1], target[1]]);
                 core::array::from_fn(|k| {
                     let step = target[k] - prev[k];
+                    // axis 1 turns fast by rights near a singular configuration: a jump there
+                    // is the geometry's, not the tracker's
+                    let conditioned = k > 0 || (weight[i - 1] >= 1.0 && weight[i] >= 1.0);
+                    if conditioned && step.abs() >= JUMP_ANGLE && step.abs() > JUMP_RATE * dt {
+                        report.jump[k] = report.jump[k].max(step.abs());
+                    }
                     let bound = speed[k] * dt;
                     let allowed = bound.max(JUMP_GAIN * own[k]);
                     if step.abs() > allowed {

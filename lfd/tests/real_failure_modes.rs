@@ -207,3 +207,35 @@ fn when_a_single_frame_is_swapped_expect_it_undone_and_the_angles_unchanged() {
     assert_eq!(r.swapped, 1);
     assert_eq!(a, b);
 }
+
+#[test]
+fn when_the_hand_jumps_and_stays_expect_a_jump_reason_of_its_own() {
+    let robot = RobotModel::smart5();
+    let quiet = TrackerNoise::none();
+    let (d, _) = synth::demonstrate(&robot, Task::Push, &DEMONSTRATORS[1], &quiet, 2);
+    let sensor = SensorToRobot::default();
+    let (_, clean) =
+        retarget_checked(&d, &sensor, &robot, RetargetOptions::default()).expect("clean");
+    assert_eq!(clean.jump, [0.0; 3], "{clean:?}");
+    assert!(
+        !clean.verdict().iter().any(|w| w.contains("jumps")),
+        "{:?}",
+        clean.verdict()
+    );
+    // from the middle on, the tracker puts the right hand 0.6 m off, towards the sensor and
+    // across (mm): a level change, not a spike the median filter takes out
+    let mut s = d.clone();
+    let half = s.frames.len() / 2;
+    for f in &mut s.frames[half..] {
+        f.joints[joint::R_HAND].x -= 420.0;
+        f.joints[joint::R_HAND].z -= 420.0;
+    }
+    let (_, r) = retarget_checked(&s, &sensor, &robot, RetargetOptions::default()).expect("jump");
+    let why = r.verdict();
+    assert!(r.jump.iter().any(|&j| j > 30f64.to_radians()), "{r:?}");
+    assert!(
+        why.iter()
+            .any(|w| w.contains("jumps") && w.contains("in one frame")),
+        "{why:?}"
+    );
+}
