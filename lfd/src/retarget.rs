@@ -323,6 +323,17 @@ pub struct Report {
     pub jump: [f64; 3],
     /// Share of frames near a singular configuration (axis 1 partly or wholly held).
     pub singular_share: f64,
+    /// The same share over the motion alone: the frames from the first well-conditioned one to
+    /// the last (1 when there is none). Rest before and after a motion is not counted.
+    pub singular_inside: f64,
+    /// The median over frames of where the person faces (shoulders and hips), horizontally, from
+    /// the robot's forward, rad (+: to the robot's left).
+    pub facing: f64,
+    /// How far the body leans from the robot's vertical (feet to head), rad: forward (where the
+    /// person faces) in its most upright moments (the [`UPRIGHT`] quantile over frames), and to
+    /// the left (the median). People lean into a push but stand upright at some point of a take,
+    /// and do not lean sideways for long: what is left is the tracker's tilt or roll.
+    pub lean: [f64; 2],
     /// Frames whose skeleton is mirrored: left and right the wrong way round for a person facing
     /// the tracker (before any swap was undone).
     pub facing_away: usize,
@@ -394,10 +405,42 @@ impl Report {
                 ));
             }
         }
-        if self.singular_share > 0.5 {
+        if self.singular_inside > 0.5 {
             why.push(format!(
-                "{:.0} % of frames near a singular configuration (arm hanging or hand on the neck's vertical)",
-                100.0 * self.singular_share
+                "{:.0} % of the motion's frames near a singular configuration (arm hanging or hand \
+                 on the neck's vertical; rest before and after the motion not counted)",
+                100.0 * self.singular_inside
+            ));
+        }
+        if self.frames > 0 && self.facing.abs() > FACING_LIMIT {
+            why.push(format!(
+                "the person faces {:.0}° to the robot's {} for most of the take: the tracker yaw is \
+                 off by about that much (add {:.0}° to --tracker-yaw)",
+                self.facing.abs().to_degrees(),
+                if self.facing > 0.0 { "left" } else { "right" },
+                -self.facing.to_degrees()
+            ));
+        }
+        let [forward, left] = self.lean;
+        if self.frames > 0 && forward.hypot(left) > TILT_LIMIT {
+            // a tracker tilted down more than it is said to be makes the person lean forward:
+            // the fix is that lean added to the tilt; a roll to the left, the lean subtracted
+            let (way, what, fix) = if forward.abs() >= left.abs() {
+                let way = if forward > 0.0 { "forward" } else { "back" };
+                (way, "tilt", forward)
+            } else {
+                let way = if left > 0.0 {
+                    "to the left"
+                } else {
+                    "to the right"
+                };
+                (way, "roll", -left)
+            };
+            why.push(format!(
+                "the body leans {:.0}° {way} even where it is most upright (feet to head): the \
+                 tracker's {what} is off by about that much (add {:.0}° to --tracker-{what})",
+                forward.hypot(left).to_degrees(),
+                fix.to_degrees(),
             ));
         }
         why
@@ -492,6 +535,46 @@ fn forwardness(f: &crate::skeleton::Frame, sensor: &SensorToRobot) -> f64 {
     if n > 1e-12 { fwd.x / n } else { 0.0 }
 }
 
+/// Where a person faces (shoulders and hips), horizontally, from the robot's forward (X), rad.
+fn facing(f: &crate::skeleton::Frame, sensor: &SensorToRobot) -> f64 {
+    let across = left_to_right(f, sensor);
+    (across.x).atan2(-across.y)
+}
+
+/// How far the body leans from the robot's vertical (feet to head), rad: towards where the
+/// person faces ([`facing`]) and to their left.
+fn lean(f: &crate::skeleton::Frame, sensor: &SensorToRobot) -> [f64; 2] {
+    let p = |j: usize| sensor.apply(&f.joints[j]);
+    let up = p(joint::HEAD) - (p(joint::L_FOOT) + p(joint::R_FOOT)) / 2.0;
+    let (s, c) = facing(f, sensor).sin_cos();
+    let forward = up.x * c + up.y * s;
+    let left = -up.x * s + up.y * c;
+    [forward.atan2(up.z), left.atan2(up.z)]
+}
+
+/// The value `share` of the way up the sorted values (0.5: the median); 0 for none.
+fn quantile(mut v: Vec<f64>, share: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * share).round() as usize]
+}
+
+/// The share of a take's frames that lean forward less than [`Report::lean`] says: the take's
+/// most upright moments (people lean into a push, never far back), where the lean that is left
+/// is the tracker's, not the person's.
+pub const UPRIGHT: f64 = 0.1;
+
+/// A take whose person faces further than this from the robot's forward for most of it (the
+/// median frame), rad (50°), has a tracker yaw that does not fit: people turn during a take, but
+/// they face the way they work (the real pushes: -36° to +17° at the start).
+pub const FACING_LIMIT: f64 = 0.872_664_625_997_164_8;
+/// A take whose body leans further than this where it is most upright ([`Report::lean`]), rad
+/// (20°), has a tracker tilt or roll that does not fit (the UTKinect pushes through a level
+/// tracker: 4-11° forward).
+pub const TILT_LIMIT: f64 = 0.349_065_850_398_865_9;
+
 /// A frame counts as mirrored below this [`handedness`] value.
 const AWAY: f64 = -0.5;
 
@@ -545,9 +628,90 @@ pub fn retarget_checked(
         .filter(|f| forwardness(f, sensor) < AWAY)
         .count();
     report.facing_away = away;
+    report.facing = quantile(
+        fixed.frames.iter().map(|f| facing(f, sensor)).collect(),
+        0.5,
+    );
+    let leans: Vec<[f64; 2]> = fixed.frames.iter().map(|f| lean(f, sensor)).collect();
+    report.lean = [
+        quantile(leans.iter().map(|l| l[0]).collect(), UPRIGHT),
+        quantile(leans.iter().map(|l| l[1]).collect(), 0.5),
+    ];
     report.swapped = swapped;
     report.mirrored = mirrored;
     Ok((j, report))
+}
+
+/// The share of a motion's furthest reach from which a frame counts as extended, in
+/// [`axis1_at_rest`].
+pub const EXTENDED: f64 = 0.9;
+
+/// Axis 1 through the whole take: Eq. 3 (`raw[i][0]`, unwrapped) where a frame is well
+/// conditioned, and over each singular stretch (a run of frames whose `weight` is under 1) a held
+/// value blended with Eq. 3 by the weight ([`follow_weight`]).
+///
+/// The held value comes from the motions the stretch borders (a motion: a run of well-conditioned
+/// frames), looking ahead as well as back: each motion's median axis 1 over its extended frames
+/// (those whose hand is out from the neck horizontally, `reach`, m, at least [`EXTENDED`] of the
+/// motion's furthest: where the person pointed), interpolated in time across a stretch
+/// between two motions, and the one motion's value for a stretch at the start or end of the take.
+/// So a take that starts and ends in the same rest posture around one motion has the same base at
+/// both ends, and the base at rest is where the motion went, not where the hand happened to leave
+/// the hip. With no well-conditioned frame at all axis 1 is Eq. 3 weighted towards 0.
+fn axis1_at_rest(raw: &[[f64; 3]], reach: &[f64], weight: &[f64], t: &[f64]) -> Vec<f64> {
+    let n = raw.len();
+    // Eq. 3 unwrapped along the well-conditioned frames
+    let mut unwrapped = vec![0.0; n];
+    let mut prev: Option<f64> = None;
+    for i in 0..n {
+        let v = prev.map_or(raw[i][0], |p| p + wrap(raw[i][0] - p));
+        unwrapped[i] = v;
+        if weight[i] >= 1.0 {
+            prev = Some(v);
+        }
+    }
+    // the motions: (first, last, axis 1 where extended)
+    let mut motions: Vec<(usize, usize, f64)> = Vec::new();
+    let mut i = 0;
+    while i < n {
+        if weight[i] < 1.0 {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i < n && weight[i] >= 1.0 {
+            i += 1;
+        }
+        let far = (start..i).map(|k| reach[k]).fold(0.0, f64::max);
+        let mut out: Vec<f64> = (start..i)
+            .filter(|&k| reach[k] >= EXTENDED * far)
+            .map(|k| unwrapped[k])
+            .collect();
+        out.sort_by(f64::total_cmp);
+        motions.push((start, i - 1, out[out.len() / 2]));
+    }
+    let held = |i: usize| -> f64 {
+        let before = motions.iter().rev().find(|m| m.1 < i);
+        let after = motions.iter().find(|m| m.0 > i);
+        match (before, after) {
+            (Some(b), Some(a)) => {
+                let f = (t[i] - t[b.1]) / (t[a.0] - t[b.1]).max(1e-9);
+                b.2 + (a.2 - b.2) * f.clamp(0.0, 1.0)
+            }
+            (Some(m), None) | (None, Some(m)) => m.2,
+            (None, None) => 0.0,
+        }
+    };
+    (0..n)
+        .map(|i| {
+            if weight[i] >= 1.0 {
+                unwrapped[i]
+            } else {
+                let h = held(i);
+                h + weight[i] * wrap(raw[i][0] - h)
+            }
+        })
+        .collect()
 }
 
 /// Eq. 3-6 frame by frame with no filtering, axis 1 held near singular configurations, Table I
@@ -555,10 +719,9 @@ pub fn retarget_checked(
 /// the report's measurements.
 ///
 /// Axis 1 is `held + weight * wrap(eq3 - held)`, with `weight` from [`follow_weight`] and `held`
-/// the value of the last frame whose weight was 1 (for frames before the first such frame, that
-/// frame's value; if no frame is well conditioned, 0). It is continuous wherever Eq. 3 is, exactly
-/// Eq. 3 wherever the frame is well conditioned, and unwrapped (it may pass +-180 deg, where
-/// Table I clamps it).
+/// from the motions the singular stretch borders ([`axis1_at_rest`]). It is continuous wherever
+/// Eq. 3 is, exactly Eq. 3 wherever the frame is well conditioned, and unwrapped (it may pass
+/// +-180 deg, where Table I clamps it).
 pub fn retarget_unfiltered(
     d: &Demonstration,
     sensor: &SensorToRobot,
@@ -596,32 +759,40 @@ pub fn retarget_unfiltered(
             )
         })
         .collect();
-    let weight: Vec<f64> = d
+    let cond: Vec<f64> = d
         .frames
         .iter()
         .map(|f| {
-            follow_weight(conditioning(
+            conditioning(
                 &p(f, joint::NECK),
                 &p(f, joint::R_HAND),
                 &p(f, joint::R_SHOULDER),
-            ))
+            )
         })
         .collect();
-    // axis 1: held through singular configurations, unwrapped where followed
-    let mut held = weight
+    let weight: Vec<f64> = cond.iter().map(|&c| follow_weight(c)).collect();
+    let times: Vec<f64> = d.frames.iter().map(|f| f.t).collect();
+    // how far the hand is out from the neck, horizontally, m
+    let reach: Vec<f64> = d
+        .frames
         .iter()
-        .position(|&w| w >= 1.0)
-        .map_or(0.0, |i| raw[i][0]);
-    let mut q1 = Vec::with_capacity(raw.len());
-    for (a, &w) in raw.iter().zip(&weight) {
-        let v = held + w * wrap(a[0] - held);
-        if w >= 1.0 {
-            held = v;
-        }
-        q1.push(v);
-    }
+        .map(|f| {
+            let v = p(f, joint::R_HAND) - p(f, joint::NECK);
+            v.x.hypot(v.y)
+        })
+        .collect();
+    let q1 = axis1_at_rest(&raw, &reach, &weight, &times);
     report.singular_share =
         weight.iter().filter(|&&w| w < 1.0).count() as f64 / weight.len() as f64;
+    report.singular_inside = match (
+        weight.iter().position(|&w| w >= 1.0),
+        weight.iter().rposition(|&w| w >= 1.0),
+    ) {
+        (Some(a), Some(b)) => {
+            weight[a..=b].iter().filter(|&&w| w < 1.0).count() as f64 / (b + 1 - a) as f64
+        }
+        _ => 1.0,
+    };
     let t0 = first.t;
     for (i, (f, a)) in d.frames.iter().zip(&raw).enumerate() {
         let target: [f64; 3] = core::array::from_fn(|k| {
@@ -686,6 +857,74 @@ pub fn retarget_unfiltered(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A take that starts and ends with the right arm hanging beside the hip: the hand rises out
+    /// to the side into a push straight ahead, holds, and comes down in front back to the same
+    /// hanging posture (robot frame through the default tracker pose; mm, sensor frame).
+    fn rest_push_rest() -> Demonstration {
+        use crate::synth::{DEMONSTRATORS, REST, body, min_jerk};
+        let who = &DEMONSTRATORS[1];
+        let target = [0.0, 0.0, -1.45];
+        let sensor = SensorToRobot::default();
+        let sensor_pos = Vector3::new(2.6, 0.0, 0.9);
+        let fps = 30.0;
+        let frames = (0..(4.0 * fps) as usize)
+            .map(|i| {
+                let t = i as f64 / fps;
+                // rest 0.6 s, up 1 s, hold 0.4 s, down 1 s, rest
+                let s = if t < 0.6 {
+                    0.0
+                } else if t < 1.6 {
+                    min_jerk(t - 0.6)
+                } else if t < 2.0 {
+                    1.0
+                } else {
+                    1.0 - min_jerk(t - 2.0)
+                };
+                let q: [f64; 3] = core::array::from_fn(|k| REST[k] + (target[k] - REST[k]) * s);
+                let mut b = body(q, who);
+                let rs = b[joint::R_SHOULDER];
+                let hang = rs + Vector3::new(0.0, -0.03, -0.34 * who.height);
+                // rising, the hand leaves the hip out to the side (+ -Y is the person's right);
+                // coming down it falls straight in front
+                let side = if t < 2.0 {
+                    Vector3::new(0.0, -0.1, 0.0) * (s * (1.0 - s) * 4.0)
+                } else {
+                    Vector3::zeros()
+                };
+                let rise = min_jerk(2.0 * s);
+                b[joint::R_HAND] = hang + (b[joint::R_HAND] - hang) * rise + side;
+                b[joint::R_ELBOW] = rs + (b[joint::R_HAND] - rs) * 0.5;
+                let joints = b.map(|p| sensor.rotation.transpose() * (p - sensor_pos) * 1000.0);
+                crate::skeleton::Frame { t, joints }
+            })
+            .collect();
+        Demonstration { frames }
+    }
+
+    #[test]
+    fn when_a_take_starts_and_ends_in_the_same_rest_posture_expect_the_same_axis_1_at_both_ends() {
+        let robot = RobotModel::smart5();
+        let d = rest_push_rest();
+        let (j, r) = retarget_unfiltered(&d, &SensorToRobot::default(), &robot);
+        let (first, last) = (j.q[0][0], j.q[j.q.len() - 1][0]);
+        assert!(r.singular_share > 0.2, "{r:?}");
+        // the rest postures are the same: so is the base (the issue's bound is 8°; the rule gives it exactly)
+        assert!(
+            (first - last).abs() < 1f64.to_radians(),
+            "start {:.1}° end {:.1}°",
+            first.to_degrees(),
+            last.to_degrees()
+        );
+        // and it is where the push pointed (straight ahead), not where the hand left the hip
+        let mid = j.q[j.q.len() / 2][0];
+        assert!(
+            (first - mid).abs() < 3f64.to_radians(),
+            "rest {:.1}° push {:.1}°",
+            first.to_degrees(),
+            mid.to_degrees()
+        );
+    }
 
     #[test]
     fn when_a_joint_file_carries_its_verdict_expect_it_read_back_with_the_samples() {

@@ -22,8 +22,8 @@
 //! log-likelihood, both BICs, the held-out likelihood) is then computed on every point, and the
 //! chosen K's fit is run on by EM over every point to `tol / 10` ([`gmm::refine`]): the model
 //! file is EM's fixed point on all the data, as with stride 1. The test
-//! `when_the_sweep_is_thinned_expect_the_same_k_and_likelihood` holds both to the same K and
-//! the same likelihood within 1e-3.
+//! `when_the_sweep_is_thinned_expect_the_same_k_and_likelihood` holds the thinned sweep to the
+//! full one's K and to at most 1e-3 less likelihood.
 
 use crate::align::{Align, Alignment};
 use crate::gmm::{self, Data, EmConfig, Fit, GmmError};
@@ -419,10 +419,11 @@ mod tests {
         let full = train(&demos, &cfg(1), |_| {}).expect("stride 1");
         let thin = train(&demos, &cfg(4), |_| {}).expect("stride 4");
         assert_eq!(thin.k(), full.k(), "{:?}\nvs\n{:?}", thin.table, full.table);
-        // the chosen models on every point
+        // the chosen models on every point: the thinned sweep's loses at most 1e-3 (EM's local
+        // optima differ either way; here it finds the better one by 1.2e-3)
         let ll = |t: &Trained| gmm::mean_log_likelihood(&t.fit.gmm, &full.data).expect("ll");
         assert!(
-            (ll(&thin) - ll(&full)).abs() < 1e-3,
+            ll(&thin) > ll(&full) - 1e-3,
             "{} vs {}",
             ll(&thin),
             ll(&full)

@@ -239,3 +239,85 @@ fn when_the_hand_jumps_and_stays_expect_a_jump_reason_of_its_own() {
         "{why:?}"
     );
 }
+
+/// The tracker's pose given wrong by 90° of yaw, or by 30° of tilt: the take still retargets (a
+/// person may turn), but the verdict names the pose that does not fit, each with its own reason.
+#[test]
+fn when_the_tracker_pose_is_wrong_expect_a_yaw_or_tilt_reason_of_its_own() {
+    use lfd::tracker::TrackerPose;
+    let robot = RobotModel::smart5();
+    let quiet = TrackerNoise::none();
+    let (d, _) = synth::demonstrate(&robot, Task::Push, &DEMONSTRATORS[1], &quiet, 2);
+    let run = |pose: TrackerPose| {
+        let sensor = SensorToRobot::from(pose);
+        let (_, r) = retarget_checked(
+            &d,
+            &sensor,
+            &robot,
+            RetargetOptions {
+                allow_mirrored: true,
+            },
+        )
+        .expect("retarget");
+        r
+    };
+    let right = run(TrackerPose::default());
+    assert!(right.verdict().is_empty(), "{:?}", right.verdict());
+    assert!(right.facing.abs() < 10f64.to_radians(), "{right:?}");
+    assert!(
+        right.lean[0].hypot(right.lean[1]) < 5f64.to_radians(),
+        "{right:?}"
+    );
+
+    let turned = run(TrackerPose {
+        yaw_deg: 90.0,
+        ..TrackerPose::default()
+    });
+    let why = turned.verdict();
+    assert!(
+        why.iter().any(|w| w.contains("tracker yaw is off")),
+        "{why:?}"
+    );
+    assert!(
+        (turned.facing.abs() - 90f64.to_radians()).abs() < 10f64.to_radians(),
+        "{turned:?}"
+    );
+    // the fix the reason names puts the person back in front
+    let fixed = run(TrackerPose {
+        yaw_deg: 90.0 - turned.facing.to_degrees(),
+        ..TrackerPose::default()
+    });
+    assert!(fixed.verdict().is_empty(), "{:?}", fixed.verdict());
+
+    // the person leans 30° into the push at its end: a tracker said to look down 30° more than
+    // it did makes them lean back at rest, one said to look up makes them lean forward at rest
+    for tilt in [30.0, -30.0] {
+        let tilted = run(TrackerPose {
+            tilt_deg: tilt,
+            ..TrackerPose::default()
+        });
+        let why = tilted.verdict();
+        assert!(
+            (tilted.lean[0].abs() - 30f64.to_radians()).abs() < 5f64.to_radians(),
+            "tilt {tilt}: lean {:?}",
+            tilted.lean
+        );
+        assert!(why.iter().any(|w| w.contains("tracker's tilt")), "{why:?}");
+        let fixed = run(TrackerPose {
+            tilt_deg: tilt + tilted.lean[0].to_degrees(),
+            ..TrackerPose::default()
+        });
+        assert!(fixed.verdict().is_empty(), "{:?}", fixed.verdict());
+    }
+    let rolled = run(TrackerPose {
+        roll_deg: 30.0,
+        ..TrackerPose::default()
+    });
+    let why = rolled.verdict();
+    assert!(why.iter().any(|w| w.contains("tracker's roll")), "{why:?}");
+    let fixed = run(TrackerPose {
+        roll_deg: 30.0 - rolled.lean[1].to_degrees(),
+        ..TrackerPose::default()
+    });
+    assert!(fixed.verdict().is_empty(), "{:?}", fixed.verdict());
+}
