@@ -46,6 +46,7 @@ fn when_each_tracker_layout_and_a_bvh_are_imported_expect_skeleton_files_that_re
         Format::KinectV2,
         Format::Azure,
         Format::OpenNi,
+        Format::MsrAction3d,
     ]
     .into_iter()
     .enumerate()
@@ -63,10 +64,16 @@ fn when_each_tracker_layout_and_a_bvh_are_imported_expect_skeleton_files_that_re
     // the text layouts are told apart by their number of fields, the BVH by its name; the Azure
     // file's microsecond stamps need their time base, so it is imported on its own
     let azure = rec.join("azure.txt");
-    let others: Vec<String> = ["kinect1.txt", "kinect2.txt", "openni.txt", "mocap.bvh"]
-        .iter()
-        .map(|n| s(&rec.join(n)))
-        .collect();
+    let others: Vec<String> = [
+        "kinect1.txt",
+        "kinect2.txt",
+        "openni.txt",
+        "msr.txt",
+        "mocap.bvh",
+    ]
+    .iter()
+    .map(|n| s(&rec.join(n)))
+    .collect();
     let mut args = vec!["import", "--segment", "whole", "--out"];
     let o = s(&out);
     args.push(&o);
@@ -77,6 +84,7 @@ fn when_each_tracker_layout_and_a_bvh_are_imported_expect_skeleton_files_that_re
         ("kinect1", "kinect1"),
         ("kinect2", "kinect2"),
         ("openni", "openni"),
+        ("msr", "msr"),
         ("mocap", "bvh"),
     ] {
         assert!(
@@ -109,7 +117,7 @@ fn when_each_tracker_layout_and_a_bvh_are_imported_expect_skeleton_files_that_re
         &s(&joints),
     ]);
     assert_eq!(code, 0, "{msg}");
-    for name in ["kinect1", "kinect2", "openni", "azure"] {
+    for name in ["kinect1", "kinect2", "openni", "msr", "azure"] {
         let line = msg
             .lines()
             .find(|l| l.starts_with(name))
@@ -226,4 +234,198 @@ fn when_a_recording_is_mirrored_expect_retarget_and_check_to_refuse_it_naming_th
     let (code, msg) = smart5(&["check", &s(&good), "--tracker-yaw", "0"]);
     assert_eq!(code, 0, "{msg}");
     assert!(msg.contains("faces away from the robot's forward"), "{msg}");
+}
+
+/// A layout none of the built-in tables has (16 joints in a lab's own order, centimetres, z up, a
+/// confidence after each joint, comma-separated), described in a TOML file of the user's.
+const LAB_LAYOUT: &str = r#"
+name = "a lab's own tracker"
+unit_mm = 10.0
+axes = ["x", "z", "-y"]
+values_per_joint = 4
+frame_rate_hz = 30.0
+joints = ["pelvis", "chest", "neck", "head", "r_sh", "r_el", "r_wr", "l_sh", "l_el", "l_wr",
+          "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle"]
+[map]
+head = ["head"]
+neck = ["neck"]
+torso = ["chest", "pelvis"]
+left_shoulder = ["l_sh"]
+left_elbow = ["l_el"]
+left_hand = ["l_wr"]
+right_shoulder = ["r_sh"]
+right_elbow = ["r_el"]
+right_hand = ["r_wr"]
+left_hip = ["l_hip"]
+left_knee = ["l_knee"]
+left_foot = ["l_ankle"]
+right_hip = ["r_hip"]
+right_knee = ["r_knee"]
+right_foot = ["r_ankle"]
+"#;
+
+#[test]
+fn when_a_user_format_file_describes_a_new_layout_expect_it_imported_and_a_bad_one_refused() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let table = dir.path().join("lab.toml");
+    std::fs::write(&table, LAB_LAYOUT).expect("write");
+    let layout = import::Layout::from_toml(LAB_LAYOUT).expect("table");
+    let d = person(7);
+    let text = import::write_layout(&d, &layout, TimeBase::Frames(30.0)).replace(' ', ",");
+    let rec = dir.path().join("take.txt");
+    std::fs::write(&rec, &text).expect("write");
+    // the built-in tables do not read it
+    let (code, msg) = smart5(&[
+        "import",
+        "--segment",
+        "whole",
+        "--out",
+        &s(&dir.path().join("a")),
+        &s(&rec),
+    ]);
+    assert_ne!(code, 0, "{msg}");
+    assert!(
+        msg.contains("65 fields") && msg.contains("--format-file"),
+        "{msg}"
+    );
+    // the user's table does, and the skeleton is the one written
+    let out = dir.path().join("skel");
+    let (code, msg) = smart5(&[
+        "import",
+        "--segment",
+        "whole",
+        "--format-file",
+        &s(&table),
+        "--out",
+        &s(&out),
+        &s(&rec),
+    ]);
+    assert_eq!(code, 0, "{msg}");
+    assert!(
+        msg.lines()
+            .any(|l| l.starts_with("take.txt") && l.ends_with("lab.toml")),
+        "{msg}"
+    );
+    let back = lfd::skeleton::Demonstration::read(&out.join("take.csv")).expect("skeleton");
+    assert_eq!(back.frames.len(), d.frames.len());
+    for (a, b) in back.frames.iter().zip(&d.frames) {
+        for (p, q) in a.joints.iter().zip(&b.joints) {
+            // the skeleton file keeps 0.1 mm
+            assert!((p - q).norm() < 0.1, "{p} vs {q}");
+        }
+    }
+    // a table that fits no joint map says what was expected and what was found
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(
+        &bad,
+        LAB_LAYOUT.replace("left_hand = [\"l_wr\"]", "left_hand = [\"l_hand\"]"),
+    )
+    .expect("write");
+    let (code, msg) = smart5(&[
+        "import",
+        "--segment",
+        "whole",
+        "--format-file",
+        &s(&bad),
+        "--out",
+        &s(&dir.path().join("b")),
+        &s(&rec),
+    ]);
+    assert_ne!(code, 0, "{msg}");
+    assert!(
+        msg.contains("bad.toml") && msg.contains("'l_hand' is not one of the format's joints"),
+        "{msg}"
+    );
+    // a file in another layout than the table's: what the table expects, and what the line has
+    let kinect = dir.path().join("kinect.txt");
+    std::fs::write(
+        &kinect,
+        import::write_text(&d, Format::KinectV1, TimeBase::Frames(30.0)),
+    )
+    .expect("write");
+    let (code, msg) = smart5(&[
+        "import",
+        "--segment",
+        "whole",
+        "--format-file",
+        &s(&table),
+        "--out",
+        &s(&dir.path().join("c")),
+        &s(&kinect),
+    ]);
+    assert_ne!(code, 0, "{msg}");
+    assert!(
+        msg.contains("61 fields, expected 65") && msg.contains("--format kinect1"),
+        "{msg}"
+    );
+    // --format and --format-file are one choice
+    let (code, msg) = smart5(&[
+        "import",
+        "--format",
+        "kinect1",
+        "--format-file",
+        &s(&table),
+        "--out",
+        &s(&dir.path().join("d")),
+        &s(&kinect),
+    ]);
+    assert_eq!(code, 2, "{msg}");
+}
+
+/// Four takes of one task, one of them imported with a time base half the others': it lasts twice
+/// as long as the set's median, and runs at a rate its tracker cannot; the set's others stay usable.
+#[test]
+fn when_one_take_has_a_doubled_time_base_expect_a_reason_of_its_own() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (rec, slow) = (dir.path().join("rec"), dir.path().join("slow"));
+    std::fs::create_dir_all(&rec).expect("mkdir");
+    std::fs::create_dir_all(&slow).expect("mkdir");
+    let robot = smart5_urdf::RobotModel::smart5();
+    for i in 0..4u64 {
+        // one person, four takes
+        let (d, _) = synth::demonstrate_with(
+            &robot,
+            Task::Push,
+            &DEMONSTRATORS[1],
+            &TrackerNoise::default(),
+            &Quirks::real(),
+            10 + i,
+        );
+        let text = import::write_text(&d, Format::KinectV1, TimeBase::Frames(30.0));
+        let to = if i == 0 { &slow } else { &rec };
+        std::fs::write(to.join(format!("take{i}.txt")), text).expect("write");
+    }
+    let skel = dir.path().join("skel");
+    let (code, msg) = smart5(&["import", "--segment", "whole", "--out", &s(&skel), &s(&rec)]);
+    assert_eq!(code, 0, "{msg}");
+    // the one take's frame numbers read at 15 frames/s instead of 30: twice as long
+    let skel_slow = dir.path().join("skel-slow");
+    let (code, msg) = smart5(&[
+        "import",
+        "--segment",
+        "whole",
+        "--time-base",
+        "frame:15",
+        "--out",
+        &s(&skel_slow),
+        &s(&slow),
+    ]);
+    assert_eq!(code, 0, "{msg}");
+    let (code, msg) = smart5(&["check", &s(&skel), &s(&skel_slow)]);
+    assert_eq!(code, 0, "{msg}");
+    let line = |name: &str| {
+        msg.lines()
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("{name}: {msg}"))
+            .to_string()
+    };
+    let doubled = line("take0");
+    assert!(
+        doubled.contains("the set's median") && doubled.contains("time base"),
+        "{doubled}"
+    );
+    for i in 1..4 {
+        let l = line(&format!("take{i}"));
+        assert!(l.ends_with("usable"), "{l}");
+    }
 }

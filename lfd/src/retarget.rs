@@ -29,6 +29,7 @@
 //! tracker spikes are removed by a 5-frame median filter on every joint coordinate
 //! ([`retarget_checked`]). Angles outside Table I are clamped to it, and counted per axis.
 
+use crate::import::TimeBase;
 use crate::skeleton::{Demonstration, SensorToRobot, joint};
 use nalgebra::{UnitQuaternion, Vector3};
 use smart5_urdf::RobotModel;
@@ -344,6 +345,39 @@ pub struct Report {
     pub swapped: usize,
     /// Most frames face away: a mirrored recording, swapped labels or a wrong tracker pose.
     pub mirrored: bool,
+    /// Where an imported file came from (its time base and tracker rate), when it says.
+    pub source: Option<crate::import::Source>,
+    /// The median duration of the set the demonstration was retargeted with, s ([`judge_set`]).
+    pub set_median_s: Option<f64>,
+}
+
+/// A frame rate (from the median step between frames) this far from the tracker's, as a factor
+/// either way, means a time base that does not fit, or a tracker that kept very few of its
+/// frames. Trackers write only the frames they tracked: the UTKinect pushes run at a fifth to a
+/// half of their camera's 30 frames/s with the time base that fits them (`frame:60`), so a
+/// tighter factor would flag a whole set that is right. A unit mistake in time stamps (ms read
+/// as s) is a factor of 1000.
+pub const RATE_FACTOR: f64 = 5.0;
+
+/// A demonstration lasting more than this many times its set's median: a time base that does
+/// not fit (a doubled one makes a take of the median length 2x, and one of 0.85x it 1.7x), or
+/// more than one motion in a take. People's own takes vary less: the UTKinect pushes last
+/// 0.40-1.07 s, at most 1.6x their median.
+pub const DURATION_FACTOR: f64 = 1.7;
+
+/// Judge each demonstration against its set: its duration against the set's median (for sets of
+/// three or more).
+pub fn judge_set(reports: &mut [Report]) {
+    if reports.len() < 3 {
+        return;
+    }
+    let mut d: Vec<f64> = reports.iter().map(|r| r.duration_s).collect();
+    d.sort_by(f64::total_cmp);
+    let n = d.len();
+    let m = (d[(n - 1) / 2] + d[n / 2]) / 2.0;
+    for r in reports {
+        r.set_median_s = Some(m);
+    }
 }
 
 /// A gap is a dropout when it is this many median frame intervals long (and at least 100 ms).
@@ -375,7 +409,48 @@ impl Report {
             why.push(format!("{:.1} frames/s (under 5)", self.rate_hz));
         }
         if self.longest_gap_s > 0.5 {
-            why.push(format!("a {:.2} s gap in the tracking", self.longest_gap_s));
+            why.push(format!(
+                "a {:.2} s gap in the tracking (the tracker lost the person: cut the take there, \
+                 or re-record)",
+                self.longest_gap_s
+            ));
+        }
+        if let Some(src) = self.source
+            && let Some(nominal) = src.rate_hz
+            && self.median_step_s > 0.0
+        {
+            let rate = 1.0 / self.median_step_s;
+            if (rate / nominal).max(nominal / rate) > RATE_FACTOR {
+                let (way, fix) = match (rate < nominal, src.time_base) {
+                    (true, TimeBase::Frames(_)) => (
+                        "too slow",
+                        ", or the tracker kept few of its frames: how fast do the frame numbers run?",
+                    ),
+                    (false, TimeBase::Frames(_)) => ("too fast", ""),
+                    (_, TimeBase::Stamps(_)) => ("", ": what unit are the stamps in (s, ms, us)?"),
+                };
+                why.push(format!(
+                    "{rate:.1} frames/s between frames where the tracker runs at {nominal}: the \
+                     time base {} does not fit{}{fix} (re-import with --time-base)",
+                    src.time_base,
+                    if way.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" (it is {way})")
+                    }
+                ));
+            }
+        }
+        if let Some(m) = self.set_median_s
+            && m > 0.0
+            && self.duration_s > DURATION_FACTOR * m
+        {
+            why.push(format!(
+                "lasts {:.1} s, {:.1}x the set's median {m:.1} s: a time base that does not fit, \
+                 or more than one motion in the take (cut it)",
+                self.duration_s,
+                self.duration_s / m
+            ));
         }
         for k in 0..3 {
             let limited = self.limited[k] as f64 / self.frames.max(1) as f64;

@@ -470,12 +470,7 @@ fn tracker_recordings() {
     let short = lfd::skeleton::Demonstration {
         frames: d.frames.into_iter().take(6).collect(),
     };
-    let formats = [
-        Format::KinectV1,
-        Format::KinectV2,
-        Format::Azure,
-        Format::OpenNi,
-    ];
+    let formats = Format::TEXT;
     let seeds: Vec<Vec<u8>> = formats
         .iter()
         .map(|f| lfd::import::write_text(&short, *f, TimeBase::Frames(30.0)).into_bytes())
@@ -572,4 +567,40 @@ fn configurations() {
         true
     });
     often("configuration", n);
+}
+
+/// A user's layout table (`smart5 import --format-file`): never a panic, and a table that reads
+/// is one a recording can be read with.
+#[test]
+fn layout_tables() {
+    use lfd::import::{Layout, TimeBase};
+    let seeds: Vec<Vec<u8>> = [
+        include_str!("../../lfd/formats/kinect-v1.toml"),
+        include_str!("../../lfd/formats/msr-action3d.toml"),
+    ]
+    .iter()
+    .map(|t| t.as_bytes().to_vec())
+    .collect();
+    let n = fuzz("layout tables", 10, &seeds, |b| {
+        let Ok(text) = std::str::from_utf8(b) else {
+            return false;
+        };
+        match Layout::from_toml(text) {
+            Ok(l) => {
+                // a short recording in it reads back, whatever the table says
+                let _ = lfd::import::read_layout(
+                    b"0 1 2 3\n1 2 3 4\n",
+                    "f.txt",
+                    &l,
+                    TimeBase::Frames(30.0),
+                );
+                true
+            }
+            Err(e) => {
+                assert!(!e.is_empty());
+                false
+            }
+        }
+    });
+    often("layout tables", n);
 }

@@ -266,9 +266,40 @@ pub fn retarget_file(
     robot: &RobotModel,
     tracker: &TrackerArgs,
 ) -> Result<(JointTrajectory, Report)> {
-    let d = Demonstration::read(f).map_err(Fail::input)?;
-    retarget_checked(&d, sensor, robot, tracker.options())
-        .map_err(|e| Fail::input(format!("{}: {e} (--allow-mirrored)", f.display())))
+    let bytes =
+        lfd::text::read_input(f).map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
+    let name = f.display().to_string();
+    let d = Demonstration::parse_bytes(&bytes, &name).map_err(Fail::input)?;
+    let (j, mut r) = retarget_checked(&d, sensor, robot, tracker.options())
+        .map_err(|e| Fail::input(format!("{}: {e} (--allow-mirrored)", f.display())))?;
+    // the import's comment line: the time base and tracker rate to check the frame rate by
+    r.source = lfd::text::decode(&bytes)
+        .ok()
+        .and_then(lfd::import::Source::find);
+    Ok((j, r))
+}
+
+/// [`retarget_file`] for each of a set, each judged against the set too
+/// ([`lfd::retarget::judge_set`]).
+fn retarget_set(
+    files: &[PathBuf],
+    sensor: &SensorToRobot,
+    robot: &RobotModel,
+    tracker: &TrackerArgs,
+) -> Result<Vec<(JointTrajectory, Report)>> {
+    let b = bar(files.len(), "retarget");
+    let mut out = Vec::with_capacity(files.len());
+    for f in files {
+        out.push(retarget_file(f, sensor, robot, tracker)?);
+        b.inc(1);
+    }
+    b.finish_and_clear();
+    let mut reports: Vec<Report> = out.iter().map(|(_, r)| r.clone()).collect();
+    lfd::retarget::judge_set(&mut reports);
+    for ((_, r), judged) in out.iter_mut().zip(reports) {
+        *r = judged;
+    }
+    Ok(out)
 }
 
 fn retarget_files(
@@ -280,18 +311,17 @@ fn retarget_files(
         .map_err(|e| Fail::system(format!("cannot create {}: {e}", out.display())))?;
     let robot = RobotModel::smart5();
     let sensor = SensorToRobot::from(tracker.pose()?);
-    let b = bar(files.len(), "retarget");
     let mut res = Vec::new();
-    for f in files {
-        let (j, r) = retarget_file(f, &sensor, &robot, tracker)?;
+    for (f, (j, r)) in files
+        .iter()
+        .zip(retarget_set(files, &sensor, &robot, tracker)?)
+    {
         let o = out.join(f.file_name().unwrap_or_default());
         // the verdict travels with the file: `train` leaves SUSPECT ones out
         std::fs::write(&o, j.to_csv_with_verdict(&r.verdict()))
             .map_err(|e| Fail::system(format!("{}: {e}", o.display())))?;
         res.push((o, j, r));
-        b.inc(1);
     }
-    b.finish_and_clear();
     Ok(res)
 }
 
@@ -476,8 +506,10 @@ pub fn check_cmd(a: CheckArgs) -> Result {
     let mut rows = Vec::new();
     let mut joints = Vec::new();
     let mut suspect = 0;
-    for f in &files {
-        let (j, r) = retarget_file(f, &sensor, &robot, &a.tracker)?;
+    for (f, (j, r)) in files
+        .iter()
+        .zip(retarget_set(&files, &sensor, &robot, &a.tracker)?)
+    {
         let name = f
             .file_stem()
             .map(|s| s.to_string_lossy().to_string())

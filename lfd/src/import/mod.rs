@@ -33,18 +33,30 @@ pub enum Format {
     Azure,
     /// OpenNI/NiTE, 15 joints, millimetres (the skeleton file's own layout).
     OpenNi,
+    /// MSR Action3D's skeleton files: 20 lines of `x y z confidence` per frame, metres.
+    MsrAction3d,
     /// BVH motion capture.
     Bvh,
 }
 
 impl Format {
     /// Every format.
-    pub const ALL: [Format; 5] = [
+    pub const ALL: [Format; 6] = [
         Format::KinectV1,
         Format::KinectV2,
         Format::Azure,
         Format::OpenNi,
+        Format::MsrAction3d,
         Format::Bvh,
+    ];
+
+    /// The text layouts.
+    pub const TEXT: [Format; 5] = [
+        Format::KinectV1,
+        Format::KinectV2,
+        Format::Azure,
+        Format::OpenNi,
+        Format::MsrAction3d,
     ];
 
     /// The name on the command line.
@@ -54,6 +66,7 @@ impl Format {
             Format::KinectV2 => "kinect2",
             Format::Azure => "azure",
             Format::OpenNi => "openni",
+            Format::MsrAction3d => "msr",
             Format::Bvh => "bvh",
         }
     }
@@ -69,6 +82,7 @@ impl Format {
             Format::KinectV2 => include_str!("../../formats/kinect-v2.toml"),
             Format::Azure => include_str!("../../formats/azure-kinect.toml"),
             Format::OpenNi => include_str!("../../formats/openni.toml"),
+            Format::MsrAction3d => include_str!("../../formats/msr-action3d.toml"),
             Format::Bvh => include_str!("../../formats/bvh.toml"),
         }
     }
@@ -79,17 +93,23 @@ impl Format {
         Layout::from_toml(self.table()).unwrap_or_else(|e| panic!("{}: {e}", self.name()))
     }
 
-    /// The text format whose lines have `fields` numbers (a time and 3 per joint).
+    /// The text format whose data lines have `fields` numbers.
     pub fn by_fields(fields: usize) -> Option<Self> {
-        [
-            Format::KinectV1,
-            Format::KinectV2,
-            Format::Azure,
-            Format::OpenNi,
-        ]
-        .into_iter()
-        .find(|f| 1 + 3 * f.layout().joints.len() == fields)
+        Self::TEXT
+            .into_iter()
+            .find(|f| f.layout().fields() == fields)
     }
+}
+
+/// What a line of a text layout holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Rows {
+    /// A frame per line: the frame number (or a time stamp), then each joint's values.
+    Frame,
+    /// A joint per line, the joints in order, one frame after another, no time column: a frame's
+    /// number is its place in the file (from 0).
+    Joint,
 }
 
 #[derive(serde::Deserialize)]
@@ -98,8 +118,21 @@ struct Table {
     name: String,
     unit_mm: f64,
     axes: [String; 3],
+    #[serde(default = "frame_rows")]
+    rows: Rows,
+    #[serde(default = "three")]
+    values_per_joint: usize,
+    frame_rate_hz: Option<f64>,
     joints: Vec<String>,
     map: BTreeMap<String, Vec<String>>,
+}
+
+fn frame_rows() -> Rows {
+    Rows::Frame
+}
+
+fn three() -> usize {
+    3
 }
 
 /// A format's joint map.
@@ -111,6 +144,13 @@ pub struct Layout {
     pub unit_mm: f64,
     /// For the skeleton file's x, y, z: the format's axis (0..3) and sign.
     pub axes: [(usize, f64); 3],
+    /// What a line holds.
+    pub rows: Rows,
+    /// Numbers per joint: x y z, then any the import ignores (a confidence).
+    pub values: usize,
+    /// The tracker's frame rate, frames/s, where the format has one (the default time base, and
+    /// what a recording's rate is checked against).
+    pub rate_hz: Option<f64>,
     /// The format's joints in file order (empty for BVH, whose names are in the file).
     pub joints: Vec<String>,
     /// For each of the 15 skeleton joints, the format's joint names it is the mean of (for BVH,
@@ -156,13 +196,68 @@ impl Layout {
         if !(t.unit_mm.is_finite() && t.unit_mm > 0.0) {
             return Err(format!("unit_mm = {}: must be positive", t.unit_mm));
         }
+        if !(3..=8).contains(&t.values_per_joint) {
+            return Err(format!(
+                "values_per_joint = {}: x y z and at most 5 more (3..=8)",
+                t.values_per_joint
+            ));
+        }
+        if let Some(r) = t.frame_rate_hz
+            && !(r.is_finite() && (1.0..=1000.0).contains(&r))
+        {
+            return Err(format!("frame_rate_hz = {r}: must be 1..=1000 frames/s"));
+        }
+        if t.joints.len() > 200 {
+            return Err(format!("{} joints: at most 200", t.joints.len()));
+        }
+        if let Some((i, j)) = t
+            .joints
+            .iter()
+            .enumerate()
+            .find(|(i, j)| t.joints[..*i].contains(j))
+        {
+            return Err(format!("joints[{i}] = '{j}' is named twice"));
+        }
+        if t.rows == Rows::Joint && t.joints.is_empty() {
+            return Err("rows = \"joint\" needs the joints listed".into());
+        }
         Ok(Self {
             name: t.name,
             unit_mm: t.unit_mm,
             axes,
+            rows: t.rows,
+            values: t.values_per_joint,
+            rate_hz: t.frame_rate_hz,
             joints: t.joints,
             map,
         })
+    }
+
+    /// The numbers on a data line: a time and each joint's values, or one joint's values.
+    pub fn fields(&self) -> usize {
+        match self.rows {
+            Rows::Frame => 1 + self.values * self.joints.len(),
+            Rows::Joint => self.values,
+        }
+    }
+
+    /// What a data line holds, in words.
+    pub fn line_words(&self) -> String {
+        let v = if self.values == 3 {
+            "x y z".to_string()
+        } else {
+            format!("x y z and {} more", self.values - 3)
+        };
+        match self.rows {
+            Rows::Frame => format!("a time and {v} of {} joints", self.joints.len()),
+            Rows::Joint => format!("{v} of one joint, {} lines a frame", self.joints.len()),
+        }
+    }
+
+    /// The time base a recording in this layout takes when none is given: frame numbers at the
+    /// tracker's rate, or at 30 frames/s (the Kinect cameras').
+    pub fn default_time_base(&self) -> TimeBase {
+        TimeBase::Frames(self.rate_hz.unwrap_or(30.0))
     }
 
     /// A point of the format (file units, its axes) in the skeleton file's frame, mm.
@@ -235,10 +330,49 @@ impl TimeBase {
     }
 }
 
+/// What an imported skeleton file says of where it came from: a comment line `smart5 import`
+/// writes (`# smart5 import: time base frame:60; tracker 30 frames/s`), read back by
+/// `retarget` to check the file's frame rate against its tracker's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Source {
+    /// The time base the import used.
+    pub time_base: TimeBase,
+    /// The tracker's nominal frame rate, frames/s, where its layout has one.
+    pub rate_hz: Option<f64>,
+}
+
+const SOURCE_TAG: &str = "# smart5 import: time base ";
+
+impl Source {
+    /// The comment line, with its newline.
+    pub fn comment(&self) -> String {
+        match self.rate_hz {
+            Some(r) => format!("{SOURCE_TAG}{}; tracker {r} frames/s\n", self.time_base),
+            None => format!("{SOURCE_TAG}{}\n", self.time_base),
+        }
+    }
+
+    /// The source a file's leading comment lines name, if any.
+    pub fn find(text: &str) -> Option<Self> {
+        let line = text
+            .lines()
+            .take_while(|l| l.starts_with('#'))
+            .find_map(|l| l.strip_prefix(SOURCE_TAG))?;
+        let (base, rate) = match line.split_once("; tracker ") {
+            Some((b, r)) => (b, Some(r.strip_suffix(" frames/s")?.parse::<f64>().ok()?)),
+            None => (line, None),
+        };
+        Some(Self {
+            time_base: TimeBase::parse(base.trim()).ok()?,
+            rate_hz: rate.filter(|r| r.is_finite() && *r > 0.0),
+        })
+    }
+}
+
 /// What an import dropped and saw.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ImportStats {
-    /// Data lines read.
+    /// Frames read (for a frame-per-line layout, its data lines).
     pub lines: usize,
     /// Frames kept.
     pub frames: usize,
@@ -337,6 +471,17 @@ pub fn read_text(
     format: Format,
     time: TimeBase,
 ) -> Result<Recording, ImportError> {
+    read_layout(bytes, path, &format.layout(), time)
+}
+
+/// Read a recording in `layout` (a built-in format's or a user's table): `path` names the file
+/// in errors.
+pub fn read_layout(
+    bytes: &[u8],
+    path: &str,
+    layout: &Layout,
+    time: TimeBase,
+) -> Result<Recording, ImportError> {
     let at = |line: usize, column: usize, message: String| ImportError {
         path: path.to_string(),
         line,
@@ -344,10 +489,20 @@ pub fn read_text(
         message,
     };
     let text = crate::text::decode(bytes).map_err(|e| at(e.line, e.column, e.message))?;
-    let layout = format.layout();
     let n = layout.joints.len();
     if n == 0 {
-        return Err(at(0, 0, format!("{} is not a text layout", format.name())));
+        return Err(at(0, 0, format!("{} is not a text layout", layout.name)));
+    }
+    if layout.rows == Rows::Joint && !matches!(time, TimeBase::Frames(_)) {
+        return Err(at(
+            0,
+            0,
+            format!(
+                "{} has no time column (a frame's number is its place in the file): the time \
+                 base must be frame:RATE, not {time}",
+                layout.name
+            ),
+        ));
     }
     let index: Vec<Vec<usize>> = layout
         .map
@@ -359,8 +514,14 @@ pub fn read_text(
                 .collect()
         })
         .collect();
+    let width = layout.fields();
+    // a frame's id and its joints' values, x y z (and the rest) per joint
+    let mut frame = vec![0.0f64; n * layout.values];
+    let mut filled = 0; // joint lines of the frame being read (Rows::Joint)
     let mut b = Builder::new(time);
-    let mut v = vec![0.0f64; 1 + 3 * n];
+    let mut v = vec![0.0f64; width];
+    let mut first_data = true;
+    let mut last_line = 0;
     for (i, line) in text.lines().enumerate() {
         let l = line.trim();
         if l.is_empty() || l.starts_with('#') {
@@ -370,6 +531,7 @@ pub fn read_text(
             .split(|c: char| c.is_whitespace() || c == ',')
             .filter(|f| !f.is_empty());
         let mut count = 0;
+        let mut header = false;
         for (c, f) in fields.enumerate() {
             count = c + 1;
             if c >= v.len() {
@@ -377,7 +539,10 @@ pub fn read_text(
             }
             match f.parse::<f64>() {
                 Ok(x) if x.is_finite() => v[c] = x,
-                _ if c == 0 && b.rec.stats.lines == 0 && i == 0 => break, // a header line
+                _ if c == 0 && first_data && i == 0 => {
+                    header = true; // a header line
+                    break;
+                }
                 _ => {
                     return Err(at(
                         i + 1,
@@ -387,10 +552,12 @@ pub fn read_text(
                 }
             }
         }
-        if count == 0 || (count == 1 && b.rec.stats.lines == 0 && i == 0) {
+        if count == 0 || header {
             continue;
         }
-        if count != v.len() {
+        first_data = false;
+        last_line = i + 1;
+        if count != width {
             let guess = Format::by_fields(count)
                 .map(|f| {
                     format!(
@@ -404,29 +571,54 @@ pub fn read_text(
                 i + 1,
                 1,
                 format!(
-                    "{count} fields, expected {} (a time and x y z of {n} joints, {}){guess}",
-                    v.len(),
+                    "{count} fields, expected {width} ({}, {}){guess}",
+                    layout.line_words(),
                     layout.name
                 ),
             ));
         }
-        if b.rec.stats.lines >= MAX_FRAMES {
-            return Err(at(i + 1, 1, format!("more than {MAX_FRAMES} frames")));
-        }
-        let point = |j: usize| [v[1 + 3 * j], v[2 + 3 * j], v[3 + 3 * j]];
         let limit = crate::skeleton::MAX_COORD_MM / layout.unit_mm;
-        if let Some(c) = v[1..].iter().position(|x| x.abs() > limit) {
+        let values = match layout.rows {
+            Rows::Frame => &v[1..],
+            Rows::Joint => &v[..],
+        };
+        if let Some(c) = (0..values.len())
+            .filter(|c| c % layout.values < 3)
+            .find(|&c| values[c].abs() > limit)
+        {
             return Err(at(
                 i + 1,
-                c + 2,
+                c + 1 + width - values.len(),
                 format!(
                     "{} is beyond {} m from the sensor (units: {} mm each)",
-                    v[c + 1],
+                    values[c],
                     crate::skeleton::MAX_COORD_MM / 1000.0,
                     layout.unit_mm
                 ),
             ));
         }
+        let id = match layout.rows {
+            Rows::Frame => {
+                frame.copy_from_slice(&v[1..]);
+                v[0]
+            }
+            Rows::Joint => {
+                frame[filled * layout.values..(filled + 1) * layout.values].copy_from_slice(&v);
+                filled += 1;
+                if filled < n {
+                    continue;
+                }
+                filled = 0;
+                b.rec.stats.lines as f64
+            }
+        };
+        if b.rec.stats.lines >= MAX_FRAMES {
+            return Err(at(i + 1, 1, format!("more than {MAX_FRAMES} frames")));
+        }
+        let point = |j: usize| {
+            let k = j * layout.values;
+            [frame[k], frame[k + 1], frame[k + 2]]
+        };
         let tracked = index
             .iter()
             .flatten()
@@ -440,8 +632,18 @@ pub fn read_text(
                 sum / src.len() as f64
             })
         });
-        crate::text::check_time(time.seconds(v[0]), None, None).map_err(|m| at(i + 1, 1, m))?;
-        b.push(v[0], joints);
+        crate::text::check_time(time.seconds(id), None, None).map_err(|m| at(i + 1, 1, m))?;
+        b.push(id, joints);
+    }
+    if filled > 0 {
+        return Err(at(
+            last_line,
+            1,
+            format!(
+                "the file ends inside a frame: {filled} of its {n} joint lines ({})",
+                layout.name
+            ),
+        ));
     }
     let rec = b.finish();
     if rec.demo.frames.is_empty() {
@@ -449,7 +651,7 @@ pub fn read_text(
             0,
             0,
             format!(
-                "no tracked frame in {} lines ({} untracked)",
+                "no tracked frame in {} frames ({} untracked)",
                 rec.stats.lines, rec.stats.untracked
             ),
         ));
@@ -479,8 +681,13 @@ pub fn cut(rec: &Recording, from: f64, to: f64) -> Demonstration {
 /// format's joints no skeleton joint uses take the nearest one in the table's order: the hand for a
 /// wrist or thumb, the torso otherwise). Times are written in `time`'s unit, frame numbers rounded.
 pub fn write_text(d: &Demonstration, format: Format, time: TimeBase) -> String {
+    write_layout(d, &format.layout(), time)
+}
+
+/// [`write_text`] in any layout (a joint-per-line layout writes no time: its frames are evenly
+/// spaced by position; values past x y z are written as 1).
+pub fn write_layout(d: &Demonstration, layout: &Layout, time: TimeBase) -> String {
     use std::fmt::Write as _;
-    let layout = format.layout();
     let source: Vec<usize> = layout
         .joints
         .iter()
@@ -506,12 +713,14 @@ pub fn write_text(d: &Demonstration, format: Format, time: TimeBase) -> String {
         .collect();
     let mut s = format!("# {} (written by smart5)\n", layout.name);
     for f in &d.frames {
-        match time {
-            TimeBase::Frames(r) => {
-                let _ = write!(s, "{}", (f.t * r).round() as i64);
-            }
-            TimeBase::Stamps(k) => {
-                let _ = write!(s, "{:.6}", f.t / k);
+        if layout.rows == Rows::Frame {
+            match time {
+                TimeBase::Frames(r) => {
+                    let _ = write!(s, "{}", (f.t * r).round() as i64);
+                }
+                TimeBase::Stamps(k) => {
+                    let _ = write!(s, "{:.6}", f.t / k);
+                }
             }
         }
         for &j in &source {
@@ -520,9 +729,18 @@ pub fn write_text(d: &Demonstration, format: Format, time: TimeBase) -> String {
             for (c, (a, sign)) in layout.axes.iter().enumerate() {
                 out[*a] = sign * p[c] / layout.unit_mm;
             }
-            let _ = write!(s, " {:.6} {:.6} {:.6}", out[0], out[1], out[2]);
+            let sep = if layout.rows == Rows::Frame { " " } else { "" };
+            let _ = write!(s, "{sep}{:.6} {:.6} {:.6}", out[0], out[1], out[2]);
+            for _ in 3..layout.values {
+                s += " 1";
+            }
+            if layout.rows == Rows::Joint {
+                s.push('\n');
+            }
         }
-        s.push('\n');
+        if layout.rows == Rows::Frame {
+            s.push('\n');
+        }
     }
     s
 }
@@ -542,6 +760,135 @@ mod tests {
         assert_eq!(Format::by_fields(76), Some(Format::KinectV2));
         assert_eq!(Format::by_fields(97), Some(Format::Azure));
         assert_eq!(Format::by_fields(46), Some(Format::OpenNi));
+        assert_eq!(Format::by_fields(4), Some(Format::MsrAction3d));
+    }
+
+    #[test]
+    fn when_a_source_line_is_written_expect_it_read_back() {
+        for src in [
+            Source {
+                time_base: TimeBase::Frames(60.0),
+                rate_hz: Some(30.0),
+            },
+            Source {
+                time_base: TimeBase::Stamps(1e-3),
+                rate_hz: None,
+            },
+        ] {
+            let text = format!("# imported\n{}t,head_x\n", src.comment());
+            assert_eq!(Source::find(&text), Some(src), "{text}");
+        }
+        assert_eq!(Source::find("t,x\n# smart5 import: time base s\n"), None);
+        assert_eq!(Source::find("# smart5 import: time base frame:x\n"), None);
+    }
+
+    #[test]
+    fn when_a_joint_per_line_file_is_cut_short_or_stamped_expect_where_and_why() {
+        let d = person();
+        let text = write_text(&d, Format::MsrAction3d, TimeBase::Frames(15.0));
+        let lines: Vec<&str> = text.lines().collect();
+        // 20 lines a frame after the comment: drop the last joint line
+        let short = lines[..lines.len() - 1].join("\n");
+        let e = read_text(
+            short.as_bytes(),
+            "m.txt",
+            Format::MsrAction3d,
+            TimeBase::Frames(15.0),
+        )
+        .expect_err("short");
+        assert_eq!(e.line, lines.len() - 1, "{e}");
+        assert!(e.message.contains("19 of its 20 joint lines"), "{e}");
+        let e = read_text(
+            text.as_bytes(),
+            "m.txt",
+            Format::MsrAction3d,
+            TimeBase::Stamps(1.0),
+        )
+        .expect_err("stamps");
+        assert!(e.message.contains("no time column"), "{e}");
+        // a frame number is the frame's place in the file, at the time base's rate
+        let r = read_text(
+            text.as_bytes(),
+            "m.txt",
+            Format::MsrAction3d,
+            Format::MsrAction3d.layout().default_time_base(),
+        )
+        .expect("msr");
+        assert_eq!(r.demo.frames.len(), d.frames.len());
+        assert!((r.demo.frames[15].t - 1.0).abs() < 1e-12);
+    }
+
+    /// A layout none of the built-in tables has: 15 joints in an order of its own, centimetres,
+    /// z up, a confidence after each joint, time stamps in ms.
+    const USER_LAYOUT: &str = r#"
+name = "a lab's own tracker"
+unit_mm = 10.0
+axes = ["x", "z", "-y"]
+values_per_joint = 4
+frame_rate_hz = 60.0
+joints = ["pelvis", "chest", "neck", "head", "r_sh", "r_el", "r_wr", "l_sh", "l_el", "l_wr",
+          "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle"]
+[map]
+head = ["head"]
+neck = ["neck"]
+torso = ["chest", "pelvis"]
+left_shoulder = ["l_sh"]
+left_elbow = ["l_el"]
+left_hand = ["l_wr"]
+right_shoulder = ["r_sh"]
+right_elbow = ["r_el"]
+right_hand = ["r_wr"]
+left_hip = ["l_hip"]
+left_knee = ["l_knee"]
+left_foot = ["l_ankle"]
+right_hip = ["r_hip"]
+right_knee = ["r_knee"]
+right_foot = ["r_ankle"]
+"#;
+
+    #[test]
+    fn when_a_user_table_describes_a_new_layout_expect_its_files_read() {
+        let layout = Layout::from_toml(USER_LAYOUT).expect("table");
+        assert_eq!(layout.fields(), 1 + 4 * 16);
+        assert!(Format::by_fields(layout.fields()).is_none(), "a new layout");
+        let d = person();
+        let text = write_layout(&d, &layout, TimeBase::Stamps(1e-3));
+        let r =
+            read_layout(text.as_bytes(), "lab.txt", &layout, TimeBase::Stamps(1e-3)).expect("read");
+        assert_eq!(r.demo.frames.len(), d.frames.len());
+        for (a, b) in r.demo.frames.iter().zip(&d.frames) {
+            assert!((a.t - b.t).abs() < 1e-6);
+            for (k, (p, q)) in a.joints.iter().zip(&b.joints).enumerate() {
+                // the torso is the mean of chest and pelvis, both written from the torso
+                assert!((p - q).norm() < 0.01, "joint {k}: {p} vs {q}");
+            }
+        }
+        // the same checks as the built-in tables
+        for (bad, says) in [
+            (
+                USER_LAYOUT.replace("values_per_joint = 4", "values_per_joint = 2"),
+                "values_per_joint",
+            ),
+            (
+                USER_LAYOUT.replace("frame_rate_hz = 60.0", "frame_rate_hz = 0.0"),
+                "frame_rate_hz",
+            ),
+            (
+                USER_LAYOUT.replace("\"l_ankle\"]\n[map]", "\"l_ankle\", \"head\"]\n[map]"),
+                "named twice",
+            ),
+            (
+                USER_LAYOUT.replace("right_foot = [\"r_ankle\"]", ""),
+                "right_foot",
+            ),
+            (
+                USER_LAYOUT.replace("left_hand = [\"l_wr\"]", "left_hand = [\"l_hand\"]"),
+                "l_hand",
+            ),
+        ] {
+            let e = Layout::from_toml(&bad).expect_err(says);
+            assert!(e.contains(says), "{says}: {e}");
+        }
     }
 
     #[test]
@@ -570,12 +917,7 @@ mod tests {
     #[test]
     fn when_each_text_layout_is_written_and_read_expect_the_same_skeleton() {
         let d = person();
-        for f in [
-            Format::KinectV1,
-            Format::KinectV2,
-            Format::Azure,
-            Format::OpenNi,
-        ] {
+        for f in Format::TEXT {
             let text = write_text(&d, f, TimeBase::Frames(30.0));
             let r = read_text(text.as_bytes(), "x.txt", f, TimeBase::Frames(30.0))
                 .unwrap_or_else(|e| panic!("{}: {e}", f.name()));
