@@ -76,6 +76,10 @@ pub struct Fidelity {
     pub model_to_demos: Vec<f64>,
     /// The demonstrations' DTW distances to each other (every pair).
     pub demo_pairs: Spread,
+    /// With cross-validation, the DTW distance from each demonstration to the path of the model
+    /// fitted without it ([`held_out`]): what the model predicts of a demonstration it has not
+    /// seen. None: in-sample distances only.
+    pub held_out: Option<Vec<f64>>,
     /// Demonstrations compared.
     pub demos: usize,
 }
@@ -84,6 +88,11 @@ impl Fidelity {
     /// The model's own distances to the demonstrations.
     pub fn model_spread(&self) -> Option<Spread> {
         Spread::of(&self.model_to_demos)
+    }
+
+    /// The held-out distances' spread, with cross-validation.
+    pub fn held_out_spread(&self) -> Option<Spread> {
+        Spread::of(self.held_out.as_deref()?)
     }
     /// Plain statements of where the model is worse than the demonstrations' own spread: a
     /// quantity outside their interquartile range, and a path further from them than they are
@@ -112,6 +121,17 @@ impl Fidelity {
                 "the model's path is further from the demonstrations (median DTW {:.1}°) than \
                  they are from each other ({:.1}°)",
                 deg(m.median),
+                deg(self.demo_pairs.median)
+            ));
+        }
+        if let Some(h) = self.held_out_spread()
+            && h.median > self.demo_pairs.median
+        {
+            out.push(format!(
+                "models fitted without a demonstration are further from it (median DTW {:.1}°) \
+                 than the demonstrations are from each other ({:.1}°): the model does not predict \
+                 a new one better than another demonstration would",
+                deg(h.median),
                 deg(self.demo_pairs.median)
             ));
         }
@@ -190,8 +210,27 @@ pub fn of_path(path: &[[f64; 3]], demos: &[JointTrajectory]) -> Option<Fidelity>
         axes,
         model_to_demos,
         demo_pairs,
+        held_out: None,
         demos: grids.len(),
     })
+}
+
+/// The DTW distance from each demonstration to the path of the fold model fitted without it:
+/// demonstration `i` against `paths[i % paths.len()]` (the folds [`crate::train::train`] deals).
+/// Empty without paths.
+pub fn held_out(paths: &[Vec<[f64; 3]>], demos: &[JointTrajectory]) -> Vec<f64> {
+    if paths.is_empty() {
+        return Vec::new();
+    }
+    demos
+        .iter()
+        .enumerate()
+        .filter_map(|(i, d)| {
+            let g = resample(&d.t, &d.q, GRID).1;
+            let p = &paths[i % paths.len()];
+            (!g.is_empty() && !p.is_empty()).then(|| dtw_rms(p, &g))
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -123,6 +123,10 @@ pub struct Trained {
     pub clamped: usize,
     /// The demonstrations' warps onto their common clock (None: each on its own).
     pub alignment: Option<Alignment>,
+    /// With cross-validation: per fold, the path ([`crate::fidelity::model_path`] over `span`) of
+    /// the chosen K's model fitted without that fold's demonstrations (demonstration `i` is in
+    /// fold `i % folds`); empty without.
+    pub held_out_paths: Vec<Vec<[f64; 3]>>,
 }
 
 impl Trained {
@@ -292,6 +296,7 @@ pub fn train(
         })
         .collect();
     let folds = effective_folds(demos.len(), cfg);
+    let mut fold_models: Vec<Vec<gmm::Gmm>> = Vec::new();
     if folds >= 2 {
         let mut scores = vec![Vec::new(); table.len()];
         for f in 0..folds {
@@ -307,6 +312,7 @@ pub fn train(
             for (i, ff) in fold_fits.iter().enumerate() {
                 scores[i].push(gmm::mean_log_likelihood(&ff.gmm, &test)?);
             }
+            fold_models.push(fold_fits.into_iter().map(|ff| ff.gmm).collect());
         }
         for (row, s) in table.iter_mut().zip(&scores) {
             let m = s.iter().sum::<f64>() / s.len() as f64;
@@ -326,16 +332,22 @@ pub fn train(
         // the chosen model is EM's fixed point on every point, from where the thinned sweep left it
         fit = gmm::refine(fit, &data, &cfg.em)?;
     }
+    let span = (0.0, dur);
+    let held_out_paths = fold_models
+        .iter()
+        .map(|m| crate::fidelity::model_path(&m[best], span, crate::align::GRID))
+        .collect();
     Ok(Trained {
         fit,
         table,
         select,
         n_eff,
         folds,
-        span: (0.0, dur),
+        span,
         data,
         clamped,
         alignment,
+        held_out_paths,
     })
 }
 
@@ -454,6 +466,46 @@ mod tests {
             })
             .collect();
         JointTrajectory { t, q, clamped: 0 }
+    }
+
+    #[test]
+    fn when_one_take_is_unlike_the_others_expect_it_far_from_the_model_fitted_without_it() {
+        // five pushes alike (peaks at 0.45-0.55 of the take) and one whose axis 1 is 0.6 rad off
+        let mut demos: Vec<JointTrajectory> = (0..5)
+            .map(|i| push_take(0.45 + 0.025 * i as f64, 60, 2.0))
+            .collect();
+        let mut odd = push_take(0.5, 60, 2.0);
+        for q in &mut odd.q {
+            q[0] += 0.6;
+        }
+        demos.push(odd);
+        let cfg = TrainConfig {
+            points: 200,
+            k_max: 8,
+            folds: 6,
+            sweep_stride: 1,
+            ..TrainConfig::default()
+        };
+        let t = train(&demos, &cfg, |_| {}).expect("train");
+        assert_eq!(t.held_out_paths.len(), 6);
+        let f = crate::fidelity::fidelity(&t.fit.gmm, t.span, &demos).expect("fidelity");
+        let held = crate::fidelity::held_out(&t.held_out_paths, &demos);
+        assert_eq!(held.len(), 6);
+        // the alike ones are predicted by the others' model within 9° (the odd one in their folds
+        // pulls axis 1 by a fifth of its 0.6 rad); the odd one is not, and it is further from the
+        // model that never saw it (0.6 rad: all of its offset) than from the one that did
+        for (i, &h) in held.iter().enumerate().take(5) {
+            assert!(h < 0.15, "take {i}: held out {:.1}°", h.to_degrees());
+        }
+        assert!(held[5] > 0.4, "odd: {:.1}°", held[5].to_degrees());
+        assert!(
+            held[5] > f.model_to_demos[5] + 0.05,
+            "{held:?} vs {:?}",
+            f.model_to_demos
+        );
+        // without folds: none
+        let t = train(&demos, &TrainConfig { folds: 0, ..cfg }, |_| {}).expect("train");
+        assert!(t.held_out_paths.is_empty());
     }
 
     #[test]

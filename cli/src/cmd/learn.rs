@@ -531,7 +531,7 @@ pub fn check_cmd(a: CheckArgs) -> Result {
         let path = super::model::path(m)?;
         say!("model: {}", m.name);
         match lfd::fidelity::of_path(&path, &joints) {
-            Some(f) => super::train::print_fidelity(&f),
+            Some(f) => super::train::print_fidelity(&f, ""),
             None => say!("fidelity: nothing to compare (no samples)"),
         }
     }

@@ -149,8 +149,11 @@ pub fn train_to(
             a.medoid + 1
         );
     }
-    if let Some(f) = lfd::fidelity::fidelity(&trained.fit.gmm, trained.span, demos) {
-        print_fidelity(&f);
+    if let Some(mut f) = lfd::fidelity::fidelity(&trained.fit.gmm, trained.span, demos) {
+        if !trained.held_out_paths.is_empty() {
+            f.held_out = Some(lfd::fidelity::held_out(&trained.held_out_paths, demos));
+        }
+        print_fidelity(&f, "--folds N or --select cv");
     }
     let chosen = trained.k();
     let bytes = trained.model_file().map_err(Fail::input)?;
@@ -181,7 +184,8 @@ pub fn train_to(
 /// The fidelity report: per axis the model path's extremes, start and end against the
 /// demonstrations' median and interquartile range (degrees), the DTW distances, and a plain
 /// statement of each way the model is worse than the demonstrations' own spread.
-pub fn print_fidelity(f: &lfd::fidelity::Fidelity) {
+/// `folds_hint`: how to get held-out distances where there are none (empty: no way here).
+pub fn print_fidelity(f: &lfd::fidelity::Fidelity, folds_hint: &str) {
     let deg = f64::to_degrees;
     say!(
         "fidelity: the model's path against the {} demonstrations (deg; demonstrations: median [interquartile range])",
@@ -222,6 +226,18 @@ pub fn print_fidelity(f: &lfd::fidelity::Fidelity) {
             deg(f.demo_pairs.q1),
             deg(f.demo_pairs.q3)
         );
+    }
+    match f.held_out_spread() {
+        Some(h) => say!(
+            "  held out (each demonstration against the model fitted without its fold): {:.1} [{:.1}, {:.1}]",
+            deg(h.median),
+            deg(h.q1),
+            deg(h.q3)
+        ),
+        None if f.held_out.is_none() && !folds_hint.is_empty() => say!(
+            "  (the distances are in-sample: {folds_hint} adds each demonstration's distance to a model fitted without it)"
+        ),
+        None => {}
     }
     let worse = f.worse();
     if worse.is_empty() {
