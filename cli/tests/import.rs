@@ -429,3 +429,67 @@ fn when_one_take_has_a_doubled_time_base_expect_a_reason_of_its_own() {
         assert!(l.ends_with("usable"), "{l}");
     }
 }
+
+/// `--segment motion` with labels: around a label the cut is the hand's own motion (longer than a
+/// label put inside it), and a label where the hand rests gives no cut, said so.
+#[test]
+fn when_motion_cuts_around_labels_expect_the_motion_not_the_label() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut d = person(4);
+    // two seconds of rest after the push: the last pose held
+    let last = d.frames.last().expect("frames").clone();
+    for i in 1..=60 {
+        let mut f = last.clone();
+        f.t += i as f64 / 30.0;
+        d.frames.push(f);
+    }
+    let text = import::write_text(&d, Format::KinectV1, TimeBase::Frames(30.0));
+    let rec = dir.path().join("joints_s01_e01.txt");
+    std::fs::write(&rec, &text).expect("write");
+    let end = (last.t * 30.0).round() as i64;
+    let (from, to) = (end / 3, 2 * end / 3);
+    let labels = dir.path().join("actionLabel.txt");
+    std::fs::write(
+        &labels,
+        format!(
+            "s01_e01\npush: {from} {to}\nwave: {} {}\n",
+            end + 40,
+            end + 55
+        ),
+    )
+    .expect("write");
+    let out = dir.path().join("out");
+    let args = |action: &'static str, out: &Path| {
+        vec![
+            "import".to_string(),
+            s(&rec),
+            "--labels".into(),
+            s(&labels),
+            "--action".into(),
+            action.into(),
+            "--segment".into(),
+            "motion".into(),
+            "--out".into(),
+            s(out),
+        ]
+    };
+    let a = args("push", &out);
+    let (code, msg) = smart5(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(code, 0, "{msg}");
+    let cut = lfd::skeleton::Demonstration::read(&out.join("joints_s01_e01_push_motion.csv"))
+        .expect("cut");
+    let dur = cut.frames.last().expect("frames").t;
+    let label = (to - from) as f64 / 30.0;
+    // the hand's own onset and offset (with their rest), not the label's frames
+    assert!(msg.contains(&format!("around 'push' {from}-{to}")), "{msg}");
+    assert!(
+        (dur - label).abs() > 0.1,
+        "cut {dur:.2} s, label {label:.2} s: {msg}"
+    );
+    // it ends in the rest after the push, not at the recording's end
+    assert!(dur < last.t + 1.0, "cut {dur:.2} s: {msg}");
+    let a = args("wave", &dir.path().join("out2"));
+    let (code, msg) = smart5(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(code, 3, "{msg}");
+    assert!(msg.contains("no motion of the right hand"), "{msg}");
+}

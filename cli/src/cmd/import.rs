@@ -326,7 +326,14 @@ fn cuts(
                 let seq = sequence(all, path)?;
                 let spans: Vec<_> = seq.labels.iter().filter(|l| l.action == *act).collect();
                 let per_second = 1.0 / (time.seconds(1.0) - time.seconds(0.0));
+                let secs = |frames: f64| time.seconds(frames) - time.seconds(0.0);
                 for (k, l) in spans.iter().enumerate() {
+                    // a label that looks wrong is reported and skipped, as with --segment labels
+                    let problems = if a.keep_suspect {
+                        Vec::new()
+                    } else {
+                        labels::problems(l, seq, all, secs)
+                    };
                     let (lo, hi) = (l.from - per_second, l.to + per_second);
                     let idx: Vec<usize> = (0..rec.ids.len())
                         .filter(|&i| (lo..=hi).contains(&rec.ids[i]))
@@ -352,9 +359,14 @@ fn cuts(
                             name,
                             what: format!("'{act}' frames {}-{}", l.from, l.to),
                             demo: Demonstration::default(),
-                            skipped: vec![format!(
-                                "no motion of the right hand within a second of the label"
-                            )],
+                            skipped: [
+                                problems,
+                                vec![
+                                    "no motion of the right hand within a second of the label"
+                                        .into(),
+                                ],
+                            ]
+                            .concat(),
                         });
                         continue;
                     };
@@ -363,7 +375,7 @@ fn cuts(
                         name,
                         what: format!("motion {f0}-{f1} around '{act}' {}-{}", l.from, l.to),
                         demo: import::cut(rec, f0, f1),
-                        skipped: Vec::new(),
+                        skipped: problems,
                     });
                 }
             }
