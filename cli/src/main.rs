@@ -38,7 +38,7 @@ enum Cmd {
     Gateway(cmd::run::GatewayArgs),
     /// Synthesize skeleton demonstrations (SYNTHETIC data: no recordings ship with smart5).
     Synth(cmd::learn::SynthArgs),
-    /// Import tracker recordings (Kinect v1/v2, Azure Kinect, OpenNI, BVH) as skeleton demonstrations.
+    /// Import tracker recordings (Kinect v1/v2, Azure Kinect, OpenNI, MSR Action3D, BVH, or a layout table of your own) as skeleton demonstrations.
     Import(cmd::import::ImportArgs),
     /// Retarget skeleton demonstrations onto the robot's axes 1-3.
     Retarget(cmd::learn::RetargetArgs),

@@ -7,7 +7,10 @@
 //!
 //! - Text layouts ([`Format::KinectV1`], [`Format::KinectV2`], [`Format::Azure`],
 //!   [`Format::OpenNi`]): one line per tracked frame, the frame number (or a time stamp) and then
-//!   x y z of every joint, separated by spaces, tabs or commas ([`read_text`]).
+//!   x y z of every joint, separated by spaces, tabs or commas ([`read_text`]); or, as MSR
+//!   Action3D writes it ([`Format::MsrAction3d`], [`Rows::Joint`]), a line per joint and no time.
+//! - A user's own layout table, in the same form, read at run time ([`Layout::from_toml`],
+//!   [`read_layout`]).
 //! - BVH motion capture ([`Format::Bvh`]): forward kinematics over the hierarchy ([`bvh`]).
 //!
 //! Frames the tracker lost (a mapped joint at exactly 0 0 0, as the Kinect SDKs write it), repeated
