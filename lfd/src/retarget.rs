@@ -718,7 +718,7 @@ pub fn retarget_checked(
 }
 
 /// The share of a motion's furthest reach from which a frame counts as extended, in
-/// [`axis1_at_rest`].
+/// `axis1_at_rest`.
 pub const EXTENDED: f64 = 0.9;
 
 /// Axis 1 through the whole take: Eq. 3 (`raw[i][0]`, unwrapped) where a frame is well
@@ -794,7 +794,7 @@ fn axis1_at_rest(raw: &[[f64; 3]], reach: &[f64], weight: &[f64], t: &[f64]) -> 
 /// the report's measurements.
 ///
 /// Axis 1 is `held + weight * wrap(eq3 - held)`, with `weight` from [`follow_weight`] and `held`
-/// from the motions the singular stretch borders ([`axis1_at_rest`]). It is continuous wherever
+/// from the motions the singular stretch borders (`axis1_at_rest`). It is continuous wherever
 /// Eq. 3 is, exactly Eq. 3 wherever the frame is well conditioned, and unwrapped (it may pass
 /// +-180 deg, where Table I clamps it).
 pub fn retarget_unfiltered(
