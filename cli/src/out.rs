@@ -258,8 +258,22 @@ impl Outputs {
         }
         let made = make_parent(dest)?;
         self.made.extend(made);
-        std::fs::File::create(&tmp)
-            .map_err(|e| Fail::system(format!("cannot write {}: {e}", tmp.display())))?;
+        // never a file that is there already: it may be the user's (or a killed run's, which
+        // cannot be told apart), and the partial file is removed if the command fails
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+            .map_err(|e| {
+                if e.kind() == std::io::ErrorKind::AlreadyExists {
+                    Fail::usage(format!(
+                        "{} is in the way of the partial output (a killed run's, or yours); move it",
+                        tmp.display()
+                    ))
+                } else {
+                    Fail::system(format!("cannot write {}: {e}", tmp.display()))
+                }
+            })?;
         self.items.push(Item::File {
             tmp: tmp.clone(),
             dest: dest.to_path_buf(),
@@ -542,6 +556,22 @@ mod tests {
             assert!(d.path().join("new/deeper").is_dir());
         }
         assert!(!d.path().join("new").exists());
+    }
+
+    #[test]
+    fn when_a_file_has_the_partial_name_expect_it_refused_and_kept() {
+        let d = tempfile::tempdir().unwrap();
+        let dest = d.path().join("x.log");
+        std::fs::write(partial_path(&dest), "a user's").unwrap();
+        for force in [false, true] {
+            let e = Outputs::new(&[], force).file(&dest).unwrap_err();
+            assert!(e.message.contains("in the way"), "{e}");
+        }
+        assert_eq!(
+            std::fs::read_to_string(partial_path(&dest)).unwrap(),
+            "a user's"
+        );
+        assert!(!dest.exists());
     }
 
     #[test]
