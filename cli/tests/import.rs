@@ -238,31 +238,7 @@ fn when_a_recording_is_mirrored_expect_retarget_and_check_to_refuse_it_naming_th
 
 /// A layout none of the built-in tables has (16 joints in a lab's own order, centimetres, z up, a
 /// confidence after each joint, comma-separated), described in a TOML file of the user's.
-const LAB_LAYOUT: &str = r#"
-name = "a lab's own tracker"
-unit_mm = 10.0
-axes = ["x", "z", "-y"]
-values_per_joint = 4
-frame_rate_hz = 30.0
-joints = ["pelvis", "chest", "neck", "head", "r_sh", "r_el", "r_wr", "l_sh", "l_el", "l_wr",
-          "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle"]
-[map]
-head = ["head"]
-neck = ["neck"]
-torso = ["chest", "pelvis"]
-left_shoulder = ["l_sh"]
-left_elbow = ["l_el"]
-left_hand = ["l_wr"]
-right_shoulder = ["r_sh"]
-right_elbow = ["r_el"]
-right_hand = ["r_wr"]
-left_hip = ["l_hip"]
-left_knee = ["l_knee"]
-left_foot = ["l_ankle"]
-right_hip = ["r_hip"]
-right_knee = ["r_knee"]
-right_foot = ["r_ankle"]
-"#;
+const LAB_LAYOUT: &str = include_str!("../../lfd/formats/examples/lab-layout.toml");
 
 #[test]
 fn when_a_user_format_file_describes_a_new_layout_expect_it_imported_and_a_bad_one_refused() {
@@ -274,15 +250,17 @@ fn when_a_user_format_file_describes_a_new_layout_expect_it_imported_and_a_bad_o
     let text = import::write_layout(&d, &layout, TimeBase::Frames(30.0)).replace(' ', ",");
     let rec = dir.path().join("take.txt");
     std::fs::write(&rec, &text).expect("write");
+    // `import --segment whole [--format-file TABLE] --out DIR REC`
+    let whole = |table: Option<&Path>, out: &str, rec: &Path| {
+        let mut args = vec!["import".to_string(), "--segment".into(), "whole".into()];
+        if let Some(t) = table {
+            args.extend(["--format-file".into(), s(t)]);
+        }
+        args.extend(["--out".into(), s(&dir.path().join(out)), s(rec)]);
+        smart5(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
     // the built-in tables do not read it
-    let (code, msg) = smart5(&[
-        "import",
-        "--segment",
-        "whole",
-        "--out",
-        &s(&dir.path().join("a")),
-        &s(&rec),
-    ]);
+    let (code, msg) = whole(None, "a", &rec);
     assert_ne!(code, 0, "{msg}");
     assert!(
         msg.contains("65 fields") && msg.contains("--format-file"),
@@ -290,16 +268,7 @@ fn when_a_user_format_file_describes_a_new_layout_expect_it_imported_and_a_bad_o
     );
     // the user's table does, and the skeleton is the one written
     let out = dir.path().join("skel");
-    let (code, msg) = smart5(&[
-        "import",
-        "--segment",
-        "whole",
-        "--format-file",
-        &s(&table),
-        "--out",
-        &s(&out),
-        &s(&rec),
-    ]);
+    let (code, msg) = whole(Some(&table), "skel", &rec);
     assert_eq!(code, 0, "{msg}");
     assert!(
         msg.lines()
@@ -321,16 +290,7 @@ fn when_a_user_format_file_describes_a_new_layout_expect_it_imported_and_a_bad_o
         LAB_LAYOUT.replace("left_hand = [\"l_wr\"]", "left_hand = [\"l_hand\"]"),
     )
     .expect("write");
-    let (code, msg) = smart5(&[
-        "import",
-        "--segment",
-        "whole",
-        "--format-file",
-        &s(&bad),
-        "--out",
-        &s(&dir.path().join("b")),
-        &s(&rec),
-    ]);
+    let (code, msg) = whole(Some(&bad), "b", &rec);
     assert_ne!(code, 0, "{msg}");
     assert!(
         msg.contains("bad.toml") && msg.contains("'l_hand' is not one of the format's joints"),
@@ -343,16 +303,7 @@ fn when_a_user_format_file_describes_a_new_layout_expect_it_imported_and_a_bad_o
         import::write_text(&d, Format::KinectV1, TimeBase::Frames(30.0)),
     )
     .expect("write");
-    let (code, msg) = smart5(&[
-        "import",
-        "--segment",
-        "whole",
-        "--format-file",
-        &s(&table),
-        "--out",
-        &s(&dir.path().join("c")),
-        &s(&kinect),
-    ]);
+    let (code, msg) = whole(Some(&table), "c", &kinect);
     assert_ne!(code, 0, "{msg}");
     assert!(
         msg.contains("61 fields, expected 65") && msg.contains("--format kinect1"),

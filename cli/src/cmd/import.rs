@@ -151,18 +151,8 @@ impl Reader {
         let Some(p) = &a.format_file else {
             return Ok(Reader::Builtin(a.format.0));
         };
-        let bytes =
-            lfd::text::read_input(p).map_err(|e| Fail::input(format!("{}: {e}", p.display())))?;
-        let text = lfd::text::decode(&bytes).map_err(|e| {
-            Fail::input(format!(
-                "{}:{}:{}: {}",
-                p.display(),
-                e.line,
-                e.column,
-                e.message
-            ))
-        })?;
-        let layout = Layout::from_toml(text)
+        let text = super::read_text_file(p)?;
+        let layout = Layout::from_toml(&text)
             .map_err(|e| Fail::input(format!("{}: not a layout table: {e}", p.display())))?;
         if layout.joints.is_empty() {
             return Err(Fail::input(format!(
@@ -413,18 +403,8 @@ pub fn import_cmd(a: ImportArgs) -> Result {
     let tmp = outs.folder(&a.out, "import")?;
     let label_seqs = match &a.labels {
         Some(p) => {
-            let bytes = lfd::text::read_input(p)
-                .map_err(|e| Fail::input(format!("{}: {e}", p.display())))?;
-            let text = lfd::text::decode(&bytes).map_err(|e| {
-                Fail::input(format!(
-                    "{}:{}:{}: {}",
-                    p.display(),
-                    e.line,
-                    e.column,
-                    e.message
-                ))
-            })?;
-            Some(labels::parse(text, &p.display().to_string()).map_err(Fail::input)?)
+            let text = super::read_text_file(p)?;
+            Some(labels::parse(&text, &p.display().to_string()).map_err(Fail::input)?)
         }
         None => None,
     };

@@ -99,18 +99,8 @@ impl TrackerArgs {
     pub fn pose(&self) -> Result<TrackerPose> {
         let mut p = match &self.tracker {
             Some(f) => {
-                let bytes = lfd::text::read_input(f)
-                    .map_err(|e| Fail::input(format!("{}: {e}", f.display())))?;
-                let text = lfd::text::decode(&bytes).map_err(|e| {
-                    Fail::input(format!(
-                        "{}:{}:{}: {}",
-                        f.display(),
-                        e.line,
-                        e.column,
-                        e.message
-                    ))
-                })?;
-                TrackerPose::from_toml(text, &f.display().to_string()).map_err(Fail::input)?
+                let text = super::read_text_file(f)?;
+                TrackerPose::from_toml(&text, &f.display().to_string()).map_err(Fail::input)?
             }
             None => TrackerPose::default(),
         };

@@ -138,6 +138,21 @@ pub fn restarts(s: &str) -> std::result::Result<usize, String> {
     count_in(s, 1, 100)
 }
 
+/// A small text file a user gives (a table, labels): read and decoded, errors as `path:line:col`.
+pub fn read_text_file(path: &std::path::Path) -> crate::fail::Result<String> {
+    let bytes = lfd::text::read_input(path)
+        .map_err(|e| crate::fail::Fail::input(format!("{}: {e}", path.display())))?;
+    lfd::text::decode(&bytes).map(str::to_owned).map_err(|e| {
+        crate::fail::Fail::input(format!(
+            "{}:{}:{}: {}",
+            path.display(),
+            e.line,
+            e.column,
+            e.message
+        ))
+    })
+}
+
 /// Paths as a user reads them: `a, b/c`.
 pub fn shown_paths(paths: &[PathBuf]) -> String {
     paths

@@ -821,33 +821,9 @@ mod tests {
         assert!((r.demo.frames[15].t - 1.0).abs() < 1e-12);
     }
 
-    /// A layout none of the built-in tables has: 15 joints in an order of its own, centimetres,
-    /// z up, a confidence after each joint, time stamps in ms.
-    const USER_LAYOUT: &str = r#"
-name = "a lab's own tracker"
-unit_mm = 10.0
-axes = ["x", "z", "-y"]
-values_per_joint = 4
-frame_rate_hz = 60.0
-joints = ["pelvis", "chest", "neck", "head", "r_sh", "r_el", "r_wr", "l_sh", "l_el", "l_wr",
-          "r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle"]
-[map]
-head = ["head"]
-neck = ["neck"]
-torso = ["chest", "pelvis"]
-left_shoulder = ["l_sh"]
-left_elbow = ["l_el"]
-left_hand = ["l_wr"]
-right_shoulder = ["r_sh"]
-right_elbow = ["r_el"]
-right_hand = ["r_wr"]
-left_hip = ["l_hip"]
-left_knee = ["l_knee"]
-left_foot = ["l_ankle"]
-right_hip = ["r_hip"]
-right_knee = ["r_knee"]
-right_foot = ["r_ankle"]
-"#;
+    /// A layout none of the built-in tables has (the example table: 16 joints in an order of its
+    /// own, centimetres, z up, a confidence after each joint), read here with time stamps in ms.
+    const USER_LAYOUT: &str = include_str!("../../formats/examples/lab-layout.toml");
 
     #[test]
     fn when_a_user_table_describes_a_new_layout_expect_its_files_read() {
@@ -873,7 +849,7 @@ right_foot = ["r_ankle"]
                 "values_per_joint",
             ),
             (
-                USER_LAYOUT.replace("frame_rate_hz = 60.0", "frame_rate_hz = 0.0"),
+                USER_LAYOUT.replace("frame_rate_hz = 30.0", "frame_rate_hz = 0.0"),
                 "frame_rate_hz",
             ),
             (
