@@ -226,6 +226,42 @@ fn when_experiment_scores_your_own_demonstrations_expect_their_table_and_clear_r
         !text.contains("\nold\n") && text.contains("| reach left-middle | 3 |"),
         "{text}"
     );
+    // one worker thread writes the same tables as one per core (only the run-time line differs)
+    let serial = dir.path().join("serial.md");
+    let (demos_s, serial_s) = (s(&demos), s(&serial));
+    let args = [
+        "experiment",
+        "reach",
+        "--demos",
+        &demos_s,
+        "--target",
+        "left-middle",
+        "--orderings",
+        "1",
+        "--n-max",
+        "2",
+        "--curve-reproductions",
+        "2",
+        "--reproductions",
+        "3",
+        "--threads",
+        "1",
+        "--out",
+        &serial_s,
+    ];
+    let (ok, msg) = smart5(&args);
+    assert!(ok && msg.contains("1 worker thread on"), "{msg}");
+    let tables = |t: &str| -> String {
+        t.lines()
+            .filter(|l| l.starts_with('|'))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let serial_text = std::fs::read_to_string(&serial).expect("read");
+    assert!(!tables(&text).is_empty());
+    assert_eq!(tables(&serial_text), tables(&text));
+    let (ok, msg) = smart5(&["experiment", "reach", "--threads", "0"]);
+    assert!(!ok && msg.contains("--threads"), "{msg}");
     // a folder without demonstrations
     let empty = dir.path().join("empty");
     std::fs::create_dir_all(&empty).expect("mkdir");

@@ -126,16 +126,16 @@ pub fn flange(robot: &RobotModel, q: [f64; 3]) -> Vector3<f64> {
         .unwrap_or_else(|_| Vector3::zeros())
 }
 
-/// The flange position's Jacobian in axes 1-3 at `q` (forward differences of 1e-6 rad).
+/// The flange position's Jacobian in axes 1-3 at `q` (axes 4-6 held at [`HELD_AXES`]), from the
+/// URDF's chain in one pass (each column the joint's axis crossed with its arm to the flange).
+/// Zero for a model without a six-axis flange chain, as [`flange`] is.
 pub fn jacobian(robot: &RobotModel, q: [f64; 3]) -> nalgebra::Matrix3<f64> {
-    let p = flange(robot, q);
-    let mut j = nalgebra::Matrix3::zeros();
-    for k in 0..3 {
-        let mut dq = q;
-        dq[k] += 1e-6;
-        j.set_column(k, &((flange(robot, dq) - p) / 1e-6));
-    }
-    j
+    let full = [q[0], q[1], q[2], HELD_AXES[0], HELD_AXES[1], HELD_AXES[2]];
+    robot
+        .flange_chain()
+        .and_then(|c| c.position_jacobian(&full))
+        .map(|(_, c)| nalgebra::Matrix3::from_columns(&[c[0], c[1], c[2]]))
+        .unwrap_or_else(|_| nalgebra::Matrix3::zeros())
 }
 
 /// Axes 1-3 that put the flange at `target` (damped Gauss-Newton from `start`, within Table I).

@@ -120,24 +120,115 @@ pub struct JointInfo {
 }
 
 impl JointInfo {
-    fn transform(&self, q: f64) -> Isometry3<f64> {
-        let origin = Isometry3::from_parts(
+    /// The fixed transform from the parent link to the joint frame (origin xyz, rpy).
+    fn origin(&self) -> Isometry3<f64> {
+        Isometry3::from_parts(
             Translation3::new(self.xyz[0], self.xyz[1], self.xyz[2]),
             UnitQuaternion::from_euler_angles(self.rpy[0], self.rpy[1], self.rpy[2]),
-        );
-        let axis = Unit::new_normalize(Vector3::from(self.axis));
-        let motion = match self.kind {
+        )
+    }
+}
+
+/// One joint of a [`Chain`], its fixed part computed once.
+#[derive(Clone, Debug, PartialEq)]
+struct Step {
+    origin: Isometry3<f64>,
+    axis: Unit<Vector3<f64>>,
+    kind: JointKind,
+}
+
+impl Step {
+    fn motion(&self, q: f64) -> Isometry3<f64> {
+        match self.kind {
             JointKind::Revolute | JointKind::Continuous => Isometry3::from_parts(
                 Translation3::identity(),
-                UnitQuaternion::from_axis_angle(&axis, q),
+                UnitQuaternion::from_axis_angle(&self.axis, q),
             ),
             JointKind::Prismatic => Isometry3::from_parts(
-                Translation3::from(axis.into_inner() * q),
+                Translation3::from(self.axis.into_inner() * q),
                 UnitQuaternion::identity(),
             ),
             JointKind::Fixed => Isometry3::identity(),
-        };
-        origin * motion
+        }
+    }
+}
+
+/// The joints from the root to one link with their origins computed once: forward kinematics
+/// that looks nothing up and allocates nothing (the experiments evaluate it every 1 ms cycle).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Chain {
+    link: String,
+    steps: Vec<Step>,
+    actuated: usize,
+}
+
+impl Chain {
+    /// How many joint values the chain takes (its non-fixed joints).
+    pub fn actuated(&self) -> usize {
+        self.actuated
+    }
+
+    fn check(&self, q: &[f64]) -> Result<(), UrdfError> {
+        if q.len() == self.actuated {
+            Ok(())
+        } else {
+            Err(UrdfError::JointCount {
+                link: self.link.clone(),
+                expected: self.actuated,
+                got: q.len(),
+            })
+        }
+    }
+
+    /// Pose of the link in the root frame, one value per actuated joint.
+    pub fn pose(&self, q: &[f64]) -> Result<Isometry3<f64>, UrdfError> {
+        self.check(q)?;
+        let mut qi = q.iter();
+        Ok(self.steps.iter().fold(Isometry3::identity(), |t, s| {
+            let v = match s.kind {
+                JointKind::Fixed => 0.0,
+                _ => qi.next().copied().unwrap_or(0.0),
+            };
+            t * s.origin * s.motion(v)
+        }))
+    }
+
+    /// The link's origin and its position Jacobian (one column per actuated joint) in one pass: a
+    /// revolute joint's column is its axis crossed with the arm from it to the link, a prismatic
+    /// one's is its axis.
+    pub fn position_jacobian<const N: usize>(
+        &self,
+        q: &[f64; N],
+    ) -> Result<(Vector3<f64>, [Vector3<f64>; N]), UrdfError> {
+        self.check(q)?;
+        let mut axes = [Vector3::zeros(); N];
+        let mut at = [Vector3::zeros(); N];
+        let mut t = Isometry3::identity();
+        let mut k = 0;
+        for s in &self.steps {
+            t *= s.origin;
+            if s.kind != JointKind::Fixed {
+                axes[k] = t.rotation * s.axis.into_inner();
+                at[k] = t.translation.vector;
+                t *= s.motion(q[k]);
+                k += 1;
+            }
+        }
+        let end = t.translation.vector;
+        let mut columns = axes;
+        for ((c, s), o) in columns.iter_mut().zip(self.actuated_kinds()).zip(&at) {
+            if s != JointKind::Prismatic {
+                *c = c.cross(&(end - o));
+            }
+        }
+        Ok((end, columns))
+    }
+
+    fn actuated_kinds(&self) -> impl Iterator<Item = JointKind> + '_ {
+        self.steps
+            .iter()
+            .map(|s| s.kind)
+            .filter(|k| *k != JointKind::Fixed)
     }
 }
 
@@ -148,9 +239,10 @@ pub struct RobotModel {
     pub name: String,
     /// The root link.
     pub root: String,
-    /// Every joint, parents before children.
-    pub joints: Vec<JointInfo>,
+    joints: Vec<JointInfo>,
     links: BTreeSet<String>,
+    /// The chain to `flange`, if the model has one.
+    flange: Option<Chain>,
 }
 
 fn finite3(element: &str, field: &'static str, v: &[f64; 3]) -> Result<(), UrdfError> {
@@ -195,6 +287,11 @@ impl RobotModel {
         Self::try_from(&robot)
     }
 
+    /// Every joint, parents before children.
+    pub fn joints(&self) -> &[JointInfo] {
+        &self.joints
+    }
+
     /// The actuated (non-fixed) joints, parents first.
     pub fn actuated(&self) -> impl Iterator<Item = &JointInfo> {
         self.joints.iter().filter(|j| j.kind != JointKind::Fixed)
@@ -220,31 +317,38 @@ impl RobotModel {
         Ok(chain)
     }
 
+    /// The chain from the root to `link`, its fixed transforms computed once.
+    pub fn chain(&self, link: &str) -> Result<Chain, UrdfError> {
+        let joints = self.chain_to(link)?;
+        Ok(Chain {
+            link: link.to_string(),
+            actuated: joints.iter().filter(|j| j.kind != JointKind::Fixed).count(),
+            steps: joints
+                .iter()
+                .map(|j| Step {
+                    origin: j.origin(),
+                    axis: Unit::new_normalize(Vector3::from(j.axis)),
+                    kind: j.kind,
+                })
+                .collect(),
+        })
+    }
+
     /// Pose of `link` in the root frame, given one value per actuated joint on the chain to it.
     pub fn link_pose(&self, link: &str, q: &[f64]) -> Result<Isometry3<f64>, UrdfError> {
-        let chain = self.chain_to(link)?;
-        let n = chain.iter().filter(|j| j.kind != JointKind::Fixed).count();
-        if q.len() != n {
-            return Err(UrdfError::JointCount {
-                link: link.to_string(),
-                expected: n,
-                got: q.len(),
-            });
-        }
-        let mut qi = q.iter();
-        Ok(chain.iter().fold(Isometry3::identity(), |t, j| {
-            let v = if j.kind == JointKind::Fixed {
-                0.0
-            } else {
-                qi.next().copied().unwrap_or(0.0)
-            };
-            t * j.transform(v)
-        }))
+        self.chain(link)?.pose(q)
+    }
+
+    /// The chain to the flange (built once with the model).
+    pub fn flange_chain(&self) -> Result<&Chain, UrdfError> {
+        self.flange
+            .as_ref()
+            .ok_or_else(|| UrdfError::NoSuchLink("flange".to_string()))
     }
 
     /// Flange pose for the six joint angles (rad) of the Smart5 chain.
     pub fn flange(&self, q: &[f64; 6]) -> Result<Isometry3<f64>, UrdfError> {
-        self.link_pose("flange", q)
+        self.flange_chain()?.pose(q)
     }
 
     /// Wrist centre (axes 4-6 meet) position for the six joint angles.
@@ -420,11 +524,14 @@ impl TryFrom<&urdf_rs::Robot> for RobotModel {
                 "some joints are not reachable from the root: a loop".into(),
             ));
         }
-        Ok(Self {
+        let mut model = Self {
             name: robot.name.clone(),
             root,
             joints: ordered,
             links,
-        })
+            flange: None,
+        };
+        model.flange = model.chain("flange").ok();
+        Ok(model)
     }
 }

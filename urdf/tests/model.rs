@@ -251,3 +251,44 @@ fn committed_urdf_passes_check_urdf_when_available() {
         )),
     }
 }
+
+#[test]
+fn when_jacobian_is_one_pass_expect_it_to_match_central_differences_of_the_pose() {
+    let robot = RobotModel::smart5();
+    let chain = robot.flange_chain().expect("the Smart5 model has a flange");
+    assert_eq!(chain.actuated(), 6);
+    let h = 1e-6;
+    for q in [
+        deg([0.0, 0.0, -90.0, 0.0, 90.0, 0.0]),
+        deg([35.0, 20.0, -120.0, 10.0, 60.0, -30.0]),
+        deg([-150.0, -70.0, -10.0, 170.0, -100.0, 200.0]),
+    ] {
+        let (end, cols) = chain.position_jacobian(&q).expect("six values");
+        let p = |q: [f64; 6]| robot.flange(&q).expect("fk").translation.vector;
+        assert!((end - p(q)).norm() < 1e-12, "{end:?}");
+        for (k, c) in cols.iter().enumerate() {
+            let (mut a, mut b) = (q, q);
+            a[k] += h;
+            b[k] -= h;
+            let d = (p(a) - p(b)) / (2.0 * h);
+            assert!((c - d).norm() < 1e-6, "column {k} at {q:?}: {c:?} vs {d:?}");
+        }
+    }
+    // the chain checks its input's length as link_pose does
+    assert!(matches!(
+        chain.position_jacobian(&[0.0; 3]),
+        Err(UrdfError::JointCount {
+            expected: 6,
+            got: 3,
+            ..
+        })
+    ));
+    assert!(matches!(
+        robot.link_pose("flange", &[0.0; 5]),
+        Err(UrdfError::JointCount {
+            expected: 6,
+            got: 5,
+            ..
+        })
+    ));
+}

@@ -50,6 +50,10 @@ pub struct ExperimentArgs {
     /// Seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Worker threads (default: one per core). The results do not depend on it: `--threads 1`
+    /// runs everything serially and writes the same tables.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    threads: Option<u16>,
     /// Write the results (Markdown) here. An existing file is changed only between this
     /// experiment's begin and end markers (the rest of it is kept); one without them is replaced
     /// only with --force.
@@ -112,8 +116,19 @@ fn read_demos(dir: &Path) -> Result<Vec<JointTrajectory>> {
         .collect()
 }
 
-/// Run it.
+/// Run it, on `--threads` workers.
 pub fn experiment_cmd(a: ExperimentArgs) -> Result {
+    match a.threads {
+        None => run(a),
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(usize::from(n))
+            .build()
+            .map_err(|e| Fail::system(format!("cannot start {n} worker threads: {e}")))?
+            .install(|| run(a)),
+    }
+}
+
+fn run(a: ExperimentArgs) -> Result {
     let start = std::time::Instant::now();
     let robot = RobotModel::smart5();
     let reps = a.reproductions.map_or(
@@ -185,9 +200,11 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result {
     };
     let secs = start.elapsed().as_secs_f64();
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = rayon::current_num_threads();
     let mut table = experiment::results_markdown(&rows, &controls, &cfg);
     table += &format!(
-        "\nRun time: {secs:.0} s on {cores} cores ({}, seed {}).\n",
+        "\nRun time: {secs:.0} s, {threads} worker thread{} on {cores} cores ({}, seed {}).\n",
+        if threads == 1 { "" } else { "s" },
         if user.is_some() {
             "your demonstrations"
         } else {

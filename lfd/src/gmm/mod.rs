@@ -22,8 +22,11 @@ use rayon::prelude::*;
 
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
 const BLOCK: usize = 2048;
-/// Below this, `f64::exp` is exactly 0 (the smallest subnormal is e^-744.44, and e^-745.2 rounds to 0).
-const EXP_UNDERFLOW: f64 = -745.2;
+/// A component whose log-density is this far below a point's best one gets no responsibility for
+/// it: e^-40 = 4.2e-18, so even 26 such terms together stay under half an ulp of the best one's 1
+/// in the responsibilities' sum, which they cannot change, and the E-step skips their `exp`
+/// (most of a sweep's components are this far from most points).
+const NEGLIGIBLE: f64 = -40.0;
 
 /// A fitted mixture.
 #[derive(Clone, Debug, PartialEq)]
@@ -49,6 +52,11 @@ pub struct EmConfig {
     pub reg_covar: f64,
     /// Seed.
     pub seed: u64,
+    /// In a sweep, the K-1 fit's worst components tried split in two as further starts
+    /// ([`split_candidates`]; 0: none).
+    pub splits: usize,
+    /// Most EM iterations the winning start is polished for, to `tol / 10` (0: not polished).
+    pub polish: usize,
 }
 
 impl Default for EmConfig {
@@ -59,6 +67,8 @@ impl Default for EmConfig {
             n_init: 1,
             reg_covar: 1e-6,
             seed: 0,
+            splits: SPLIT_CANDIDATES,
+            polish: POLISH_ITERATIONS,
         }
     }
 }
@@ -284,9 +294,8 @@ fn block_stats<const D: usize>(p: &Prepared, data: &Data, rows: std::ops::Range<
         // one exp per component: the responsibilities are exp(lj - max) / their sum
         let mut sum = 0.0;
         for v in lj.iter_mut() {
-            // exp underflows to exactly 0 below -745.13: skip libm's slow underflow path there
             let z = *v - m;
-            *v = if z < EXP_UNDERFLOW { 0.0 } else { z.exp() };
+            *v = if z < NEGLIGIBLE { 0.0 } else { z.exp() };
             sum += *v;
         }
         s.ll += m + sum.ln();
@@ -426,14 +435,14 @@ pub fn fit_from(
         let g = init(data, k, cfg.reg_covar, &mut rng);
         best = better(run_em(g, data, cfg)?, best);
     }
-    if let Some(w) = warm.filter(|w| w.weights.len() + 1 == k) {
+    if let Some(w) = warm.filter(|w| w.weights.len() + 1 == k && cfg.splits > 0) {
         // each candidate split runs a few EM iterations; the most promising runs on to convergence
         let probe = EmConfig {
             max_iter: SPLIT_PROBE_ITERATIONS,
             ..*cfg
         };
         let mut lead: Option<Fit> = None;
-        for g in split_candidates(w, data, SPLIT_CANDIDATES) {
+        for g in split_candidates(w, data, cfg.splits) {
             // a split that loses positive definiteness is simply not a candidate
             if let Ok(f) = run_em(g, data, &probe) {
                 lead = better(f, lead);
@@ -462,12 +471,12 @@ pub const POLISH_ITERATIONS: usize = 10;
 /// The winning start, run on until its mean log-likelihood changes by less than `tol / 10` per
 /// iteration, for at most [`POLISH_ITERATIONS`] more (the starts were compared at `tol`).
 fn polish(f: Fit, data: &Data, cfg: &EmConfig) -> Result<Fit, GmmError> {
-    if !f.converged {
+    if !f.converged || cfg.polish == 0 {
         return Ok(f);
     }
     let tight = EmConfig {
         tol: cfg.tol / 10.0,
-        max_iter: POLISH_ITERATIONS,
+        max_iter: cfg.polish,
         ..*cfg
     };
     let mut more = run_em(f.gmm.clone(), data, &tight)?;
