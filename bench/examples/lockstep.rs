@@ -25,6 +25,7 @@ fn run(cycles: u32, trace: Option<&mut TraceWriter>) -> (f64, u64) {
     )
     .expect("one period");
     let t = Instant::now();
+    let trace = trace.map(|w| w as &mut dyn host_sim::run::Recorder);
     let (s, _) = session.run_in_process(trace, |_, _| {}).expect("run");
     (f64::from(s.cycles) / t.elapsed().as_secs_f64(), s.frames)
 }

@@ -576,3 +576,55 @@ fn when_a_command_line_number_is_out_of_range_expect_a_usage_error_naming_the_op
         refused(d.path(), args, USAGE, &[option]);
     }
 }
+
+/// The summary block of a `demo` or `trace summary` output: from the axis table's header to the
+/// faults (the lines after it are the demo's own; a summary read from a file says so on its
+/// period line).
+fn summary_block(out: &str) -> String {
+    let from = out.find("axis  max |err|").expect("a summary table");
+    out[from..]
+        .lines()
+        .take_while(|l| {
+            !["path deviation", "outputs in", "smart5:"]
+                .iter()
+                .any(|p| l.starts_with(p))
+        })
+        .map(|l| l.replace(" (read from the trace)", ""))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn when_demo_summarises_as_it_writes_expect_the_summary_trace_summary_reads_from_the_file() {
+    let d = tempfile::tempdir().expect("tmp");
+    let model = d.path().join("m.s5gm");
+    constant_model(&model, [0.3, 0.2, -0.8]);
+    let cfg = d.path().join("tight.toml");
+    std::fs::write(&cfg, "[drive]\nfollowing_window = 1e-6\n").expect("write");
+    // a clean run, and one the drive faults (its fault in the summary)
+    for (name, extra) in [
+        ("clean", vec![]),
+        ("fault", vec!["--config", cfg.to_str().expect("utf-8")]),
+    ] {
+        let out = d.path().join(name);
+        let mut args = vec!["demo", "--model", model.to_str().expect("utf-8")];
+        args.extend(extra);
+        let out_s = s(&out);
+        args.extend(["--out", &out_s]);
+        let (_, live) = smart5(&args);
+        let (code, read) = smart5(&["trace", "summary", &s(&out.join("trace.log"))]);
+        assert_eq!(code, 0, "{read}");
+        let (live, read) = (summary_block(&live), summary_block(&read));
+        assert!(
+            live.contains("bus load") && live.lines().count() > 8,
+            "{live}"
+        );
+        assert_eq!(live, read, "{name}");
+        if name == "fault" {
+            assert!(
+                live.contains("fault at") && live.contains("FollowingError"),
+                "{live}"
+            );
+        }
+    }
+}

@@ -6,6 +6,7 @@ use smart5_trace::inspect::CycleRow;
 
 /// The largest joint-space distance (axes 1-3) of a trajectory setpoint from the path of a model
 /// (a polyline through 20,000 points of its time span), built one row at a time.
+#[derive(Clone, Debug)]
 pub struct PathDeviation {
     path: Vec<[f64; 3]>,
     t0: f64,

@@ -6,9 +6,29 @@ use crate::bus::inproc::InProcess;
 use crate::bus::socketcan::{SocketPort, Timing};
 use crate::bus::{CycleLog, Transport};
 use crate::drive::Drive;
+use can_protocol::RawFrame;
 use firmware_core::loopback::Released;
 use firmware_core::{Controller, Period, Phase, StepReport};
 use smart5_trace::candump::TraceWriter;
+
+/// Where a run's frames go as the bus carries them, each with its time on the bus: a trace file
+/// ([`TraceWriter`]), or anything else that wants every frame (`smart5 demo` summarises the run
+/// as it writes the trace, instead of reading the trace back).
+pub trait Recorder {
+    /// One frame at `t_us`.
+    fn record(&mut self, t_us: u64, f: &RawFrame) -> std::io::Result<()>;
+    /// Everything recorded so far written out.
+    fn flush(&mut self) -> std::io::Result<()>;
+}
+
+impl Recorder for TraceWriter {
+    fn record(&mut self, t_us: u64, f: &RawFrame) -> std::io::Result<()> {
+        TraceWriter::record(self, t_us, f)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        TraceWriter::flush(self)
+    }
+}
 
 /// The outcome of a run.
 #[derive(Clone, Debug)]
@@ -92,7 +112,7 @@ pub fn run<const O: usize, T: Transport, P: embedded_hal::digital::InputPin>(
     bus: &mut T,
     estop: &mut P,
     length: RunLength,
-    mut trace: Option<&mut TraceWriter>,
+    mut trace: Option<&mut dyn Recorder>,
     mut on_step: impl FnMut(&StepReport, &mut T),
 ) -> Result<RunSummary, RunError> {
     let mut log = CycleLog::default();
@@ -154,7 +174,7 @@ pub fn run_in_process<const O: usize>(
     drive: &mut Drive,
     length: RunLength,
     bitrate: u32,
-    trace: Option<&mut TraceWriter>,
+    trace: Option<&mut dyn Recorder>,
     mut on_step: impl FnMut(&StepReport, &mut Drive),
 ) -> Result<RunSummary, RunError> {
     let (controller, drive_period) = (ctl.config().period, drive.config().period);
@@ -179,7 +199,7 @@ pub fn run_socketcan<const O: usize, P: embedded_hal::digital::InputPin>(
     length: RunLength,
     lockstep: bool,
     estop: &mut P,
-    trace: Option<&mut TraceWriter>,
+    trace: Option<&mut dyn Recorder>,
 ) -> Result<(RunSummary, Timing), RunError> {
     let feedback_c = ctl
         .config()

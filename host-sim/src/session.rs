@@ -6,9 +6,8 @@ use crate::RunError;
 use crate::bus::socketcan::Timing;
 use crate::config::Settings;
 use crate::drive::{Drive, DriveConfig};
-use crate::run::{RunLength, RunSummary};
+use crate::run::{Recorder, RunLength, RunSummary};
 use firmware_core::{Controller, LoadError, Period, StepReport};
-use smart5_trace::candump::TraceWriter;
 
 /// Everything one run needs (see the module).
 ///
@@ -83,7 +82,7 @@ impl Session {
     /// step's report and the drive. Returns what the run did and the drive as it ended.
     pub fn run_in_process(
         &mut self,
-        trace: Option<&mut TraceWriter>,
+        trace: Option<&mut dyn Recorder>,
         on_step: impl FnMut(&StepReport, &mut Drive),
     ) -> Result<(RunSummary, Drive), RunError> {
         let mut drive = Drive::new(self.drive);
@@ -104,7 +103,7 @@ impl Session {
         iface: &str,
         lockstep: bool,
         estop: &mut P,
-        trace: Option<&mut TraceWriter>,
+        trace: Option<&mut dyn Recorder>,
     ) -> Result<(RunSummary, Timing), RunError> {
         crate::run::run_socketcan(
             &mut self.controller,

@@ -1,6 +1,7 @@
 //! `smart5 demo`, `smart5 drive`, `smart5 control`: controller and drive, together or apart.
 
 use super::model::{LoadedModel, ModelArgs};
+use super::trace::live::LiveTrace;
 use super::{BusArgs, fmt6};
 use crate::fail::{Fail, Result};
 use crate::out::Outputs;
@@ -13,7 +14,7 @@ use host_sim::gateway::{Direction, FaultKind};
 use host_sim::run::RunSummary;
 use host_sim::session::Session;
 use smart5_trace::candump::TraceWriter;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 /// Trajectory timing.
@@ -249,19 +250,30 @@ pub fn demo(a: DemoArgs) -> Result {
     };
     say!("[4/5] run controller <-> simulated drive");
     let trace_path = at("trace.log");
+    let deviation = PathDeviation::from_model(&model.bytes)
+        .map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
+    let iface = a.iface.clone().unwrap_or_else(|| "inproc0".to_string());
+    let writer = TraceWriter::create(&trace_path, &iface)
+        .map_err(|e| Fail::system(format!("cannot write trace {}: {e}", trace_path.display())))?;
+    // the summary is made as the trace is written (a second thread decodes the frames), never
+    // by reading the trace back
+    let mut live = LiveTrace::new(writer, s.period().secs(), deviation)
+        .map_err(|e| Fail::system(format!("cannot start the trace writer: {e}")))?;
     let verdict = match &a.iface {
-        None => run_in_process(&model, &s, &trace_path)?,
+        None => run_in_process(&model, &s, &mut live)?,
         Some(iface) => {
             s.bus.iface = iface.clone();
             s.bus.lockstep = true;
-            let mut trace = TraceWriter::create(&trace_path, iface).map_err(|e| {
-                Fail::system(format!("cannot write trace {}: {e}", trace_path.display()))
-            })?;
-            run_control(&model, &s, None, Some(&mut trace))?
+            run_control(&model, &s, None, Some(&mut live))?
         }
     };
+    let done = live
+        .finish(s.bus.bitrate)
+        .map_err(|e| Fail::system(format!("trace {}: {e}", trace_path.display())))?;
+    say!("trace: {} frames", done.frames);
     say!("[5/5] trace summary and plots");
-    let (verdict, tr) = summary_and_path(&model, &s, &trace_path, verdict)?;
+    let tr = done.trace;
+    let verdict = judged(&done.summary, &done.deviation, verdict);
     super::trace::figure(
         &tr,
         &[1, 2, 3],
@@ -288,45 +300,36 @@ pub fn demo(a: DemoArgs) -> Result {
     verdict
 }
 
-/// The demo's trace summary, and its verdict judged by the path deviation too: a run that did not
-/// play its model's path has not finished it, whatever the controller says. Also the rows of the
-/// trace its figure needs (one pass over the trace for all three).
-fn summary_and_path(
-    model: &LoadedModel,
-    s: &Settings,
-    trace_path: &Path,
+/// The demo's trace summary printed, and its verdict judged by the path deviation too: a run that
+/// did not play its model's path has not finished it, whatever the controller says.
+fn judged(
+    summary: &smart5_trace::inspect::Summary,
+    deviation: &PathDeviation,
     verdict: Result,
-) -> Result<(Result, smart5_trace::inspect::Trace)> {
-    let mut deviation = PathDeviation::from_model(&model.bytes)
-        .map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
-    let (summary, trace) = super::trace::summarize_file(
-        trace_path,
-        s.bus.bitrate,
-        s.period().secs(),
-        Some(&mut deviation),
-    )?;
-    say_raw!("{}", smart5_trace::inspect::summary_table(&summary));
+) -> Result {
+    say_raw!("{}", smart5_trace::inspect::summary_table(summary));
     let bound = host_sim::deviation::PATH_BOUND_RAD;
     say!(
         "path deviation: {:.2e} rad (largest distance of a trajectory setpoint from the model's path, axes 1-3; bound {bound:.0e})",
         deviation.max
     );
-    let verdict = match verdict {
+    match verdict {
         Ok(()) if deviation.max > bound => Err(Fail::run(format!(
             "the setpoints left the model's path by {:.3} rad (bound {bound} rad): the run did not play its model",
             deviation.max
         ))),
         v => v,
-    };
-    Ok((verdict, trace))
+    }
 }
 
-/// The in-process run behind `demo` (and the experiments): controller and drive in lockstep, every
-/// frame written to the trace at `trace_path`. Returns the run's verdict ([`run_verdict`]).
-pub fn run_in_process(model: &LoadedModel, s: &Settings, trace_path: &Path) -> Result<Result> {
+/// The in-process run behind `demo`: controller and drive in lockstep, every frame given to
+/// `rec`. Returns the run's verdict ([`run_verdict`]).
+pub fn run_in_process(
+    model: &LoadedModel,
+    s: &Settings,
+    rec: &mut dyn host_sim::run::Recorder,
+) -> Result<Result> {
     let bitrate = s.bus.bitrate;
-    let mut trace = TraceWriter::create(trace_path, "inproc0")
-        .map_err(|e| Fail::system(format!("{}: {e}", trace_path.display())))?;
     say!(
         "controller <-> drive: model {} ({}), then {} s settle, in-process bus, lockstep",
         model.name,
@@ -335,14 +338,13 @@ pub fn run_in_process(model: &LoadedModel, s: &Settings, trace_path: &Path) -> R
     );
     let mut session =
         Session::new(s, &model.bytes).map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
-    let (summary, drive) = session.run_in_process(Some(&mut trace), |_, _| {})?;
+    let (summary, drive) = session.run_in_process(Some(rec), |_, _| {})?;
     print_summary(&summary, bitrate);
     say!(
         "drive position (rad): {}   state {}",
         fmt6(&drive.position()),
         drive.state()
     );
-    say!("trace: {} frames", trace.frames);
     let fault = (drive.fault().0 != 0).then(|| {
         format!(
             "{} on axis {}",
@@ -411,7 +413,10 @@ pub fn control(a: ControlArgs) -> Result {
     inputs.extend(a.model.model.iter().cloned());
     let mut outs = Outputs::new(&inputs, a.force.force);
     let mut trace = open_trace(&mut outs, &a.trace, &s.bus.iface)?;
-    let verdict = run_control(&model, &s, a.estop_file.clone(), trace.as_mut())?;
+    let rec = trace
+        .as_mut()
+        .map(|w| w as &mut dyn host_sim::run::Recorder);
+    let verdict = run_control(&model, &s, a.estop_file.clone(), rec)?;
     drop(trace);
     outs.commit()?;
     verdict
@@ -422,7 +427,7 @@ fn run_control(
     model: &LoadedModel,
     s: &Settings,
     estop_file: Option<PathBuf>,
-    trace: Option<&mut TraceWriter>,
+    trace: Option<&mut dyn host_sim::run::Recorder>,
 ) -> Result<Result> {
     // no e-stop file given: a path that never exists, so the input reads released
     let mut estop = host_sim::run::FileEstop(

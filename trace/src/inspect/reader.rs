@@ -122,11 +122,10 @@ impl Tap for NoTap {
     fn frame(&mut self, _: u64, _: &LineFrame<'_>) {}
 }
 
-/// A streaming trace reader: [`Reader::next_row`] hands out one cycle at a time.
-pub struct Reader<R, T: Tap = NoTap> {
-    src: R,
-    buf: Vec<u8>,
-    line_no: usize,
+/// The frames of a trace, in its order, into per-cycle rows: what a [`Reader`] does after parsing
+/// each line, and what a run that has the frames in memory (`smart5 demo`) does with them as they
+/// are written, without writing and reading text.
+pub struct Decoder {
     opts: ReadOptions,
     stats: TraceStats,
     checkers: Vec<Option<Checker>>,
@@ -136,10 +135,18 @@ pub struct Reader<R, T: Tap = NoTap> {
     progress: (&'static str, f64, f64),
     last_sp_a: Option<u64>,
     cyclic_from: Option<u64>,
-    done: bool,
     bits: BitCounter,
     /// The trace's first frame's time, µs (filtered or not).
     first_us: Option<u64>,
+}
+
+/// A streaming trace reader: [`Reader::next_row`] hands out one cycle at a time.
+pub struct Reader<R, T: Tap = NoTap> {
+    src: R,
+    buf: Vec<u8>,
+    line_no: usize,
+    done: bool,
+    dec: Decoder,
     tap: T,
 }
 
@@ -169,13 +176,10 @@ impl<R: BufRead> Reader<R> {
     }
 }
 
-impl<R: BufRead, T: Tap> Reader<R, T> {
-    /// Read from `src`, showing every frame it keeps to `tap`.
-    pub fn with_tap(src: R, opts: ReadOptions, tap: T) -> Self {
+impl Decoder {
+    /// A decoder with nothing seen yet.
+    pub fn new(opts: ReadOptions) -> Self {
         Self {
-            src,
-            buf: Vec::with_capacity(128),
-            line_no: 0,
             opts,
             stats: TraceStats::default(),
             checkers: vec![None; IDS],
@@ -185,9 +189,47 @@ impl<R: BufRead, T: Tap> Reader<R, T> {
             progress: ("unknown", f64::NAN, f64::NAN),
             last_sp_a: None,
             cyclic_from: None,
-            done: false,
             bits: BitCounter::new(opts.count_bits),
             first_us: None,
+        }
+    }
+
+    /// What has been decoded so far (the bits on the wire, `bus_bits`, once [`Decoder::finish`]
+    /// has run).
+    pub fn stats(&self) -> &TraceStats {
+        &self.stats
+    }
+
+    /// The frame `frame` stamped `t_us`: the row of the cycle it ended, if it started a new one.
+    pub fn frame(&mut self, t_us: u64, frame: &LineFrame<'_>) -> Option<CycleRow> {
+        if self.admit(t_us, frame) {
+            self.decode(t_us, frame)
+        } else {
+            None
+        }
+    }
+
+    /// The last cycle's row, once every frame has been seen; the bit count completed.
+    pub fn finish(&mut self) -> Option<CycleRow> {
+        self.stats.bus_bits = self.bits.finish();
+        self.cur.take()
+    }
+
+    /// What was decoded, once [`Decoder::finish`] has run.
+    pub fn into_stats(self) -> TraceStats {
+        self.stats
+    }
+}
+
+impl<R: BufRead, T: Tap> Reader<R, T> {
+    /// Read from `src`, showing every frame it keeps to `tap`.
+    pub fn with_tap(src: R, opts: ReadOptions, tap: T) -> Self {
+        Self {
+            src,
+            buf: Vec::with_capacity(128),
+            line_no: 0,
+            done: false,
+            dec: Decoder::new(opts),
             tap,
         }
     }
@@ -201,7 +243,7 @@ impl<R: BufRead, T: Tap> Reader<R, T> {
     /// (The bits on the wire, `bus_bits`, are counted on a second thread and complete once
     /// [`Reader::next_row`] has returned `None`.)
     pub fn stats(&self) -> &TraceStats {
-        &self.stats
+        &self.dec.stats
     }
 
     /// The next cycle's row; `None` at the end. An I/O error of the source is returned as is; bad
@@ -212,8 +254,7 @@ impl<R: BufRead, T: Tap> Reader<R, T> {
             let (n, too_long) = read_line_bounded(&mut self.src, &mut self.buf, MAX_LINE)?;
             if n == 0 {
                 self.done = true;
-                self.stats.bus_bits = self.bits.finish();
-                break;
+                return Ok(self.dec.finish());
             }
             self.line_no += 1;
             if too_long {
@@ -225,14 +266,15 @@ impl<R: BufRead, T: Tap> Reader<R, T> {
                 return Ok(Some(row));
             }
         }
-        Ok(self.cur.take())
+        Ok(None)
     }
 
     /// Count a line that could not be read (its details kept for the first [`MAX_KEPT`]).
     fn bad_line(&mut self, why: String) {
-        self.stats.bad_line_count = self.stats.bad_line_count.saturating_add(1);
-        if self.stats.bad_lines.len() < MAX_KEPT {
-            self.stats.bad_lines.push((self.line_no, why));
+        let stats = &mut self.dec.stats;
+        stats.bad_line_count = stats.bad_line_count.saturating_add(1);
+        if stats.bad_lines.len() < MAX_KEPT {
+            stats.bad_lines.push((self.line_no, why));
         }
     }
 
@@ -252,16 +294,26 @@ impl<R: BufRead, T: Tap> Reader<R, T> {
             Ok(p) => p,
             Err(e) => {
                 if last_without_newline {
-                    self.stats.truncated_last_line = true;
+                    self.dec.stats.truncated_last_line = true;
                 } else {
                     self.bad_line(e.to_string());
                 }
                 return None;
             }
         };
-        let t_us = parsed.t_us;
+        if !self.dec.admit(parsed.t_us, &parsed.frame) {
+            return None;
+        }
+        self.tap.frame(parsed.t_us, &parsed.frame);
+        self.dec.decode(parsed.t_us, &parsed.frame)
+    }
+}
+
+impl Decoder {
+    /// Whether the filter keeps the frame; if so it is counted in the stats.
+    fn admit(&mut self, t_us: u64, frame: &LineFrame<'_>) -> bool {
         let first = *self.first_us.get_or_insert(t_us);
-        let (id, extended) = match parsed.frame {
+        let (id, extended) = match *frame {
             LineFrame::Classic(f) => (u32::from(f.id), false),
             LineFrame::Other { id, extended, .. } => (id, extended),
         };
@@ -271,7 +323,7 @@ impl<R: BufRead, T: Tap> Reader<R, T> {
             .keeps(id, extended, t_us.saturating_sub(first))
         {
             self.stats.filtered = self.stats.filtered.saturating_add(1);
-            return None;
+            return false;
         }
         if self.stats.frames == 0 {
             self.stats.span_us.0 = t_us;
@@ -280,8 +332,12 @@ impl<R: BufRead, T: Tap> Reader<R, T> {
         }
         self.stats.span_us.1 = t_us;
         self.stats.frames = self.stats.frames.saturating_add(1);
-        self.tap.frame(t_us, &parsed.frame);
-        let f = match parsed.frame {
+        true
+    }
+
+    /// Decode an admitted frame into the current row.
+    fn decode(&mut self, t_us: u64, frame: &LineFrame<'_>) -> Option<CycleRow> {
+        let f = match *frame {
             LineFrame::Classic(f) => f,
             LineFrame::Other { error: true, .. } => {
                 self.stats.error_frames = self.stats.error_frames.saturating_add(1);
@@ -437,6 +493,6 @@ pub fn collect<R: BufRead>(mut r: Reader<R>) -> io::Result<Trace> {
     }
     Ok(Trace {
         rows,
-        stats: r.stats,
+        stats: r.dec.stats,
     })
 }

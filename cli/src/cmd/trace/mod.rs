@@ -2,6 +2,7 @@
 
 mod export;
 mod figure;
+pub mod live;
 
 pub use figure::figure;
 
@@ -11,7 +12,7 @@ use crate::out::Outputs;
 use crate::term::{note, say};
 use host_sim::deviation::PathDeviation;
 use smart5_trace::candump::TraceWriter;
-use smart5_trace::inspect::{self, Trace};
+use smart5_trace::inspect;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -352,32 +353,6 @@ fn report_skipped(p: &Path, st: &inspect::TraceStats) {
 
 fn io_fail(p: &Path) -> impl Fn(std::io::Error) -> Fail + '_ {
     move |e| Fail::input(format!("cannot read trace {}: {e}", p.display()))
-}
-
-/// Summarise a trace file as it streams by, and keep the rows a figure of it needs: one pass for
-/// the summary, the path deviation and the plot.
-pub fn summarize_file(
-    p: &Path,
-    bitrate: u32,
-    nominal_dt: f64,
-    mut deviation: Option<&mut PathDeviation>,
-) -> Result<(inspect::Summary, Trace)> {
-    let mut r = open(p, true)?;
-    let mut sum = inspect::Summarizer::new(nominal_dt);
-    let mut rows = figure::PlotRows::default();
-    while let Some(row) = r.next_row().map_err(io_fail(p))? {
-        sum.push(&row);
-        if let Some(d) = deviation.as_deref_mut() {
-            d.push(&row);
-        }
-        rows.push(&row);
-    }
-    check_read(p, r.stats())?;
-    let trace = Trace {
-        rows: rows.finish(),
-        stats: r.stats().clone(),
-    };
-    Ok((sum.finish(r.stats(), bitrate), trace))
 }
 
 /// Write `text` to standard output; a reader that stopped early (`| head`) is not an error.
