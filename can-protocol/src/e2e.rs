@@ -33,20 +33,25 @@ const fn crc8_table() -> [u8; 256] {
     }
     t
 }
-/// `CRC8_TABLES[n][x]`: the register after `x` and then `n` zero bytes (the table applied `n + 1`
-/// times). The CRC is linear, so four bytes `b0..b3` from register `c` give
+/// The register after byte `x` (the table applied once).
+static CRC8_T0: [u8; 256] = crc8_table();
+/// `CRC8_TN[n - 1][x]`: the register after `x` and then `n` zero bytes (the table applied `n + 1`
+/// times), n = 1..=3. The CRC is linear, so four bytes `b0..b3` from register `c` give
 /// `T3[c ^ b0] ^ T2[b1] ^ T1[b2] ^ T0[b3]`: four independent lookups instead of a chain of four.
-static CRC8_TABLES: [[u8; 256]; 4] = {
+/// A static of its own, apart from [`CRC8_T0`]: the Arm build, which goes a byte at a time, links
+/// none of its 768 bytes.
+static CRC8_TN: [[u8; 256]; 3] = {
     let t0 = crc8_table();
-    let mut t = [t0; 4];
-    let mut n = 1;
-    while n < 4 {
+    let mut t = [t0; 3];
+    let mut n = 0;
+    while n < 3 {
         let mut i = 0;
         while i < 256 {
-            // a u8 index into a 256-entry table, at compile time
+            // u8 indices into 256-entry tables, at compile time
             #[allow(clippy::indexing_slicing)]
             {
-                t[n][i] = t0[t[n - 1][i] as usize];
+                let prev = if n == 0 { t0[i] } else { t[n - 1][i] };
+                t[n][i] = t0[prev as usize];
             }
             i += 1;
         }
@@ -70,7 +75,7 @@ pub fn crc8_update(start: u8, bytes: &[u8]) -> u8 {
 
 /// [`crc8_update`] a byte at a time.
 fn crc8_bytewise(start: u8, bytes: &[u8]) -> u8 {
-    let [t0, ..] = &CRC8_TABLES;
+    let t0 = &CRC8_T0;
     // a u8 index into a 256-entry table: always present
     bytes.iter().fold(start, |c, &b| {
         t0.get(usize::from(c ^ b)).copied().unwrap_or(0)
@@ -79,7 +84,7 @@ fn crc8_bytewise(start: u8, bytes: &[u8]) -> u8 {
 
 /// [`crc8_update`] four bytes at a time.
 fn crc8_sliced(start: u8, bytes: &[u8]) -> u8 {
-    let [t0, t1, t2, t3] = &CRC8_TABLES;
+    let (t0, [t1, t2, t3]) = (&CRC8_T0, &CRC8_TN);
     // u8 indices into 256-entry tables: always present
     let at = |t: &[u8; 256], i: u8| t.get(usize::from(i)).copied().unwrap_or(0);
     let (quads, rest) = bytes.as_chunks::<4>();

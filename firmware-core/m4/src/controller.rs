@@ -12,22 +12,34 @@ use stream::{CYCLES, line};
 fn main() {
     use std::io::Write;
     let mut s = std::io::stdout().lock();
-    let ok = firmware_core::selftest::run(CYCLES, |r| line(r, |a| drop(s.write_fmt(a))));
+    let ok = firmware_core::selftest::run(CYCLES, |r| line(r, |b| drop(s.write_all(b))));
     drop(writeln!(s, "END {}", if ok { "ok" } else { "model-error" }));
 }
 
 #[cfg(target_os = "none")]
 #[allow(unsafe_code)] // cortex-m-rt's entry point, and taking the addresses of linker symbols
 mod m4 {
-    use super::stream::halt;
+    use super::stream::{Line, halt};
     use super::{CYCLES, line};
     use cortex_m_rt::entry;
-    use cortex_m_semihosting::{debug, hprint, hprintln};
+    use cortex_m_semihosting::{debug, hio, hprintln};
 
     #[entry]
     fn main() -> ! {
-        let ok = firmware_core::selftest::run(CYCLES, |r| line(r, |a| hprint!("{}", a)));
-        hprintln!("END {}", if ok { "ok" } else { "model-error" });
+        let Ok(mut out) = hio::hstdout() else {
+            debug::exit(debug::EXIT_FAILURE);
+            halt()
+        };
+        let ok = firmware_core::selftest::run(CYCLES, |r| {
+            line(r, |b| {
+                let _ = out.write_all(b);
+            })
+        });
+        let _ = out.write_all(if ok {
+            b"END ok\n".as_slice()
+        } else {
+            b"END model-error\n".as_slice()
+        });
         unsafe extern "C" {
             static __sdata: u8;
             static __ebss: u8;
@@ -39,11 +51,13 @@ mod m4 {
             &raw const __ebss as usize,
             &raw const __sidata as usize,
         );
-        hprintln!(
-            "MEM controller image: static RAM (.data + .bss) {} bytes; flash (.vector_table + .text + .rodata) {} bytes",
-            ebss - sdata,
-            sidata
-        );
+        let mut l = Line::default();
+        l.bytes(b"MEM controller image: static RAM (.data + .bss) ")
+            .dec((ebss - sdata) as i64)
+            .bytes(b" bytes; flash (.vector_table + .text + .rodata) ")
+            .dec(sidata as i64)
+            .bytes(b" bytes\n");
+        let _ = out.write_all(l.as_bytes());
         debug::exit(debug::EXIT_SUCCESS);
         halt()
     }

@@ -20,7 +20,7 @@ mod gmr_bits;
 fn main() {
     use std::io::Write;
     let mut s = std::io::stdout().lock();
-    let ok = firmware_core::selftest::run(CYCLES, |r| line(r, |a| drop(s.write_fmt(a))));
+    let ok = firmware_core::selftest::run(CYCLES, |r| line(r, |b| drop(s.write_all(b))));
     drop(writeln!(s, "END {}", if ok { "ok" } else { "model-error" }));
     gmr_bits::print(|a| drop(s.write_fmt(a)));
 }
@@ -106,7 +106,7 @@ mod m4 {
                 path_steps += 1;
                 worst = worst.max(t);
             }
-            line(r, |a| hprint!("{}", a));
+            line(r, |b| hprint!("{}", core::str::from_utf8(b).unwrap_or("?")));
             last = SYST::get_current();
         });
         hprintln!("END {}", if ok { "ok" } else { "model-error" });

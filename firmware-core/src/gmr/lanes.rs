@@ -213,6 +213,30 @@ impl<const O: usize> CovSums<O> {
     }
 }
 
+/// The natural log of a positive normal `x` (the weights' sum, 1 to K) without a branch or a
+/// call: `x = 2^e m` with `m` in [sqrt(1/2), sqrt(2)) (the exponent taken one up where the
+/// mantissa is past sqrt(2)'s, by a compare, not a jump), `ln m = 2 atanh(s)` with
+/// `s = (m - 1) / (m + 1)`, `|s| <= 0.172`, by its odd series to `s^9` (the next term is below
+/// 1e-9 of the result). About 20 instructions on the M4's FPU with one `VDIV`, where libm's `logf`
+/// takes about 70 with its branches; within 2 ulp of it (tested), and the same bits on the host
+/// and the M4 (only adds, multiplies and one divide, each rounded once).
+#[inline(always)]
+pub(super) fn ln(x: f32) -> f32 {
+    // the mantissa bits of sqrt(2) (0x3FB504F3)
+    const SQRT2_FRAC: u32 = 0x0035_04F3;
+    let bits = x.to_bits();
+    let frac = bits & 0x007F_FFFF;
+    let past = u32::from(frac >= SQRT2_FRAC);
+    let e = ((bits >> 23) as i32)
+        .wrapping_sub(127)
+        .wrapping_add(past as i32);
+    let m = f32::from_bits(frac | 127u32.wrapping_sub(past).wrapping_shl(23));
+    let s = (m - 1.0) / (m + 1.0);
+    let z = s * s;
+    let series = 2.0 + z * (0.666_666_7 + z * (0.4 + z * (0.285_714_3 + z * 0.222_222_22)));
+    e as f32 * core::f32::consts::LN_2 + s * series
+}
+
 /// `e^d` for a log weight `d <= 0` relative to the largest; 0 below `-PRUNE_LOG_WEIGHT` (see there).
 ///
 /// Cody and Waite's reduction `d = n ln 2 + r`, `|r| <= ln 2 / 2`, then Cephes' degree-5

@@ -23,7 +23,9 @@
 mod lanes;
 mod load;
 
-use lanes::{Block, CovSums, Lanes, W, combine, combine4, load, map1, map2, map3, store, weight};
+use lanes::{
+    Block, CovSums, Lanes, W, combine, combine4, ln, load, map1, map2, map3, store, weight,
+};
 use nalgebra::{SMatrix, SVector};
 use wide::{CmpGe, f32x4};
 
@@ -450,7 +452,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             for (v, m4) in mean.iter_mut().zip(&mean4) {
                 *v = combine(*m4, |a, b| a + b);
             }
-            let log_density = max + libm::logf(total);
+            let log_density = max + ln(total);
             if mean.iter().all(|v| v.is_finite()) {
                 let out = GmrOutput {
                     mean: mean.into(),
@@ -541,5 +543,24 @@ mod tests {
         assert_eq!(weight(-40.001), 0.0);
         assert_eq!(weight(f32::NEG_INFINITY), 0.0);
         assert!(weight(-40.0) > 0.0);
+    }
+
+    #[test]
+    fn when_ln_of_a_weights_sum_expect_within_2_ulp_of_the_true_log() {
+        // the sums it takes (1 to K) and far beyond, either side of every power of two
+        let mut worst = 0.0f64;
+        let mut x = 1e-3f32;
+        while x < 1e6 {
+            let got = f64::from(ln(x));
+            let want = f64::from(x).ln();
+            let ulp = f64::from(f32::EPSILON) * want.abs().max(f64::from(f32::MIN_POSITIVE));
+            // near 1 the log itself is near 0: count its error against the log's own size, at
+            // least 2^-24 (an ulp of the sum's rounding)
+            let err = (got - want).abs() / ulp.max(f64::from(f32::EPSILON) * 0.5);
+            worst = worst.max(err);
+            x = f32::from_bits(x.to_bits() + 97);
+        }
+        assert!(worst <= 2.0, "worst error {worst} ulp");
+        assert_eq!(ln(1.0), 0.0);
     }
 }
