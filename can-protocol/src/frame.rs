@@ -2,6 +2,7 @@
 
 /// A classic CAN data frame with an 11-bit identifier, independent of any driver.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C, align(4))]
 pub struct RawFrame {
     /// 11-bit standard identifier.
     pub id: u16,
