@@ -107,6 +107,8 @@ pub struct Drive {
     counters: AliveCounters,
     period: u64,
     noise_state: u64,
+    /// Box-Muller's second sample, kept for the next call.
+    noise_spare: Option<f64>,
     status_dirty: bool,
     booted: bool,
     /// What was received (only setpoint frames are sequence-checked; `ok` counts usable frames).
@@ -140,6 +142,7 @@ impl Drive {
             counters: AliveCounters::new(),
             period: 0,
             noise_state: cfg.feedback_noise.1 ^ 0x9E37_79B9_7F4A_7C15,
+            noise_spare: None,
             status_dirty: true,
             booted: false,
             stats: RxStats::default(),
@@ -431,7 +434,12 @@ impl Drive {
     }
 
     /// A standard normal sample (xorshift64* and Box-Muller: small, deterministic, no dependency).
+    /// Box-Muller gives two independent samples from one log, root and sincos: every other call
+    /// returns the one kept from the call before.
     fn gaussian(&mut self) -> f64 {
+        if let Some(z) = self.noise_spare.take() {
+            return z;
+        }
         let mut u = || {
             self.noise_state ^= self.noise_state >> 12;
             self.noise_state ^= self.noise_state << 25;
@@ -440,7 +448,10 @@ impl Drive {
                 / (1u64 << 53) as f64
         };
         let (a, b) = (u(), u());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+        let r = (-2.0 * a.ln()).sqrt();
+        let (sin, cos) = (std::f64::consts::TAU * b).sin_cos();
+        self.noise_spare = Some(r * sin);
+        r * cos
     }
 
     fn send(&mut self, out: &mut Vec<RawFrame>, m: Message) {
@@ -493,5 +504,32 @@ impl Drive {
         for m in Message::feedback(&q, self.state) {
             self.send(out, m);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn when_the_encoder_noise_is_drawn_expect_a_standard_normal_with_no_lag_one_correlation() {
+        let mut d = Drive::new(DriveConfig {
+            feedback_noise: (1.0, 7),
+            ..DriveConfig::default()
+        });
+        let n = 200_000;
+        let z: Vec<f64> = (0..n).map(|_| d.gaussian()).collect();
+        let mean = z.iter().sum::<f64>() / n as f64;
+        let var = z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
+        // consecutive samples: a Box-Muller pair, then the next pair's first
+        let lag1 = z.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum::<f64>()
+            / ((n - 1) as f64 * var);
+        let se = 1.0 / (n as f64).sqrt();
+        assert!(mean.abs() < 5.0 * se, "mean {mean}");
+        assert!((var.sqrt() - 1.0).abs() < 0.01, "sd {}", var.sqrt());
+        assert!(lag1.abs() < 5.0 * se, "lag-1 correlation {lag1}");
+        // tails as a normal's: P(|z| > 3) = 0.27 %
+        let tail = z.iter().filter(|v| v.abs() > 3.0).count() as f64 / n as f64;
+        assert!((tail - 0.0027).abs() < 0.0006, "tail {tail}");
     }
 }
