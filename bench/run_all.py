@@ -70,7 +70,11 @@ out += [l for l in m4.splitlines() if l.startswith(("COST", "MEM"))] + ["```", "
         "run time (0b054e4), 9487 with K at run time and before the approach and time scaling (3ded3a2), 10270 on the",
         "trajectory with the time scaling before the wire conversion moved to f32 and the square roots to the FPU's VSQRT",
         "(3ab0b48: 72,104 bytes of flash for the one image that held the probes too), 6945 on the trajectory (5808 without",
-        "the loopback drive) at 1844c1c, before min/max were inline compares and the GMR ran in blocks of lanes."]
+        "the loopback drive) at 1844c1c, before min/max were inline compares and the GMR ran in blocks of lanes; 4144",
+        "without the loopback drive and 34,120 bytes of controller image at 5689d9a, before the image's lines were",
+        "formatted without core::fmt and the CRC's slicing tables moved out of what the M4 links.", "",
+        "Where a cycle's instructions go, function by function (inlined ones too): `scripts/m4-profile` (QEMU's block log of",
+        "the controller image, symbolised with llvm-symbolizer)."]
 
 bus = run(["cargo", "bench", "-q", "-p", "smart5-tests", "--features", "vcan", "--bench", "bus"],
           env={**env, "CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER": os.path.abspath("tests/vm/can-run")})
@@ -99,6 +103,11 @@ out += ["", "## `smart5 train` end to end", "",
         "`python3 bench/train_bench.py target/release/smart5 target/train-bench` (natively; 45 synthetic reach demonstrations,",
         "1750 points each, K = 1..12; the mean log-likelihood is the chosen K's row, scored on every point)", ""]
 out += run([sys.executable, "bench/train_bench.py", "target/release/smart5", "target/train-bench"]).strip().splitlines()
+
+out += ["", "## The experiments on every core and on one", "",
+        "`python3 bench/experiments_bench.py target/release/smart5 target/experiments-bench` (natively; the default",
+        "protocol, synthetic people, seed 1; `--threads 1` is the serial run of the same build)", ""]
+out += run([sys.executable, "bench/experiments_bench.py", "target/release/smart5", "target/experiments-bench"]).strip().splitlines()
 
 out += ["", "## EM training against scikit-learn", "", "`python3 bench/em_compare.py` (45 demonstrations x 1750 points x D = 4; K = 1..10; tol 1e-3, max_iter 100, n_init 1)", ""]
 out += run([sys.executable, "bench/em_compare.py"]).strip().splitlines()

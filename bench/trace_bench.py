@@ -54,6 +54,15 @@ for name, cmd in [
     per = 2 if "diff" in name else 1
     rows.append((name, w, m, per * frames / w))
 
+# the whole demo as a user first meets it: synthesize, retarget, train, then the hour's run, its
+# summary (made as the trace is written) and plots
+e2e = work / "hour-e2e"
+w, m = timed([smart5, "demo", "--duration", "3600", "--out", str(e2e), "--force"])
+rows.append(("`smart5 demo --duration 3600` end to end (synthesize, train, run, summary, plots)", w, m, None))
+import shutil  # noqa: E402
+
+shutil.rmtree(e2e)
+
 # the peer: python-can reads, cantools decodes (choices too), on a slice
 import can  # noqa: E402
 import cantools  # noqa: E402
