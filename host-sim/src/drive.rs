@@ -522,7 +522,10 @@ mod tests {
         let mean = z.iter().sum::<f64>() / n as f64;
         let var = z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
         // consecutive samples: a Box-Muller pair, then the next pair's first
-        let lag1 = z.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum::<f64>()
+        let lag1 = z
+            .windows(2)
+            .map(|w| (w[0] - mean) * (w[1] - mean))
+            .sum::<f64>()
             / ((n - 1) as f64 * var);
         let se = 1.0 / (n as f64).sqrt();
         assert!(mean.abs() < 5.0 * se, "mean {mean}");
