@@ -53,7 +53,9 @@ impl Live {
 /// ([`LiveTrace::finish`]).
 pub struct LiveTrace {
     batch: Vec<(u64, RawFrame)>,
-    tx: SyncSender<Vec<(u64, RawFrame)>>,
+    /// Batches, each with whether the file is to be flushed after it (a live bus's run flushes
+    /// every cycle, so that a reader can follow the trace).
+    tx: SyncSender<(Vec<(u64, RawFrame)>, bool)>,
     worker: JoinHandle<(Live, io::Result<()>)>,
 }
 
@@ -82,13 +84,16 @@ impl LiveTrace {
             rows: PlotRows::default(),
             bits: 0,
         };
-        let (tx, rx) = sync_channel::<Vec<(u64, RawFrame)>>(2);
+        let (tx, rx) = sync_channel::<(Vec<(u64, RawFrame)>, bool)>(2);
         let worker = std::thread::Builder::new()
             .name("trace-writer".into())
             .spawn(move || {
                 // a write error ends the thread: the run's next batch then fails to send
-                for batch in rx {
-                    if let Err(e) = live.frames(&batch) {
+                for (batch, flush) in rx {
+                    let written = live
+                        .frames(&batch)
+                        .and_then(|()| if flush { live.writer.flush() } else { Ok(()) });
+                    if let Err(e) = written {
                         return (live, Err(e));
                     }
                 }
@@ -102,10 +107,10 @@ impl LiveTrace {
         })
     }
 
-    fn send(&mut self) -> io::Result<()> {
+    fn send(&mut self, flush: bool) -> io::Result<()> {
         let full = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
         self.tx
-            .send(full)
+            .send((full, flush))
             .map_err(|_| io::Error::other("the trace writer stopped (see its error at the end)"))
     }
 
@@ -113,7 +118,7 @@ impl LiveTrace {
     /// the thread is returned here.
     pub fn finish(mut self, bitrate: u32) -> io::Result<Summarised> {
         // a failed send means the thread has ended: its own error is the one to report
-        let _ = self.send();
+        let _ = self.send(false);
         drop(self.tx);
         let (mut live, written) = self
             .worker
@@ -142,16 +147,50 @@ impl Recorder for LiveTrace {
     fn record(&mut self, t_us: u64, f: &RawFrame) -> io::Result<()> {
         self.batch.push((t_us, *f));
         if self.batch.len() >= BATCH {
-            self.send()?;
+            self.send(false)?;
         }
         Ok(())
     }
-    /// The frames so far handed to the writer (it writes them as it gets them).
+    /// The frames so far handed to the writer, which writes them out to the file (a reader
+    /// following the trace sees them a moment later).
     fn flush(&mut self) -> io::Result<()> {
-        if self.batch.is_empty() {
-            Ok(())
-        } else {
-            self.send()
+        self.send(true)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn when_a_live_bus_flushes_expect_the_frames_in_the_file_before_the_end() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("trace.log");
+        let mut buf = [0u8; firmware_core::selftest::MODEL_LEN];
+        let n = firmware_core::selftest::fixed_model(&mut buf).expect("model");
+        let deviation = PathDeviation::from_model(&buf[..n]).expect("path");
+        let writer = TraceWriter::create(&path, "vcan0").expect("create");
+        let mut live = LiveTrace::new(writer, 1e-3, deviation).expect("thread");
+        let f = RawFrame::new(0x102, &[1, 2, 3, 4, 5, 6, 7, 8]).expect("frame");
+        for t in 0..3 {
+            live.record(1_000_000 + t * 1000, &f).expect("record");
         }
+        live.flush().expect("flush");
+        // the writer thread writes them out: wait for it (generously: a loaded machine)
+        let lines = || std::fs::read_to_string(&path).map_or(0, |s| s.lines().count());
+        let start = std::time::Instant::now();
+        while lines() < 3 && start.elapsed() < std::time::Duration::from_secs(30) {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        assert_eq!(
+            lines(),
+            3,
+            "the flushed frames are in the file while the run goes on"
+        );
+        live.record(1_004_000, &f).expect("record");
+        let done = live.finish(1_000_000).expect("finish");
+        assert_eq!(done.frames, 4);
+        assert_eq!(done.trace.stats.frames, 4);
+        assert_eq!(lines(), 4);
     }
 }
