@@ -277,15 +277,21 @@ fn when_run_settings_are_out_of_range_expect_the_field_named_and_nothing_written
     }
 }
 
+/// A configuration in `dir` whose following window no servo holds while moving: the drive faults
+/// on the approach.
+fn faulting_drive_config(dir: &Path) -> PathBuf {
+    let cfg = dir.join("tight.toml");
+    std::fs::write(&cfg, "[drive]\nfollowing_window = 1e-6\n").expect("write");
+    cfg
+}
+
 #[test]
 fn when_the_drive_faults_expect_exit_4_with_the_trace_written() {
     let d = tempfile::tempdir().expect("tmp");
     let out = d.path().join("out");
     let model = d.path().join("m.s5gm");
     constant_model(&model, [0.3, 0.2, -0.8]);
-    let cfg = d.path().join("tight.toml");
-    // a following window no servo holds while moving: the drive faults on the approach
-    std::fs::write(&cfg, "[drive]\nfollowing_window = 1e-6\n").expect("write");
+    let cfg = faulting_drive_config(d.path());
     let (code, msg) = smart5(&[
         "demo",
         "--model",
@@ -599,8 +605,7 @@ fn when_demo_summarises_as_it_writes_expect_the_summary_trace_summary_reads_from
     let d = tempfile::tempdir().expect("tmp");
     let model = d.path().join("m.s5gm");
     constant_model(&model, [0.3, 0.2, -0.8]);
-    let cfg = d.path().join("tight.toml");
-    std::fs::write(&cfg, "[drive]\nfollowing_window = 1e-6\n").expect("write");
+    let cfg = faulting_drive_config(d.path());
     // a clean run, and one the drive faults (its fault in the summary)
     for (name, extra) in [
         ("clean", vec![]),

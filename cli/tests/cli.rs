@@ -195,24 +195,29 @@ fn when_experiment_scores_your_own_demonstrations_expect_their_table_and_clear_r
         "# mine\n<!-- smart5 experiment reach: begin -->\nold\n<!-- smart5 experiment reach: end -->\ntail\n",
     )
     .expect("write");
-    let (ok, msg) = smart5(&[
-        "experiment",
-        "reach",
-        "--demos",
-        &s(&demos),
-        "--target",
-        "left-middle",
-        "--orderings",
-        "1",
-        "--n-max",
-        "2",
-        "--curve-reproductions",
-        "2",
-        "--reproductions",
-        "3",
-        "--out",
-        &s(&out),
-    ]);
+    // a small run of the reach experiment on these demonstrations, with `extra` arguments
+    let demos_s = s(&demos);
+    let small = |extra: &[&str]| {
+        let mut args = vec![
+            "experiment",
+            "reach",
+            "--demos",
+            &demos_s,
+            "--target",
+            "left-middle",
+            "--orderings",
+            "1",
+            "--n-max",
+            "2",
+            "--curve-reproductions",
+            "2",
+            "--reproductions",
+            "3",
+        ];
+        args.extend_from_slice(extra);
+        smart5(&args)
+    };
+    let (ok, msg) = small(&["--out", &s(&out)]);
     assert!(ok, "{msg}");
     assert!(msg.contains("| reach left-middle | 3 |"), "{msg}");
     assert!(msg.contains("your demonstrations"), "{msg}");
@@ -228,28 +233,7 @@ fn when_experiment_scores_your_own_demonstrations_expect_their_table_and_clear_r
     );
     // one worker thread writes the same tables as one per core (only the run-time line differs)
     let serial = dir.path().join("serial.md");
-    let (demos_s, serial_s) = (s(&demos), s(&serial));
-    let args = [
-        "experiment",
-        "reach",
-        "--demos",
-        &demos_s,
-        "--target",
-        "left-middle",
-        "--orderings",
-        "1",
-        "--n-max",
-        "2",
-        "--curve-reproductions",
-        "2",
-        "--reproductions",
-        "3",
-        "--threads",
-        "1",
-        "--out",
-        &serial_s,
-    ];
-    let (ok, msg) = smart5(&args);
+    let (ok, msg) = small(&["--threads", "1", "--out", &s(&serial)]);
     assert!(ok && msg.contains("1 worker thread on"), "{msg}");
     let tables = |t: &str| -> String {
         t.lines()

@@ -201,34 +201,28 @@ impl Chain {
         q: &[f64; N],
     ) -> Result<(Vector3<f64>, [Vector3<f64>; N]), UrdfError> {
         self.check(q)?;
-        let mut axes = [Vector3::zeros(); N];
-        let mut at = [Vector3::zeros(); N];
+        let mut columns = [Vector3::zeros(); N];
+        // each actuated joint's origin in the root frame (None for a prismatic one), kept until
+        // the end is known
+        let mut arms = [None; N];
         let mut t = Isometry3::identity();
         let mut k = 0;
         for s in &self.steps {
             t *= s.origin;
             if s.kind != JointKind::Fixed {
-                axes[k] = t.rotation * s.axis.into_inner();
-                at[k] = t.translation.vector;
+                columns[k] = t.rotation * s.axis.into_inner();
+                arms[k] = (s.kind != JointKind::Prismatic).then_some(t.translation.vector);
                 t *= s.motion(q[k]);
                 k += 1;
             }
         }
         let end = t.translation.vector;
-        let mut columns = axes;
-        for ((c, s), o) in columns.iter_mut().zip(self.actuated_kinds()).zip(&at) {
-            if s != JointKind::Prismatic {
+        for (c, at) in columns.iter_mut().zip(&arms) {
+            if let Some(o) = at {
                 *c = c.cross(&(end - o));
             }
         }
         Ok((end, columns))
-    }
-
-    fn actuated_kinds(&self) -> impl Iterator<Item = JointKind> + '_ {
-        self.steps
-            .iter()
-            .map(|s| s.kind)
-            .filter(|k| *k != JointKind::Fixed)
     }
 }
 
