@@ -348,19 +348,29 @@ pub fn own_worst_cycle_us(bps: u32) -> f64 {
 /// The budget table at `bps` (classic CAN) — CiA 402 CSP against this protocol.
 pub fn cycle_budget(bps: u32) -> [BudgetRow; 5] {
     let us = |bits: u32| f64::from(bits) * 1e6 / f64::from(bps);
-    let pdo = classic_worst_bits(6); // controlword/statusword (2) + target/actual position (4)
-    let pdo_e2e = classic_worst_bits(8);
+    // the default CSP mapping of smart5-cia402.eds: controlword + target position (RPDO1),
+    // statusword + position actual (TPDO1), 6 bytes each
+    let (rx, tx) = (
+        crate::cia402::od::default_pdo_bytes(0x1600),
+        crate::cia402::od::default_pdo_bytes(0x1A00),
+    );
+    let pdos = classic_worst_bits(rx)
+        .saturating_add(classic_worst_bits(tx))
+        .saturating_mul(6);
+    let pdos_e2e = classic_worst_bits(rx.saturating_add(2))
+        .saturating_add(classic_worst_bits(tx.saturating_add(2)))
+        .saturating_mul(6);
     let ours = classic_worst_bits(u32::from(Function::SetpointA.dlc()));
     [
         BudgetRow {
             name: "CiA 402 CSP: SYNC + 6 RPDO + 6 TPDO",
             frames: 13,
-            worst_us: us(classic_worst_bits(0).saturating_add(pdo.saturating_mul(12))),
+            worst_us: us(classic_worst_bits(0).saturating_add(pdos)),
         },
         BudgetRow {
             name: "CiA 402 CSP, 2-byte E2E header per PDO",
             frames: 13,
-            worst_us: us(classic_worst_bits(0).saturating_add(pdo_e2e.saturating_mul(12))),
+            worst_us: us(classic_worst_bits(0).saturating_add(pdos_e2e)),
         },
         BudgetRow {
             name: "smart5: 3 setpoint + 3 feedback frames, E2E",

@@ -47,6 +47,7 @@
 #![deny(clippy::panic, clippy::expect_used, clippy::unwrap_used)]
 
 pub mod budget;
+pub mod cia402;
 pub mod e2e;
 pub mod frame;
 pub mod message;

@@ -263,35 +263,21 @@ impl Drive {
     }
 
     fn command(&mut self, c: Command) {
-        use DriveState as S;
-        let next = match (c, self.state) {
-            (Command::FaultReset, S::Fault) => {
-                self.fault = (0, 0);
-                S::SwitchOnDisabled
-            }
-            (_, S::Fault | S::FaultReactionActive) => return,
-            (
-                Command::Shutdown,
-                S::SwitchOnDisabled | S::SwitchedOn | S::OperationEnabled | S::ReadyToSwitchOn,
-            ) => S::ReadyToSwitchOn,
-            (Command::SwitchOn, S::ReadyToSwitchOn) => S::SwitchedOn,
-            (Command::EnableOperation, S::SwitchedOn) => {
+        let Some(next) = crate::servo::next_state(c, self.state) else {
+            return;
+        };
+        match next {
+            DriveState::SwitchOnDisabled if self.state == DriveState::Fault => self.fault = (0, 0),
+            DriveState::OperationEnabled => {
                 // the servo starts from where the axes are
                 self.target = self.q;
                 self.v_ff = [0.0; AXES];
                 self.last_setpoint = None;
                 self.periods_without_setpoint = 0;
-                S::OperationEnabled
             }
-            (Command::DisableOperation, S::OperationEnabled) => S::SwitchedOn,
-            (Command::DisableVoltage, _) => S::SwitchOnDisabled,
-            (Command::QuickStop, S::OperationEnabled) => {
-                self.fault = (fault_code::QUICK_STOP, 0);
-                S::QuickStopActive
-            }
-            (Command::QuickStop, S::ReadyToSwitchOn | S::SwitchedOn) => S::SwitchOnDisabled,
-            (_, s) => s,
-        };
+            DriveState::QuickStopActive => self.fault = (fault_code::QUICK_STOP, 0),
+            _ => {}
+        }
         self.set_state(next);
     }
 
@@ -300,21 +286,17 @@ impl Drive {
             return;
         }
         self.periods_without_setpoint = 0;
+        // the wire resolves 10 urad: allow one unit of rounding
+        let tol = 1.5 * Position::RAD_PER_UNIT;
         for j in 0..AXES {
-            let l = self.cfg.limits[j];
-            let (lo, hi) = (f64::from(l.lower), f64::from(l.upper));
-            // the wire resolves 10 urad: allow one unit of rounding
-            let tol = 1.5 * Position::RAD_PER_UNIT;
-            if sp[j] < lo - tol || sp[j] > hi + tol {
-                self.raise(fault_code::POSITION_LIMIT, j as u8 + 1);
+            let l = &self.cfg.limits[j];
+            let prev = self.last_setpoint.map(|p| p[j]);
+            let dt = self.cfg.period.secs();
+            if let Some(code) =
+                crate::servo::check_setpoint(l, f64::from(l.v_max), sp[j], prev, dt, tol)
+            {
+                self.raise(code, j as u8 + 1);
                 return;
-            }
-            if let Some(prev) = self.last_setpoint {
-                let step = (sp[j] - prev[j]).abs();
-                if step > f64::from(l.v_max) * self.cfg.period.secs() * (1.0 + 1e-4) + 2.0 * tol {
-                    self.raise(fault_code::SPEED_LIMIT, j as u8 + 1);
-                    return;
-                }
             }
         }
         self.v_ff = match self.last_setpoint {
@@ -355,49 +337,27 @@ impl Drive {
         let measured = self.measure();
         for j in 0..AXES {
             let l = self.cfg.limits[j];
-            let (lo, hi, vmax, amax) = (
-                f64::from(l.lower),
-                f64::from(l.upper),
-                f64::from(l.v_max),
-                f64::from(l.a_max),
-            );
             let v_des = match self.state {
                 DriveState::OperationEnabled => {
                     // the servo closes its loop on the encoder's reading, noise and counts included
-                    let e = self.target[j] - measured[j];
-                    if e.abs() > self.cfg.following_window {
+                    if (self.target[j] - measured[j]).abs() > self.cfg.following_window {
                         self.raise(fault_code::FOLLOWING_ERROR, j as u8 + 1);
                     }
-                    // first-order servo with velocity feed-forward of the setpoint's own speed; a load
-                    // torque holds it back by load / stiffness in steady state
-                    let w = 2.0 * std::f64::consts::PI * self.cfg.bandwidth_hz;
-                    let sag = if self.load[j] == 0.0 {
-                        0.0
-                    } else {
-                        self.load[j] / self.cfg.servo_stiffness[j].max(1e-9)
-                    };
-                    self.v_ff[j] + w * (e - sag)
+                    crate::servo::servo_velocity(
+                        self.target[j],
+                        measured[j],
+                        self.v_ff[j],
+                        self.cfg.bandwidth_hz,
+                        self.load[j],
+                        self.cfg.servo_stiffness[j],
+                    )
                 }
                 _ => 0.0,
             };
-            let mut v = v_des.clamp(-vmax, vmax);
-            // acceleration-limited, also when braking (quick stop and fault reaction at a_max)
-            v = v.clamp(self.v[j] - amax * dt, self.v[j] + amax * dt);
-            // software limit switches: never faster than a stop inside the range allows
-            let brake = |room: f64| {
-                if room <= 0.0 {
-                    0.0
-                } else {
-                    amax * ((dt * dt + 2.0 * room / amax).sqrt() - dt)
-                }
-            };
-            let (up, down) = (brake(hi - self.q[j]), brake(self.q[j] - lo));
-            if v > up || v < -down {
+            let vmax = f64::from(l.v_max);
+            if crate::servo::integrate(&l, vmax, &mut self.q[j], &mut self.v[j], v_des, dt) {
                 limits_now |= 1 << j;
             }
-            v = v.clamp(-down, up);
-            self.q[j] = (self.q[j] + v * dt).clamp(lo, hi);
-            self.v[j] = v;
         }
         if limits_now != self.active_limits {
             self.active_limits = limits_now;

@@ -22,6 +22,9 @@ pub enum RunError {
     /// Writing the trace failed.
     #[error("trace: {0}")]
     Trace(#[from] std::io::Error),
+    /// A setting the run cannot use.
+    #[error("{0}")]
+    Config(String),
     /// The controller and the in-process drive were given different control periods.
     #[error(
         "the controller runs every {controller} and the drive every {drive}: one period for both"

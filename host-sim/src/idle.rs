@@ -28,36 +28,58 @@ impl Until {
     }
 }
 
+/// Time as a process that may itself be stalled counts it (see the module): each look adds the
+/// time since the previous look, at most `max_step`.
+#[derive(Clone, Copy, Debug)]
+pub struct RunClock {
+    total: Duration,
+    last: Instant,
+    max_step: Duration,
+}
+
+impl RunClock {
+    /// A clock for a loop that looks at least every `max_step` when it runs.
+    pub fn new(max_step: Duration) -> Self {
+        Self {
+            total: Duration::ZERO,
+            last: Instant::now(),
+            max_step,
+        }
+    }
+
+    /// Look: the time counted so far.
+    pub fn now(&mut self) -> Duration {
+        let now = Instant::now();
+        self.total += now.saturating_duration_since(self.last).min(self.max_step);
+        self.last = now;
+        self.total
+    }
+}
+
 /// Silence on the bus, counted while the process runs (see the module).
 #[derive(Clone, Copy, Debug)]
 pub struct IdleClock {
-    idle: Duration,
-    last: Instant,
-    max_step: Duration,
+    clock: RunClock,
+    heard: Duration,
 }
 
 impl IdleClock {
     /// A clock for a loop that looks at least every `max_step` when it runs.
     pub fn new(max_step: Duration) -> Self {
         Self {
-            idle: Duration::ZERO,
-            last: Instant::now(),
-            max_step,
+            clock: RunClock::new(max_step),
+            heard: Duration::ZERO,
         }
     }
 
     /// A frame came: the silence starts again.
     pub fn heard(&mut self) {
-        self.idle = Duration::ZERO;
-        self.last = Instant::now();
+        self.heard = self.clock.now();
     }
 
     /// Look: the silence so far, this look's time since the last counted at most `max_step`.
     pub fn idle(&mut self) -> Duration {
-        let now = Instant::now();
-        self.idle += now.saturating_duration_since(self.last).min(self.max_step);
-        self.last = now;
-        self.idle
+        self.clock.now().saturating_sub(self.heard)
     }
 }
 

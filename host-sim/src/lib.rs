@@ -13,6 +13,7 @@
 //! The `smart5` command line (crate `smart5`) and the tests (`smart5-tests`) are built on this crate.
 
 pub mod bus;
+pub mod cia402;
 pub mod config;
 pub mod deviation;
 pub mod drive;
@@ -22,6 +23,7 @@ pub mod idle;
 pub mod record;
 pub mod run;
 pub mod serve;
+mod servo;
 pub mod session;
 
 pub use drive::{Drive, DriveConfig};

@@ -126,3 +126,69 @@ pub fn serve_drive(
         }
     }
 }
+
+/// Serve the CiA 402 nodes on a SocketCAN interface until `until` says (never while an axis is
+/// braking). The device runs on SYNC; its timers (heartbeats, the SYNC loss timeout) on a
+/// [`crate::idle::RunClock`], so a process stalled by its machine does not take its own stall for
+/// a lost SYNC.
+pub fn serve_cia402(
+    drive: &mut crate::cia402::Cia402Drive,
+    iface: &str,
+    until: crate::idle::Until,
+    mut trace: Option<&mut TraceWriter>,
+) -> Result<DriveRun, RunError> {
+    let sock = open_iface(iface)?;
+    let start = Instant::now();
+    let wall_us = || start.elapsed().as_micros() as u64;
+    let sock_err = |source: std::io::Error| RunError::Socket {
+        iface: iface.to_string(),
+        source,
+    };
+    let mut run = DriveRun {
+        periods: 0,
+        received: 0,
+        sent: 0,
+    };
+    let mut clock = crate::idle::RunClock::new(Duration::from_millis(5));
+    let mut silence = crate::idle::IdleClock::new(Duration::from_millis(10));
+    let mut out = Vec::new();
+    loop {
+        let mut heard = false;
+        loop {
+            match sock.read_frame() {
+                Ok(f) => {
+                    silence.heard();
+                    heard = true;
+                    run.received += 1;
+                    let Some(r) = from_socketcan(&f) else {
+                        continue;
+                    };
+                    if let Some(w) = trace.as_deref_mut() {
+                        w.record(wall_us(), &r)?;
+                    }
+                    drive.on_frame(clock.now().as_micros() as u64, &r, &mut out);
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                Err(e) => return Err(sock_err(e)),
+            }
+        }
+        drive.poll(clock.now().as_micros() as u64, &mut out);
+        for f in out.drain(..) {
+            write_with_retry(&sock, &f).map_err(sock_err)?;
+            run.sent += 1;
+            if let Some(w) = trace.as_deref_mut() {
+                w.record(wall_us(), &f)?;
+            }
+        }
+        if let Some(w) = trace.as_deref_mut() {
+            w.flush()?;
+        }
+        run.periods = drive.syncs();
+        if until.due(silence.idle()) && !drive.braking() {
+            return Ok(run);
+        }
+        if !heard {
+            std::thread::sleep(Duration::from_micros(100));
+        }
+    }
+}

@@ -80,9 +80,25 @@ pub struct DemoArgs {
     trace_stdout: bool,
 }
 
+/// Which protocol a drive or controller speaks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Profile {
+    /// smart5's own frames (E2E-protected setpoint and feedback groups; can-protocol/smart5.dbc).
+    Own,
+    /// CANopen CiA 402, cyclic synchronous position: one node per axis, SDO, PDOs, SYNC, EMCY
+    /// (can-protocol/smart5-cia402.eds).
+    Cia402,
+}
+
 /// `smart5 drive`.
 #[derive(clap::Args)]
 pub struct DriveArgs {
+    /// Protocol: smart5's own, or CANopen CiA 402 (a CANopen master drives it: python-canopen, a PLC).
+    #[arg(long, value_enum, default_value_t = Profile::Own)]
+    profile: Profile,
+    /// CiA 402: node ID of axis 1; axis k is node N+k-1.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=122))]
+    first_node: u8,
     #[command(flatten)]
     bus: BusArgs,
     /// Exit after this long without a frame, s (0: never; Ctrl-C ends it at any time).
@@ -368,6 +384,9 @@ pub fn drive(a: DriveArgs) -> Result {
     let inputs: Vec<PathBuf> = a.bus.config.iter().cloned().collect();
     let mut outs = Outputs::new(&inputs, a.force.force);
     let mut trace = open_trace(&mut outs, &a.trace, &s.bus.iface)?;
+    if a.profile == Profile::Cia402 {
+        return drive_cia402(&a, &s, trace, outs);
+    }
     let mut d = Drive::new(s.drive_config());
     note!(
         "smart5 drive: on {} ({}), state {}",
@@ -400,6 +419,48 @@ pub fn drive(a: DriveArgs) -> Result {
         run.received,
         run.sent,
         d.stats
+    );
+    Ok(())
+}
+
+/// Serve the simulated drive as CiA 402 nodes.
+fn drive_cia402(
+    a: &DriveArgs,
+    s: &Settings,
+    mut trace: Option<TraceWriter>,
+    outs: Outputs,
+) -> Result {
+    use host_sim::cia402::{Cia402Config, Cia402Drive};
+    let cfg = Cia402Config {
+        first_node: a.first_node,
+        drive: s.drive_config(),
+    };
+    let mut d = Cia402Drive::new(cfg).map_err(|e| Fail::input(e.to_string()))?;
+    note!(
+        "smart5 drive: CiA 402 nodes {}-{} on {} (CSP on SYNC, {} µs cycle)",
+        a.first_node,
+        a.first_node + 5,
+        s.bus.iface,
+        s.bus.period_us
+    );
+    let run =
+        host_sim::serve::serve_cia402(&mut d, &s.bus.iface, until(a.idle_exit), trace.as_mut())?;
+    drop(trace);
+    outs.commit()?;
+    say!("drive final position (rad): {}", fmt6(&d.position()));
+    let states: Vec<String> = d.states().iter().map(|s| s.to_string()).collect();
+    let codes: Vec<String> = d
+        .error_codes()
+        .iter()
+        .map(|&c| can_protocol::message::fault_code::Shown(c).to_string())
+        .collect();
+    say!(
+        "drive final states {}; error codes {}; {} SYNCs, {} frames received, {} sent",
+        states.join(" "),
+        codes.join(" "),
+        run.periods,
+        run.received,
+        run.sent
     );
     Ok(())
 }

@@ -1,0 +1,312 @@
+#!/usr/bin/env python3
+"""python-canopen, a CANopen master smart5 did not write, drives `smart5 drive --profile cia402`.
+
+Usage (where vcan0 exists: natively, or in the test VM through tests/vm/can-run):
+    python3 tests/canopen/master.py SMART5_BINARY EDS_FILE [--seconds 10] [--iface vcan0]
+
+What it does and checks, in order (any failure exits non-zero with what and where):
+ 1. the EDS loads with no warning or error from python-canopen's parser;
+ 2. the drive starts; an NMT reset of every node brings six boot-up messages (nodes 2-7);
+ 3. node 2's identity, device name (a segmented upload), a segmented download, and three wrong
+    requests that must be refused with their CiA 301 abort codes;
+ 4. TPDO2 remapped in pre-operational (velocity actual, following error actual, every 10th SYNC)
+    and read back over SDO; TPDO1 every 10th SYNC and RPDO1 event-driven (what Python keeps up with,
+    and what BaseNode402 expects to send its controlword);
+ 5. SYNC every 1 ms (python-can's cyclic sender, the kernel's broadcast manager; the rate the
+    drive took is measured from its trace and printed), NMT start, the CiA 402 state machine walked
+    to Operation enabled by python-canopen's BaseNode402 through RPDO1's controlword;
+ 6. a CSP trajectory for --seconds: 0.3 rad out and back, the target updated as fast as Python
+    runs while RPDO1 repeats every 1 ms; the positions in TPDO1 must stay on the commanded path
+    (within 100 µrad of where it went in the last 100 ms) and end on it (within 2 µrad);
+ 7. a following error provoked (window 500 µrad, a 2 mrad step): EMCY 0x8611 and the Fault state;
+    fault reset: the EMCY error reset, and Operation enabled again;
+ 8. NMT stop, the drive leaves on its own when the bus falls silent, with exit status 0.
+It prints the figures it measured (SYNC rate reached, tracking error) for the record.
+"""
+import argparse
+import logging
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import canopen
+from canopen.profiles.p402 import BaseNode402
+from canopen.sdo.exceptions import SdoAbortedError
+
+NODE = 2
+NODES = range(2, 8)
+
+
+class Failed(Exception):
+    pass
+
+
+def check(cond, what):
+    if not cond:
+        raise Failed(what)
+    print(f"ok: {what}", flush=True)
+
+
+class Warnings(logging.Handler):
+    """Every warning or error python-canopen logs."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.records = []
+
+    def emit(self, record):
+        self.records.append(self.format(record))
+
+
+def expect_abort(code, what, fn):
+    try:
+        fn()
+    except SdoAbortedError as e:
+        check(e.code == code, f"{what}: abort 0x{e.code:08X} (want 0x{code:08X})")
+        return
+    raise Failed(f"{what}: no abort (want 0x{code:08X})")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("smart5")
+    ap.add_argument("eds")
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--iface", default="vcan0")
+    a = ap.parse_args()
+
+    warnings = Warnings()
+    logging.getLogger("canopen").addHandler(warnings)
+    od = canopen.import_od(a.eds, NODE)
+    check(not warnings.records, f"the EDS loads with no warning ({len(list(od.keys()))} objects): {warnings.records}")
+    check(od[0x1018][2].default == 0x53350402, "the EDS's product code")
+
+    work = tempfile.mkdtemp(prefix="smart5-canopen-")
+    trace = os.path.join(work, "drive.log")
+    drive = subprocess.Popen(
+        [a.smart5, "drive", "--profile", "cia402", "--iface", a.iface, "--idle-exit", "5", "--trace", trace],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    network = canopen.Network()
+    # the kernel passes Python only node 2's frames and every heartbeat: not the 1 kHz SYNC the
+    # broadcast manager sends (Python under emulation could not keep up with it)
+    ids = [0x080 + NODE, 0x180 + NODE, 0x280 + NODE, 0x580 + NODE]
+    filters = [{"can_id": i, "can_mask": 0x7FF} for i in ids] + [{"can_id": 0x700, "can_mask": 0x780}]
+    network.connect(interface="socketcan", channel=a.iface, can_filters=filters)
+    try:
+        run(a, network, drive)
+    except BaseException:
+        # what the bus carried last, for the failure's reader
+        time.sleep(0.5)
+        # the drive writes its trace under a partial name until it ends
+        files = [os.path.join(work, f) for f in os.listdir(work)]
+        lines = open(files[0]).read().splitlines() if files else []
+        print("the drive's trace, last 40 of", len(lines), "frames:", *lines[-40:], sep="\n", file=sys.stderr)
+        print("RPDO1 and SDO requests:", *[l for l in lines if " 202#" in l or " 602#" in l or " 582#" in l or " 000#" in l][-24:], sep="\n", file=sys.stderr)
+        raise
+    finally:
+        if network.sync._task is not None:
+            network.sync.stop()
+        network.disconnect()
+    out, _ = drive.communicate(timeout=60)
+    print(out.strip())
+    check(drive.returncode == 0, f"the drive exits with status 0 (got {drive.returncode})")
+    check("Fault" not in out.split("final states")[-1].split(";")[0], "no axis ends in Fault")
+    # the SYNCs the drive took: their rate over the trajectory, from its own trace
+    lines = open(trace).read().splitlines()
+    syncs = [float(l.split(")")[0][1:]) for l in lines if l.endswith(" 080#")]
+    gaps = sorted(b - x for x, b in zip(syncs, syncs[1:]))
+    span = syncs[-1] - syncs[0] if len(syncs) > 1 else 0.0
+    rate = (len(syncs) - 1) / span if span > 0 else 0.0
+    p99 = gaps[int(0.99 * (len(gaps) - 1))] * 1e3 if gaps else 0.0
+    print(f"figure: the drive took {len(syncs)} SYNC in {span:.1f} s: {rate:.0f} per s, 99th percentile gap {p99:.2f} ms",
+          flush=True)
+    # 1 kHz asked; an emulated VM's timers reach ~800 Hz idle, less under load
+    check(rate > 200, f"SYNC at {rate:.0f} Hz")
+
+
+def run(a, network, drive):
+    node = BaseNode402(NODE, a.eds)
+    network.add_node(node)
+    # the emulated machine is slow: python-canopen's own timeouts are for real hardware
+    node.sdo.RESPONSE_TIMEOUT = 2.0
+    for t in ("TIMEOUT_SWITCH_OP_MODE", "TIMEOUT_SWITCH_STATE_FINAL", "TIMEOUT_SWITCH_STATE_SINGLE",
+              "TIMEOUT_CHECK_TPDO"):
+        setattr(node, t, 5.0)
+
+    # 2. boot: reset every node, collect the boot-ups
+    booted = set()
+    lock = threading.Condition()
+
+    def on_heartbeat(can_id, data, timestamp):
+        if data[:1] == b"\x00":
+            with lock:
+                booted.add(can_id - 0x700)
+                lock.notify_all()
+    for n in NODES:
+        network.subscribe(0x700 + n, on_heartbeat)
+    deadline = time.time() + 30
+    while time.time() < deadline and drive.poll() is None:
+        network.nmt.send_command(0x81)
+        with lock:
+            lock.wait_for(lambda: booted >= set(NODES), timeout=1.0)
+            if booted >= set(NODES):
+                break
+    check(booted >= set(NODES), f"boot-up from nodes {sorted(booted)} after NMT reset node (all)")
+
+    # 3. identity and SDO transfers
+    ident = [node.sdo[0x1018][k].raw for k in (1, 2, 3, 4)]
+    check(ident[1] == 0x53350402 and ident[3] == 1, f"identity over SDO: {[hex(v) for v in ident]}")
+    name = node.sdo[0x1008].raw
+    check(name == "smart5 simulated Comau Smart5 SiX axis", f"device name (segmented upload): {name!r}")
+    node.sdo.download(0x2000, 0, (250).to_bytes(2, "little"), force_segment=True)
+    check(node.sdo[0x2000].raw == 250, "a segmented download (SYNC loss timeout 250 ms) reads back")
+    expect_abort(0x06020000, "read of 0x1234 (no such object)", lambda: node.sdo.upload(0x1234, 0))
+    expect_abort(0x06010002, "write of the statusword (read only)",
+                 lambda: node.sdo.download(0x6041, 0, b"\x00\x00"))
+    expect_abort(0x06070012, "4 bytes into the 2-byte controlword",
+                 lambda: node.sdo.download(0x6040, 0, b"\x00\x00\x00\x00"))
+
+    # 4. remap TPDO2 in pre-operational
+    node.tpdo.read()
+    node.rpdo.read()
+    tpdo2 = node.tpdo[2]
+    tpdo2.clear()
+    tpdo2.add_variable(0x606C)
+    tpdo2.add_variable(0x60F4)
+    tpdo2.trans_type = 10
+    tpdo2.enabled = True
+    tpdo2.save()
+    mapped = [node.sdo[0x1A01][k].raw for k in range(0, 3)]
+    check(mapped == [2, 0x606C0020, 0x60F40020] and node.sdo[0x1801][2].raw == 10,
+          f"TPDO2 remapped: {[hex(v) for v in mapped]}")
+    # TPDO1 (statusword, position actual) every 10th SYNC: 100 Hz of readings is what Python keeps
+    # up with; the drive still runs every SYNC
+    node.tpdo[1].trans_type = 10
+    node.tpdo[1].save()
+    check(node.sdo[0x1800][2].raw == 10, "TPDO1 every 10th SYNC")
+    # RPDO1 (controlword, target position) event-driven: python-canopen's CiA 402 node sends it on
+    # every controlword change; a target it carries still takes effect at the next SYNC (CSP)
+    node.rpdo[1].trans_type = 255
+    node.rpdo[1].save()
+    check(node.sdo[0x1400][2].raw == 255, "RPDO1 event-driven")
+    node.setup_402_state_machine(read_pdos=True)
+
+    # 5. SYNC, start, the state machine
+    following = []          # (timestamp, following error actual) from TPDO2
+    tpdo2.add_callback(lambda m: following.append((m.timestamp, m["Following error actual value"].raw)))
+    samples = []            # (timestamp, position actual) from TPDO1
+    tpdo1 = node.tpdo[1]
+    tpdo1.add_callback(lambda m: samples.append((m.timestamp, m["Position actual value"].raw)))
+    network.sync.start(0.001)
+    node.nmt.state = "OPERATIONAL"
+    deadline = time.time() + 5
+    while time.time() < deadline and node.nmt.wait_for_heartbeat(5) != "OPERATIONAL":
+        pass
+    check(node.nmt.state == "OPERATIONAL", "heartbeat says OPERATIONAL")
+    node.op_mode = "CYCLIC SYNCHRONOUS POSITION"
+    check(node.sdo[0x6061].raw == 8, "modes of operation display: CSP")
+    rpdo1 = node.rpdo[1]
+    q0 = node.sdo[0x6064].raw
+    rpdo1["Target position"].raw = q0
+    for state in ("READY TO SWITCH ON", "SWITCHED ON", "OPERATION ENABLED"):
+        node.state = state
+        check(node.state == state, f"state machine: {state} (statusword 0x{node.statusword:04X})")
+
+    # 6. the CSP trajectory
+    amp, T = 300_000, a.seconds         # µrad, s
+    rpdo1["Controlword"].raw = 0x0F
+    rpdo1.start(0.001)
+    commanded = []          # (time, target)
+    samples.clear()
+    following.clear()
+    t0 = time.time()
+    updates = 0
+    while True:
+        t = time.time() - t0
+        if t > T:
+            break
+        target = q0 + round(amp * (1 - math.cos(2 * math.pi * t / T)) / 2)
+        rpdo1["Target position"].raw = target
+        rpdo1.update()
+        commanded.append((time.time(), target))
+        updates += 1
+        time.sleep(0.001)
+    rpdo1["Target position"].raw = q0
+    rpdo1.update()
+    commanded.append((time.time(), q0))
+    time.sleep(1.0)
+    end = node.sdo[0x6064].raw
+    n = len(samples)
+    rate = n / (samples[-1][0] - samples[0][0]) if n > 1 else 0.0
+    print(f"figure: {n} TPDO1 in the trajectory and hold, {rate:.0f} per s (one per 10 SYNC); "
+          f"{updates} target updates from Python, {updates / T:.0f} per s", flush=True)
+    check(rate > 50, f"TPDO1 at {rate:.0f} Hz")
+    # each position on the path: within 100 µrad of where the commanded path (continuous, between
+    # Python's updates) went in the 100 ms before it (the drive moves one period per SYNC, and an
+    # emulated machine's SYNC comes late at times); and how long ago the path was there (the lag)
+    worst, lags, k = 0, [], 0
+    for ts, pos in samples:
+        while k + 1 < len(commanded) and commanded[k + 1][0] <= ts - 0.100:
+            k += 1
+        window = [c for c in commanded[k:] if c[0] <= ts]
+        if not window:
+            continue
+        lo, hi = min(c for _, c in window), max(c for _, c in window)
+        worst = max(worst, lo - pos, pos - hi, 0)
+        # the latest update whose step from the one before passes the position
+        for (t1, c1), (t2, c2) in zip(reversed(window[:-1]), reversed(window)):
+            if min(c1, c2) - 1 <= pos <= max(c1, c2) + 1:
+                lags.append(ts - t1)
+                break
+    lags.sort()
+    lag50 = lags[len(lags) // 2] * 1e3 if lags else float("nan")
+    lag99 = lags[int(0.99 * (len(lags) - 1))] * 1e3 if lags else float("nan")
+    if os.environ.get("SMART5_CANOPEN_DUMP"):
+        import json
+        json.dump({"samples": samples, "commanded": commanded, "following": following},
+                  open(os.environ["SMART5_CANOPEN_DUMP"], "w"))
+    fe = max((abs(v) for _, v in following), default=None)
+    print(f"figure: worst distance from the commanded path {worst} µrad; lag behind it median "
+          f"{lag50:.1f} ms, 99th percentile {lag99:.1f} ms; worst following error the drive reported "
+          f"{fe} µrad ({len(following)} TPDO2)", flush=True)
+    check(worst <= 100, f"positions on the commanded path of the last 100 ms (worst {worst} µrad off)")
+    check(len(following) > 10 * T * 0.5, f"TPDO2 (remapped) arrived {len(following)} times")
+    check(abs(end - q0) <= 2, f"back at the start: {end} µrad vs {q0}")
+
+    # 7. a following error, then fault reset
+    node.sdo[0x6065].raw = 500
+    node.emcy.reset()
+    rpdo1["Target position"].raw = end + 2000
+    rpdo1.update()
+    emcy = node.emcy.wait(0x8611, timeout=5)
+    check(emcy is not None, f"EMCY on a following error: {emcy}")
+    rpdo1.stop()
+    rpdo1.period = None     # python-canopen sends the controlword itself again
+    deadline = time.time() + 5
+    while node.state != "FAULT" and time.time() < deadline:
+        node.check_statusword()
+    check(node.state == "FAULT", f"Fault state (statusword 0x{node.statusword:04X})")
+    check(node.sdo[0x603F].raw == 0x8611, "error code 0x603F = 0x8611")
+    node.sdo[0x6065].raw = 100_000
+    rpdo1["Target position"].raw = node.sdo[0x6064].raw
+    node.reset_from_fault()
+    check(node.state == "OPERATION ENABLED", "fault reset: Operation enabled again")
+    check(any(e.code == 0 for e in node.emcy.log), "EMCY error reset (0x0000)")
+    check(node.sdo[0x603F].raw == 0, "error code cleared")
+    node.state = "SWITCH ON DISABLED"
+
+    # 8. stop; the drive leaves when the bus is silent
+    node.nmt.state = "STOPPED"
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except Failed as e:
+        print(f"canopen master: FAILED: {e}", file=sys.stderr)
+        sys.exit(1)
+    print("canopen master: all checks passed")
