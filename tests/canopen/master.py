@@ -20,7 +20,9 @@ What it does and checks, in order (any failure exits non-zero with what and wher
     (within 100 µrad of where it went in the last 100 ms) and end on it (within 2 µrad);
  7. a following error provoked (window 500 µrad, a 2 mrad step): EMCY 0x8611 and the Fault state;
     fault reset: the EMCY error reset, and Operation enabled again;
- 8. NMT stop, the drive leaves on its own when the bus falls silent, with exit status 0.
+ 8. NMT stop, the drive leaves on its own when the bus falls silent, with exit status 0;
+ 9. smart5's trace tools read the drive's trace (`trace summary|decode --profile cia402`): the
+    emergency, the aborts and the states are named, and TPDO2 decodes by its new mapping.
 It prints the figures it measured (SYNC rate reached, tracking error) for the record.
 """
 import argparse
@@ -77,6 +79,7 @@ def main():
     ap.add_argument("eds")
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--iface", default="vcan0")
+    ap.add_argument("--trace", help="where the drive writes its trace (default: a temporary folder)")
     a = ap.parse_args()
 
     warnings = Warnings()
@@ -86,7 +89,9 @@ def main():
     check(od[0x1018][2].default == 0x53350402, "the EDS's product code")
 
     work = tempfile.mkdtemp(prefix="smart5-canopen-")
-    trace = os.path.join(work, "drive.log")
+    trace = a.trace or os.path.join(work, "drive.log")
+    if os.path.exists(trace):
+        os.remove(trace)
     drive = subprocess.Popen(
         [a.smart5, "drive", "--profile", "cia402", "--iface", a.iface, "--idle-exit", "5", "--trace", trace],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -102,7 +107,8 @@ def main():
         # what the bus carried last, for the failure's reader
         time.sleep(0.5)
         # the drive writes its trace under a partial name until it ends
-        files = [os.path.join(work, f) for f in os.listdir(work)]
+        folder = os.path.dirname(os.path.abspath(trace))
+        files = [os.path.join(folder, f) for f in os.listdir(folder) if "partial" in f]
         lines = open(files[0]).read().splitlines() if files else []
         print("the drive's trace, last 40 of", len(lines), "frames:", *lines[-40:], sep="\n", file=sys.stderr)
         print("RPDO1 and SDO requests:", *[l for l in lines if " 202#" in l or " 602#" in l or " 582#" in l or " 000#" in l][-24:], sep="\n", file=sys.stderr)
@@ -126,6 +132,22 @@ def main():
           flush=True)
     # 1 kHz asked; an emulated VM's timers reach ~800 Hz idle, less under load
     check(rate > 200, f"SYNC at {rate:.0f} Hz")
+
+    # 9. smart5's trace tools on the drive's trace
+    summary = subprocess.run([a.smart5, "trace", "summary", "--profile", "cia402", trace],
+                             capture_output=True, text=True)
+    print(summary.stdout.strip())
+    check(summary.returncode == 0, f"trace summary --profile cia402 exits 0 ({summary.stderr.strip()})")
+    node2 = summary.stdout.split("node 2:")[1].split("node 3:")[0]
+    check("FollowingError (0x8611)" in node2 and "error reset" in node2, "the summary names the EMCYs")
+    check("0x06020000" in node2 and "0x06010002" in node2 and "0x06070012" in node2,
+          "the summary names the three aborts")
+    check("OperationEnabled at" in node2 and "Fault at" in node2, "the summary shows the CiA 402 states")
+    decoded = subprocess.run([a.smart5, "trace", "decode", "--profile", "cia402", trace],
+                             capture_output=True, text=True).stdout.splitlines()
+    tpdo2 = [l for l in decoded if ",TPDO2,2," in l]
+    check(tpdo2 and "velocity_actual_value=" in tpdo2[-1] and "following_error_actual_value=" in tpdo2[-1],
+          f"trace decode reads TPDO2 by its new mapping: {tpdo2[-1] if tpdo2 else None}")
 
 
 def run(a, network, drive):

@@ -11,6 +11,7 @@
 //! No SocketCAN here: a trace can be read on any machine.
 
 pub mod candump;
+pub mod cia402;
 pub mod export;
 pub mod faultlog;
 pub mod inspect;

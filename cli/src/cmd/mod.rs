@@ -21,6 +21,16 @@ pub fn interrupt_flag() -> &'static std::sync::atomic::AtomicBool {
     &INTERRUPTED
 }
 
+/// Which protocol a drive, a controller or a trace speaks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Profile {
+    /// smart5's own frames (E2E-protected setpoint and feedback groups; can-protocol/smart5.dbc).
+    Own,
+    /// CANopen CiA 402, cyclic synchronous position: one node per axis, SDO, PDOs, SYNC, EMCY
+    /// (can-protocol/smart5-cia402.eds).
+    Cia402,
+}
+
 /// `--force`, for every command that writes.
 #[derive(clap::Args, Clone, Copy, Debug, Default)]
 pub struct ForceArg {

@@ -2,7 +2,7 @@
 
 use super::model::{LoadedModel, ModelArgs};
 use super::trace::live::LiveTrace;
-use super::{BusArgs, fmt6};
+use super::{BusArgs, Profile, fmt6};
 use crate::fail::{Fail, Result};
 use crate::out::Outputs;
 use crate::term::{note, say, say_raw};
@@ -78,16 +78,6 @@ pub struct DemoArgs {
     /// says goes to standard error): `smart5 demo --trace-stdout | smart5 trace summary -`.
     #[arg(long)]
     trace_stdout: bool,
-}
-
-/// Which protocol a drive or controller speaks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Profile {
-    /// smart5's own frames (E2E-protected setpoint and feedback groups; can-protocol/smart5.dbc).
-    Own,
-    /// CANopen CiA 402, cyclic synchronous position: one node per axis, SDO, PDOs, SYNC, EMCY
-    /// (can-protocol/smart5-cia402.eds).
-    Cia402,
 }
 
 /// `smart5 drive`.

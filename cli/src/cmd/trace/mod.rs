@@ -55,6 +55,10 @@ pub struct One {
     /// Angles in degrees and speeds in deg/s (the columns say `_deg`), instead of radians.
     #[arg(long)]
     pub deg: bool,
+    /// The trace's protocol: smart5's own (rows per cycle), or CANopen CiA 402 (a row per frame:
+    /// service, node, what it says; PDOs by their mapping, followed through the SDO writes seen).
+    #[arg(long, value_enum, default_value_t = super::Profile::Own)]
+    pub profile: super::Profile,
 }
 
 /// How `trace decode` writes times.
@@ -135,6 +139,10 @@ pub struct SummaryArgs {
     /// (axes 1-3) of a trajectory setpoint from the model's path.
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// The trace's protocol: smart5's own, or CANopen CiA 402 (frames by service, the SYNC's rate
+    /// and gaps, per node its NMT and CiA 402 states, emergencies, SDO aborts, PDO counts).
+    #[arg(long, value_enum, default_value_t = super::Profile::Own)]
+    pub profile: super::Profile,
 }
 
 /// `trace plot`.
@@ -383,6 +391,9 @@ pub fn trace_cmd(c: TraceCmd) -> Result {
 
 /// `smart5 trace decode`: the rows as CSV, to a file or standard output.
 fn decode(a: One) -> Result {
+    if a.profile == super::Profile::Cia402 {
+        return decode_cia402(a);
+    }
     if a.follow && is_stdin(&a.file) {
         return Err(Fail::usage(
             "--follow follows a file as it grows; standard input is read to its end anyway",
@@ -418,8 +429,77 @@ fn decode(a: One) -> Result {
     outs.commit()
 }
 
+/// Open a trace for the CiA 402 reader (a file, or standard input for `-`).
+fn open_plain(p: &Path) -> Result<Box<dyn std::io::BufRead>> {
+    if is_stdin(p) {
+        return Ok(Box::new(std::io::BufReader::new(std::io::stdin().lock())));
+    }
+    let f = std::fs::File::open(p).map_err(|e| Fail::input(format!("{}: {e}", p.display())))?;
+    Ok(Box::new(std::io::BufReader::with_capacity(1 << 20, f)))
+}
+
+/// `smart5 trace decode --profile cia402`: a row per frame.
+fn decode_cia402(a: One) -> Result {
+    if a.follow
+        || a.deg
+        || !a.filter.ids.is_empty()
+        || a.filter.from.is_some()
+        || a.filter.to.is_some()
+    {
+        return Err(Fail::usage(
+            "--follow, --deg, --ids, --from and --to read smart5's own protocol; with --profile cia402 \
+             every frame is decoded (filter the rows instead: grep, awk)",
+        ));
+    }
+    let mut outs = Outputs::new(&inputs_of(&a.file), a.force.force);
+    let tmp = a.out.as_ref().map(|p| outs.file(p)).transpose()?;
+    let src = open_plain(&a.file)?;
+    let sink: Box<dyn Write> = match &tmp {
+        Some(tmp) => Box::new(
+            std::fs::File::create(tmp)
+                .map_err(|e| Fail::system(format!("{}: {e}", tmp.display())))?,
+        ),
+        None => Box::new(std::io::stdout().lock()),
+    };
+    let mut w = std::io::BufWriter::with_capacity(1 << 20, sink);
+    let since = (a.time == TimeArg::Relative).then_some(0);
+    let res = smart5_trace::cia402::read(src, Some(&mut w), since).and_then(|d| {
+        w.flush()?;
+        Ok(d)
+    });
+    let dec = match res {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe && a.out.is_none() => return Ok(()),
+        Err(e) => return Err(Fail::system(format!("decode {}: {e}", a.file.display()))),
+        Ok(d) => d,
+    };
+    drop(w);
+    if dec.frames() == 0 {
+        return Err(Fail::input(format!(
+            "{}: no CAN frames in it",
+            a.file.display()
+        )));
+    }
+    outs.commit()
+}
+
 /// `smart5 trace summary`: the summary table (or JSON), with the path deviation given a model.
 fn summary(a: SummaryArgs) -> Result {
+    if a.profile == super::Profile::Cia402 {
+        if a.json || a.deg || a.model.is_some() || a.period_us.is_some() {
+            return Err(Fail::usage(
+                "--json, --deg, --model and --period-us summarise smart5's own protocol, not --profile cia402",
+            ));
+        }
+        let dec = smart5_trace::cia402::read(open_plain(&a.file)?, None, None)
+            .map_err(|e| Fail::system(format!("{}: {e}", a.file.display())))?;
+        if dec.frames() == 0 {
+            return Err(Fail::input(format!(
+                "{}: no CAN frames in it",
+                a.file.display()
+            )));
+        }
+        return print_out(&dec.summary());
+    }
     let mut r = open_any(&a.file, true, a.filter.filter()?, false)?;
     let mut sum = match a.period_us {
         Some(us) => inspect::Summarizer::new(f64::from(us) / 1e6),
