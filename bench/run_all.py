@@ -4,6 +4,9 @@ import glob, json, os, platform, subprocess, sys, time
 
 root = sys.argv[1] if len(sys.argv) > 1 else "."
 os.chdir(root)
+# `--m4-only`: rewrite only the emulated Cortex-M4's COST/MEM block in BENCHMARKS.md (its instruction
+# counts are deterministic, so a change to the core regenerates them without the 25-minute run)
+m4_only = "--m4-only" in sys.argv
 env = dict(os.environ)
 
 def run(cmd, **kw):
@@ -18,6 +21,22 @@ def criterion():
         est = json.load(open(os.path.join(os.path.dirname(b), "estimates.json")))
         res[meta["full_id"]] = est["mean"]["point_estimate"]
     return res
+
+def m4_run(image):
+    return subprocess.run(["qemu-system-arm", "-cpu", "cortex-m4", "-machine", "mps2-an386", "-nographic", "-semihosting-config",
+                           "enable=on,target=native", "-icount", "shift=0", "-kernel", f"target/thumbv7em-none-eabihf/m4/{image}"],
+                          check=True, capture_output=True, text=True, timeout=600).stdout
+
+if m4_only:
+    lines = open("BENCHMARKS.md").read().split("\n")
+    m4 = m4_run("smart5-m4") + m4_run("smart5-m4-controller")
+    new = [l for l in m4.splitlines() if l.startswith(("COST", "MEM"))]
+    start = lines.index("## The controller core on an emulated Cortex-M4 (QEMU mps2-an386, -icount shift=0)")
+    a = lines.index("```", start)
+    b = lines.index("```", a + 1)
+    lines[a + 1:b] = new
+    open("BENCHMARKS.md", "w").write("\n".join(lines))
+    sys.exit(0)
 
 def ns(v):
     return f"{v:.0f} ns" if v < 1e4 else (f"{v / 1e3:.1f} us" if v < 1e7 else f"{v / 1e6:.1f} ms")
@@ -55,10 +74,6 @@ out += ["", "## Control-cycle pieces on the host (criterion)", "", "`cargo bench
 for key in sorted(k for k in c if not k.startswith("gmr/") and not k.startswith("gmr_trained/")):
     out.append(f"| {key} | {ns(c[key])} |")
 
-def m4_run(image):
-    return subprocess.run(["qemu-system-arm", "-cpu", "cortex-m4", "-machine", "mps2-an386", "-nographic", "-semihosting-config",
-                           "enable=on,target=native", "-icount", "shift=0", "-kernel", f"target/thumbv7em-none-eabihf/m4/{image}"],
-                          check=True, capture_output=True, text=True).stdout
 
 m4 = m4_run("smart5-m4") + m4_run("smart5-m4-controller")
 out += ["", "## The controller core on an emulated Cortex-M4 (QEMU mps2-an386, -icount shift=0)", "",

@@ -345,6 +345,25 @@ pub fn own_worst_cycle_us(bps: u32) -> f64 {
     f64::from(bits) * 1e6 / f64::from(bps.max(1))
 }
 
+/// The bus time of a CiA 402 CSP cycle of six axes at `bps` (classic CAN), µs, worst case: the
+/// SYNC, six RPDO1 and six TPDO1 with the default mapping of `smart5-cia402.eds`, and one 8-byte
+/// frame besides (an EMCY, an SDO transfer or a heartbeat). A control period shorter than this
+/// cannot carry a cycle's frames.
+pub fn cia402_worst_cycle_us(bps: u32) -> f64 {
+    let (rx, tx) = (
+        crate::cia402::od::default_pdo_bytes(0x1600),
+        crate::cia402::od::default_pdo_bytes(0x1A00),
+    );
+    let bits = classic_worst_bits(0)
+        .saturating_add(
+            classic_worst_bits(rx)
+                .saturating_add(classic_worst_bits(tx))
+                .saturating_mul(6),
+        )
+        .saturating_add(classic_worst_bits(8));
+    f64::from(bits) * 1e6 / f64::from(bps.max(1))
+}
+
 /// The budget table at `bps` (classic CAN) — CiA 402 CSP against this protocol.
 pub fn cycle_budget(bps: u32) -> [BudgetRow; 5] {
     let us = |bits: u32| f64::from(bits) * 1e6 / f64::from(bps);
@@ -405,6 +424,11 @@ mod tests {
             assert_eq!(classic_worst_bits(n), 55 + 10 * n); // design.md: 55 + 10 N
             assert_eq!(classic_min_bits(n), 47 + 8 * n);
         }
+    }
+
+    #[test]
+    fn when_a_cia402_cycle_carries_a_slow_frame_expect_1570_us() {
+        assert!((cia402_worst_cycle_us(1_000_000) - 1570.0).abs() < 1e-9);
     }
 
     #[test]

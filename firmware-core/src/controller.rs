@@ -3,11 +3,11 @@
 
 use crate::ControllerGmr;
 use crate::limits::{Active, AxisLimits, Limiter, TABLE_I};
+use crate::link::{Link, OwnLink};
 use crate::model::ModelError;
 use crate::timing::{Player, SpeedProfile, Stage};
-use can_protocol::e2e::{AliveCounters, Checker};
-use can_protocol::message::{AXES, Command, DriveState, NmtState, Position, RunPhase};
-use can_protocol::{Message, NodeIds, RawFrame, RxKind};
+use can_protocol::message::{AXES, Command, DriveState, Position, RunPhase};
+use can_protocol::{NodeIds, RawFrame, RxKind};
 use embedded_hal::digital::InputPin;
 use nalgebra::SVector;
 
@@ -248,7 +248,8 @@ pub struct StepReport {
     pub model_time: f32,
 }
 
-/// The controller core for a model of time in, `O` outputs (any K up to [`crate::MAX_COMPONENTS`]).
+/// The controller core for a model of time in, `O` outputs (any K up to [`crate::MAX_COMPONENTS`]),
+/// speaking to the drive through the [`Link`] `L` (smart5's own protocol unless said).
 ///
 /// Load a model, then step once per control period on a bus; here the loopback bus, whose ideal
 /// drive answers at once:
@@ -274,7 +275,7 @@ pub struct StepReport {
 /// }
 /// assert_eq!(ctl.phase(), Phase::Finished);
 /// ```
-pub struct Controller<const O: usize> {
+pub struct Controller<const O: usize, L: Link = OwnLink> {
     cfg: Config<O>,
     /// The period in seconds, computed once.
     dt: f32,
@@ -284,13 +285,8 @@ pub struct Controller<const O: usize> {
     player: Option<Player>,
     profile: SpeedProfile,
     cycle: u32,
-    counters: AliveCounters,
-    fb_check: [Checker; 3],
-    fb_q: [Position; AXES],
-    fb_fresh: [bool; 3],
+    link: L,
     cycles_without_feedback: u32,
-    drive_state: Option<DriveState>,
-    last_fault: (u16, u8),
     /// The last command sent and its cycle.
     last_command: Option<(Command, u32)>,
     stats: RxStats,
@@ -312,10 +308,43 @@ pub fn limit_code_of(a: Active) -> u8 {
 }
 
 impl<const O: usize> Controller<O> {
-    /// A controller for `gmr` with `cfg`, which must pass [`Config::validate`].
+    /// A controller for `gmr` with `cfg`, which must pass [`Config::validate`], on smart5's own
+    /// protocol.
     pub fn new(gmr: ControllerGmr<O>, cfg: Config<O>) -> Result<Self, ConfigError> {
+        let link = OwnLink::new(cfg.ids, cfg.max_delta_counter);
+        Self::with_link(gmr, cfg, link)
+    }
+
+    /// A controller for the model file `bytes` (any K up to [`crate::MAX_COMPONENTS`]) with `cfg`.
+    pub fn from_model(bytes: &[u8], cfg: Config<O>) -> Result<Self, LoadError> {
+        let gmr = ControllerGmr::<O>::from_bytes(bytes).map_err(LoadError::Model)?;
+        Self::new(gmr, cfg).map_err(LoadError::Config)
+    }
+}
+
+/// Hand `raw` to the bus. `transmit` may hand back a lower-priority pending frame it displaced to
+/// make room (embedded-can's contract): that one is queued again once; whatever still finds no room
+/// is counted in [`RxStats::tx_dropped`], never silently lost.
+fn transmit<C: embedded_can::nb::Can>(can: &mut C, stats: &mut RxStats, raw: &RawFrame) {
+    let Some(frame) = raw.to_can::<C::Frame>() else {
+        stats.count_tx_dropped();
+        return;
+    };
+    match can.transmit(&frame) {
+        Ok(None) => {}
+        Ok(Some(displaced)) => match can.transmit(&displaced) {
+            Ok(None) => {}
+            Ok(Some(_)) | Err(_) => stats.count_tx_dropped(),
+        },
+        Err(_) => stats.count_tx_dropped(),
+    }
+}
+
+impl<const O: usize, L: Link> Controller<O, L> {
+    /// A controller for `gmr` with `cfg`, which must pass [`Config::validate`], speaking through
+    /// `link`.
+    pub fn with_link(gmr: ControllerGmr<O>, cfg: Config<O>, link: L) -> Result<Self, ConfigError> {
         cfg.validate()?;
-        let ck = Checker::new(cfg.max_delta_counter, None);
         // the look-ahead profile: a fixed number of GMR evaluations, once, before any cycle
         let (t0, t1) = gmr.time_span();
         let profile = SpeedProfile::new(&cfg.limits, t0, t1, |tau| {
@@ -330,22 +359,17 @@ impl<const O: usize> Controller<O> {
             player: None,
             profile,
             cycle: 0,
-            counters: AliveCounters::new(),
-            fb_check: [ck; 3],
-            fb_q: [Position::default(); AXES],
-            fb_fresh: [false; 3],
+            link,
             cycles_without_feedback: 0,
-            drive_state: None,
-            last_fault: (0, 0),
             last_command: None,
             stats: RxStats::default(),
         })
     }
 
-    /// A controller for the model file `bytes` (any K up to [`crate::MAX_COMPONENTS`]) with `cfg`.
-    pub fn from_model(bytes: &[u8], cfg: Config<O>) -> Result<Self, LoadError> {
+    /// A controller for the model file `bytes` with `cfg`, speaking through `link`.
+    pub fn from_model_with(bytes: &[u8], cfg: Config<O>, link: L) -> Result<Self, LoadError> {
         let gmr = ControllerGmr::<O>::from_bytes(bytes).map_err(LoadError::Model)?;
-        Self::new(gmr, cfg).map_err(LoadError::Config)
+        Self::with_link(gmr, cfg, link).map_err(LoadError::Config)
     }
 
     /// The configuration.
@@ -362,80 +386,25 @@ impl<const O: usize> Controller<O> {
     }
     /// The drive state last reported.
     pub fn drive_state(&self) -> Option<DriveState> {
-        self.drive_state
+        self.link.drive_state()
     }
     /// The last complete feedback positions.
     pub fn feedback(&self) -> [Position; AXES] {
-        self.fb_q
+        self.link.feedback()
     }
-
-    /// Send `m` with its next alive counter. `transmit` may hand back a lower-priority pending frame
-    /// it displaced to make room (embedded-can's contract): that one is queued again once; whatever
-    /// still finds no room is counted in [`RxStats::tx_dropped`], never silently lost.
-    fn send<C: embedded_can::nb::Can>(&mut self, can: &mut C, m: &Message) {
-        let ctr = self.counters.next(m.function());
-        let raw = m.encode(&self.cfg.ids, ctr);
-        let Some(frame) = raw.to_can::<C::Frame>() else {
-            self.stats.count_tx_dropped();
-            return;
-        };
-        match can.transmit(&frame) {
-            Ok(None) => {}
-            Ok(Some(displaced)) => match can.transmit(&displaced) {
-                Ok(None) => {}
-                Ok(Some(_)) | Err(_) => self.stats.count_tx_dropped(),
-            },
-            Err(_) => self.stats.count_tx_dropped(),
-        }
+    /// The link to the drive.
+    pub fn link(&self) -> &L {
+        &self.link
     }
 
     fn on_frame(&mut self, raw: &RawFrame) {
-        let (msg, counter) = match Message::decode(&self.cfg.ids, raw) {
-            Ok(m) => m,
-            Err(e) => {
-                self.stats.count(RxKind::of_decode_error(&e));
-                return;
-            }
-        };
-        let kind = match msg {
-            Message::Feedback { group, .. } => {
-                let ck = group.slot(&mut self.fb_check);
-                // decode checked the CRC: the sequence is what is left
-                RxKind::of_e2e(ck.check_counter(counter, None))
-            }
-            _ => RxKind::Ok,
-        };
-        self.stats.count(kind);
-        if !kind.usable() {
-            return;
-        }
-        match msg {
-            Message::Feedback { group, q, state } => {
-                group.put(q, &mut self.fb_q);
-                *group.slot(&mut self.fb_fresh) = true;
-                self.drive_state = Some(state);
-            }
-            Message::Status(s) => {
-                self.drive_state = Some(s.state);
-                if matches!(s.state, DriveState::Fault | DriveState::FaultReactionActive) {
-                    self.last_fault = (s.fault_code, s.fault_axis);
-                }
-            }
-            Message::Heartbeat {
-                controller: false,
-                state: NmtState::BootUp,
-            } => {
-                if matches!(
-                    self.phase,
-                    Phase::Approach | Phase::Running | Phase::Finished
-                ) {
-                    self.stop(StopReason::DriveRestarted);
-                }
-                for c in &mut self.fb_check {
-                    c.reset();
-                }
-            }
-            _ => {}
+        if self.link.receive(raw, &mut self.stats)
+            && matches!(
+                self.phase,
+                Phase::Approach | Phase::Running | Phase::Finished
+            )
+        {
+            self.stop(StopReason::DriveRestarted);
         }
     }
 
@@ -463,10 +432,9 @@ impl<const O: usize> Controller<O> {
                 Err(nb::Error::Other(_)) => self.stats.count_rx_error(),
             }
         }
-        let complete = self.fb_fresh.iter().all(|f| *f);
+        let complete = self.link.take_complete();
         if complete {
             self.cycles_without_feedback = 0;
-            self.fb_fresh = [false; 3];
         } else {
             self.cycles_without_feedback = self.cycles_without_feedback.saturating_add(1);
         }
@@ -479,15 +447,11 @@ impl<const O: usize> Controller<O> {
         if pressed.unwrap_or(true) {
             self.stop(StopReason::EStop);
         }
-        if let Some(DriveState::Fault | DriveState::FaultReactionActive) = self.drive_state
+        if let Some(DriveState::Fault | DriveState::FaultReactionActive) = self.link.drive_state()
             && !matches!(self.phase, Phase::Startup)
         {
-            {
-                self.stop(StopReason::DriveFault {
-                    code: self.last_fault.0,
-                    axis: self.last_fault.1,
-                });
-            }
+            let (code, axis) = self.link.fault();
+            self.stop(StopReason::DriveFault { code, axis });
         }
         if matches!(
             self.phase,
@@ -495,7 +459,7 @@ impl<const O: usize> Controller<O> {
         ) {
             if self.cycles_without_feedback > self.cfg.feedback_timeout_cycles {
                 self.stop(StopReason::FeedbackLost);
-            } else if !matches!(self.drive_state, Some(DriveState::OperationEnabled)) {
+            } else if !matches!(self.link.drive_state(), Some(DriveState::OperationEnabled)) {
                 self.stop(StopReason::DriveRestarted);
             }
         }
@@ -512,18 +476,10 @@ impl<const O: usize> Controller<O> {
         // the heartbeat goes first: the cycle's last frame is then its setpoint C or command,
         // which is what a lockstep drive advances on
         if self.cfg.heartbeat_every > 0 && self.cycle.is_multiple_of(self.cfg.heartbeat_every) {
-            let state = if matches!(self.phase, Phase::Stopped(_)) {
-                NmtState::Stopped
-            } else {
-                NmtState::Operational
-            };
-            self.send(
-                can,
-                &Message::Heartbeat {
-                    controller: true,
-                    state,
-                },
-            );
+            let stopped = matches!(self.phase, Phase::Stopped(_));
+            let stats = &mut self.stats;
+            self.link
+                .heartbeat(stopped, &mut |f: &RawFrame| transmit(can, stats, f));
         }
         match self.phase {
             Phase::Startup => {
@@ -536,13 +492,23 @@ impl<const O: usize> Controller<O> {
                 self.command(can, Command::QuickStop);
             }
         }
+        let stats = &mut self.stats;
+        self.link
+            .end_cycle(&mut |f: &RawFrame| transmit(can, stats, f));
         report.phase = self.phase;
         self.cycle = self.cycle.wrapping_add(1);
         report
     }
 
+    /// The run is over (its host ends it): the link leaves the drive safe ([`Link::finish`]).
+    pub fn finish<C: embedded_can::nb::Can>(&mut self, can: &mut C) {
+        let stats = &mut self.stats;
+        self.link
+            .finish(&mut |f: &RawFrame| transmit(can, stats, f));
+    }
+
     fn startup<C: embedded_can::nb::Can>(&mut self, can: &mut C, feedback_complete: bool) {
-        let cmd = match self.drive_state {
+        let cmd = match self.link.drive_state() {
             // state unknown (its first report was missed): Shutdown is harmless and makes it answer
             None => Some(Command::Shutdown),
             Some(DriveState::NotReadyToSwitchOn) => None,
@@ -555,7 +521,7 @@ impl<const O: usize> Controller<O> {
             Some(DriveState::SwitchedOn) => Some(Command::EnableOperation),
             Some(DriveState::OperationEnabled) => {
                 if feedback_complete {
-                    let q0 = self.fb_q.map(Position::rad_f32);
+                    let q0 = self.link.feedback().map(Position::rad_f32);
                     match Limiter::new(self.cfg.limits, q0) {
                         Ok(l) => {
                             self.limiter = Some(l);
@@ -591,7 +557,9 @@ impl<const O: usize> Controller<O> {
             Phase::Finished => RunPhase::Finished,
             Phase::Stopped(_) => RunPhase::Stopped,
         };
-        self.send(can, &Message::progress(phase, s, tau));
+        let stats = &mut self.stats;
+        self.link
+            .progress(phase, s, tau, &mut |f: &RawFrame| transmit(can, stats, f));
     }
 
     /// Send `cmd` at once if it is new, else repeat it every [`COMMAND_REPEAT_CYCLES`] while the
@@ -601,7 +569,9 @@ impl<const O: usize> Controller<O> {
             last != cmd || self.cycle.wrapping_sub(at) >= COMMAND_REPEAT_CYCLES
         });
         if due {
-            self.send(can, &Message::Command(cmd));
+            let stats = &mut self.stats;
+            self.link
+                .command(cmd, &mut |f: &RawFrame| transmit(can, stats, f));
             self.last_command = Some((cmd, self.cycle));
         }
     }
@@ -651,9 +621,9 @@ impl<const O: usize> Controller<O> {
         }
         self.progress(can, target.s, target.tau);
         let codes = report.active.map(limit_code_of);
-        for m in Message::setpoints(&pos, &codes) {
-            self.send(can, &m);
-        }
+        let stats = &mut self.stats;
+        self.link
+            .setpoints(&pos, &codes, &mut |f: &RawFrame| transmit(can, stats, f));
         report.setpoint = Some(pos);
     }
 }

@@ -18,9 +18,11 @@
 #![deny(clippy::panic, clippy::expect_used, clippy::unwrap_used)]
 
 pub mod approach;
+pub mod cia402;
 pub mod controller;
 pub mod gmr;
 pub mod limits;
+pub mod link;
 pub mod loopback;
 mod period;
 /// The model file format (the `smart5-model` crate, shared with `lfd`).

@@ -10,6 +10,8 @@
 //! drive_node = 2
 //! period_us = 1000           # control period (controller and drive), 500..=100000 us
 //! bitrate = 1000000          # bit/s, 10000..=1000000 (classic CAN); the period must carry a cycle
+//! profile = "own"            # "own": smart5's frames; "cia402": CANopen CiA 402 CSP, axis k on
+//!                            # node drive_node + k - 1 (a cycle needs 1570 us at 1 Mbit/s)
 //!
 //! [drive]
 //! bandwidth_hz = 15.0        # servo bandwidth
@@ -72,6 +74,19 @@ pub struct Bus {
     /// The bus's bit rate, bit/s: what the in-process bus's timing models and what the period's
     /// frames must fit in.
     pub bitrate: u32,
+    /// The protocol between controller and drive.
+    pub profile: Profile,
+}
+
+/// The protocol between controller and drive.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Profile {
+    /// smart5's own frames (E2E-protected setpoint and feedback groups).
+    #[default]
+    Own,
+    /// CANopen CiA 402, cyclic synchronous position: one node per axis from `drive_node` on.
+    Cia402,
 }
 
 impl Default for Bus {
@@ -83,6 +98,7 @@ impl Default for Bus {
             drive_node: 2,
             period_us: firmware_core::Period::DEFAULT.us(),
             bitrate: DEFAULT_BITRATE,
+            profile: Profile::Own,
         }
     }
 }
@@ -245,6 +261,18 @@ impl Settings {
                 self.bus.controller_node, self.bus.drive_node
             ));
         }
+        if self.bus.profile == Profile::Cia402
+            && firmware_core::cia402::Cia402Link::new(self.bus.drive_node, self.bus.controller_node)
+                .is_none()
+        {
+            return bad(format!(
+                "bus.profile cia402 puts axes 1-6 on nodes {}..={}: they must be 1..=127 and not \
+                 bus.controller_node {}",
+                self.bus.drive_node,
+                u32::from(self.bus.drive_node) + 5,
+                self.bus.controller_node
+            ));
+        }
         if !BITRATES.contains(&self.bus.bitrate) {
             return bad(format!(
                 "bus.bitrate {} must be {}..={} bit/s (classic CAN)",
@@ -261,15 +289,23 @@ impl Settings {
                 self.bus.period_us
             ));
         }
-        let need = can_protocol::budget::own_worst_cycle_us(self.bus.bitrate);
+        let need = self.cycle_bus_us();
         if f64::from(self.bus.period_us) < need {
+            let frames = match self.bus.profile {
+                Profile::Own => format!(
+                    "{} of 8 bytes: 3 setpoint, 3 feedback, one slow frame",
+                    can_protocol::budget::OWN_WORST_CYCLE_FRAMES
+                ),
+                Profile::Cia402 => {
+                    "14 in CiA 402: SYNC, 6 RPDO, 6 TPDO, one 8-byte EMCY, SDO or heartbeat".into()
+                }
+            };
             return bad(format!(
-                "bus.period_us {} at bus.bitrate {}: a cycle's frames ({} of 8 bytes: 3 setpoint, \
-                 3 feedback, one slow frame, worst-case stuff bits) take up to {need:.0} us on the \
-                 bus, more than the period; use period_us >= {} or a higher bitrate",
+                "bus.period_us {} at bus.bitrate {}: a cycle's frames ({frames}, worst-case stuff \
+                 bits) take up to {need:.0} us on the bus, more than the period; use period_us >= {} \
+                 or a higher bitrate",
                 self.bus.period_us,
                 self.bus.bitrate,
-                can_protocol::budget::OWN_WORST_CYCLE_FRAMES,
                 self.min_period_us()
             ));
         }
@@ -348,8 +384,16 @@ impl Settings {
     /// The shortest period this bit rate allows, µs: [`MIN_PERIOD_US`], or the bus time of the
     /// worst cycle if that is longer.
     pub fn min_period_us(&self) -> u32 {
-        let bus = can_protocol::budget::own_worst_cycle_us(self.bus.bitrate).ceil();
+        let bus = self.cycle_bus_us().ceil();
         MIN_PERIOD_US.max(bus.min(f64::from(u32::MAX)) as u32)
+    }
+
+    /// The worst-case bus time of one cycle's frames in this profile at this bit rate, µs.
+    pub fn cycle_bus_us(&self) -> f64 {
+        match self.bus.profile {
+            Profile::Own => can_protocol::budget::own_worst_cycle_us(self.bus.bitrate),
+            Profile::Cia402 => can_protocol::budget::cia402_worst_cycle_us(self.bus.bitrate),
+        }
     }
 
     /// Node IDs (validated).

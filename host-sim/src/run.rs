@@ -2,11 +2,11 @@
 //! ([`crate::bus::Transport`]), how long a run lasts, and what it did.
 
 use crate::RunError;
-use crate::bus::inproc::InProcess;
+use crate::bus::inproc::{InProcess, SimDrive};
 use crate::bus::socketcan::{SocketPort, Timing};
 use crate::bus::{CycleLog, Transport};
-use crate::drive::Drive;
 use can_protocol::RawFrame;
+use firmware_core::link::Link;
 use firmware_core::loopback::Released;
 use firmware_core::{Controller, Period, Phase, StepReport};
 use smart5_trace::candump::TraceWriter;
@@ -107,8 +107,8 @@ impl RunLength {
 /// the bus carries the cycle's frames (and the drive's answers), they are traced and counted, and
 /// `on_step` sees the step's report and the bus (the in-process drive: a world's load on it); until
 /// `length` says the run is over.
-pub fn run<const O: usize, T: Transport, P: embedded_hal::digital::InputPin>(
-    ctl: &mut Controller<O>,
+pub fn run<const O: usize, L: Link, T: Transport, P: embedded_hal::digital::InputPin>(
+    ctl: &mut Controller<O, L>,
     bus: &mut T,
     estop: &mut P,
     length: RunLength,
@@ -152,6 +152,17 @@ pub fn run<const O: usize, T: Transport, P: embedded_hal::digital::InputPin>(
             break;
         }
     }
+    // the link's last frames (CiA 402: the nodes switched off), carried and traced as a cycle's
+    ctl.finish(bus);
+    bus.after_step(cycles, &mut log)?;
+    if let Some(w) = trace.as_deref_mut() {
+        for (t, f) in &log.frames {
+            w.record(*t, f)?;
+        }
+    }
+    frames += log.frames.len() as u64;
+    bus_bits += log.bits;
+    log.clear();
     if let Some(w) = trace {
         w.flush()?;
     }
@@ -169,43 +180,41 @@ pub fn run<const O: usize, T: Transport, P: embedded_hal::digital::InputPin>(
 /// Controller and drive in one process on the in-process bus at `bitrate`
 /// ([`crate::bus::inproc`]); `on_step` sees each step's report and the drive. The trace is written
 /// in the writer's blocks and flushed at the end. The controller and the drive must have one period.
-pub fn run_in_process<const O: usize>(
-    ctl: &mut Controller<O>,
-    drive: &mut Drive,
+pub fn run_in_process<const O: usize, L: Link, D: SimDrive>(
+    ctl: &mut Controller<O, L>,
+    drive: &mut D,
     length: RunLength,
     bitrate: u32,
     trace: Option<&mut dyn Recorder>,
-    mut on_step: impl FnMut(&StepReport, &mut Drive),
+    mut on_step: impl FnMut(&StepReport, &mut D),
 ) -> Result<RunSummary, RunError> {
-    let (controller, drive_period) = (ctl.config().period, drive.config().period);
+    let (controller, drive_period) = (ctl.config().period, drive.period());
     if controller != drive_period {
         return Err(RunError::PeriodMismatch {
             controller,
             drive: drive_period,
         });
     }
-    let command = ctl.config().ids.id(can_protocol::Function::Command, false);
-    let mut bus = InProcess::new(drive, bitrate, command);
+    let mut bus = InProcess::new(drive, bitrate);
     run(ctl, &mut bus, &mut Released, length, trace, |r, b| {
         on_step(r, b.drive)
     })
 }
 
-/// The controller on a SocketCAN interface, lockstep or real time ([`SocketPort`]); the trace is
-/// flushed every cycle. Returns what the run did and its timing.
-pub fn run_socketcan<const O: usize, P: embedded_hal::digital::InputPin>(
-    ctl: &mut Controller<O>,
+/// The controller on a SocketCAN interface, lockstep or real time ([`SocketPort`]; in lockstep a
+/// cycle ends with the drive's frame `last_answer`: the own protocol's feedback C, CiA 402's last
+/// node's TPDO1); the trace is flushed every cycle. Returns what the run did and its timing.
+#[allow(clippy::too_many_arguments)]
+pub fn run_socketcan<const O: usize, L: Link, P: embedded_hal::digital::InputPin>(
+    ctl: &mut Controller<O, L>,
     iface: &str,
     length: RunLength,
     lockstep: bool,
+    last_answer: u16,
     estop: &mut P,
     trace: Option<&mut dyn Recorder>,
 ) -> Result<(RunSummary, Timing), RunError> {
-    let feedback_c = ctl
-        .config()
-        .ids
-        .id(can_protocol::Function::FeedbackC, false);
-    let mut port = SocketPort::open(iface, lockstep, ctl.config().period, feedback_c)?;
+    let mut port = SocketPort::open(iface, lockstep, ctl.config().period, last_answer)?;
     let summary = run(ctl, &mut port, estop, length, trace, |_, _| {})?;
     Ok((summary, port.timing))
 }

@@ -4,10 +4,13 @@
 
 use crate::RunError;
 use crate::bus::socketcan::Timing;
+use crate::cia402::{Cia402Config, Cia402Drive};
 use crate::config::Settings;
 use crate::drive::{Drive, DriveConfig};
 use crate::run::{Recorder, RunLength, RunSummary};
-use firmware_core::{Controller, LoadError, Period, StepReport};
+use firmware_core::cia402::Cia402Link;
+use firmware_core::link::{Link, OwnLink};
+use firmware_core::{ConfigError, Controller, LoadError, Period, StepReport};
 
 /// Everything one run needs (see the module).
 ///
@@ -23,9 +26,9 @@ use firmware_core::{Controller, LoadError, Period, StepReport};
 /// let sp = summary.last_setpoint.expect("setpoints sent");
 /// assert!((sp[0] - drive.position()[0]).abs() < 1e-3);
 /// ```
-pub struct Session {
+pub struct Session<L: Link = OwnLink> {
     /// The controller, its model loaded.
-    pub controller: Controller<3>,
+    pub controller: Controller<3, L>,
     /// The in-process drive's settings (its period is the controller's).
     pub drive: DriveConfig,
     /// How long the run lasts.
@@ -73,11 +76,6 @@ impl Session {
         })
     }
 
-    /// The control period of the controller and the drive.
-    pub fn period(&self) -> Period {
-        self.controller.config().period
-    }
-
     /// Run on the in-process bus against a new drive ([`crate::bus::inproc`]); `on_step` sees each
     /// step's report and the drive. Returns what the run did and the drive as it ended.
     pub fn run_in_process(
@@ -105,11 +103,93 @@ impl Session {
         estop: &mut P,
         trace: Option<&mut dyn Recorder>,
     ) -> Result<(RunSummary, Timing), RunError> {
+        let feedback_c = self
+            .controller
+            .config()
+            .ids
+            .id(can_protocol::Function::FeedbackC, false);
         crate::run::run_socketcan(
             &mut self.controller,
             iface,
             self.length,
             lockstep,
+            feedback_c,
+            estop,
+            trace,
+        )
+    }
+}
+
+impl<L: Link> Session<L> {
+    /// The control period of the controller and the drive.
+    pub fn period(&self) -> Period {
+        self.controller.config().period
+    }
+}
+
+impl Session<Cia402Link> {
+    /// A run of the model file `model` with validated settings `s`, the controller a CANopen
+    /// master of six CiA 402 nodes from `bus.drive_node` on (`bus.profile` is not consulted: this
+    /// is the CiA 402 run).
+    pub fn cia402(s: &Settings, model: &[u8]) -> Result<Self, LoadError> {
+        let link = Cia402Link::new(s.bus.drive_node, s.bus.controller_node)
+            .ok_or(LoadError::Config(ConfigError::NodeIds))?;
+        let controller =
+            Controller::<3, Cia402Link>::from_model_with(model, s.controller_config(), link)?;
+        let span = firmware_core::model::parse(model)
+            .map(|(h, _)| h.t1 - h.t0)
+            .map_err(LoadError::Model)?;
+        Ok(Self {
+            controller,
+            drive: s.drive_config(),
+            length: s.run_length(span),
+            bitrate: s.bus.bitrate,
+        })
+    }
+
+    /// The CiA 402 nodes' settings: the drive's, from the first node the link addresses.
+    pub fn cia402_config(&self) -> Cia402Config {
+        Cia402Config {
+            first_node: self.controller.link().first(),
+            drive: self.drive,
+        }
+    }
+
+    /// Run on the in-process bus against new CiA 402 nodes; `on_step` sees each step's report and
+    /// the nodes. Returns what the run did and the nodes as they ended.
+    pub fn run_in_process(
+        &mut self,
+        trace: Option<&mut dyn Recorder>,
+        on_step: impl FnMut(&StepReport, &mut Cia402Drive),
+    ) -> Result<(RunSummary, Cia402Drive), RunError> {
+        let mut drive = Cia402Drive::new(self.cia402_config())?;
+        let summary = crate::run::run_in_process(
+            &mut self.controller,
+            &mut drive,
+            self.length,
+            self.bitrate,
+            trace,
+            on_step,
+        )?;
+        Ok((summary, drive))
+    }
+
+    /// Run on `iface` against CiA 402 nodes served elsewhere (`smart5 drive --profile cia402`); in
+    /// lockstep each cycle waits for the last node's TPDO1.
+    pub fn run_socketcan<P: embedded_hal::digital::InputPin>(
+        &mut self,
+        iface: &str,
+        lockstep: bool,
+        estop: &mut P,
+        trace: Option<&mut dyn Recorder>,
+    ) -> Result<(RunSummary, Timing), RunError> {
+        let last = can_protocol::cia402::Cob(self.controller.link().first() + 5).tpdo(1);
+        crate::run::run_socketcan(
+            &mut self.controller,
+            iface,
+            self.length,
+            lockstep,
+            last,
             estop,
             trace,
         )

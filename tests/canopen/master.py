@@ -93,7 +93,10 @@ def main():
     if os.path.exists(trace):
         os.remove(trace)
     drive = subprocess.Popen(
-        [a.smart5, "drive", "--profile", "cia402", "--iface", a.iface, "--idle-exit", "5", "--trace", trace],
+        # 2 ms: the nodes' default cycle (six axes' CSP traffic needs 1.57 ms at 1 Mbit/s); this
+        # master sets node 2's to 1 ms over SDO, as a master configures the cycle it runs
+        [a.smart5, "drive", "--profile", "cia402", "--period-us", "2000", "--iface", a.iface,
+         "--idle-exit", "5", "--trace", trace],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     network = canopen.Network()
     # the kernel passes Python only node 2's frames and every heartbeat: not the 1 kHz SYNC the
@@ -184,6 +187,9 @@ def run(a, network, drive):
     check(ident[1] == 0x53350402 and ident[3] == 1, f"identity over SDO: {[hex(v) for v in ident]}")
     name = node.sdo[0x1008].raw
     check(name == "smart5 simulated Comau Smart5 SiX axis", f"device name (segmented upload): {name!r}")
+    check(node.sdo[0x1006].raw == 2000, "communication cycle period 2000 µs (the drive's default)")
+    node.sdo[0x1006].raw = 1000
+    check(node.sdo[0x1006].raw == 1000, "communication cycle period set to 1000 µs")
     node.sdo.download(0x2000, 0, (250).to_bytes(2, "little"), force_segment=True)
     check(node.sdo[0x2000].raw == 250, "a segmented download (SYNC loss timeout 250 ms) reads back")
     expect_abort(0x06020000, "read of 0x1234 (no such object)", lambda: node.sdo.upload(0x1234, 0))

@@ -176,6 +176,77 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
     not(feature = "vcan"),
     ignore = "needs a real SocketCAN stack: --features vcan through tests/vm/can-run (scripts/test does)"
 )]
+fn cia402_master_and_cia402_nodes_as_two_processes_over_vcan0() {
+    if open_or_skip("vcan0").is_none() {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("smart5-vcan-cia402-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let p = |name: &str| dir.join(name).display().to_string();
+    let model = learn_small_model(&dir).display().to_string();
+    let bus = [
+        "--profile",
+        "cia402",
+        "--period-us",
+        "2000",
+        "--iface",
+        "vcan0",
+    ];
+    let (drive_log, control_log) = (p("drive.log"), p("control.log"));
+    let mut drive_args = vec!["drive"];
+    drive_args.extend(bus);
+    drive_args.extend(["--idle-exit", "0", "--trace", &drive_log]);
+    let drive = spawn(&drive_args);
+    // the nodes' boot-ups are out before the master starts
+    wait_for_frame(&dir.join("drive.partial.log"), "707#00", || {});
+    let mut control_args = vec!["control", "--lockstep"];
+    control_args.extend(bus);
+    control_args.extend([
+        "--model",
+        &model,
+        "--duration",
+        "4",
+        "--settle",
+        "1",
+        "--trace",
+        &control_log,
+    ]);
+    let c_out = run(&control_args);
+    let (drive_code, d_out) = interrupt(drive);
+    println!("{c_out}{d_out}");
+    assert_eq!(drive_code, Some(0), "{d_out}");
+    let sp = parse_rad(&c_out, "last setpoint (rad):");
+    let q = parse_rad(&d_out, "drive final position (rad):");
+    for axis in 0..6 {
+        assert!(
+            (sp[axis] - q[axis]).abs() < 1e-4,
+            "axis {}: setpoint {} drive {}",
+            axis + 1,
+            sp[axis],
+            q[axis]
+        );
+    }
+    // the drive's trace, read as CiA 402: every node enabled, no emergency
+    let sum = run(&["trace", "summary", "--profile", "cia402", &drive_log]);
+    println!("{sum}");
+    for node in 2..=7 {
+        let part = sum
+            .split(&format!("node {node}:"))
+            .nth(1)
+            .unwrap_or_else(|| panic!("node {node} in {sum}"));
+        let part = part.split("node ").next().unwrap_or(part);
+        assert!(part.contains("OperationEnabled at"), "node {node}: {part}");
+        assert!(!part.contains("EMCY"), "node {node}: {part}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+#[cfg_attr(
+    not(feature = "vcan"),
+    ignore = "needs a real SocketCAN stack: --features vcan through tests/vm/can-run (scripts/test does)"
+)]
 fn real_time_mode_over_vcan0_prints_cycle_period_and_jitter() {
     if open_or_skip("vcan0").is_none() {
         return;

@@ -21,6 +21,15 @@ pub fn interrupt_flag() -> &'static std::sync::atomic::AtomicBool {
     &INTERRUPTED
 }
 
+impl From<Profile> for host_sim::config::Profile {
+    fn from(p: Profile) -> Self {
+        match p {
+            Profile::Own => host_sim::config::Profile::Own,
+            Profile::Cia402 => host_sim::config::Profile::Cia402,
+        }
+    }
+}
+
 /// Which protocol a drive, a controller or a trace speaks.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Profile {
@@ -66,6 +75,14 @@ pub struct BusArgs {
     /// [config bus.bitrate; default 1,000,000].
     #[arg(long)]
     pub bitrate: Option<u32>,
+    /// Control period, µs [config bus.period_us; default 1000; CiA 402 needs 1570 at 1 Mbit/s].
+    #[arg(long)]
+    pub period_us: Option<u32>,
+    /// Protocol between controller and drive: smart5's own, or CANopen CiA 402 (CSP; axis k on node
+    /// drive-node + k - 1; a CANopen master such as python-canopen can drive the nodes)
+    /// [config bus.profile; default own].
+    #[arg(long, value_enum)]
+    pub profile: Option<Profile>,
 }
 
 impl BusArgs {
@@ -92,6 +109,12 @@ impl BusArgs {
         }
         if let Some(b) = self.bitrate {
             s.bus.bitrate = b;
+        }
+        if let Some(p) = self.period_us {
+            s.bus.period_us = p;
+        }
+        if let Some(p) = self.profile {
+            s.bus.profile = p.into();
         }
         s.validate("command line")
             .map_err(crate::fail::Fail::input)?;

@@ -2,7 +2,7 @@
 
 use super::model::{LoadedModel, ModelArgs};
 use super::trace::live::LiveTrace;
-use super::{BusArgs, Profile, fmt6};
+use super::{BusArgs, fmt6};
 use crate::fail::{Fail, Result};
 use crate::out::Outputs;
 use crate::term::{note, say, say_raw};
@@ -83,12 +83,6 @@ pub struct DemoArgs {
 /// `smart5 drive`.
 #[derive(clap::Args)]
 pub struct DriveArgs {
-    /// Protocol: smart5's own, or CANopen CiA 402 (a CANopen master drives it: python-canopen, a PLC).
-    #[arg(long, value_enum, default_value_t = Profile::Own)]
-    profile: Profile,
-    /// CiA 402: node ID of axis 1; axis k is node N+k-1.
-    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=122))]
-    first_node: u8,
     #[command(flatten)]
     bus: BusArgs,
     /// Exit after this long without a frame, s (0: never; Ctrl-C ends it at any time).
@@ -374,7 +368,7 @@ pub fn drive(a: DriveArgs) -> Result {
     let inputs: Vec<PathBuf> = a.bus.config.iter().cloned().collect();
     let mut outs = Outputs::new(&inputs, a.force.force);
     let mut trace = open_trace(&mut outs, &a.trace, &s.bus.iface)?;
-    if a.profile == Profile::Cia402 {
+    if s.bus.profile == host_sim::config::Profile::Cia402 {
         return drive_cia402(&a, &s, trace, outs);
     }
     let mut d = Drive::new(s.drive_config());
@@ -421,15 +415,16 @@ fn drive_cia402(
     outs: Outputs,
 ) -> Result {
     use host_sim::cia402::{Cia402Config, Cia402Drive};
+    let first = s.bus.drive_node;
     let cfg = Cia402Config {
-        first_node: a.first_node,
+        first_node: first,
         drive: s.drive_config(),
     };
     let mut d = Cia402Drive::new(cfg).map_err(|e| Fail::input(e.to_string()))?;
     note!(
         "smart5 drive: CiA 402 nodes {}-{} on {} (CSP on SYNC, {} µs cycle)",
-        a.first_node,
-        a.first_node + 5,
+        first,
+        first + 5,
         s.bus.iface,
         s.bus.period_us
     );
@@ -484,16 +479,27 @@ fn run_control(
     let mut estop = host_sim::run::FileEstop(
         estop_file.unwrap_or_else(|| PathBuf::from("/nonexistent/smart5-no-estop")),
     );
-    let mut session =
-        Session::new(s, &model.bytes).map_err(|e| Fail::input(format!("{}: {e}", model.name)))?;
-    let (summary, timing) =
-        session.run_socketcan(&s.bus.iface, s.bus.lockstep, &mut estop, trace)?;
+    let load = |e: firmware_core::LoadError| Fail::input(format!("{}: {e}", model.name));
+    let (summary, timing, period) = match s.bus.profile {
+        host_sim::config::Profile::Own => {
+            let mut session = Session::new(s, &model.bytes).map_err(load)?;
+            let (sum, t) =
+                session.run_socketcan(&s.bus.iface, s.bus.lockstep, &mut estop, trace)?;
+            (sum, t, session.period())
+        }
+        host_sim::config::Profile::Cia402 => {
+            let mut session = Session::cia402(s, &model.bytes).map_err(load)?;
+            let (sum, t) =
+                session.run_socketcan(&s.bus.iface, s.bus.lockstep, &mut estop, trace)?;
+            (sum, t, session.period())
+        }
+    };
     print_summary(&summary, s.bus.bitrate);
     if !s.bus.lockstep {
         let (p50, p99, max) = timing.percentiles();
         say!(
             "cycle period (us): p50 {p50:.1}  p99 {p99:.1}  max {max:.1}  (target {}, {} cycles, {} deadlines skipped)",
-            session.period().us(),
+            period.us(),
             timing.periods_us.len(),
             timing.overruns
         );
