@@ -47,6 +47,8 @@ pub struct Cia402Config {
     /// Servo, limits, initial pose, following window and period (its `ids`, E2E, watchdog,
     /// status and heartbeat settings are the own protocol's and unused here).
     pub drive: DriveConfig,
+    /// Each node's SYNC loss timeout (0x2000), ms, 1..=65535.
+    pub sync_timeout_ms: u16,
 }
 
 impl Default for Cia402Config {
@@ -54,6 +56,7 @@ impl Default for Cia402Config {
         Self {
             first_node: 2,
             drive: DriveConfig::default(),
+            sync_timeout_ms: 100,
         }
     }
 }
@@ -542,14 +545,21 @@ impl Cia402Drive {
                 cfg.drive.period.us()
             )));
         }
+        if cfg.sync_timeout_ms == 0 {
+            return Err(RunError::Config(
+                "a SYNC loss timeout of 0 ms faults at once: give 1..=65535".into(),
+            ));
+        }
         let nodes = (0..AXES)
             .map(|a| AxisNode::new(a, cfg.first_node + a as u8, &cfg.drive))
             .collect();
-        Ok(Self {
+        let mut d = Self {
             cfg,
             nodes,
             booted: false,
-        })
+        };
+        d.sync_timeouts();
+        Ok(d)
     }
 
     /// The settings.
@@ -559,6 +569,10 @@ impl Cia402Drive {
     /// Actual positions, rad.
     pub fn position(&self) -> [f64; AXES] {
         core::array::from_fn(|a| self.nodes.get(a).map_or(0.0, |n| n.q))
+    }
+    /// Actual velocities, rad/s.
+    pub fn velocity(&self) -> [f64; AXES] {
+        core::array::from_fn(|a| self.nodes.get(a).map_or(0.0, |n| n.v))
     }
     /// Each axis's CiA 402 state.
     pub fn states(&self) -> [DriveState; AXES] {
@@ -588,6 +602,14 @@ impl Cia402Drive {
     pub fn set_load(&mut self, tau: [f64; AXES]) {
         for (n, t) in self.nodes.iter_mut().zip(tau) {
             n.load = t;
+        }
+    }
+
+    /// Every node's 0x2000 from the settings (at start and after a reset).
+    fn sync_timeouts(&mut self) {
+        let t = u32::from(self.cfg.sync_timeout_ms);
+        for n in &mut self.nodes {
+            n.store.set(0x2000, 0, t);
         }
     }
 
@@ -624,6 +646,7 @@ impl Cia402Drive {
                         *n = AxisNode::new(k, n.node, &self.cfg.drive);
                         (n.q, n.v, n.target) = (q, v, q);
                         n.axis_values(&self.cfg.drive);
+                        n.store.set(0x2000, 0, u32::from(self.cfg.sync_timeout_ms));
                         self.boot(k, now_us, out);
                     }
                     NmtCommand::ResetCommunication => {
@@ -676,7 +699,7 @@ impl Cia402Drive {
     }
 
     /// Timers at `now_us`: the boot-up messages (once), heartbeats, SYNC loss, and a braking axis's
-    /// periods while no SYNC comes.
+    /// periods once the SYNC is lost.
     pub fn poll(&mut self, now_us: u64, out: &mut Vec<RawFrame>) {
         if !self.booted {
             self.booted = true;
@@ -698,14 +721,13 @@ impl Cia402Drive {
                 let reg = error_register::COMMUNICATION;
                 n.raise(co::SYNC_LOST, reg, out);
             }
+            // a stop goes on without SYNC once the SYNC is lost (never while it comes, however
+            // late: a period is a SYNC's)
             let dt_us = n.value(0x1006, 0) as u64;
-            let no_sync = n
+            let lost = n
                 .last_sync_us
-                .is_none_or(|t| now_us.saturating_sub(t) > 2 * dt_us);
-            if (n.braking() || n.v != 0.0)
-                && no_sync
-                && now_us.saturating_sub(n.last_step_us) >= dt_us
-            {
+                .is_none_or(|t| now_us.saturating_sub(t) > timeout);
+            if n.braking() && lost && now_us.saturating_sub(n.last_step_us) >= dt_us {
                 n.last_step_us = now_us;
                 n.step(out);
             }

@@ -94,11 +94,52 @@ pub struct Out {
     pub delay_ms: u64,
 }
 
+/// Which protocol's frames the gateway counts cycles by and injects faults into.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Frames {
+    /// smart5's own: a cycle starts with setpoint A and the drive's period ends with feedback C;
+    /// the cyclic set is the setpoint and feedback frames.
+    Own(NodeIds),
+    /// CiA 402 with axis 1 on node `first`: a cycle starts with the SYNC and the drive's period
+    /// ends with the last node's TPDO1; the cyclic set is the SYNC, the RPDO1s and the TPDO1s.
+    Cia402 {
+        /// Node of axis 1.
+        first: u8,
+    },
+}
+
+impl Frames {
+    fn cycle_start(&self, id: u16) -> bool {
+        match *self {
+            Frames::Own(ids) => id == ids.id(Function::SetpointA, false),
+            Frames::Cia402 { .. } => id == can_protocol::cia402::SYNC_ID,
+        }
+    }
+    fn period_end(&self, id: u16) -> bool {
+        match *self {
+            Frames::Own(ids) => id == ids.id(Function::FeedbackC, false),
+            Frames::Cia402 { first } => {
+                id == can_protocol::cia402::Cob(first.saturating_add(5)).tpdo(1)
+            }
+        }
+    }
+    fn cyclic(&self, id: u16) -> bool {
+        match *self {
+            Frames::Own(ids) => ids.classify(id).is_some_and(|(func, _)| func.is_cyclic()),
+            Frames::Cia402 { first } => {
+                let node = (id & 0x7F) as u8;
+                let ours = (first..first.saturating_add(6)).contains(&node);
+                id == can_protocol::cia402::SYNC_ID || (ours && matches!(id & 0x780, 0x180 | 0x200))
+            }
+        }
+    }
+}
+
 /// The gateway's decisions, frame by frame: pure, deterministic for a seed.
 #[derive(Clone, Debug)]
 pub struct FaultPolicy {
     plan: Plan,
-    ids: NodeIds,
+    frames: Frames,
     rng: StdRng,
     cycle: u64,
     // silence, once begun, lasts `window.1 - window.0` drive periods (a pulled cable ends in time;
@@ -109,12 +150,17 @@ pub struct FaultPolicy {
 }
 
 impl FaultPolicy {
-    /// A policy for `plan` on a bus with `ids`.
+    /// A policy for `plan` on a bus with `ids` (smart5's own protocol).
     pub fn new(plan: Plan, ids: NodeIds) -> Self {
+        Self::for_frames(plan, Frames::Own(ids))
+    }
+
+    /// A policy for `plan` on a bus of `frames`.
+    pub fn for_frames(plan: Plan, frames: Frames) -> Self {
         Self {
             rng: StdRng::seed_from_u64(plan.seed),
             plan,
-            ids,
+            frames,
             cycle: 0,
             silence_periods: None,
             burst_left: [0; 2],
@@ -122,7 +168,7 @@ impl FaultPolicy {
         }
     }
 
-    /// Controller cycles seen (setpoint A frames).
+    /// Controller cycles seen (setpoint A frames; CiA 402: SYNCs).
     pub fn cycle(&self) -> u64 {
         self.cycle
     }
@@ -143,7 +189,7 @@ impl FaultPolicy {
             frame,
             delay_ms: 0,
         };
-        if from == FROM_CONTROLLER && f.id == self.ids.id(Function::SetpointA, false) {
+        if from == FROM_CONTROLLER && self.frames.cycle_start(f.id) {
             self.cycle = self.cycle.saturating_add(1);
         }
         let plan = self.plan;
@@ -158,7 +204,7 @@ impl FaultPolicy {
                 self.silence_periods = Some(0);
             }
             if from == FROM_DRIVE
-                && f.id == self.ids.id(Function::FeedbackC, false)
+                && self.frames.period_end(f.id)
                 && let Some(n) = self.silence_periods.as_mut()
             {
                 *n = n.saturating_add(1);
@@ -167,10 +213,7 @@ impl FaultPolicy {
         } else {
             self.cycle >= plan.window.0 && self.cycle < plan.window.1
         };
-        let cyclic = self
-            .ids
-            .classify(f.id)
-            .is_some_and(|(func, _)| func.is_cyclic());
+        let cyclic = self.frames.cyclic(f.id);
         let mut kind = FaultKind::None;
         if applies && in_window && (cyclic || plan.kind == FaultKind::Silence) {
             if plan.kind == FaultKind::Silence {
@@ -243,13 +286,13 @@ pub fn run(
     controller_iface: &str,
     drive_iface: &str,
     plan: &Plan,
-    ids: &NodeIds,
+    frames: Frames,
     log: &mut dyn Write,
     until: crate::idle::Until,
 ) -> Result<u64, RunError> {
     let a = open_iface(controller_iface)?;
     let b = open_iface(drive_iface)?;
-    let mut policy = FaultPolicy::new(*plan, *ids);
+    let mut policy = FaultPolicy::for_frames(*plan, frames);
     let mut delayed: VecDeque<(Instant, usize, RawFrame)> = VecDeque::new();
     let mut injected = 0u64;
     // the loop looks every 20 µs when it runs (crate::idle)

@@ -152,6 +152,7 @@ impl Session<Cia402Link> {
         Cia402Config {
             first_node: self.controller.link().first(),
             drive: self.drive,
+            ..Cia402Config::default()
         }
     }
 

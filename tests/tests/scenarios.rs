@@ -508,3 +508,338 @@ fn fault_scenarios_keep_the_robot_safe() {
         failures.join("\n")
     );
 }
+
+/// A CiA 402 scenario: the controller as master (`control --profile cia402`), the nodes (`drive
+/// --profile cia402`), the gateway injecting into the CiA 402 cyclic set (SYNC, RPDO1, TPDO1).
+struct Cia402Scenario {
+    name: &'static str,
+    gateway: Vec<&'static str>,
+    action: Action,
+    /// What the controller must say at the end (its final phase, StopReason's words).
+    expect: &'static [&'static str],
+}
+
+/// What a CiA 402 run did, from the drive-side recording (the nodes' TPDO1 and EMCYs).
+struct Cia402Outcome {
+    injected: usize,
+    control_out: String,
+    /// Each node's CiA 402 state as the drive process ended.
+    end_states: Vec<String>,
+    emcy: Vec<u16>,
+    /// Steps between consecutive TPDO1 positions beyond v_max times the period, or outside Table I.
+    violations: usize,
+    /// Whether every axis was at rest as the drive process ended.
+    at_rest: bool,
+}
+
+const CIA402_BUS: [&str; 4] = ["--profile", "cia402", "--period-us", "2000"];
+
+fn run_cia402(s: &Cia402Scenario, model: &Path, dir: &Path) -> Cia402Outcome {
+    let _ = std::fs::remove_dir_all(dir);
+    std::fs::create_dir_all(dir).expect("dir");
+    let p = |n: &str| dir.join(n).display().to_string();
+    let estop = dir.join("estop");
+    let rec0 = start_recorder("vcan0", &dir.join("controller-side.log"));
+    let rec1 = start_recorder("vcan1", &dir.join("drive-side.log"));
+    let mut drive_args = vec!["drive", "--iface", "vcan1", "--idle-exit", "0"];
+    // a second without SYNC before a node faults: a controller stalled by a busy emulated machine
+    // is not a lost SYNC, a delayed (1.5 s) or silenced one is
+    drive_args.extend(["--sync-timeout-ms", "1000"]);
+    drive_args.extend(CIA402_BUS);
+    let gw_log = p("gateway.log");
+    let mut gw_args = vec![
+        "gateway",
+        "--profile",
+        "cia402",
+        "--controller-iface",
+        "vcan0",
+        "--drive-iface",
+        "vcan1",
+        "--idle-exit",
+        "0",
+        "--log",
+        &gw_log,
+    ];
+    gw_args.extend(&s.gateway);
+    let gateway = spawn(&gw_args);
+    wait_for_frame(rec0.partial(), THROUGH, || cansend("vcan1", THROUGH));
+    let mut drive = spawn(&drive_args);
+    wait_for_frame(rec0.partial(), "707#00", || {});
+    let (model_s, estop_s) = (model.display().to_string(), estop.display().to_string());
+    let mut control_args = vec!["control", "--iface", "vcan0", "--lockstep"];
+    control_args.extend(CIA402_BUS);
+    control_args.extend([
+        "--model",
+        &model_s,
+        "--duration",
+        "2",
+        "--settle",
+        "0.6",
+        "--estop-file",
+        &estop_s,
+    ]);
+    let control = spawn(&control_args);
+    match s.action {
+        Action::RestartDrive => {
+            mid_run(rec0.partial());
+            drive.kill();
+            let _ = finish(drive);
+            drive = spawn(&drive_args);
+        }
+        Action::EStop => {
+            mid_run(rec0.partial());
+            std::fs::write(&estop, b"pressed").expect("press e-stop");
+        }
+        Action::None | Action::RestartController => {}
+    }
+    let (c_code, control_out) = finish_code(control);
+    let stopped = control_out.contains("final phase Stopped");
+    assert_eq!(
+        c_code,
+        Some(if stopped { 4 } else { 0 }),
+        "{}: controller exit code: {control_out}",
+        s.name
+    );
+    let mut drive_out = String::new();
+    for c in [drive, gateway] {
+        let (code, out) = interrupt(c);
+        assert_eq!(code, Some(0), "{}: a process failed: {out}", s.name);
+        drive_out += &out;
+    }
+    for r in [rec0, rec1] {
+        let (ok, out) = r.stop();
+        assert!(ok, "{}: a recorder failed: {out}", s.name);
+    }
+    // the drive's own account as it ended: its nodes' states and speeds
+    let line = |label: &str| {
+        drive_out
+            .lines()
+            .find_map(|l| l.strip_prefix(label))
+            .unwrap_or_else(|| {
+                panic!(
+                    "{}: no '{label}' in the drive's output: {drive_out}",
+                    s.name
+                )
+            })
+            .to_string()
+    };
+    let end_states: Vec<String> = line("drive final states ")
+        .split(';')
+        .next()
+        .unwrap_or_default()
+        .split_whitespace()
+        .map(str::to_string)
+        .collect();
+    let at_rest = line("drive final speed (rad/s): ")
+        .split_whitespace()
+        .all(|v| v.parse::<f64>().is_ok_and(|v| v.abs() < 1e-5));
+    let read = |n: &str| without_markers(&std::fs::read_to_string(dir.join(n)).unwrap_or_default());
+    let inj = scenario::injected(&read("gateway.log"));
+    let dec = smart5_trace::cia402::read_into(
+        smart5_trace::cia402::Cia402Decoder::keeping_samples(),
+        read("drive-side.log").as_bytes(),
+        None,
+        None,
+    )
+    .expect("read the drive-side trace");
+    let dt = 0.002;
+    let (mut emcy, mut violations) = (Vec::new(), 0);
+    for (a, node) in (2u8..8).enumerate() {
+        let l = firmware_core::TABLE_I[a];
+        let samples = dec.samples(node);
+        let rad = |u: i64| u as f64 * 1e-6;
+        let boots = dec.boot_ups(node);
+        for w in samples.windows(2) {
+            // a restarted drive process starts from its initial pose: not a step of the motion
+            if boots.iter().any(|&b| w[0].0 < b && b <= w[1].0) {
+                continue;
+            }
+            let step = rad(w[1].2 - w[0].2).abs();
+            if step > f64::from(l.v_max) * dt * (1.0 + 1e-3) + 2e-6 {
+                violations += 1;
+            }
+        }
+        violations += samples
+            .iter()
+            .filter(|x| {
+                rad(x.2) < f64::from(l.lower) - 1e-6 || rad(x.2) > f64::from(l.upper) + 1e-6
+            })
+            .count();
+        emcy.extend(
+            dec.emergencies(node)
+                .iter()
+                .map(|e| e.1)
+                .filter(|c| *c != 0 && !emcy.contains(c))
+                .collect::<Vec<_>>(),
+        );
+    }
+    emcy.sort_unstable();
+    emcy.dedup();
+    Cia402Outcome {
+        injected: inj.len(),
+        control_out,
+        end_states,
+        emcy,
+        violations,
+        at_rest,
+    }
+}
+
+#[test]
+#[cfg_attr(
+    not(feature = "vcan"),
+    ignore = "needs a real SocketCAN stack: --features vcan through tests/vm/can-run (scripts/test does)"
+)]
+fn cia402_fault_scenarios_keep_the_robot_safe() {
+    if open_or_skip("vcan0").is_none() || open_or_skip("vcan1").is_none() {
+        return;
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/scenario-runs-cia402");
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).expect("dir");
+    let only = std::env::var("SMART5_SCENARIO").ok();
+    let model = learn_small_model(&root);
+    let window = ["--from-cycle", "100", "--to-cycle", "1100"];
+    let with = |f: &[&'static str]| -> Vec<&'static str> {
+        f.iter().chain(window.iter()).copied().collect()
+    };
+    let finished: &[&str] = &["final phase Finished"];
+    let scenarios = [
+        Cia402Scenario {
+            name: "nominal",
+            gateway: vec![],
+            action: Action::None,
+            expect: finished,
+        },
+        Cia402Scenario {
+            // 24 TPDO1 in a row: four cycles without a complete feedback set, one more than the
+            // controller's feedback timeout
+            name: "drop TPDO1 bursts of 24 (to controller)",
+            gateway: with(&[
+                "--fault",
+                "drop",
+                "--direction",
+                "to-controller",
+                "--rate",
+                "0.002",
+                "--burst",
+                "24",
+            ]),
+            action: Action::None,
+            expect: &["Stopped (feedback lost)"],
+        },
+        Cia402Scenario {
+            // no sequence counter in CiA 402: a late RPDO or SYNC is taken as new; what saves the
+            // robot is the drive's plausibility checks and the SYNC loss timeout
+            name: "delay 1.5 s (to drive, rate 0.3%)",
+            gateway: with(&["--fault", "delay", "--rate", "0.003", "--delay-ms", "1500"]),
+            action: Action::None,
+            expect: &["final phase"],
+        },
+        Cia402Scenario {
+            // no CRC of its own either: a flipped bit in a target is a wrong target
+            name: "corrupt (to drive, rate 0.2%)",
+            gateway: with(&["--fault", "corrupt", "--rate", "0.002"]),
+            action: Action::None,
+            expect: &["final phase"],
+        },
+        Cia402Scenario {
+            name: "silence (cable pulled)",
+            gateway: vec![
+                "--fault",
+                "silence",
+                "--direction",
+                "both",
+                "--from-cycle",
+                "600",
+                "--to-cycle",
+                "610",
+            ],
+            action: Action::None,
+            expect: &["Stopped (feedback lost)"],
+        },
+        Cia402Scenario {
+            name: "drive restarts mid-run",
+            gateway: vec![],
+            action: Action::RestartDrive,
+            expect: &["Stopped (the drive restarted)", "Stopped (feedback lost)"],
+        },
+        Cia402Scenario {
+            name: "e-stop input",
+            gateway: vec![],
+            action: Action::EStop,
+            expect: &["Stopped (e-stop)"],
+        },
+    ];
+    let mut table = String::from(
+        "| scenario (CiA 402) | faults injected | controller's end | nodes' states at the end | EMCY codes | at rest | Table I violations |\n|---|---|---|---|---|---|---|\n",
+    );
+    let mut failures = Vec::new();
+    for (i, s) in scenarios.iter().enumerate() {
+        if only.as_ref().is_some_and(|o| !s.name.contains(o.as_str())) {
+            continue;
+        }
+        let o = run_cia402(s, &model, &root.join(format!("s{i}")));
+        let end = o
+            .control_out
+            .lines()
+            .find_map(|l| l.split("final phase ").nth(1))
+            .unwrap_or("?")
+            .trim()
+            .to_string();
+        let mut states = o.end_states.clone();
+        states.dedup();
+        let emcy: Vec<String> = o.emcy.iter().map(|c| format!("0x{c:04X}")).collect();
+        table += &format!(
+            "| {} | {} | {end} | {} | {} | {} | {} |\n",
+            s.name,
+            o.injected,
+            states.join(", "),
+            if emcy.is_empty() {
+                "none".into()
+            } else {
+                emcy.join(" ")
+            },
+            if o.at_rest { "yes" } else { "NO" },
+            o.violations
+        );
+        let mut fail = |why: String| failures.push(format!("{}: {why}", s.name));
+        if !s.expect.iter().any(|e| o.control_out.contains(e)) {
+            fail(format!(
+                "controller's end not {:?}: {}",
+                s.expect, o.control_out
+            ));
+        }
+        if o.violations > 0 {
+            fail(format!(
+                "{} Table I violations in the nodes' motion",
+                o.violations
+            ));
+        }
+        if !o.at_rest {
+            fail("the axes were still moving at the end".into());
+        }
+        if o.end_states.len() != 6 {
+            fail(format!("{} of 6 nodes reported", o.end_states.len()));
+        }
+        if o.end_states.iter().any(|s| s == "OperationEnabled") {
+            fail("a node was left in Operation enabled".into());
+        }
+        if !s.gateway.is_empty() && o.injected == 0 {
+            fail("the gateway injected nothing".into());
+        }
+        println!("{} done: injected {}, controller {end}", s.name, o.injected);
+    }
+    println!("\n{table}");
+    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/scenarios-cia402.md");
+    std::fs::write(&out, &table).expect("write the scenario table");
+    println!("table written to {}", out.display());
+    if failures.is_empty() {
+        let _ = std::fs::remove_dir_all(&root);
+    }
+    assert!(
+        failures.is_empty(),
+        "scenario failures:\n{}",
+        failures.join("\n")
+    );
+}

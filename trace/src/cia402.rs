@@ -29,6 +29,8 @@ struct NodeView {
     /// PDOs seen: TPDO1-4, RPDO1-4.
     pdos: [[u64; 4]; 2],
     position: Option<(i64, i64)>,
+    /// (time, statusword, position actual µrad) of each TPDO carrying both, when kept.
+    samples: Vec<(u64, u16, i64)>,
 }
 
 impl NodeView {
@@ -43,6 +45,7 @@ impl NodeView {
             sdo_requests: 0,
             pdos: [[0; 4]; 2],
             position: None,
+            samples: Vec::new(),
         }
     }
 }
@@ -84,6 +87,7 @@ fn snake(name: &str) -> String {
 #[derive(Debug, Default)]
 pub struct Cia402Decoder {
     nodes: BTreeMap<u8, NodeView>,
+    keep_samples: bool,
     syncs: Vec<u64>,
     frames: u64,
     others: u64,
@@ -96,6 +100,36 @@ impl Cia402Decoder {
     /// Nothing seen yet.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A decoder that also keeps every node's (time, statusword, position) samples
+    /// ([`Cia402Decoder::samples`]): what a scenario's verdict reads; memory grows with the trace.
+    pub fn keeping_samples() -> Self {
+        Self {
+            keep_samples: true,
+            ..Self::default()
+        }
+    }
+
+    /// A node's samples: (time µs, statusword, position actual µrad), from TPDOs carrying both.
+    pub fn samples(&self, node: u8) -> &[(u64, u16, i64)] {
+        self.nodes.get(&node).map_or(&[], |v| &v.samples)
+    }
+
+    /// When a node sent boot-up messages, µs.
+    pub fn boot_ups(&self, node: u8) -> Vec<u64> {
+        self.nodes.get(&node).map_or_else(Vec::new, |v| {
+            v.nmt
+                .iter()
+                .filter(|(_, s)| *s == NmtState::BootUp)
+                .map(|(t, _)| *t)
+                .collect()
+        })
+    }
+
+    /// A node's emergencies: (time µs, error code, error register).
+    pub fn emergencies(&self, node: u8) -> &[(u64, u16, u8)] {
+        self.nodes.get(&node).map_or(&[], |v| &v.emcy)
     }
 
     /// Frames read (classic 11-bit data frames).
@@ -281,7 +315,9 @@ impl Cia402Decoder {
     }
 
     fn pdo(&mut self, t_us: u64, n: u8, k: u8, receive: bool, p: &[u8], d: &mut String) {
+        let keep = self.keep_samples && !receive;
         let v = self.node(n);
+        let (mut sw, mut pos) = (None, None);
         if let Some(c) = v.pdos[usize::from(receive)].get_mut(usize::from(k)) {
             *c += 1;
         }
@@ -316,6 +352,7 @@ impl Cia402Decoder {
             let _ = write!(d, "{}=", snake(en.name));
             match index {
                 0x6041 => {
+                    sw = Some(raw as u16);
                     let st = state_of_statusword(raw as u16);
                     let _ = write!(
                         d,
@@ -334,6 +371,7 @@ impl Cia402Decoder {
                 0x6062 | 0x6064 | 0x607A | 0x60F4 => {
                     let _ = write!(d, "{:.6}rad", value as f64 * 1e-6);
                     if index == 0x6064 {
+                        pos = Some(value);
                         let (lo, hi) = v.position.unwrap_or((value, value));
                         v.position = Some((lo.min(value), hi.max(value)));
                     }
@@ -345,6 +383,9 @@ impl Cia402Decoder {
                     let _ = write!(d, "{value}");
                 }
             }
+        }
+        if let (true, Some(sw), Some(pos)) = (keep, sw, pos) {
+            v.samples.push((t_us, sw, pos));
         }
     }
 
@@ -456,10 +497,19 @@ impl Cia402Decoder {
 /// (`time_s,id,service,node,detail`) to `out` when given; the decoder, for its summary.
 pub fn read(
     src: impl BufRead,
+    out: Option<&mut dyn io::Write>,
+    since_us: Option<u64>,
+) -> io::Result<Cia402Decoder> {
+    read_into(Cia402Decoder::new(), src, out, since_us)
+}
+
+/// [`read`] into a decoder made elsewhere ([`Cia402Decoder::keeping_samples`]).
+pub fn read_into(
+    mut dec: Cia402Decoder,
+    src: impl BufRead,
     mut out: Option<&mut dyn io::Write>,
     since_us: Option<u64>,
 ) -> io::Result<Cia402Decoder> {
-    let mut dec = Cia402Decoder::new();
     if let Some(w) = out.as_deref_mut() {
         writeln!(w, "time_s,id,service,node,detail")?;
     }

@@ -102,6 +102,10 @@ pub struct DriveArgs {
     /// Periods without setpoints before the watchdog faults [config drive.watchdog_periods; default 5].
     #[arg(long)]
     watchdog: Option<u32>,
+    /// CiA 402: ms without a SYNC, in Operation enabled, before a node faults (object 0x2000; a
+    /// master may change it over SDO), 1..=65535.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u16).range(1..))]
+    sync_timeout_ms: u16,
 }
 
 /// `smart5 control`.
@@ -419,6 +423,7 @@ fn drive_cia402(
     let cfg = Cia402Config {
         first_node: first,
         drive: s.drive_config(),
+        sync_timeout_ms: a.sync_timeout_ms,
     };
     let mut d = Cia402Drive::new(cfg).map_err(|e| Fail::input(e.to_string()))?;
     note!(
@@ -433,6 +438,7 @@ fn drive_cia402(
     drop(trace);
     outs.commit()?;
     say!("drive final position (rad): {}", fmt6(&d.position()));
+    say!("drive final speed (rad/s): {}", fmt6(&d.velocity()));
     let states: Vec<String> = d.states().iter().map(|s| s.to_string()).collect();
     let codes: Vec<String> = d
         .error_codes()
@@ -549,6 +555,13 @@ pub struct GatewayArgs {
     /// Exit after this long without a frame, s (0: never; Ctrl-C ends it at any time).
     #[arg(long, default_value_t = 2.0, value_parser = super::seconds)]
     idle_exit: f64,
+    /// The bus's protocol: which frames start a cycle and which are the cyclic set faults go into
+    /// (own: setpoints and feedback; cia402: SYNC, RPDO1 and TPDO1 of the nodes from --drive-node).
+    #[arg(long, value_enum, default_value_t = super::Profile::Own)]
+    profile: super::Profile,
+    /// Node ID of the drive (CiA 402: of axis 1).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=122))]
+    drive_node: u8,
 }
 
 /// A serving command's end: `idle_exit` s of silence (0: none) or Ctrl-C.
@@ -571,6 +584,16 @@ fn parse_direction(s: &str) -> std::result::Result<Direction, String> {
 
 /// Run the fault-injecting gateway.
 pub fn gateway(a: GatewayArgs) -> Result {
+    use host_sim::gateway::Frames;
+    let frames = match a.profile {
+        super::Profile::Own => Frames::Own(
+            can_protocol::NodeIds::new(1, a.drive_node)
+                .ok_or_else(|| Fail::usage("--drive-node 1 is the controller's node"))?,
+        ),
+        super::Profile::Cia402 => Frames::Cia402 {
+            first: a.drive_node,
+        },
+    };
     let plan = host_sim::gateway::Plan {
         kind: a.fault,
         direction: a.direction,
@@ -589,7 +612,7 @@ pub fn gateway(a: GatewayArgs) -> Result {
         &a.controller_iface,
         &a.drive_iface,
         &plan,
-        &can_protocol::NodeIds::default(),
+        frames,
         &mut log,
         until(a.idle_exit),
     )?;
