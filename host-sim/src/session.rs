@@ -83,16 +83,7 @@ impl Session {
         trace: Option<&mut dyn Recorder>,
         on_step: impl FnMut(&StepReport, &mut Drive),
     ) -> Result<(RunSummary, Drive), RunError> {
-        let mut drive = Drive::new(self.drive);
-        let summary = crate::run::run_in_process(
-            &mut self.controller,
-            &mut drive,
-            self.length,
-            self.bitrate,
-            trace,
-            on_step,
-        )?;
-        Ok((summary, drive))
+        self.run_with(Drive::new(self.drive), trace, on_step)
     }
 
     /// Run on the SocketCAN interface `iface` (a drive serves it elsewhere), lockstep or real time.
@@ -124,6 +115,24 @@ impl<L: Link> Session<L> {
     /// The control period of the controller and the drive.
     pub fn period(&self) -> Period {
         self.controller.config().period
+    }
+
+    /// Run on the in-process bus against `drive`; what the run did and the drive as it ended.
+    fn run_with<D: crate::bus::inproc::SimDrive>(
+        &mut self,
+        mut drive: D,
+        trace: Option<&mut dyn Recorder>,
+        on_step: impl FnMut(&StepReport, &mut D),
+    ) -> Result<(RunSummary, D), RunError> {
+        let summary = crate::run::run_in_process(
+            &mut self.controller,
+            &mut drive,
+            self.length,
+            self.bitrate,
+            trace,
+            on_step,
+        )?;
+        Ok((summary, drive))
     }
 }
 
@@ -163,16 +172,8 @@ impl Session<Cia402Link> {
         trace: Option<&mut dyn Recorder>,
         on_step: impl FnMut(&StepReport, &mut Cia402Drive),
     ) -> Result<(RunSummary, Cia402Drive), RunError> {
-        let mut drive = Cia402Drive::new(self.cia402_config())?;
-        let summary = crate::run::run_in_process(
-            &mut self.controller,
-            &mut drive,
-            self.length,
-            self.bitrate,
-            trace,
-            on_step,
-        )?;
-        Ok((summary, drive))
+        let drive = Cia402Drive::new(self.cia402_config())?;
+        self.run_with(drive, trace, on_step)
     }
 
     /// Run on `iface` against CiA 402 nodes served elsewhere (`smart5 drive --profile cia402`); in

@@ -90,8 +90,9 @@ def main():
 
     work = tempfile.mkdtemp(prefix="smart5-canopen-")
     trace = a.trace or os.path.join(work, "drive.log")
+    # the drive refuses to replace a file; so does this script (it owns only what it writes)
     if os.path.exists(trace):
-        os.remove(trace)
+        raise Failed(f"--trace {trace} exists: remove it or give another path")
     drive = subprocess.Popen(
         # 2 ms: the nodes' default cycle (six axes' CSP traffic needs 1.57 ms at 1 Mbit/s); this
         # master sets node 2's to 1 ms over SDO, as a master configures the cycle it runs

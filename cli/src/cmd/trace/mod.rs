@@ -402,14 +402,7 @@ fn decode(a: One) -> Result {
     let mut outs = Outputs::new(&inputs_of(&a.file), a.force.force);
     let tmp = a.out.as_ref().map(|p| outs.file(p)).transpose()?;
     let r = open_any(&a.file, false, a.filter.filter()?, a.follow)?;
-    let sink: Box<dyn Write> = match &tmp {
-        Some(tmp) => Box::new(
-            std::fs::File::create(tmp)
-                .map_err(|e| Fail::system(format!("{}: {e}", tmp.display())))?,
-        ),
-        None => Box::new(std::io::stdout().lock()),
-    };
-    let mut w = std::io::BufWriter::with_capacity(1 << 20, sink);
+    let mut w = output(tmp.as_deref())?;
     let mut r = r;
     let format = inspect::RowFormat {
         since_us: (a.time == TimeArg::Relative).then_some(0),
@@ -427,6 +420,18 @@ fn decode(a: One) -> Result {
     drop(w);
     check_read(&a.file, r.stats())?;
     outs.commit()
+}
+
+/// Where `trace decode` writes: the staged output file, or standard output.
+fn output(tmp: Option<&Path>) -> Result<std::io::BufWriter<Box<dyn Write>>> {
+    let sink: Box<dyn Write> = match tmp {
+        Some(tmp) => Box::new(
+            std::fs::File::create(tmp)
+                .map_err(|e| Fail::system(format!("{}: {e}", tmp.display())))?,
+        ),
+        None => Box::new(std::io::stdout().lock()),
+    };
+    Ok(std::io::BufWriter::with_capacity(1 << 20, sink))
 }
 
 /// Open a trace for the CiA 402 reader (a file, or standard input for `-`).
@@ -454,14 +459,7 @@ fn decode_cia402(a: One) -> Result {
     let mut outs = Outputs::new(&inputs_of(&a.file), a.force.force);
     let tmp = a.out.as_ref().map(|p| outs.file(p)).transpose()?;
     let src = open_plain(&a.file)?;
-    let sink: Box<dyn Write> = match &tmp {
-        Some(tmp) => Box::new(
-            std::fs::File::create(tmp)
-                .map_err(|e| Fail::system(format!("{}: {e}", tmp.display())))?,
-        ),
-        None => Box::new(std::io::stdout().lock()),
-    };
-    let mut w = std::io::BufWriter::with_capacity(1 << 20, sink);
+    let mut w = output(tmp.as_deref())?;
     let since = (a.time == TimeArg::Relative).then_some(0);
     let res = smart5_trace::cia402::read(src, Some(&mut w), since).and_then(|d| {
         w.flush()?;
