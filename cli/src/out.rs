@@ -6,9 +6,12 @@
 //!   staging checks the rules below and creates the partial file or folder, so a read-only folder
 //!   or a name that cannot be used fails in the first millisecond, not after training.
 //! - **Partial until done.** A file or folder is written beside its destination under a name marked
-//!   `partial` (`trace.log` → `trace.partial.log`, `joints` → `joints.partial`) and renamed into place
-//!   when the command has produced all of it. A command that fails removes its partial outputs and
-//!   leaves what existed untouched; one that is killed leaves them marked partial.
+//!   `partial` (`trace.log` → `trace.partial-PID.log`, with the process's id; `joints` →
+//!   `joints.partial`) and renamed into place when the command has produced all of it. A command
+//!   that fails removes its partial outputs and leaves what existed untouched; one that is killed
+//!   leaves them marked partial. A killed run's partial file is never in the next run's way (its id
+//!   differs); the next run names it and leaves it to the user (a file cannot say who wrote it). A
+//!   killed run's partial folder carries the marker, and the next run replaces it.
 //! - **A file output** never replaces a folder, and replaces an existing file only with `--force`.
 //! - **A folder output** is smart5's whole: it carries a marker, `.smart5-output`, that lists every
 //!   file the run wrote. An existing folder is used only if it is empty, or (with `--force`) if it
@@ -24,7 +27,55 @@ use std::path::{Component, Path, PathBuf};
 /// The marker every output folder carries, listing the files smart5 wrote there.
 pub const MARKER: &str = ".smart5-output";
 
-/// The partial name of `dest`: `partial` before its extension (`a/trace.log` → `a/trace.partial.log`).
+/// The partial name of the file `dest` written by process `pid`: `partial-PID` before its
+/// extension (`a/trace.log` → `a/trace.partial-4242.log`).
+pub fn partial_file(dest: &Path, pid: u32) -> PathBuf {
+    let stem = dest
+        .file_stem()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    let name = match dest.extension() {
+        Some(e) => format!("{stem}.partial-{pid}.{}", e.to_string_lossy()),
+        None => format!("{stem}.partial-{pid}"),
+    };
+    dest.with_file_name(name)
+}
+
+/// Partial files of `dest` that other runs left beside it ([`partial_file`] names with another
+/// process's id), in name order.
+pub fn leftover_partials(dest: &Path) -> Vec<PathBuf> {
+    let ours = partial_file(dest, std::process::id());
+    let (Some(stem), parent) = (dest.file_stem(), dest.parent()) else {
+        return Vec::new();
+    };
+    let dir = match parent {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let (prefix, suffix) = (
+        format!("{}.partial-", stem.to_string_lossy()),
+        dest.extension()
+            .map_or_else(String::new, |e| format!(".{}", e.to_string_lossy())),
+    );
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut found: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let pid = name.strip_prefix(&prefix)?.strip_suffix(&suffix)?;
+            (!pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+                .then(|| dest.with_file_name(&name))
+        })
+        .filter(|p| *p != ours)
+        .collect();
+    found.sort();
+    found
+}
+
+/// The partial name of the folder `dest`: `joints` → `joints.partial` (its marker says it is
+/// smart5's).
 pub fn partial_path(dest: &Path) -> PathBuf {
     let stem = dest
         .file_stem()
@@ -249,17 +300,25 @@ impl Outputs {
             }
             _ => {}
         }
-        let tmp = partial_path(dest);
+        let tmp = partial_file(dest, std::process::id());
         if tmp.is_dir() {
             return Err(Fail::usage(format!(
                 "{} is a folder in the way of the partial output; move it",
                 tmp.display()
             )));
         }
+        for old in leftover_partials(dest) {
+            crate::term::warn(&format!(
+                "{} looks like what an earlier run left of {} when it stopped before finishing; it \
+                 is kept: remove it when you no longer need it",
+                old.display(),
+                dest.display()
+            ));
+        }
         let made = make_parent(dest)?;
         self.made.extend(made);
-        // never a file that is there already: it may be the user's (or a killed run's, which
-        // cannot be told apart), and the partial file is removed if the command fails
+        // never a file that is there already: it may be the user's (the same process id of an
+        // earlier boot, or a name of theirs), and the partial file is removed if the command fails
         std::fs::OpenOptions::new()
             .write(true)
             .create_new(true)
@@ -267,7 +326,7 @@ impl Outputs {
             .map_err(|e| {
                 if e.kind() == std::io::ErrorKind::AlreadyExists {
                     Fail::usage(format!(
-                        "{} is in the way of the partial output (a killed run's, or yours); move it",
+                        "{} is in the way of the partial output (an earlier run's, or yours); move it",
                         tmp.display()
                     ))
                 } else {
@@ -516,8 +575,12 @@ mod tests {
     #[test]
     fn when_partial_names_are_made_expect_the_extension_kept() {
         assert_eq!(
-            partial_path(Path::new("a/trace.log")),
-            Path::new("a/trace.partial.log")
+            partial_file(Path::new("a/trace.log"), 42),
+            Path::new("a/trace.partial-42.log")
+        );
+        assert_eq!(
+            partial_file(Path::new("model"), 7),
+            Path::new("model.partial-7")
         );
         assert_eq!(
             partial_path(Path::new("joints")),
@@ -547,7 +610,7 @@ mod tests {
             write(&f.join("a"), "x");
         }
         assert_eq!(std::fs::read_to_string(&dest).unwrap(), "old");
-        assert!(!partial_path(&dest).exists());
+        assert!(!partial_file(&dest, std::process::id()).exists());
         assert!(!d.path().join("f.partial").exists());
         // folders made for an output are removed with it
         {
@@ -562,16 +625,44 @@ mod tests {
     fn when_a_file_has_the_partial_name_expect_it_refused_and_kept() {
         let d = tempfile::tempdir().unwrap();
         let dest = d.path().join("x.log");
-        std::fs::write(partial_path(&dest), "a user's").unwrap();
+        let ours = partial_file(&dest, std::process::id());
+        std::fs::write(&ours, "a user's").unwrap();
         for force in [false, true] {
             let e = Outputs::new(&[], force).file(&dest).unwrap_err();
             assert!(e.message.contains("in the way"), "{e}");
         }
-        assert_eq!(
-            std::fs::read_to_string(partial_path(&dest)).unwrap(),
-            "a user's"
-        );
+        assert_eq!(std::fs::read_to_string(&ours).unwrap(), "a user's");
         assert!(!dest.exists());
+    }
+
+    #[test]
+    fn when_a_killed_run_left_a_partial_file_expect_it_named_kept_and_not_in_the_way() {
+        let d = tempfile::tempdir().unwrap();
+        let dest = d.path().join("x.log");
+        // another process's partial (pid 0 is never a user process's), a name that only looks
+        // like one, and another output's partial
+        let other = partial_file(&dest, 0);
+        let lookalike = d.path().join("x.partial-old.log");
+        let unrelated = partial_file(&d.path().join("y.log"), 0);
+        for p in [&other, &lookalike, &unrelated] {
+            std::fs::write(p, "kept").unwrap();
+        }
+        assert_eq!(leftover_partials(&dest), vec![other.clone()]);
+        {
+            let mut o = Outputs::new(&[], false);
+            let tmp = o.file(&dest).unwrap();
+            std::fs::write(&tmp, "new").unwrap();
+            o.commit().unwrap();
+        }
+        assert_eq!(std::fs::read_to_string(&dest).unwrap(), "new");
+        for p in [&other, &lookalike, &unrelated] {
+            assert_eq!(
+                std::fs::read_to_string(p).unwrap(),
+                "kept",
+                "{}",
+                p.display()
+            );
+        }
     }
 
     #[test]

@@ -208,6 +208,19 @@ pub struct Recorder {
     partial: PathBuf,
 }
 
+/// Where the smart5 process `child` writes its output file `out` while it runs (smart5 renames it
+/// to `out` when it has finished): `trace.log` → `trace.partial-PID.log`.
+pub fn partial_of(out: &Path, child: &Proc) -> PathBuf {
+    let stem = out
+        .file_stem()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    let pid = child.id();
+    match out.extension() {
+        Some(e) => out.with_file_name(format!("{stem}.partial-{pid}.{}", e.to_string_lossy())),
+        None => out.with_file_name(format!("{stem}.partial-{pid}")),
+    }
+}
+
 /// Start recording `iface` into `out`; returns once a probe frame has reached the trace (the
 /// recorder writes a frame 2 s after it came, so this takes at least that).
 ///
@@ -221,13 +234,7 @@ pub fn start_recorder(iface: &str, out: &Path) -> Recorder {
         "--out",
         &out.display().to_string(),
     ]);
-    let stem = out
-        .file_stem()
-        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
-    let partial = match out.extension() {
-        Some(e) => out.with_file_name(format!("{stem}.partial.{}", e.to_string_lossy())),
-        None => out.with_file_name(format!("{stem}.partial")),
-    };
+    let partial = partial_of(out, &child);
     let mut exited = None;
     wait_for_frame(&partial, PROBE, || {
         if exited.is_none() {

@@ -2,8 +2,8 @@
 
 use smart5_tests::can::open_or_skip;
 use smart5_tests::smart5::{
-    finish_code, interrupt, learn_small_model, run, spawn, start_recorder, wait_for_frame,
-    without_markers,
+    finish_code, interrupt, learn_small_model, partial_of, run, spawn, start_recorder,
+    wait_for_frame, without_markers,
 };
 use socketcan::{CanFrame, EmbeddedFrame, Frame, Socket, StandardId};
 use std::time::Duration;
@@ -97,7 +97,7 @@ fn controller_and_drive_as_two_processes_over_vcan0_in_lockstep() {
     ]);
     // the controller starts once the drive listens: its boot-up frame is in its trace (a fixed
     // sleep let a loaded machine start the controller first, and the drive missed its heartbeat)
-    wait_for_frame(&dir.join("drive.partial.log"), "702#", || {});
+    wait_for_frame(&partial_of(&dir.join("drive.log"), &drive), "702#", || {});
     let t0 = std::time::Instant::now();
     let c_out = run(&[
         "control",
@@ -199,7 +199,7 @@ fn cia402_master_and_cia402_nodes_as_two_processes_over_vcan0() {
     drive_args.extend(["--idle-exit", "0", "--trace", &drive_log]);
     let drive = spawn(&drive_args);
     // the nodes' boot-ups are out before the master starts
-    wait_for_frame(&dir.join("drive.partial.log"), "707#00", || {});
+    wait_for_frame(&partial_of(&dir.join("drive.log"), &drive), "707#00", || {});
     let mut control_args = vec!["control", "--lockstep"];
     control_args.extend(bus);
     control_args.extend([
@@ -276,7 +276,11 @@ fn real_time_mode_over_vcan0_prints_cycle_period_and_jitter() {
         &drive_trace,
     ]);
     // the controller starts once the drive listens (its boot-up frame is in its trace)
-    wait_for_frame(&dir.join("drive.partial.log"), "702#", || {});
+    wait_for_frame(
+        &partial_of(std::path::Path::new(&drive_trace), &drive),
+        "702#",
+        || {},
+    );
     let (code, c_out) = finish_code(spawn(&[
         "control",
         "--iface",
