@@ -14,20 +14,12 @@
       <inertia ixx="0.336998887" iyy="0.336998887" izz="0.3710016" ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.015" rpy="0 0 0"/>
-      <geometry><box size="0.3 0.3 0.03"/></geometry>
+      <origin xyz="0 0 0.1007" rpy="0 0 0"/>
+      <geometry><box size="0.3 0.3 0.2014"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0 0 0.015" rpy="0 0 0"/>
-      <geometry><box size="0.3 0.3 0.03"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0 0 0.115" rpy="0 0 0"/>
-      <geometry><box size="0.12 0.12 0.17"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0 0 0.115" rpy="0 0 0"/>
-      <geometry><box size="0.12 0.12 0.17"/></geometry>
+      <origin xyz="0 0 0.1007" rpy="0 0 0"/>
+      <geometry><box size="0.3 0.3 0.2014"/></geometry>
     </collision>
   </link>
   <link name="link_1">
@@ -37,20 +29,12 @@
       <inertia ixx="0.24464949" iyy="0.378974196" izz="0.301508267" ixy="0.046249412" ixz="-0.096352941" iyz="0.057811765"/>
     </inertial>
     <visual>
-      <origin xyz="0.05 0 0.035" rpy="0 0 0"/>
-      <geometry><box size="0.26 0.16 0.07"/></geometry>
+      <origin xyz="0.06 0 0.165" rpy="0 0 0"/>
+      <geometry><box size="0.36 0.3 0.33"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0.05 0 0.035" rpy="0 0 0"/>
-      <geometry><box size="0.26 0.16 0.07"/></geometry>
-    </collision>
-    <visual>
-      <origin xyz="0.15 -0.06 0.16" rpy="0 0 0"/>
-      <geometry><box size="0.1 0.08 0.18"/></geometry>
-    </visual>
-    <collision>
-      <origin xyz="0.15 -0.06 0.16" rpy="0 0 0"/>
-      <geometry><box size="0.1 0.08 0.18"/></geometry>
+      <origin xyz="0.06 0 0.165" rpy="0 0 0"/>
+      <geometry><box size="0.36 0.3 0.33"/></geometry>
     </collision>
   </link>
   <link name="link_2">
@@ -60,12 +44,12 @@
       <inertia ixx="0.6640096" iyy="0.669296" izz="0.01888" ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
-      <origin xyz="0 -0.1 0.295" rpy="0 0 0"/>
-      <geometry><box size="0.08 0.06 0.59"/></geometry>
+      <origin xyz="0 0 0.295" rpy="0 0 0"/>
+      <geometry><box size="0.16 0.18 0.75"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0 -0.1 0.295" rpy="0 0 0"/>
-      <geometry><box size="0.08 0.06 0.59"/></geometry>
+      <origin xyz="0 0 0.295" rpy="0 0 0"/>
+      <geometry><box size="0.16 0.18 0.75"/></geometry>
     </collision>
   </link>
   <link name="link_3">
@@ -75,12 +59,12 @@
       <inertia ixx="0.026664" iyy="0.063492" izz="0.068772" ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
-      <origin xyz="-0.06 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.2 0.11 0.09"/></geometry>
+      <origin xyz="-0.065 0 0.12" rpy="0 0 0"/>
+      <geometry><box size="0.28 0.16 0.4"/></geometry>
     </visual>
     <collision>
-      <origin xyz="-0.06 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.2 0.11 0.09"/></geometry>
+      <origin xyz="-0.065 0 0.12" rpy="0 0 0"/>
+      <geometry><box size="0.28 0.16 0.4"/></geometry>
     </collision>
   </link>
   <link name="link_4">
@@ -90,12 +74,12 @@
       <inertia ixx="0.093002" iyy="0.093002" izz="0.009604" ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.15" rpy="0 0 0"/>
-      <geometry><box size="0.07 0.07 0.3"/></geometry>
+      <origin xyz="0 0 0.173535" rpy="0 0 0"/>
+      <geometry><box size="0.12 0.12 0.34707"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0 0 0.15" rpy="0 0 0"/>
-      <geometry><box size="0.07 0.07 0.3"/></geometry>
+      <origin xyz="0 0 0.173535" rpy="0 0 0"/>
+      <geometry><box size="0.12 0.12 0.34707"/></geometry>
     </collision>
   </link>
   <link name="link_5">
@@ -105,12 +89,12 @@
       <inertia ixx="0.001666" iyy="0.0019208" izz="0.001666" ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.07 0.06 0.07"/></geometry>
+      <origin xyz="0 0 0.015" rpy="0 0 0"/>
+      <geometry><box size="0.1 0.1 0.13"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.07 0.06 0.07"/></geometry>
+      <origin xyz="0 0 0.015" rpy="0 0 0"/>
+      <geometry><box size="0.1 0.1 0.13"/></geometry>
     </collision>
   </link>
   <link name="link_6">
@@ -120,12 +104,12 @@
       <inertia ixx="0.000130596" iyy="0.000130596" izz="0.000252047" ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.089" rpy="0 0 0"/>
-      <geometry><box size="0.063 0.063 0.012"/></geometry>
+      <origin xyz="0 0 0.0075" rpy="0 0 0"/>
+      <geometry><box size="0.063 0.063 0.015"/></geometry>
     </visual>
     <collision>
-      <origin xyz="0 0 0.089" rpy="0 0 0"/>
-      <geometry><box size="0.063 0.063 0.012"/></geometry>
+      <origin xyz="0 0 0.0075" rpy="0 0 0"/>
+      <geometry><box size="0.063 0.063 0.015"/></geometry>
     </collision>
   </link>
   <link name="flange"/>

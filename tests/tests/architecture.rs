@@ -34,6 +34,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
         ],
     ),
     ("smart5-m4", &["can-protocol", "firmware-core"]),
+    ("smart5-physics", &["smart5-urdf"]),
     (
         "smart5-experiments",
         &[

@@ -4,7 +4,7 @@
 //! crate `smart5-robot`, which the controller reads too; `docs/robot.md` gives their sources. This
 //! module only writes them out as URDF, with the inertials of [`mass`].
 
-use crate::mass::{self, LINK_BOXES};
+use crate::mass::{self, Box3};
 use smart5_robot::{AXES, FLANGE_OFFSET};
 use std::fmt::Write as _;
 
@@ -18,8 +18,88 @@ fn fmt(x: f64) -> String {
     if s == "-0" { "0".into() } else { s }
 }
 
+/// Each link's collision (and visual) shape: one box in the link's joint frame that covers the link,
+/// from its joint to the next one (docs/robot.md's d1, a1, a2, a3, d4 and d6, checked by this
+/// module's tests) with the housings around them. The mass boxes ([`mass::LINK_BOXES`]) are the seed
+/// paper's Eq. 1-2 parallelepipeds of solid steel: they give the link's mass and inertia and are
+/// far thinner than the link, so a simulator that collided with them would let a forearm pass
+/// through a box it hits. The widths (the sections across each link) are estimates: Comau's data
+/// sheet gives the lengths, not the sections.
+pub const COLLISION_BOXES: [(&str, Box3); 7] = [
+    // the pedestal and the axis-1 housing, from the floor to joint 1 (201.4 mm)
+    (
+        "base_link",
+        Box3 {
+            w: 0.30,
+            h: 0.30,
+            d: 0.2014,
+            centre: [0.0, 0.0, 0.1007],
+        },
+    ),
+    // the turret: joint 1 to the shoulder (a1 = 150 forward, 248.6 up), with the axis-2 housing
+    (
+        "link_1",
+        Box3 {
+            w: 0.36,
+            h: 0.30,
+            d: 0.33,
+            centre: [0.06, 0.0, 0.165],
+        },
+    ),
+    // the upper arm, axis 2 to axis 3 (a2 = 590), with both joints' housings
+    (
+        "link_2",
+        Box3 {
+            w: 0.16,
+            h: 0.18,
+            d: 0.75,
+            centre: [0.0, 0.0, 0.295],
+        },
+    ),
+    // the elbow and the forearm's first part: axis 3 to axis 4's frame (a3 = 130 back, 300 along)
+    (
+        "link_3",
+        Box3 {
+            w: 0.28,
+            h: 0.16,
+            d: 0.40,
+            centre: [-0.065, 0.0, 0.12],
+        },
+    ),
+    // the forearm to the wrist centre (d4 = 647.07 in all: 300 in link 3, 347.07 here)
+    (
+        "link_4",
+        Box3 {
+            w: 0.12,
+            h: 0.12,
+            d: 0.34707,
+            centre: [0.0, 0.0, 0.173535],
+        },
+    ),
+    // the wrist around its centre, to axis 6's frame (80 mm)
+    (
+        "link_5",
+        Box3 {
+            w: 0.10,
+            h: 0.10,
+            d: 0.13,
+            centre: [0.0, 0.0, 0.015],
+        },
+    ),
+    // the flange disc, ending at the flange face (d6 = 95: 80 + 15)
+    (
+        "link_6",
+        Box3 {
+            w: 0.063,
+            h: 0.063,
+            d: 0.015,
+            centre: [0.0, 0.0, 0.0075],
+        },
+    ),
+];
+
 /// The URDF text: world, base, six moving links, the flange; inertials from [`mass::estimate`];
-/// box visuals and collisions from the same boxes; a position-controlled transmission per joint.
+/// visuals and collisions from [`COLLISION_BOXES`]; a position-controlled transmission per joint.
 pub fn generate_urdf() -> String {
     let mut s = String::new();
     let inertials = mass::estimate();
@@ -34,7 +114,7 @@ pub fn generate_urdf() -> String {
         s,
         "  <joint name=\"world_to_base\" type=\"fixed\">\n    <parent link=\"world\"/>\n    <child link=\"base_link\"/>\n    <origin xyz=\"0 0 0\" rpy=\"0 0 0\"/>\n  </joint>"
     );
-    for ((name, inertial), (_, boxes)) in inertials.iter().zip(LINK_BOXES.iter()) {
+    for ((name, inertial), (_, envelope)) in inertials.iter().zip(COLLISION_BOXES.iter()) {
         let _ = writeln!(s, "  <link name=\"{name}\">");
         let i = inertial.inertia;
         let _ = writeln!(
@@ -49,15 +129,13 @@ pub fn generate_urdf() -> String {
             fmt(i[4]),
             fmt(i[5])
         );
-        for b in boxes.iter() {
-            for tag in ["visual", "collision"] {
-                let _ = writeln!(
-                    s,
-                    "    <{tag}>\n      <origin xyz=\"{}\" rpy=\"0 0 0\"/>\n      <geometry><box size=\"{}\"/></geometry>\n    </{tag}>",
-                    v3(b.centre),
-                    v3([b.w, b.h, b.d])
-                );
-            }
+        for tag in ["visual", "collision"] {
+            let _ = writeln!(
+                s,
+                "    <{tag}>\n      <origin xyz=\"{}\" rpy=\"0 0 0\"/>\n      <geometry><box size=\"{}\"/></geometry>\n    </{tag}>",
+                v3(envelope.centre),
+                v3([envelope.w, envelope.h, envelope.d])
+            );
         }
         let _ = writeln!(s, "  </link>");
     }
@@ -95,4 +173,62 @@ pub fn generate_urdf() -> String {
     );
     let _ = writeln!(s, "</robot>");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mass::LINK_BOXES;
+
+    /// Whether `p` (link frame) is inside `b` with `margin` to spare across the link (x and y; a
+    /// link runs along its z at the zero pose, and may end at a joint).
+    fn inside(b: &Box3, p: [f64; 3], margin: f64) -> bool {
+        let half = [b.w / 2.0, b.h / 2.0, b.d / 2.0];
+        (0..3).all(|k| {
+            let m = if k < 2 { margin } else { 0.0 };
+            (p[k] - b.centre[k]).abs() + m <= half[k] + 1e-12
+        })
+    }
+
+    #[test]
+    fn when_the_collision_boxes_are_checked_expect_each_to_cover_its_link_joint_to_joint() {
+        // in each link's frame: its own joint (the origin) and the next joint's origin, from the
+        // kinematics smart5-robot gives (docs/robot.md); the base from the floor to joint 1, the
+        // flange disc to the flange face
+        assert_eq!(
+            COLLISION_BOXES.map(|(n, _)| n),
+            LINK_BOXES.map(|(n, _)| n),
+            "one envelope per link, in the mass boxes' order"
+        );
+        let next: Vec<[f64; 3]> = AXES
+            .iter()
+            .map(|a| a.xyz)
+            .skip(1)
+            .chain([FLANGE_OFFSET])
+            .collect();
+        let ends: Vec<([f64; 3], [f64; 3])> = std::iter::once(([0.0; 3], AXES[0].xyz))
+            .chain(next.iter().map(|&n| ([0.0; 3], n)))
+            .collect();
+        for ((name, b), (from, to)) in COLLISION_BOXES.iter().zip(&ends) {
+            // every point of the segment, with 3 cm of housing around it (the base and the
+            // flange disc: their own widths)
+            for i in 0..=20 {
+                let f = f64::from(i) / 20.0;
+                let p: [f64; 3] = core::array::from_fn(|k| from[k] + (to[k] - from[k]) * f);
+                let margin = if *name == "link_6" || *name == "base_link" {
+                    0.0
+                } else {
+                    0.03
+                };
+                assert!(inside(b, p, margin), "{name}: {p:?} not covered by {b:?}");
+            }
+        }
+        // the lengths they cover add up to docs/robot.md's: d1 450, a2 590, d4 647.07, d6 95 mm
+        let z = |i: usize| AXES[i].xyz[2];
+        assert!((z(0) + z(1) - 0.450).abs() < 1e-9);
+        assert!((z(2) - 0.590).abs() < 1e-9);
+        assert!((z(3) + z(4) - 0.64707).abs() < 1e-9);
+        assert!((z(5) + FLANGE_OFFSET[2] - 0.095).abs() < 1e-9);
+        assert!((AXES[1].xyz[0] - 0.150).abs() < 1e-9 && (AXES[3].xyz[0] + 0.130).abs() < 1e-9);
+    }
 }

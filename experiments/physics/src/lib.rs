@@ -1,0 +1,385 @@
+//! The experiments' world in a rigid-body engine (rapier3d): the Smart5's links, read from the
+//! project's URDF with their collision boxes, moved every control period to the drive's axis
+//! positions (kinematic targets), a flat tool on the flange, and boxes that slide, turn, tip, fall
+//! and push each other, on a table or the floor.
+//!
+//! Place in the data flow: after the drive, where `smart5_experiments::world` is: each period the
+//! drive's axes pose the arm, the world steps, and the judges read the boxes' poses. Not yet built:
+//! the contact forces going back to the drive as its load torques, and the experiments running in
+//! this world (docs/experiments.md, "The world in a rigid-body engine").
+//!
+//! # The model
+//!
+//! - The arm's links are *kinematic*: their poses are set from the drive's axes by the project's
+//!   own forward kinematics ([`smart5_urdf::RobotModel`]), so the world never disagrees with the
+//!   drive about where the arm is; the engine gives them the velocity of that motion, and a box
+//!   they hit is pushed as by an arm of infinite mass (the real arm's 4,000 N m-class drives do not
+//!   yield to a 1-2 kg box). Their collision shapes are the URDF's `<collision>` boxes, read by
+//!   `rapier3d-urdf`.
+//! - The boxes are dynamic cuboids with the mass the experiment gives them; friction at every
+//!   contact is the Coulomb friction of the pair (the engine combines the two colliders' by their
+//!   mean unless both say otherwise: each collider here carries the pair's value, [`Materials`]).
+//! - Units: metres, kilograms, seconds; Z up, as the URDF. The engine works in `f32`.
+//! - Determinism: rapier's `enhanced-determinism` feature is on and the world is stepped on one
+//!   thread, so one scene run twice on one machine gives the same poses bit for bit (tested).
+
+use rapier3d::math::{Pose, Rotation, Vector};
+use rapier3d::prelude::*;
+use rapier3d_urdf::{UrdfLoaderOptions, UrdfRobot};
+use smart5_urdf::Chain;
+use smart5_urdf::RobotModel;
+
+/// Gravity, m/s^2.
+pub const GRAVITY: f64 = 9.81;
+
+/// Friction and restitution of the world's contacts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Materials {
+    /// Coulomb friction between a box and what it stands on (the table, the floor, another box).
+    pub mu_support: f64,
+    /// Coulomb friction between the tool or an arm link and a box.
+    pub mu_tool: f64,
+    /// Restitution of every contact (boxes of cardboard and wood barely bounce).
+    pub restitution: f64,
+}
+
+impl Default for Materials {
+    fn default() -> Self {
+        Self {
+            mu_support: 0.4,
+            mu_tool: 0.5,
+            restitution: 0.0,
+        }
+    }
+}
+
+/// The flat tool on the flange: a plate across the flange's axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tool {
+    /// Plate width and height (m), across the flange's axis.
+    pub width: f64,
+    /// Plate height, m.
+    pub height: f64,
+    /// Plate thickness, m.
+    pub thickness: f64,
+}
+
+impl Default for Tool {
+    fn default() -> Self {
+        Self {
+            width: 0.10,
+            height: 0.06,
+            thickness: 0.02,
+        }
+    }
+}
+
+/// What a box is: its edge, mass and start pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoxSpec {
+    /// Edge of the cube, m.
+    pub size: f64,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Centre at the start, m.
+    pub centre: [f64; 3],
+    /// Yaw at the start, rad.
+    pub yaw: f64,
+}
+
+/// A table: a slab whose top is at `z`, over the rectangle `min`..`max` (top-down), on legs the
+/// boxes never meet (the slab reaches down to the floor).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TableSpec {
+    /// Top, m.
+    pub z: f64,
+    /// Corner of least X and Y, m.
+    pub min: [f64; 2],
+    /// Corner of largest X and Y, m.
+    pub max: [f64; 2],
+}
+
+/// A box's pose, read from the engine.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoxPose {
+    /// Centre, m.
+    pub centre: [f64; 3],
+    /// Orientation as a unit quaternion (x, y, z, w).
+    pub rotation: [f64; 4],
+}
+
+impl BoxPose {
+    /// The angle between the box's up axis and the world's, rad: 0 standing, about pi/2 on its side.
+    pub fn tilt(&self) -> f64 {
+        let [x, y, _, _] = self.rotation;
+        // z component of the rotated unit Z: 1 - 2 (x^2 + y^2)
+        (1.0 - 2.0 * (x * x + y * y)).clamp(-1.0, 1.0).acos()
+    }
+}
+
+/// Which body of the scene a contact is with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Part {
+    /// An arm link, by its index in [`Scene::link_names`].
+    Link(usize),
+    /// The tool.
+    Tool,
+    /// A box, by its index.
+    Box(usize),
+    /// The table or the floor.
+    Support,
+}
+
+/// The world: the arm, the tool, boxes, a table and the floor.
+pub struct Scene {
+    world: PhysicsWorld,
+    robot: RobotModel,
+    /// The arm's links: URDF name, the chain to it, its body.
+    links: Vec<(String, Chain, RigidBodyHandle)>,
+    flange: Chain,
+    tool: RigidBodyHandle,
+    tool_spec: Tool,
+    boxes: Vec<RigidBodyHandle>,
+    parts: std::collections::HashMap<ColliderHandle, Part>,
+    /// Every pair of parts that has touched, in the order first seen.
+    touched: Vec<(Part, Part)>,
+    /// Steps taken.
+    pub steps: u64,
+}
+
+/// Why a scene cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The URDF did not load.
+    #[error("the robot model: {0}")]
+    Urdf(String),
+    /// A box or table that cannot exist.
+    #[error("{0}")]
+    Spec(String),
+}
+
+fn pose(iso: &::nalgebra::Isometry3<f64>) -> Pose {
+    let t = iso.translation.vector;
+    let q = iso.rotation.into_inner();
+    Pose::from_parts(
+        Vector::new(t.x as f32, t.y as f32, t.z as f32),
+        Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize(),
+    )
+}
+
+impl Scene {
+    /// The arm (the committed Smart5 URDF) at the axes `q`, the tool, no boxes, the floor at Z = 0,
+    /// stepped every `dt` seconds.
+    pub fn new(q: [f64; 6], dt: f64, tool: Tool, m: Materials) -> Result<Self, SceneError> {
+        let robot = RobotModel::smart5();
+        let options = UrdfLoaderOptions {
+            create_colliders_from_collision_shapes: true,
+            create_colliders_from_visual_shapes: false,
+            apply_imported_mass_props: true,
+            make_roots_fixed: true,
+            collider_blueprint: ColliderBuilder::default()
+                .friction(m.mu_tool as f32)
+                .restitution(m.restitution as f32),
+            ..UrdfLoaderOptions::default()
+        };
+        let (urdf, desc) =
+            UrdfRobot::from_str(smart5_urdf::SMART5_URDF, options, std::path::Path::new("."))
+                .map_err(|e| SceneError::Urdf(e.to_string()))?;
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, 0.0, -GRAVITY as f32);
+        world.integration_parameters.dt = dt as f32;
+        let mut parts = std::collections::HashMap::new();
+        let mut links = Vec::new();
+        for link in urdf.links {
+            let name = desc
+                .links
+                .get(link.urdf_link_index)
+                .map(|l| l.name.clone())
+                .unwrap_or_default();
+            let Ok(chain) = robot.chain(&name) else {
+                continue;
+            };
+            let mut body = link.body;
+            body.set_body_type(RigidBodyType::KinematicPositionBased, true);
+            let at = chain
+                .pose(&q[..chain.actuated().min(6)])
+                .map_err(|e| SceneError::Urdf(e.to_string()))?;
+            body.set_position(pose(&at), true);
+            let handle = world.insert_body(body);
+            for c in link.colliders {
+                let ch = world.insert_collider(c.collider, Some(handle));
+                parts.insert(ch, Part::Link(links.len()));
+            }
+            links.push((name, chain, handle));
+        }
+        let flange = robot
+            .flange_chain()
+            .map_err(|e| SceneError::Urdf(e.to_string()))?
+            .clone();
+        let at = flange
+            .pose(&q)
+            .map_err(|e| SceneError::Urdf(e.to_string()))?;
+        let tool_body = world.insert_body(
+            RigidBodyBuilder::kinematic_position_based()
+                .pose(pose(&at))
+                .build(),
+        );
+        // the plate across the flange's Z, its back face on the flange
+        let plate = ColliderBuilder::cuboid(
+            (tool.height / 2.0) as f32,
+            (tool.width / 2.0) as f32,
+            (tool.thickness / 2.0) as f32,
+        )
+        .translation(Vector::new(0.0, 0.0, (tool.thickness / 2.0) as f32))
+        .friction(m.mu_tool as f32)
+        .restitution(m.restitution as f32);
+        let tc = world.insert_collider(plate, Some(tool_body));
+        parts.insert(tc, Part::Tool);
+        let floor = ColliderBuilder::cuboid(10.0, 10.0, 0.5)
+            .translation(Vector::new(0.0, 0.0, -0.5))
+            .friction(m.mu_support as f32)
+            .restitution(m.restitution as f32);
+        let fc = world.insert_collider(floor, None);
+        parts.insert(fc, Part::Support);
+        Ok(Self {
+            world,
+            robot,
+            links,
+            flange,
+            tool: tool_body,
+            tool_spec: tool,
+            boxes: Vec::new(),
+            parts,
+            touched: Vec::new(),
+            steps: 0,
+        })
+    }
+
+    /// Add a table (friction `mu` with what stands on it).
+    pub fn add_table(&mut self, t: TableSpec, mu: f64) -> Result<(), SceneError> {
+        if !(t.z > 0.0 && t.max[0] > t.min[0] && t.max[1] > t.min[1]) {
+            return Err(SceneError::Spec(format!(
+                "a table needs a top above the floor and a positive area: {t:?}"
+            )));
+        }
+        let half = [
+            (t.max[0] - t.min[0]) / 2.0,
+            (t.max[1] - t.min[1]) / 2.0,
+            t.z / 2.0,
+        ];
+        let c = ColliderBuilder::cuboid(half[0] as f32, half[1] as f32, half[2] as f32)
+            .translation(Vector::new(
+                ((t.min[0] + t.max[0]) / 2.0) as f32,
+                ((t.min[1] + t.max[1]) / 2.0) as f32,
+                half[2] as f32,
+            ))
+            .friction(mu as f32);
+        let h = self.world.insert_collider(c, None);
+        self.parts.insert(h, Part::Support);
+        Ok(())
+    }
+
+    /// Add a box (friction `mu` at its faces); returns its index.
+    pub fn add_box(&mut self, b: BoxSpec, mu: f64) -> Result<usize, SceneError> {
+        if !(b.size > 0.0 && b.mass > 0.0) {
+            return Err(SceneError::Spec(format!(
+                "a box needs a positive size and mass: {b:?}"
+            )));
+        }
+        let h = b.size / 2.0;
+        let body = RigidBodyBuilder::dynamic()
+            .pose(Pose::from_parts(
+                Vector::new(b.centre[0] as f32, b.centre[1] as f32, b.centre[2] as f32),
+                Rotation::from_rotation_z(b.yaw as f32),
+            ))
+            .build();
+        let handle = self.world.insert_body(body);
+        let c = ColliderBuilder::cuboid(h as f32, h as f32, h as f32)
+            .mass(b.mass as f32)
+            .friction(mu as f32)
+            .restitution(0.0);
+        let ch = self.world.insert_collider(c, Some(handle));
+        let i = self.boxes.len();
+        self.parts.insert(ch, Part::Box(i));
+        self.boxes.push(handle);
+        Ok(i)
+    }
+
+    /// One step with the arm at axes `q` at its end.
+    pub fn step(&mut self, q: [f64; 6]) {
+        for (_, chain, h) in &self.links {
+            if let (Ok(at), Some(b)) = (
+                chain.pose(&q[..chain.actuated().min(6)]),
+                self.world.bodies.get_mut(*h),
+            ) {
+                b.set_next_kinematic_position(pose(&at));
+            }
+        }
+        if let (Ok(at), Some(b)) = (self.flange.pose(&q), self.world.bodies.get_mut(self.tool)) {
+            b.set_next_kinematic_position(pose(&at));
+        }
+        self.world.step();
+        self.steps += 1;
+        for pair in self.world.narrow_phase.contact_pairs() {
+            if !pair.has_any_active_contact() {
+                continue;
+            }
+            let (Some(&a), Some(&b)) = (
+                self.parts.get(&pair.collider1),
+                self.parts.get(&pair.collider2),
+            ) else {
+                continue;
+            };
+            if !self
+                .touched
+                .iter()
+                .any(|&(x, y)| (x, y) == (a, b) || (x, y) == (b, a))
+            {
+                self.touched.push((a, b));
+            }
+        }
+    }
+
+    /// Box `i`'s pose.
+    pub fn box_pose(&self, i: usize) -> Option<BoxPose> {
+        let b = self.world.bodies.get(*self.boxes.get(i)?)?;
+        let p = b.position();
+        let (t, r) = (p.translation, p.rotation);
+        Some(BoxPose {
+            centre: [f64::from(t.x), f64::from(t.y), f64::from(t.z)],
+            rotation: [
+                f64::from(r.x),
+                f64::from(r.y),
+                f64::from(r.z),
+                f64::from(r.w),
+            ],
+        })
+    }
+
+    /// Every pair of parts that has touched so far, in the order first seen.
+    pub fn touched(&self) -> &[(Part, Part)] {
+        &self.touched
+    }
+
+    /// Whether `a` and `b` have touched.
+    pub fn have_touched(&self, a: Part, b: Part) -> bool {
+        self.touched
+            .iter()
+            .any(|&(x, y)| (x, y) == (a, b) || (x, y) == (b, a))
+    }
+
+    /// The arm's link names, in [`Part::Link`] order.
+    pub fn link_names(&self) -> Vec<&str> {
+        self.links.iter().map(|(n, _, _)| n.as_str()).collect()
+    }
+
+    /// The robot model the arm is posed by.
+    pub fn robot(&self) -> &RobotModel {
+        &self.robot
+    }
+
+    /// The tool.
+    pub fn tool(&self) -> Tool {
+        self.tool_spec
+    }
+}

@@ -1,0 +1,190 @@
+//! What the quasi-static world cannot do, in the engine: an arm link sweeps a box off a table, a
+//! pushed box pushes another, a box pushed high on a stack tips. Each judged from the engine's poses.
+
+use nalgebra::{Matrix3, Vector3};
+use smart5_physics::{BoxSpec, Materials, Part, Scene, TableSpec, Tool};
+use smart5_urdf::RobotModel;
+
+/// The control period, s.
+const DT: f64 = 0.002;
+/// The tool pointing forward, the wrist behind the flange: axis 5 turned by -90 deg.
+const WRIST_FORWARD: [f64; 3] = [0.0, -std::f64::consts::FRAC_PI_2, 0.0];
+
+/// Axes 1-3 that put the flange at `target` with the wrist held at `wrist` (damped Gauss-Newton).
+fn ik(robot: &RobotModel, target: Vector3<f64>, wrist: [f64; 3], start: [f64; 3]) -> [f64; 6] {
+    let chain = robot.flange_chain().expect("the flange chain");
+    let mut q = [start[0], start[1], start[2], wrist[0], wrist[1], wrist[2]];
+    for _ in 0..100 {
+        let (at, c) = chain.position_jacobian::<6>(&q).expect("six axes");
+        let e = target - at;
+        if e.norm() < 1e-7 {
+            break;
+        }
+        let j = Matrix3::from_columns(&[c[0], c[1], c[2]]);
+        let step = (j.transpose() * j + Matrix3::identity() * 1e-6)
+            .try_inverse()
+            .expect("damped")
+            * j.transpose()
+            * e;
+        (0..3).for_each(|k| q[k] += step[k].clamp(-0.2, 0.2));
+    }
+    let (at, _) = chain.position_jacobian::<6>(&q).expect("six axes");
+    assert!((at - target).norm() < 1e-4, "{target:?} out of reach");
+    q
+}
+
+/// Move the flange in a straight line from `a` to `b` at `speed` (m/s), then hold for `settle` s.
+fn stroke(scene: &mut Scene, a: Vector3<f64>, b: Vector3<f64>, speed: f64, settle: f64) {
+    let robot = scene.robot().clone();
+    let steps = ((b - a).norm() / speed / DT).ceil() as usize;
+    let mut q = ik(&robot, a, WRIST_FORWARD, [0.0, 0.4, -2.4]);
+    for i in 1..=steps {
+        let p = a + (b - a) * (i as f64 / steps as f64);
+        q = ik(&robot, p, WRIST_FORWARD, [q[0], q[1], q[2]]);
+        scene.step(q);
+    }
+    for _ in 0..(settle / DT) as usize {
+        scene.step(q);
+    }
+}
+
+fn table() -> TableSpec {
+    TableSpec {
+        z: 0.30,
+        min: [0.40, -0.40],
+        max: [1.45, 0.40],
+    }
+}
+
+fn scene_at(a: Vector3<f64>) -> Scene {
+    let robot = RobotModel::smart5();
+    let q = ik(&robot, a, WRIST_FORWARD, [0.0, 0.4, -2.4]);
+    Scene::new(q, DT, Tool::default(), Materials::default()).expect("the scene")
+}
+
+fn cube(centre: [f64; 3], mass: f64) -> BoxSpec {
+    BoxSpec {
+        size: 0.20,
+        mass,
+        centre,
+        yaw: 0.0,
+    }
+}
+
+#[test]
+fn when_a_pushed_box_meets_another_expect_the_second_pushed_by_the_first() {
+    let (a, b) = (Vector3::new(0.76, 0.0, 0.40), Vector3::new(1.06, 0.0, 0.40));
+    let mut s = scene_at(a);
+    s.add_table(table(), 0.4).unwrap();
+    let first = s.add_box(cube([0.90, 0.0, 0.40], 2.0), 0.4).unwrap();
+    let second = s.add_box(cube([1.15, 0.0, 0.40], 1.0), 0.4).unwrap();
+    stroke(&mut s, a, b, 0.15, 0.5);
+    let (p1, p2) = (s.box_pose(first).unwrap(), s.box_pose(second).unwrap());
+    // the tool pushed the first over the stroke (0.30 m less the 2-4 cm gap at the start, plus
+    // the few mm it slides on when the tool stops); the first pushed the second once the 5 cm
+    // between them closed
+    let moved = p1.centre[0] - 0.90;
+    assert!((0.25..0.31).contains(&moved), "first {p1:?}");
+    assert!(p2.centre[0] - 1.15 > 0.15, "second {p2:?}");
+    assert!(s.have_touched(Part::Tool, Part::Box(first)));
+    assert!(s.have_touched(Part::Box(first), Part::Box(second)));
+    assert!(
+        !s.have_touched(Part::Tool, Part::Box(second)),
+        "{:?}",
+        s.touched()
+    );
+    // both still upright on the table
+    for p in [p1, p2] {
+        assert!(
+            p.tilt() < 0.05 && (p.centre[2] - 0.40).abs() < 0.005,
+            "{p:?}"
+        );
+    }
+}
+
+#[test]
+fn when_a_box_high_on_a_stack_is_pushed_at_its_top_expect_it_to_tip() {
+    let (a, b) = (Vector3::new(0.86, 0.0, 0.57), Vector3::new(1.16, 0.0, 0.57));
+    let mut s = scene_at(a);
+    let boxes: Vec<usize> = (0..3)
+        .map(|l| {
+            s.add_box(cube([1.00, 0.0, 0.10 + 0.20 * l as f64], 1.0), 0.6)
+                .unwrap()
+        })
+        .collect();
+    stroke(&mut s, a, b, 0.3, 1.5);
+    let top = s.box_pose(boxes[2]).unwrap();
+    // tipped over: its up axis far from vertical and below where it stood (a stack three boxes
+    // tall, pushed 17 cm above the top box's base, topples: with 0.6 between the boxes, turning
+    // the stack about its front edge takes less force than sliding the top box off it)
+    assert!(top.tilt() > 0.7 && top.centre[2] < 0.40, "top {top:?}");
+    // the tool touched the top box only
+    assert!(s.have_touched(Part::Tool, Part::Box(boxes[2])));
+    for &i in &boxes[..2] {
+        assert!(
+            !s.have_touched(Part::Tool, Part::Box(i)),
+            "{:?}",
+            s.touched()
+        );
+    }
+}
+
+#[test]
+fn when_the_forearm_sweeps_across_a_box_expect_it_knocked_off_the_table_by_the_link() {
+    // the arm reaching out over the table, the forearm low; axis 1 swings it across a box beside it
+    let robot = RobotModel::smart5();
+    let reach = Vector3::new(1.30, 0.0, 0.35);
+    let q0 = ik(&robot, reach, WRIST_FORWARD, [0.0, 0.4, -2.4]);
+    let mut s = Scene::new(q0, DT, Tool::default(), Materials::default()).unwrap();
+    s.add_table(table(), 0.4).unwrap();
+    let names = s.link_names();
+    let forearm = names.iter().position(|&n| n == "link_4").expect("link_4");
+    // where the forearm's middle is, the box beside it at y = +0.25
+    // a box on the table beside the forearm, 15 cm along it from axis 4 (where the forearm passes
+    // at the box's height), 30 cm to the side
+    let mid = robot.link_pose("link_4", &q0[..4]).unwrap() * nalgebra::Point3::new(0.0, 0.0, 0.15);
+    let bx = s.add_box(cube([mid.x, 0.30, 0.40], 1.0), 0.4).unwrap();
+    let mut q = q0;
+    // axis 1 at 1 rad/s for 1.2 rad, towards +Y (axis 1 turns clockwise seen from above)
+    let steps = (1.2 / 1.0 / DT) as usize;
+    for _ in 0..steps {
+        q[0] -= 1.0 * DT;
+        s.step(q);
+    }
+    for _ in 0..(1.0 / DT) as usize {
+        s.step(q);
+    }
+    let p = s.box_pose(bx).unwrap();
+    assert!(
+        s.have_touched(Part::Link(forearm), Part::Box(bx)),
+        "{:?}",
+        s.touched()
+    );
+    assert!(
+        !s.have_touched(Part::Tool, Part::Box(bx)),
+        "{:?}",
+        s.touched()
+    );
+    // off the table: fell below its top
+    assert!(p.centre[2] < 0.20, "box {p:?}");
+}
+
+#[test]
+fn when_a_scene_is_run_twice_expect_the_same_poses_bit_for_bit() {
+    let run = || {
+        let (a, b) = (Vector3::new(0.86, 0.0, 0.57), Vector3::new(1.16, 0.0, 0.57));
+        let mut s = scene_at(a);
+        let boxes: Vec<usize> = (0..3)
+            .map(|l| {
+                s.add_box(cube([1.00, 0.0, 0.10 + 0.20 * l as f64], 1.0), 0.6)
+                    .unwrap()
+            })
+            .collect();
+        stroke(&mut s, a, b, 0.3, 0.5);
+        boxes
+            .iter()
+            .map(|&i| s.box_pose(i).unwrap())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(run(), run());
+}
