@@ -4,9 +4,10 @@
 //! and push each other, on a table or the floor.
 //!
 //! Place in the data flow: after the drive, where `smart5_experiments::world` is: each period the
-//! drive's axes pose the arm, the world steps, and the judges read the boxes' poses. Not yet built:
-//! the contact forces going back to the drive as its load torques, and the experiments running in
-//! this world (docs/experiments.md, "The world in a rigid-body engine").
+//! drive's axes pose the arm, the world steps, the forces the boxes put on the arm come back as the
+//! drive's load torques ([`Scene::load_torques`]), and the judges read the boxes' poses. Not yet
+//! built: the experiments running in this world (docs/experiments.md, "The world in a rigid-body
+//! engine").
 //!
 //! # The model
 //!
@@ -338,6 +339,80 @@ impl Scene {
                 self.touched.push((a, b));
             }
         }
+    }
+
+    /// The forces the boxes put on the arm (every link and the tool) in the last step, each with
+    /// the part it acts on and its point (world, N and m): the contact impulses the engine solved,
+    /// normal and friction, over the step's length.
+    pub fn arm_contacts(&self) -> Vec<(Part, [f64; 3], [f64; 3])> {
+        let dt = f64::from(self.world.integration_parameters.dt);
+        let mut out = Vec::new();
+        for pair in self.world.narrow_phase.contact_pairs() {
+            let (Some(&a), Some(&b)) = (
+                self.parts.get(&pair.collider1),
+                self.parts.get(&pair.collider2),
+            ) else {
+                continue;
+            };
+            // the arm's side and whether it is the pair's first collider
+            let (part, first) = match (a, b) {
+                (Part::Link(_) | Part::Tool, Part::Box(_)) => (a, true),
+                (Part::Box(_), Part::Link(_) | Part::Tool) => (b, false),
+                _ => continue,
+            };
+            let Some(c1) = self.world.colliders.get(pair.collider1) else {
+                continue;
+            };
+            for m in pair.manifolds() {
+                for pt in &m.points {
+                    // the impulses the contact applied to the first collider's body: along the
+                    // normal (which points from the first to the second, so the push is against
+                    // it) and the friction, solved in world space
+                    let on_first =
+                        -m.data.normal * pt.data.impulse + pt.data.warmstart_tangent_world;
+                    let f = if first { on_first } else { -on_first };
+                    let p = c1.position() * pt.local_p1;
+                    let force = [f.x, f.y, f.z].map(|v| f64::from(v) / dt);
+                    out.push((part, force, [p.x, p.y, p.z].map(f64::from)));
+                }
+            }
+        }
+        out
+    }
+
+    /// The torques on axes 1-3 that the boxes' forces on the arm ([`Scene::arm_contacts`]) put on
+    /// the drive at axes `q`: for each force, the transpose of its point's position Jacobian in
+    /// axes 1-3 (the point fixed to its link; central differences of the forward kinematics)
+    /// times the force. The drive's load torque, as `J^T f` for the tool force is in the
+    /// quasi-static world.
+    pub fn load_torques(&self, q: [f64; 6]) -> [f64; 3] {
+        let mut tau = [0.0; 3];
+        for (part, f, p) in self.arm_contacts() {
+            let chain = match part {
+                Part::Link(i) => self.links.get(i).map(|(_, c, _)| c),
+                Part::Tool => Some(&self.flange),
+                _ => None,
+            };
+            let Some(chain) = chain else { continue };
+            let n = chain.actuated().min(6);
+            let Ok(at) = chain.pose(&q[..n]) else {
+                continue;
+            };
+            let local = at.inverse_transform_point(&::nalgebra::Point3::from(p));
+            for (k, t) in tau.iter_mut().enumerate().take(n.min(3)) {
+                let h = 1e-6;
+                let point = |d: f64| {
+                    let mut qq = q;
+                    qq[k] += d;
+                    chain.pose(&qq[..n]).map(|t| t * local)
+                };
+                if let (Ok(a), Ok(b)) = (point(h), point(-h)) {
+                    let col = (a - b) / (2.0 * h);
+                    *t += col.x * f[0] + col.y * f[1] + col.z * f[2];
+                }
+            }
+        }
+        tau
     }
 
     /// Box `i`'s pose.

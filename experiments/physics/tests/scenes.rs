@@ -188,3 +188,79 @@ fn when_a_scene_is_run_twice_expect_the_same_poses_bit_for_bit() {
     };
     assert_eq!(run(), run());
 }
+
+#[test]
+fn when_the_tool_pushes_a_box_steadily_expect_the_load_to_be_the_friction_it_overcomes() {
+    // a straight push at 0.15 m/s; halfway, the box slides at the tool's speed, so the arm's push
+    // on it is what the table's friction takes: mu (m g - the arm's lift), along the push
+    let robot = RobotModel::smart5();
+    let (a, b) = (Vector3::new(0.76, 0.0, 0.40), Vector3::new(1.06, 0.0, 0.40));
+    let mut s = scene_at(a);
+    s.add_table(table(), 0.4).unwrap();
+    let bx = s.add_box(cube([0.90, 0.0, 0.40], 2.0), 0.4).unwrap();
+    let steps = ((b - a).norm() / 0.15 / DT).ceil() as usize;
+    let mut q = ik(&robot, a, WRIST_FORWARD, [0.0, 0.4, -2.4]);
+    let (mut push, mut tau, mut expected, mut n) = (Vector3::zeros(), [0.0; 3], [0.0; 3], 0.0);
+    for i in 1..=steps {
+        q = ik(
+            &robot,
+            a + (b - a) * (i as f64 / steps as f64),
+            WRIST_FORWARD,
+            [q[0], q[1], q[2]],
+        );
+        s.step(q);
+        if i > steps / 3 && i < 2 * steps / 3 {
+            let contacts = s.arm_contacts();
+            // only the tool pushes (the flange disc behind the plate is a contact candidate
+            // with no force)
+            assert!(
+                contacts
+                    .iter()
+                    .all(|c| c.0 == Part::Tool || c.1 == [0.0; 3]),
+                "{contacts:?}"
+            );
+            let on_arm: Vector3<f64> = contacts.iter().map(|c| Vector3::from(c.1)).sum();
+            push -= on_arm;
+            let t = s.load_torques(q);
+            // each force's torque about each joint's axis, from the joints' frames: axis k's
+            // direction and origin are link k's (the URDF's axes: -Z, +Y, -Y)
+            let axes = [
+                ("link_1", Vector3::new(0.0, 0.0, -1.0)),
+                ("link_2", Vector3::y()),
+                ("link_3", -Vector3::y()),
+            ];
+            for (k, (link, axis)) in axes.iter().enumerate() {
+                let frame = robot.link_pose(link, &q[..k + 1]).unwrap();
+                let (z, o) = (frame.rotation * axis, frame.translation.vector);
+                for c in &contacts {
+                    let (f, p) = (Vector3::from(c.1), Vector3::from(c.2));
+                    expected[k] += z.cross(&(p - o)).dot(&f);
+                }
+                tau[k] += t[k];
+            }
+            n += 1.0;
+        }
+    }
+    let push = push / n;
+    let friction = 0.4 * (2.0 * 9.81 - push.z);
+    assert!(
+        (push.x - friction).abs() < 0.1 * friction,
+        "push {push:?}, friction {friction}"
+    );
+    assert!(push.y.abs() < 0.05 * friction, "push {push:?}");
+    // the drive's load from the contact points' Jacobians: the torque of each force about each axis
+    for k in 0..3 {
+        let (t, e) = (tau[k] / n, expected[k] / n);
+        assert!(
+            (t - e).abs() <= 1e-6 * e.abs().max(1.0),
+            "axis {}: {t} vs {e}",
+            k + 1
+        );
+    }
+    assert!(
+        expected[1].abs() / n > 1.0,
+        "the push loads axis 2: {}",
+        expected[1] / n
+    );
+    assert!(s.box_pose(bx).is_some());
+}
