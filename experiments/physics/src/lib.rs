@@ -54,7 +54,7 @@ impl Default for Materials {
     }
 }
 
-/// The flat tool on the flange: a plate across the flange's axis.
+/// The flat tool on the flange: a plate across the flange's axis, centred on the flange.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Tool {
     /// Plate width and height (m), across the flange's axis.
@@ -225,13 +225,12 @@ impl Scene {
                 .pose(pose(&at))
                 .build(),
         );
-        // the plate across the flange's Z, its back face on the flange
+        // the plate across the flange's Z, centred on the flange (as the quasi-static world's)
         let plate = ColliderBuilder::cuboid(
             (tool.height / 2.0) as f32,
             (tool.width / 2.0) as f32,
             (tool.thickness / 2.0) as f32,
         )
-        .translation(Vector::new(0.0, 0.0, (tool.thickness / 2.0) as f32))
         .friction(m.mu_tool as f32)
         .restitution(m.restitution as f32);
         let tc = world.insert_collider(plate, Some(tool_body));

@@ -80,9 +80,9 @@ fn when_a_pushed_box_meets_another_expect_the_second_pushed_by_the_first() {
     let second = s.add_box(cube([1.15, 0.0, 0.40], 1.0), 0.4).unwrap();
     stroke(&mut s, a, b, 0.15, 0.5);
     let (p1, p2) = (s.box_pose(first).unwrap(), s.box_pose(second).unwrap());
-    // the tool pushed the first over the stroke (0.30 m less the 2-4 cm gap at the start, plus
-    // the few mm it slides on when the tool stops); the first pushed the second once the 5 cm
-    // between them closed
+    // the tool pushed the first over the stroke (0.30 m less the 3 cm gap at the start, plus
+    // the lead of the tilted plate's lower edge and the few mm the box slides on when the tool
+    // stops); the first pushed the second once the 5 cm between them closed
     let moved = p1.centre[0] - 0.90;
     assert!((0.25..0.31).contains(&moved), "first {p1:?}");
     assert!(p2.centre[0] - 1.15 > 0.15, "second {p2:?}");

@@ -1,0 +1,128 @@
+//! The quasi-static world against the rigid-body engine on the one scene both model fully: a
+//! straight push of one box across the table through its centre. Both must move it the same way.
+
+use nalgebra::{Matrix3, Vector2, Vector3};
+use smart5_experiments::world::{Block, Table, World};
+use smart5_physics::{BoxSpec, Materials, Scene, TableSpec, Tool};
+use smart5_urdf::RobotModel;
+
+const DT: f64 = 0.001;
+/// The tool forward, the wrist behind the flange (docs/experiments.md, the engine's world).
+const WRIST: [f64; 3] = [0.0, -std::f64::consts::FRAC_PI_2, 0.0];
+
+fn ik(robot: &RobotModel, target: Vector3<f64>, start: [f64; 6]) -> [f64; 6] {
+    let chain = robot.flange_chain().expect("the flange chain");
+    let mut q = start;
+    for _ in 0..50 {
+        let (at, c) = chain.position_jacobian::<6>(&q).expect("six axes");
+        let e = target - at;
+        if e.norm() < 1e-8 {
+            break;
+        }
+        let j = Matrix3::from_columns(&[c[0], c[1], c[2]]);
+        let s = (j.transpose() * j + Matrix3::identity() * 1e-6)
+            .try_inverse()
+            .expect("damped")
+            * j.transpose()
+            * e;
+        (0..3).for_each(|k| q[k] += s[k].clamp(-0.2, 0.2));
+    }
+    q
+}
+
+#[test]
+fn when_a_box_is_pushed_straight_through_its_centre_expect_both_worlds_to_move_it_alike() {
+    // the push experiment's box and table; the flange from 4 cm behind the box 35 cm along X at
+    // 0.2 m/s, then held for 1 s
+    let (mass, mu, size) = (2.0, 0.4, 0.20);
+    let (start, stroke, speed, z) = (0.76, 0.35, 0.2, 0.40);
+    let centre = Vector2::new(0.90, 0.0);
+    let steps = (stroke / speed / DT).round() as usize;
+    let flange =
+        |i: usize| Vector3::new(start + stroke * i.min(steps) as f64 / steps as f64, 0.0, z);
+    let hold = (1.0 / DT) as usize;
+
+    let mut qs = World::new(
+        vec![Block::new(size, mass, centre, 0.0, 0.30, None)],
+        Some(Table {
+            z: 0.30,
+            min: Vector2::new(0.40, -0.40),
+            max: Vector2::new(1.45, 0.40),
+        }),
+        mu,
+        0.5,
+    );
+    for i in 1..=steps + hold {
+        qs.step(flange(i), DT);
+    }
+    let qs_moved = qs.blocks[0].displacement();
+
+    let robot = RobotModel::smart5();
+    let mut q = ik(
+        &robot,
+        flange(0),
+        [0.0, 0.4, -2.4, WRIST[0], WRIST[1], WRIST[2]],
+    );
+    let mut engine = Scene::new(
+        q,
+        DT,
+        Tool::default(),
+        Materials {
+            mu_support: mu,
+            ..Materials::default()
+        },
+    )
+    .unwrap();
+    engine
+        .add_table(
+            TableSpec {
+                z: 0.30,
+                min: [0.40, -0.40],
+                max: [1.45, 0.40],
+            },
+            mu,
+        )
+        .unwrap();
+    let b = engine
+        .add_box(
+            BoxSpec {
+                size,
+                mass,
+                centre: [centre.x, centre.y, 0.30 + size / 2.0],
+                yaw: 0.0,
+            },
+            mu,
+        )
+        .unwrap();
+    for i in 1..=steps + hold {
+        q = ik(&robot, flange(i), q);
+        engine.step(q);
+    }
+    let p = engine.box_pose(b).unwrap();
+    let engine_moved = Vector2::new(p.centre[0] - centre.x, p.centre[1] - centre.y);
+    // the stated tolerance, from the two worlds' known differences: the engine's plate is tilted
+    // by the wrist (its axis rises 14-30 deg over the stroke), so its lower edge leads the flange
+    // by up to half its height times the tilt's sine (15 mm at the stroke's end); and a box the
+    // pusher stops slides on, v^2 / (2 mu g) = 5 mm, where the quasi-static box stops with the
+    // pusher. Along the push the engine's travel is the quasi-static one's to within their sum,
+    // 2 cm; sideways (a centred push turns neither) within 5 mm.
+    let tilt = (robot.flange(&q).unwrap().rotation * Vector3::z()).z.asin();
+    let lead = Tool::default().height / 2.0 * tilt.sin();
+    let slide = speed * speed / (2.0 * mu * 9.81);
+    eprintln!(
+        "box travel: engine {:.4} m, quasi-static {:.4} m (lead at the end {lead:.4}, slide {slide:.4})",
+        engine_moved.x, qs_moved.x
+    );
+    assert!(
+        qs_moved.x > 0.25,
+        "the quasi-static push moved the box {qs_moved:?}"
+    );
+    assert!(
+        (engine_moved.x - qs_moved.x).abs() < lead + slide,
+        "along: engine {engine_moved:?}, quasi-static {qs_moved:?}"
+    );
+    assert!(
+        (engine_moved.y - qs_moved.y).abs() < 0.005,
+        "sideways: engine {engine_moved:?}, quasi-static {qs_moved:?}"
+    );
+}
