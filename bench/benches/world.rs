@@ -6,7 +6,7 @@
 //! `cargo bench -p smart5-bench --bench world`
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use nalgebra::{Matrix3, Vector2, Vector3};
+use nalgebra::{Vector2, Vector3};
 use smart5_experiments::world::{Block, World};
 use smart5_physics::{BoxSpec, Materials, Scene, Tool};
 use smart5_urdf::RobotModel;
@@ -19,21 +19,11 @@ const STACK_Y: [f64; 3] = [0.22, 0.0, -0.22];
 /// The tool forward, the wrist behind the flange (docs/experiments.md, the engine's world).
 const WRIST: [f64; 3] = [0.0, -std::f64::consts::FRAC_PI_2, 0.0];
 
-/// Axes for the flange at `target` (damped Gauss-Newton from a forward pose).
+/// Axes for the flange at `target`, the wrist forward.
 fn ik(robot: &RobotModel, target: Vector3<f64>) -> [f64; 6] {
-    let chain = robot.flange_chain().expect("the flange chain");
-    let mut q = [0.0, 0.4, -2.4, WRIST[0], WRIST[1], WRIST[2]];
-    for _ in 0..100 {
-        let (at, c) = chain.position_jacobian::<6>(&q).expect("six axes");
-        let j = Matrix3::from_columns(&[c[0], c[1], c[2]]);
-        let s = (j.transpose() * j + Matrix3::identity() * 1e-6)
-            .try_inverse()
-            .expect("damped")
-            * j.transpose()
-            * (target - at);
-        (0..3).for_each(|k| q[k] += s[k].clamp(-0.2, 0.2));
-    }
-    q
+    robot
+        .flange_ik(&target, [0.0, 0.4, -2.4, WRIST[0], WRIST[1], WRIST[2]])
+        .expect("in reach")
 }
 
 fn world_step(c: &mut Criterion) {

@@ -1,7 +1,7 @@
 //! The quasi-static world against the rigid-body engine on the one scene both model fully: a
 //! straight push of one box across the table through its centre. Both must move it the same way.
 
-use nalgebra::{Matrix3, Vector2, Vector3};
+use nalgebra::{Vector2, Vector3};
 use smart5_experiments::world::{Block, Table, World};
 use smart5_physics::{BoxSpec, Materials, Scene, TableSpec, Tool};
 use smart5_urdf::RobotModel;
@@ -11,23 +11,7 @@ const DT: f64 = 0.001;
 const WRIST: [f64; 3] = [0.0, -std::f64::consts::FRAC_PI_2, 0.0];
 
 fn ik(robot: &RobotModel, target: Vector3<f64>, start: [f64; 6]) -> [f64; 6] {
-    let chain = robot.flange_chain().expect("the flange chain");
-    let mut q = start;
-    for _ in 0..50 {
-        let (at, c) = chain.position_jacobian::<6>(&q).expect("six axes");
-        let e = target - at;
-        if e.norm() < 1e-8 {
-            break;
-        }
-        let j = Matrix3::from_columns(&[c[0], c[1], c[2]]);
-        let s = (j.transpose() * j + Matrix3::identity() * 1e-6)
-            .try_inverse()
-            .expect("damped")
-            * j.transpose()
-            * e;
-        (0..3).for_each(|k| q[k] += s[k].clamp(-0.2, 0.2));
-    }
-    q
+    robot.flange_ik(&target, start).expect("in reach")
 }
 
 #[test]

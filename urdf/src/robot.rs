@@ -345,6 +345,27 @@ impl RobotModel {
         self.flange_chain()?.pose(q)
     }
 
+    /// Axes 1-3 that put the flange at `target` (m), axes 4-6 held at `start`'s: damped
+    /// Gauss-Newton from `start` (steps of at most 0.2 rad, no joint limits). None when it does not
+    /// get within 0.1 mm in 100 steps.
+    pub fn flange_ik(&self, target: &Vector3<f64>, start: [f64; 6]) -> Option<[f64; 6]> {
+        let chain = self.flange.as_ref()?;
+        let mut q = start;
+        for _ in 0..100 {
+            let (at, c) = chain.position_jacobian::<6>(&q).ok()?;
+            let e = target - at;
+            if e.norm() < 1e-8 {
+                break;
+            }
+            let j = nalgebra::Matrix3::from_columns(&[c[0], c[1], c[2]]);
+            let jt = j.transpose();
+            let step = (jt * j + nalgebra::Matrix3::identity() * 1e-6).try_inverse()? * jt * e;
+            (0..3).for_each(|k| q[k] += step[k].clamp(-0.2, 0.2));
+        }
+        let (at, _) = chain.position_jacobian::<6>(&q).ok()?;
+        ((target - at).norm() < 1e-4).then_some(q)
+    }
+
     /// Wrist centre (axes 4-6 meet) position for the six joint angles.
     pub fn wrist_centre(&self, q: &[f64; 6]) -> Result<Vector3<f64>, UrdfError> {
         Ok(self.link_pose("link_5", &q[..5])?.translation.vector)

@@ -292,3 +292,21 @@ fn when_jacobian_is_one_pass_expect_it_to_match_central_differences_of_the_pose(
         })
     ));
 }
+
+#[test]
+fn when_the_flange_is_asked_to_a_point_expect_axes_that_put_it_there_or_none_out_of_reach() {
+    let robot = RobotModel::smart5();
+    let start = [0.0, 0.4, -2.4, 0.0, -std::f64::consts::FRAC_PI_2, 0.0];
+    let target = nalgebra::Vector3::new(1.0, 0.2, 0.5);
+    let q = robot.flange_ik(&target, start).expect("in reach");
+    let at = robot.flange(&q).expect("six axes").translation.vector;
+    assert!((at - target).norm() < 1e-4, "{at:?}");
+    // the wrist stays where it was held
+    assert_eq!(&q[3..], &start[3..]);
+    // 3 m out is beyond the arm's 1.4 m reach
+    assert!(
+        robot
+            .flange_ik(&nalgebra::Vector3::new(3.0, 0.0, 0.5), start)
+            .is_none()
+    );
+}

@@ -1,7 +1,7 @@
 //! What the quasi-static world cannot do, in the engine: an arm link sweeps a box off a table, a
 //! pushed box pushes another, a box pushed high on a stack tips. Each judged from the engine's poses.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use smart5_physics::{BoxSpec, Materials, Part, Scene, TableSpec, Tool};
 use smart5_urdf::RobotModel;
 
@@ -10,27 +10,12 @@ const DT: f64 = 0.002;
 /// The tool pointing forward, the wrist behind the flange: axis 5 turned by -90 deg.
 const WRIST_FORWARD: [f64; 3] = [0.0, -std::f64::consts::FRAC_PI_2, 0.0];
 
-/// Axes 1-3 that put the flange at `target` with the wrist held at `wrist` (damped Gauss-Newton).
+/// Axes 1-3 that put the flange at `target` with the wrist held at `wrist`.
 fn ik(robot: &RobotModel, target: Vector3<f64>, wrist: [f64; 3], start: [f64; 3]) -> [f64; 6] {
-    let chain = robot.flange_chain().expect("the flange chain");
-    let mut q = [start[0], start[1], start[2], wrist[0], wrist[1], wrist[2]];
-    for _ in 0..100 {
-        let (at, c) = chain.position_jacobian::<6>(&q).expect("six axes");
-        let e = target - at;
-        if e.norm() < 1e-7 {
-            break;
-        }
-        let j = Matrix3::from_columns(&[c[0], c[1], c[2]]);
-        let step = (j.transpose() * j + Matrix3::identity() * 1e-6)
-            .try_inverse()
-            .expect("damped")
-            * j.transpose()
-            * e;
-        (0..3).for_each(|k| q[k] += step[k].clamp(-0.2, 0.2));
-    }
-    let (at, _) = chain.position_jacobian::<6>(&q).expect("six axes");
-    assert!((at - target).norm() < 1e-4, "{target:?} out of reach");
-    q
+    let q = [start[0], start[1], start[2], wrist[0], wrist[1], wrist[2]];
+    robot
+        .flange_ik(&target, q)
+        .unwrap_or_else(|| panic!("{target:?} out of reach"))
 }
 
 /// Move the flange in a straight line from `a` to `b` at `speed` (m/s), then hold for `settle` s.
