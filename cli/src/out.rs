@@ -6,12 +6,12 @@
 //!   staging checks the rules below and creates the partial file or folder, so a read-only folder
 //!   or a name that cannot be used fails in the first millisecond, not after training.
 //! - **Partial until done.** A file or folder is written beside its destination under a name marked
-//!   `partial` (`trace.log` → `trace.partial-PID.log`, with the process's id; `joints` →
-//!   `joints.partial`) and renamed into place when the command has produced all of it. A command
-//!   that fails removes its partial outputs and leaves what existed untouched; one that is killed
-//!   leaves them marked partial. A killed run's partial file is never in the next run's way (its id
-//!   differs); the next run names it and leaves it to the user (a file cannot say who wrote it). A
-//!   killed run's partial folder carries the marker, and the next run replaces it.
+//!   `partial` with the process's id (`trace.log` → `trace.partial-PID.log`, `joints` →
+//!   `joints.partial-PID`) and renamed into place when the command has produced all of it. A
+//!   command that fails removes its partial outputs and leaves what existed untouched; one that is
+//!   killed leaves them marked partial. A killed run's partial output is never in the next run's way
+//!   (its id differs); the next run names it and leaves it to the user: a run removes only what it
+//!   made itself.
 //! - **A file output** never replaces a folder, and replaces an existing file only with `--force`.
 //! - **A folder output** is smart5's whole: it carries a marker, `.smart5-output`, that lists every
 //!   file the run wrote. An existing folder is used only if it is empty, or (with `--force`) if it
@@ -27,9 +27,10 @@ use std::path::{Component, Path, PathBuf};
 /// The marker every output folder carries, listing the files smart5 wrote there.
 pub const MARKER: &str = ".smart5-output";
 
-/// The partial name of the file `dest` written by process `pid`: `partial-PID` before its
-/// extension (`a/trace.log` → `a/trace.partial-4242.log`).
-pub fn partial_file(dest: &Path, pid: u32) -> PathBuf {
+/// The partial name of the output `dest` (a file or a folder) written by process `pid`:
+/// `partial-PID` before its extension (`a/trace.log` → `a/trace.partial-4242.log`, `joints` →
+/// `joints.partial-4242`).
+pub fn partial_path(dest: &Path, pid: u32) -> PathBuf {
     let stem = dest
         .file_stem()
         .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
@@ -40,10 +41,10 @@ pub fn partial_file(dest: &Path, pid: u32) -> PathBuf {
     dest.with_file_name(name)
 }
 
-/// Partial files of `dest` that other runs left beside it ([`partial_file`] names with another
+/// Partial outputs of `dest` that other runs left beside it ([`partial_path`] names with another
 /// process's id), in name order.
 pub fn leftover_partials(dest: &Path) -> Vec<PathBuf> {
-    let ours = partial_file(dest, std::process::id());
+    let ours = partial_path(dest, std::process::id());
     let (Some(stem), parent) = (dest.file_stem(), dest.parent()) else {
         return Vec::new();
     };
@@ -61,7 +62,6 @@ pub fn leftover_partials(dest: &Path) -> Vec<PathBuf> {
     };
     let mut found: Vec<PathBuf> = entries
         .filter_map(|e| e.ok())
-        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
         .filter_map(|e| {
             let name = e.file_name().to_string_lossy().into_owned();
             let pid = name.strip_prefix(&prefix)?.strip_suffix(&suffix)?;
@@ -74,17 +74,29 @@ pub fn leftover_partials(dest: &Path) -> Vec<PathBuf> {
     found
 }
 
-/// The partial name of the folder `dest`: `joints` → `joints.partial` (its marker says it is
-/// smart5's).
-pub fn partial_path(dest: &Path) -> PathBuf {
-    let stem = dest
-        .file_stem()
-        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
-    let name = match dest.extension() {
-        Some(e) => format!("{stem}.partial.{}", e.to_string_lossy()),
-        None => format!("{stem}.partial"),
-    };
-    dest.with_file_name(name)
+/// Why the partial output `tmp` could not be created: in the way (it is there already: never
+/// written over), or the system's error.
+fn creation_failed(tmp: &Path, e: &std::io::Error) -> Fail {
+    if e.kind() == std::io::ErrorKind::AlreadyExists {
+        Fail::usage(format!(
+            "{} is in the way of the partial output (an earlier run's, or yours); move it",
+            tmp.display()
+        ))
+    } else {
+        Fail::system(format!("cannot write {}: {e}", tmp.display()))
+    }
+}
+
+/// Warn of every partial output of `dest` another run left ([`leftover_partials`]); they are kept.
+fn name_leftovers(dest: &Path) {
+    for old in leftover_partials(dest) {
+        crate::term::warn(&format!(
+            "{} looks like what an earlier run left of {} when it stopped before finishing; it is \
+             kept: remove it when you no longer need it",
+            old.display(),
+            dest.display()
+        ));
+    }
 }
 
 /// `p` as an absolute path with symbolic links resolved as far as it exists, and `.` / `..`
@@ -300,21 +312,14 @@ impl Outputs {
             }
             _ => {}
         }
-        let tmp = partial_file(dest, std::process::id());
+        let tmp = partial_path(dest, std::process::id());
         if tmp.is_dir() {
             return Err(Fail::usage(format!(
                 "{} is a folder in the way of the partial output; move it",
                 tmp.display()
             )));
         }
-        for old in leftover_partials(dest) {
-            crate::term::warn(&format!(
-                "{} looks like what an earlier run left of {} when it stopped before finishing; it \
-                 is kept: remove it when you no longer need it",
-                old.display(),
-                dest.display()
-            ));
-        }
+        name_leftovers(dest);
         let made = make_parent(dest)?;
         self.made.extend(made);
         // never a file that is there already: it may be the user's (the same process id of an
@@ -323,16 +328,7 @@ impl Outputs {
             .write(true)
             .create_new(true)
             .open(&tmp)
-            .map_err(|e| {
-                if e.kind() == std::io::ErrorKind::AlreadyExists {
-                    Fail::usage(format!(
-                        "{} is in the way of the partial output (an earlier run's, or yours); move it",
-                        tmp.display()
-                    ))
-                } else {
-                    Fail::system(format!("cannot write {}: {e}", tmp.display()))
-                }
-            })?;
+            .map_err(|e| creation_failed(&tmp, &e))?;
         self.items.push(Item::File {
             tmp: tmp.clone(),
             dest: dest.to_path_buf(),
@@ -379,24 +375,18 @@ impl Outputs {
             }
             Err(_) => {}
         }
-        let tmp = partial_path(dest);
-        match std::fs::symlink_metadata(&tmp) {
-            // a partial folder a killed run left: ours if it carries the marker
-            Ok(m) if m.is_dir() && marked_files(&tmp).is_some() => std::fs::remove_dir_all(&tmp)
-                .map_err(|e| Fail::system(format!("cannot remove {}: {e}", tmp.display())))?,
-            Ok(_) => {
-                return Err(Fail::usage(format!(
-                    "{} is in the way of the partial output and is not smart5's; move it",
-                    tmp.display()
-                )));
-            }
-            Err(_) => {}
-        }
+        let tmp = partial_path(dest, std::process::id());
+        name_leftovers(dest);
         let made = make_parent(dest)?;
         self.made.extend(made);
+        // never a folder that is there already (the same process id of an earlier boot, or a
+        // name of the user's): only one this run creates is ever removed
         std::fs::create_dir(&tmp)
-            .and_then(|()| std::fs::write(tmp.join(MARKER), marker_text(command, &[])))
-            .map_err(|e| Fail::system(format!("cannot write {}: {e}", tmp.display())))?;
+            .map_err(|e| creation_failed(&tmp, &e))
+            .and_then(|()| {
+                std::fs::write(tmp.join(MARKER), marker_text(command, &[]))
+                    .map_err(|e| Fail::system(format!("cannot write {}: {e}", tmp.display())))
+            })?;
         self.items.push(Item::Folder {
             tmp: tmp.clone(),
             dest: dest.to_path_buf(),
@@ -486,7 +476,7 @@ fn commit_folder(tmp: &Path, dest: &Path, command: &str, force: bool) -> Result 
     }
     let old = dest.with_file_name(format!(
         "{}.replaced",
-        partial_path(dest)
+        partial_path(dest, std::process::id())
             .file_name()
             .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
     ));
@@ -575,16 +565,12 @@ mod tests {
     #[test]
     fn when_partial_names_are_made_expect_the_extension_kept() {
         assert_eq!(
-            partial_file(Path::new("a/trace.log"), 42),
+            partial_path(Path::new("a/trace.log"), 42),
             Path::new("a/trace.partial-42.log")
         );
         assert_eq!(
-            partial_file(Path::new("model"), 7),
+            partial_path(Path::new("model"), 7),
             Path::new("model.partial-7")
-        );
-        assert_eq!(
-            partial_path(Path::new("joints")),
-            Path::new("joints.partial")
         );
     }
 
@@ -610,8 +596,8 @@ mod tests {
             write(&f.join("a"), "x");
         }
         assert_eq!(std::fs::read_to_string(&dest).unwrap(), "old");
-        assert!(!partial_file(&dest, std::process::id()).exists());
-        assert!(!d.path().join("f.partial").exists());
+        assert!(!partial_path(&dest, std::process::id()).exists());
+        assert!(!partial_path(&d.path().join("f"), std::process::id()).exists());
         // folders made for an output are removed with it
         {
             let mut o = Outputs::new(&[], false);
@@ -625,7 +611,7 @@ mod tests {
     fn when_a_file_has_the_partial_name_expect_it_refused_and_kept() {
         let d = tempfile::tempdir().unwrap();
         let dest = d.path().join("x.log");
-        let ours = partial_file(&dest, std::process::id());
+        let ours = partial_path(&dest, std::process::id());
         std::fs::write(&ours, "a user's").unwrap();
         for force in [false, true] {
             let e = Outputs::new(&[], force).file(&dest).unwrap_err();
@@ -636,14 +622,39 @@ mod tests {
     }
 
     #[test]
+    fn when_a_killed_run_left_a_partial_folder_expect_it_kept_whole_and_not_in_the_way() {
+        let d = tempfile::tempdir().unwrap();
+        let dest = d.path().join("out");
+        // a killed run's partial folder, marked as smart5's, with its half-written file
+        let other = partial_path(&dest, 0);
+        write(&other.join("trace.log"), "half");
+        std::fs::write(other.join(MARKER), marker_text("demo", &[])).unwrap();
+        assert_eq!(leftover_partials(&dest), vec![other.clone()]);
+        {
+            let mut o = Outputs::new(&[], false);
+            let tmp = o.folder(&dest, "demo").unwrap();
+            write(&tmp.join("trace.log"), "whole");
+            o.commit().unwrap();
+        }
+        assert_eq!(
+            std::fs::read_to_string(dest.join("trace.log")).unwrap(),
+            "whole"
+        );
+        assert_eq!(
+            std::fs::read_to_string(other.join("trace.log")).unwrap(),
+            "half"
+        );
+    }
+
+    #[test]
     fn when_a_killed_run_left_a_partial_file_expect_it_named_kept_and_not_in_the_way() {
         let d = tempfile::tempdir().unwrap();
         let dest = d.path().join("x.log");
         // another process's partial (pid 0 is never a user process's), a name that only looks
         // like one, and another output's partial
-        let other = partial_file(&dest, 0);
+        let other = partial_path(&dest, 0);
         let lookalike = d.path().join("x.partial-old.log");
-        let unrelated = partial_file(&d.path().join("y.log"), 0);
+        let unrelated = partial_path(&d.path().join("y.log"), 0);
         for p in [&other, &lookalike, &unrelated] {
             std::fs::write(p, "kept").unwrap();
         }

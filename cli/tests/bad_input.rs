@@ -512,7 +512,10 @@ fn when_a_rerun_is_interrupted_expect_old_outputs_intact_and_the_new_marked_part
         .stderr(std::process::Stdio::null())
         .spawn()
         .expect("spawn");
-    let partial = d.path().join("out.partial/trace.log");
+    let partial = d
+        .path()
+        .join(format!("out.partial-{}", child.id()))
+        .join("trace.log");
     let start = std::time::Instant::now();
     while !partial.metadata().is_ok_and(|m| m.len() > 0) {
         assert!(
@@ -535,7 +538,8 @@ fn when_a_rerun_is_interrupted_expect_old_outputs_intact_and_the_new_marked_part
         partial.exists(),
         "the interrupted run's trace is marked partial"
     );
-    // a finished rerun replaces the partial and the old outputs, and removes the stale figure
+    // a finished rerun replaces the old outputs and removes the stale figure; the killed run's
+    // partial is not in its way, and is named and kept (a run removes only what it made)
     let (code, msg) = smart5(&[
         "demo",
         "--model",
@@ -547,7 +551,9 @@ fn when_a_rerun_is_interrupted_expect_old_outputs_intact_and_the_new_marked_part
         "--force",
     ]);
     assert_eq!(code, 0, "{msg}");
-    assert!(!partial.exists() && !d.path().join("out.partial").exists());
+    let left = partial.parent().expect("the partial folder");
+    assert!(partial.exists(), "the killed run's partial is kept");
+    assert!(msg.contains(&s(left)), "the rerun names it: {msg}");
     assert!(
         !out.join("model.png").exists(),
         "a figure of an earlier model is not left beside"

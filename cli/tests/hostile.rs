@@ -953,7 +953,13 @@ fn when_outputs_or_the_interface_cannot_work_expect_failure_before_the_work() {
     );
     assert_eq!(code, SYSTEM, "{msg}");
     assert!(msg.contains("nosuch0") && !msg.contains("[1/5]"), "{msg}");
-    assert!(!w.p("o").exists() && !w.p("o.partial").exists());
+    assert!(!w.p("o").exists());
+    let partials: Vec<_> = std::fs::read_dir(&w.root)
+        .expect("the work folder")
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with("o.partial"))
+        .collect();
+    assert!(partials.is_empty(), "{partials:?}");
 }
 
 #[test]
