@@ -87,17 +87,25 @@ fn when_a_pushed_box_meets_another_expect_the_second_pushed_by_the_first() {
     }
 }
 
-#[test]
-fn when_a_box_high_on_a_stack_is_pushed_at_its_top_expect_it_to_tip() {
+/// A stack of three 1 kg boxes on the floor (friction 0.6), the tool pushing 30 cm along X at
+/// 0.3 m/s, 17 cm above the top box's base, then held for `settle` s; the scene and the boxes,
+/// bottom first.
+fn pushed_stack(settle: f64) -> (Scene, Vec<usize>) {
     let (a, b) = (Vector3::new(0.86, 0.0, 0.57), Vector3::new(1.16, 0.0, 0.57));
     let mut s = scene_at(a);
     let boxes: Vec<usize> = (0..3)
         .map(|l| {
-            s.add_box(cube([1.00, 0.0, 0.10 + 0.20 * l as f64], 1.0), 0.6)
-                .unwrap()
+            s.add_box(cube([1.00, 0.0, 0.10 + 0.20 * f64::from(l)], 1.0), 0.6)
+                .expect("a box")
         })
         .collect();
-    stroke(&mut s, a, b, 0.3, 1.5);
+    stroke(&mut s, a, b, 0.3, settle);
+    (s, boxes)
+}
+
+#[test]
+fn when_a_box_high_on_a_stack_is_pushed_at_its_top_expect_it_to_tip() {
+    let (s, boxes) = pushed_stack(1.5);
     let top = s.box_pose(boxes[2]).unwrap();
     // tipped over: its up axis far from vertical and below where it stood (a stack three boxes
     // tall, pushed 17 cm above the top box's base, topples: with 0.6 between the boxes, turning
@@ -157,15 +165,7 @@ fn when_the_forearm_sweeps_across_a_box_expect_it_knocked_off_the_table_by_the_l
 #[test]
 fn when_a_scene_is_run_twice_expect_the_same_poses_bit_for_bit() {
     let run = || {
-        let (a, b) = (Vector3::new(0.86, 0.0, 0.57), Vector3::new(1.16, 0.0, 0.57));
-        let mut s = scene_at(a);
-        let boxes: Vec<usize> = (0..3)
-            .map(|l| {
-                s.add_box(cube([1.00, 0.0, 0.10 + 0.20 * l as f64], 1.0), 0.6)
-                    .unwrap()
-            })
-            .collect();
-        stroke(&mut s, a, b, 0.3, 0.5);
+        let (s, boxes) = pushed_stack(0.5);
         boxes
             .iter()
             .map(|&i| s.box_pose(i).unwrap())
