@@ -36,6 +36,12 @@ fn main() {
         .and_then(|a| a.parse().ok())
         .unwrap_or(1_000_000);
     let path = std::env::temp_dir().join(format!("smart5-lockstep-{}.log", std::process::id()));
+    // the trace file is this run's own (it is removed at the end): never one that is there already
+    assert!(
+        !path.exists(),
+        "{} exists: not this run's, so it is neither written over nor removed; move it",
+        path.display()
+    );
     // warm up once, then best of three of each
     let _ = run(cycles / 10, None);
     let best = |f: &mut dyn FnMut() -> (f64, u64)| {
