@@ -17,13 +17,15 @@ What it does and checks, in order (any failure exits non-zero with what and wher
     to Operation enabled by python-canopen's BaseNode402 through RPDO1's controlword;
  6. a CSP trajectory for --seconds: 0.3 rad out and back, the target updated as fast as Python
     runs while RPDO1 repeats every 1 ms; the positions in TPDO1 must stay on the commanded path
-    (within 1 mrad of where it went in the last 250 ms) and end on it (within 2 µrad);
+    (within 1 mrad, in order, whatever the lag), reach its far end, and end on it (within 2 µrad);
  7. a following error provoked (window 500 µrad, a 2 mrad step): EMCY 0x8611 and the Fault state;
     fault reset: the EMCY error reset, and Operation enabled again;
- 8. NMT stop, the drive leaves on its own when the bus falls silent, with exit status 0;
+ 8. NMT stop, the drive leaves on its own when the bus falls silent, with exit status 0; its
+    trace shows TPDO1 at every 10th SYNC, and python-canopen received every one;
  9. smart5's trace tools read the drive's trace (`trace summary|decode --profile cia402`): the
     emergency, the aborts and the states are named, and TPDO2 decodes by its new mapping.
-It prints the figures it measured (SYNC rate reached, tracking error) for the record.
+It prints the figures it measured (SYNC rate reached, tracking error, lag) for the record; none
+of them is checked against a clock, so the script passes on an emulated machine beside a build.
 """
 import argparse
 import logging
@@ -73,6 +75,34 @@ def expect_abort(code, what, fn):
     raise Failed(f"{what}: no abort (want 0x{code:08X})")
 
 
+def on_path(samples, commanded, tol):
+    """Match each (time, position) report, in order, to the commanded path (`commanded`: (time,
+    target) updates, linear between them) where it went before the report and no earlier than the
+    point the report before was matched to. A report is matched to the earliest such point within
+    `tol` (greedy earliest is optimal for an in-order match). Returns the worst distance of a report
+    from the path it could be matched to (its closest point), and each report's (time, lag behind
+    the closest point)."""
+    worst, lags, j = 0, [], 0
+    for ts, pos in samples:
+        closest, found = None, None     # (distance, index); the first index within tol
+        i = j
+        while i + 1 < len(commanded) and commanded[i][0] <= ts:
+            (_, c1), (_, c2) = commanded[i], commanded[i + 1]
+            d = max(min(c1, c2) - pos, pos - max(c1, c2), 0)
+            if closest is None or d < closest[0]:
+                closest = (d, i)
+            if found is None and d <= tol:
+                found = i
+            i += 1
+        if closest is None:
+            continue            # a report from before the path's first segment
+        worst = max(worst, closest[0])
+        lags.append((ts, ts - commanded[closest[1]][0]))
+        if found is not None:
+            j = found
+    return worst, lags
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("smart5")
@@ -110,9 +140,13 @@ def main():
     except BaseException:
         # what the bus carried last, for the failure's reader
         time.sleep(0.5)
-        # the drive writes its trace under a partial name until it ends
+        # the drive writes its trace under a partial name (with its process id) until it ends
         folder = os.path.dirname(os.path.abspath(trace))
-        files = [os.path.join(folder, f) for f in os.listdir(folder) if "partial" in f]
+        mine = f"partial-{drive.pid}"
+        files = [os.path.join(folder, f) for f in os.listdir(folder) if mine in f]
+        if drive.poll() is not None:
+            print(f"the drive exited with status {drive.returncode}:", drive.stdout.read(),
+                  sep="\n", file=sys.stderr)
         lines = open(files[0]).read().splitlines() if files else []
         print("the drive's trace, last 40 of", len(lines), "frames:", *lines[-40:], sep="\n", file=sys.stderr)
         print("RPDO1 and SDO requests:", *[l for l in lines if " 202#" in l or " 602#" in l or " 582#" in l or " 000#" in l][-24:], sep="\n", file=sys.stderr)
@@ -134,8 +168,18 @@ def main():
     p99 = gaps[int(0.99 * (len(gaps) - 1))] * 1e3 if gaps else 0.0
     print(f"figure: the drive took {len(syncs)} SYNC in {span:.1f} s: {rate:.0f} per s, 99th percentile gap {p99:.2f} ms",
           flush=True)
-    # 1 kHz asked; an emulated VM's timers reach ~800 Hz idle, less under load
-    check(rate > 200, f"SYNC at {rate:.0f} Hz")
+    # 1 kHz asked; an emulated VM's timers reach ~800 Hz idle, ~300 beside a build: a figure, not a
+    # check (the path checks above need the SYNCs the drive takes, at whatever rate they come)
+    # TPDO1 every 10th SYNC: between the drive's first and last TPDO1, ten SYNCs per TPDO1 (one
+    # either way at the ends, where a SYNC and the TPDO1 it triggers share a timestamp)
+    tpdo1 = [float(l.split(")")[0][1:]) for l in lines if f" {0x180 + NODE:03X}#" in l]
+    between = sum(1 for t in syncs if tpdo1[0] < t <= tpdo1[-1]) if tpdo1 else 0
+    check(len(tpdo1) > 1 and abs(between - 10 * (len(tpdo1) - 1)) <= 1,
+          f"TPDO1 at every 10th SYNC: {len(tpdo1)} TPDO1 over {between} SYNC")
+    # and Python got every one the drive sent (the kernel queues them for it; TPDO1 runs only
+    # while the node is operational, all of it inside Python's session)
+    check(a.tpdo1_received == len(tpdo1),
+          f"python-canopen received every TPDO1 the drive sent: {a.tpdo1_received} of {len(tpdo1)}")
 
     # 9. smart5's trace tools on the drive's trace
     summary = subprocess.run([a.smart5, "trace", "summary", "--profile", "cia402", trace],
@@ -230,6 +274,11 @@ def run(a, network, drive):
     samples = []            # (timestamp, position actual) from TPDO1
     tpdo1 = node.tpdo[1]
     tpdo1.add_callback(lambda m: samples.append((m.timestamp, m["Position actual value"].raw)))
+    a.tpdo1_received = 0
+
+    def count(_):
+        a.tpdo1_received += 1
+    tpdo1.add_callback(count)
     network.sync.start(0.001)
     node.nmt.state = "OPERATIONAL"
     deadline = time.time() + 5
@@ -273,26 +322,22 @@ def run(a, network, drive):
     rate = n / (samples[-1][0] - samples[0][0]) if n > 1 else 0.0
     print(f"figure: {n} TPDO1 in the trajectory and hold, {rate:.0f} per s (one per 10 SYNC); "
           f"{updates} target updates from Python, {updates / T:.0f} per s", flush=True)
-    check(rate > 50, f"TPDO1 at {rate:.0f} Hz")
-    # each position on the path: within 1 mrad (0.3 % of the 0.3 rad swing) of where the commanded
-    # path (continuous, between Python's updates) went in the 250 ms before it (the drive moves one
-    # period per SYNC, and an emulated machine under load delays SYNCs, targets and readings: 17 µrad
-    # idle, 315 µrad once in CI beside a build); and how long ago the path was there (the lag)
-    worst, lags, k = 0, [], 0
-    for ts, pos in samples:
-        while k + 1 < len(commanded) and commanded[k + 1][0] <= ts - 0.250:
-            k += 1
-        window = [c for c in commanded[k:] if c[0] <= ts]
-        if not window:
-            continue
-        lo, hi = min(c for _, c in window), max(c for _, c in window)
-        worst = max(worst, lo - pos, pos - hi, 0)
-        # the latest update whose step from the one before passes the position
-        for (t1, c1), (t2, c2) in zip(reversed(window[:-1]), reversed(window)):
-            if min(c1, c2) - 1 <= pos <= max(c1, c2) + 1:
-                lags.append(ts - t1)
-                break
-    lags.sort()
+    # how many reach Python is the emulated machine's load (31-81 per s seen); that each is sent
+    # at its SYNC and none is lost is checked from the drive's trace when it has ended
+    check(n > 10, f"TPDO1 arrived ({n})")
+
+    # each position on the path, in order: the positions TPDO1 reported must be where the commanded
+    # path (continuous, between Python's updates) went, within 1 mrad (0.3 % of the 0.3 rad swing),
+    # at a time before the report and no earlier than where the report before it was. That is what
+    # following the path means, whatever the lag: an emulated machine under load delays SYNCs,
+    # targets and readings by a varying amount (99th percentile 28-258 ms seen), so a fixed window of
+    # lag is a timing assert and fails beside a build. Each report is matched to the earliest such
+    # point of the path (greedy earliest is optimal for an in-order match); how long ago the path was
+    # there is the lag, printed. The drive must also reach the swing's far end and come back (below),
+    # so a drive that stands still cannot pass.
+    worst, lags = on_path(samples, commanded, 1000)
+    # the lag while the path moves (in the hold after it, the last update only grows older)
+    lags = sorted(lag for ts, lag in lags if ts <= commanded[-1][0])
     lag50 = lags[len(lags) // 2] * 1e3 if lags else float("nan")
     lag99 = lags[int(0.99 * (len(lags) - 1))] * 1e3 if lags else float("nan")
     if os.environ.get("SMART5_CANOPEN_DUMP"):
@@ -303,7 +348,9 @@ def run(a, network, drive):
     print(f"figure: worst distance from the commanded path {worst} µrad; lag behind it median "
           f"{lag50:.1f} ms, 99th percentile {lag99:.1f} ms; worst following error the drive reported "
           f"{fe} µrad ({len(following)} TPDO2)", flush=True)
-    check(worst <= 1000, f"positions on the commanded path of the last 250 ms (worst {worst} µrad off)")
+    check(worst <= 1000, f"positions on the commanded path, in order (worst {worst} µrad off)")
+    far = max((pos for _, pos in samples), default=q0)
+    check(far - q0 >= amp - 1000, f"the swing's far end reached: {far - q0} µrad of {amp}")
     check(len(following) > 10 * T * 0.5, f"TPDO2 (remapped) arrived {len(following)} times")
     check(abs(end - q0) <= 2, f"back at the start: {end} µrad vs {q0}")
 
@@ -331,6 +378,11 @@ def run(a, network, drive):
 
     # 8. stop; the drive leaves when the bus is silent
     node.nmt.state = "STOPPED"
+    # until python-canopen's listener has taken every TPDO1 the kernel queued (at most 5 s)
+    deadline, seen = time.time() + 5, -1
+    while seen != a.tpdo1_received and time.time() < deadline:
+        seen = a.tpdo1_received
+        time.sleep(0.5)
 
 
 if __name__ == "__main__":
