@@ -27,7 +27,8 @@ fn debug_like(text: &str) -> Vec<String> {
             .map_or(0, |p| p + 1);
         (start, &text[start..end])
     };
-    for i in 0..b.len() {
+    // every character boundary (a degree sign is two bytes)
+    for i in (0..b.len()).filter(|&i| text.is_char_boundary(i)) {
         let (start, w) = word_at(i);
         let capital = w.as_bytes().first().is_some_and(u8::is_ascii_uppercase);
         let tuple = b[i] == b'(' && capital && w.len() > 1;
@@ -54,6 +55,7 @@ fn the_scan_finds_what_debug_formatting_writes() {
         "final phase Stopped(DriveFault { code: 34321, axis: 3 })",
         "E2E events: {\"late\": 300}",
         "no .csv files in [\"emptydir\"]",
+        "axis 3 at -92.1°, Reach(RightBottom)",
     ] {
         assert!(!debug_like(bad).is_empty(), "missed: {bad}");
     }
