@@ -7,7 +7,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{Vector2, Vector3};
-use smart5_experiments::world::{Block, World};
+use smart5_experiments::quasi_static::{Block, World};
 use smart5_physics::{BoxSpec, Materials, Scene, Tool};
 use smart5_urdf::RobotModel;
 use std::hint::black_box;
@@ -64,15 +64,12 @@ fn world_step(c: &mut Criterion) {
     for y in STACK_Y {
         for l in 0..3 {
             let centre = [STACK_X + BOX / 2.0, y, BOX / 2.0 + BOX * f64::from(l)];
-            s.add_box(
-                BoxSpec {
-                    size: BOX,
-                    mass: 1.0,
-                    centre,
-                    yaw: 0.0,
-                },
-                0.4,
-            )
+            s.add_box(BoxSpec {
+                size: BOX,
+                mass: 1.0,
+                centre,
+                yaw: 0.0,
+            })
             .expect("box");
         }
     }

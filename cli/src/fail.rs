@@ -101,12 +101,13 @@ impl From<host_sim::RunError> for Fail {
 }
 
 /// An experiment that could not run: demonstrations it cannot learn from are bad input (exit 3),
-/// a failed run is the system's (exit 1).
+/// a failed run or a world that cannot be built is the system's (exit 1).
 impl From<smart5_experiments::ExperimentError> for Fail {
     fn from(e: smart5_experiments::ExperimentError) -> Self {
         use smart5_experiments::ExperimentError as E;
         match e {
             E::Run(r) => r.into(),
+            E::World(_) => Self::system(e),
             E::Train(_) | E::Export(_) | E::Controller(_) | E::NoDemonstrations => Self::input(e),
         }
     }

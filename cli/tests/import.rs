@@ -430,12 +430,20 @@ fn when_motion_cuts_around_labels_expect_the_motion_not_the_label() {
     let cut = lfd::skeleton::Demonstration::read(&out.join("joints_s01_e01_push_motion.csv"))
         .expect("cut");
     let dur = cut.frames.last().expect("frames").t;
-    let label = (to - from) as f64 / 30.0;
-    // the hand's own onset and offset (with their rest), not the label's frames
+    // the hand's own onset and offset (with their rest), not the label's frames: the cut's frame
+    // range, as the summary gives it, starts or ends more than 3 frames (0.1 s) away from the
+    // label's
     assert!(msg.contains(&format!("around 'push' {from}-{to}")), "{msg}");
+    let range = msg
+        .split(" motion ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|r| r.split_once('-'))
+        .and_then(|(a, b)| Some((a.parse::<i64>().ok()?, b.parse::<i64>().ok()?)))
+        .unwrap_or_else(|| panic!("no cut range in {msg}"));
     assert!(
-        (dur - label).abs() > 0.1,
-        "cut {dur:.2} s, label {label:.2} s: {msg}"
+        (range.0 - from).abs() > 3 || (range.1 - to).abs() > 3,
+        "cut {range:?}, label {from}-{to}: {msg}"
     );
     // it ends in the rest after the push, not at the recording's end
     assert!(dur < last.t + 1.0, "cut {dur:.2} s: {msg}");

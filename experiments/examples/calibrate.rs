@@ -30,9 +30,9 @@ fn main() -> Result<(), smart5_experiments::ExperimentError> {
         let demos = ex::people_demonstrations(&robot, t, 15, push::DISTANCE, seed);
         let mut by: BTreeMap<Outcome, [usize; 3]> = BTreeMap::new();
         for (w, j) in &demos {
-            let r = ex::play(&robot, t, j);
+            let r = ex::play(&robot, t, j)?;
             if std::env::var("SHOW").is_ok() && t == Task::Push {
-                let b = &r.world.blocks[0];
+                let b = &r.boxes[0];
                 println!(
                     "  {w} {:?} d {:?} turn {:.1}",
                     r.outcome,

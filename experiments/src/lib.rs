@@ -1,16 +1,19 @@
 //! The seed paper's two experiments, in simulation: people-like demonstrators show a task, the
-//! pipeline learns it, the controller core plays it on the simulated drive, and the boxes of a
-//! physical world ([`world`]) say whether it worked.
+//! pipeline learns it, the controller core plays it on the simulated drive, and the boxes of a world
+//! in a rigid-body engine (`smart5-physics`, [`scene`]) say whether it worked.
 //!
 //! Place in the data flow: the whole of it, end to end, many times — `lfd` learns, `firmware-core`
-//! plays on `host-sim`'s in-process bus and drive, the flange (forward kinematics from `smart5-urdf`)
-//! moves the tool in the world, whose contact force loads the drive. `smart5 experiment reach|push`
-//! runs it; `docs/experiments.md` sets the results beside the paper's.
+//! plays on `host-sim`'s in-process bus and drive, the drive's axes pose the arm and its tool in the
+//! engine's world (forward kinematics from `smart5-urdf`), whose contact forces load the drive.
+//! `smart5 experiment reach|push` runs it; `docs/experiments.md` sets the results beside the
+//! paper's. The quasi-static pusher-slider world the experiments ran in before ([`quasi_static`])
+//! is the engine's test oracle and the world bench's peer, not a world a run can choose.
 //!
 //! - **Judges read the world** ([`judge`]): a push succeeds when the box moved 45 +- 2 cm along the
 //!   line, at most 3 cm sideways and 10 deg turned; a reach when the target box moved at least 1 cm
 //!   and no other box moved 5 mm (a box riding on the target counts with it). Failures are classed:
-//!   wrong box, no box, box not properly moved, box off the table (or knocked down).
+//!   wrong box, touched the wrong box (the target moved, and a neighbour too), no box, box not
+//!   properly moved, box off the table (or knocked down).
 //! - **Each reproduction is varied** ([`Variation`]): box start pose (+-1 cm, +-3 deg), support
 //!   friction (mu 0.35-0.45), encoder noise and counts inside the servo loop, start pose (+-5 deg).
 //! - **A demonstration led to a correct task** when its own retargeted path, played through the same
@@ -23,9 +26,9 @@ mod controls;
 mod judge;
 pub mod people;
 mod protocol;
+pub mod quasi_static;
 mod report;
 mod reproduce;
-pub mod world;
 
 pub use controls::*;
 pub use judge::*;
@@ -48,6 +51,9 @@ pub enum ExperimentError {
     /// The run failed.
     #[error("run: {0}")]
     Run(#[from] host_sim::RunError),
+    /// The world could not be built.
+    #[error("the world: {0}")]
+    World(#[from] smart5_physics::SceneError),
     /// Nothing to learn from.
     #[error("no demonstrations")]
     NoDemonstrations,

@@ -89,6 +89,13 @@ pub fn tracker_quirks() -> Quirks {
     }
 }
 
+/// A push's reach to the box, as a share of the person's usual movement time.
+const PUSH_APPROACH: f64 = 0.45;
+/// A push's stroke, as a share of the person's usual movement time: 1.2-1.5 s for the three
+/// people, slow enough that the box (whose friction stops it at mu g, 3.4-4.4 m/s^2) stays on the
+/// tool as it slows (a 45 cm minimum-jerk stroke of T s peaks at 5.77 x 0.45 / T^2 m/s^2).
+const PUSH_STROKE: f64 = 0.7;
+
 /// A reach first goes to this far in front of the box's face, m.
 const APPROACH: f64 = 0.12;
 
@@ -135,20 +142,27 @@ fn plan(
         None
     };
     let pause_t = pause.map_or(0.0, |p| p.1);
-    let total = rest_t + move_t + pause_t + corr_t + hold_t;
-    // progress of the main movement at time t (0..1), the hesitation holding it
-    let progress = |t: f64| -> f64 {
-        let mut x = (t - rest_t) / move_t;
+    // a push is two movements, the reach to the box's back (PUSH_APPROACH of the usual pace) and
+    // the push (PUSH_STROKE of it): people push a box slower than they reach
+    let main_t = match task {
+        Task::Push => move_t * (PUSH_APPROACH + PUSH_STROKE),
+        Task::Reach(_) => move_t,
+    };
+    let total = rest_t + main_t + pause_t + corr_t + hold_t;
+    // how far into the main movement time t is (0..1), the hesitation holding it
+    let elapsed = |t: f64| -> f64 {
+        let mut x = (t - rest_t) / main_t;
         if let Some((at, len)) = pause {
-            let held = at * move_t;
+            let held = at * main_t;
             let since = t - rest_t;
             if since > held {
-                x = (held + (since - held - len).max(0.0)) / move_t;
+                x = (held + (since - held - len).max(0.0)) / main_t;
             }
         }
-        min_jerk(warp(x, shape))
+        x.clamp(0.0, 1.0)
     };
-    let second = |t: f64| min_jerk((t - (rest_t + move_t + pause_t)) / corr_t.max(1e-9));
+    let progress = |t: f64| -> f64 { min_jerk(warp(elapsed(t), shape)) };
+    let second = |t: f64| min_jerk((t - (rest_t + main_t + pause_t)) / corr_t.max(1e-9));
     let n = (total * fps) as usize;
     let lean = |mut q: [f64; 3]| {
         q[1] = q[1].min(who.lean_max);
@@ -189,9 +203,13 @@ fn plan(
                 .collect()
         }
         Task::Push => {
-            // approach the back face in the first 40 % of the motion, then push along X
+            // the hand goes behind the box at its mid height (three quarters of the approach),
+            // forward to its back face, then pushes along X: from the rest pose the tool is below
+            // the table's top, and going straight to the face would sweep it up the box
             let start = Vector3::new(push::START_X - task::TOOL_FRONT, 0.0, push::PUSH_Z);
             let q_contact = goal_of(&start);
+            let behind = start - Vector3::new(APPROACH, 0.0, 0.0);
+            let q_behind = task::inverse_kinematics(robot, &behind, task::IK_START).unwrap_or(REST);
             let scale = |e: &[f64; 3]| 1.0 + who.push_bias + (e[0] - who.bias[0]);
             let (d1, d2) = (
                 push_distance * scale(&first_err),
@@ -201,12 +219,19 @@ fn plan(
             (0..n)
                 .map(|i| {
                     let t = i as f64 / fps;
-                    let s = progress(t);
-                    let q = if s < 0.4 {
-                        let a = min_jerk(s / 0.4);
-                        core::array::from_fn(|k| REST[k] + a * (q_contact[k] - REST[k]))
+                    let x = elapsed(t);
+                    let split = PUSH_APPROACH / (PUSH_APPROACH + PUSH_STROKE);
+                    let q = if x < split {
+                        let s = min_jerk(warp(x / split, shape));
+                        if s < 0.75 {
+                            let a = min_jerk(s / 0.75);
+                            core::array::from_fn(|k| REST[k] + a * (q_behind[k] - REST[k]))
+                        } else {
+                            let p = behind + (start - behind) * ((s - 0.75) / 0.25);
+                            task::inverse_kinematics(robot, &p, q_behind).unwrap_or(q_behind)
+                        }
                     } else {
-                        let a = min_jerk((s - 0.4) / 0.6);
+                        let a = min_jerk((x - split) / (1.0 - split));
                         let mut p = start + Vector3::new(d1 * a, 0.0, 0.0) + side(&first_err) * a;
                         if correct {
                             let c = second(t) * 0.7;

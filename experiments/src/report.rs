@@ -94,8 +94,8 @@ pub fn run_subtask(
     let name = task_name(t);
     let outcomes: Vec<(usize, Outcome)> = demos
         .par_iter()
-        .map(|(w, j)| (*w, play(&robot, t, j).outcome))
-        .collect();
+        .map(|(w, j)| play(&robot, t, j).map(|r| (*w, r.outcome)))
+        .collect::<Result<_, _>>()?;
     let correct = outcomes
         .iter()
         .filter(|(_, o)| *o == Outcome::Success)

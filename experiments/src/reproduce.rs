@@ -1,16 +1,17 @@
 //! One reproduction: the controller plays a model (or a demonstration's own path is played) on the
-//! simulated drive, the flange moves the tool through a varied world, whose force loads the drive.
+//! simulated drive; the drive's axes pose the arm and its tool in a varied world in the rigid-body
+//! engine (`smart5-physics`), whose contact forces on the arm load the drive.
 
-use crate::world::{Block, Table, World};
-use crate::{ExperimentError, Outcome, judge};
+use crate::{BoxEnd, ExperimentError, Outcome, judge};
 use firmware_core::{Config, Phase};
 use host_sim::drive::{Drive, DriveConfig};
 use lfd::retarget::JointTrajectory;
 use lfd::synth::REST;
 use lfd::task::Task;
 use lfd::task::{self, BOX, STACK_X, STACK_Y, push};
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 use rand::{Rng, rngs::StdRng};
+use smart5_physics::{BoxSpec, Materials, Part, Scene, TableSpec, Tool};
 use smart5_urdf::RobotModel;
 
 /// Box masses, kg: the push box (a 20 cm box with 2 kg in it) and the stacked ones.
@@ -18,7 +19,9 @@ pub const PUSH_BOX_MASS: f64 = 2.0;
 /// Mass of each stacked box, kg.
 pub const STACK_BOX_MASS: f64 = 1.0;
 /// The push table's top: corner of least X and Y, m (the box's centre past an edge: off the table).
-pub const TABLE_MIN: [f64; 2] = [0.40, -0.40];
+/// Its near edge is 4 cm behind the box, so that the tool, which hangs below the top's height at
+/// the rest pose, starts in front of the table and not inside it.
+pub const TABLE_MIN: [f64; 2] = [0.76, -0.40];
 /// The push table's top: corner of largest X and Y, m.
 pub const TABLE_MAX: [f64; 2] = [1.45, 0.40];
 
@@ -84,39 +87,123 @@ pub struct Tamper {
     pub flip_axis1: bool,
 }
 
-/// The world of a task: the push box on its table, or the three stacks on the floor.
-pub fn scene(t: Task, v: &Variation, tamper: &Tamper) -> World {
+/// The boxes of a task where a run puts them: the push box on its table, or the three stacks on the
+/// floor (bottom box first, left stack first), each moved by the variation.
+pub fn boxes(t: Task, v: &Variation, tamper: &Tamper) -> Vec<BoxSpec> {
     match t {
         Task::Push => {
             let (dx, dy, dyaw) = v.boxes[0];
-            let c = Vector2::new(push::START_X + BOX / 2.0 + dx, dy);
-            World::new(
-                vec![Block::new(BOX, PUSH_BOX_MASS, c, dyaw, push::TABLE_Z, None)],
-                Some(Table {
-                    z: push::TABLE_Z,
-                    min: Vector2::from(TABLE_MIN),
-                    max: Vector2::from(TABLE_MAX),
-                }),
-                v.mu,
-                MU_TOOL,
-            )
+            vec![BoxSpec {
+                size: BOX,
+                mass: PUSH_BOX_MASS,
+                centre: [
+                    push::START_X + BOX / 2.0 + dx,
+                    dy,
+                    push::TABLE_Z + BOX / 2.0,
+                ],
+                yaw: dyaw,
+            }]
         }
         Task::Reach(_) => {
             let mut ys = STACK_Y;
             if let Some((a, b)) = tamper.swap_stacks {
                 ys.swap(a, b);
             }
-            let mut blocks = Vec::new();
+            let mut out = Vec::new();
             for (s, y) in ys.iter().enumerate() {
                 let (dx, dy, dyaw) = v.boxes[s];
-                let c = Vector2::new(STACK_X + BOX / 2.0 + dx, y + dy);
                 for l in 0..3 {
-                    let on = (l > 0).then(|| blocks.len() - 1);
-                    blocks.push(Block::new(BOX, STACK_BOX_MASS, c, dyaw, BOX * l as f64, on));
+                    out.push(BoxSpec {
+                        size: BOX,
+                        mass: STACK_BOX_MASS,
+                        centre: [STACK_X + BOX / 2.0 + dx, y + dy, BOX * (l as f64 + 0.5)],
+                        yaw: dyaw,
+                    });
                 }
             }
-            World::new(blocks, None, v.mu, MU_TOOL)
+            out
         }
+    }
+}
+
+/// The tool on the flange, as the tasks place it: the L-shaped pusher whose paddle is centred on
+/// [`task::TOOL_POINT`], turned by [`task::TOOL_TILT`], its face [`task::TOOL_FRONT`] ahead of
+/// the point; 10 cm wide and 6 cm tall, on 3 cm bars.
+pub fn tool() -> Tool {
+    Tool {
+        point: task::TOOL_POINT.into(),
+        tilt: task::TOOL_TILT,
+        width: 0.10,
+        height: 0.06,
+        thickness: 2.0 * task::TOOL_FRONT,
+        bar: 0.03,
+    }
+}
+
+/// The push table.
+pub const PUSH_TABLE: TableSpec = TableSpec {
+    z: push::TABLE_Z,
+    min: TABLE_MIN,
+    max: TABLE_MAX,
+};
+
+/// How long the world may settle before a run (the boxes come to rest on what they stand on), s.
+const SETTLE_BEFORE: f64 = 0.5;
+/// How long the world may settle after a run, s.
+const SETTLE_AFTER: f64 = 3.0;
+
+/// A task's world with the arm at `q`, stepped every `dt`, settled: the boxes (from [`boxes`])
+/// resting where they stand, and their poses then.
+pub fn scene(
+    t: Task,
+    v: &Variation,
+    tamper: &Tamper,
+    q: [f64; 6],
+    dt: f64,
+) -> Result<(Scene, Vec<BoxEnd>), ExperimentError> {
+    let m = Materials {
+        mu_support: v.mu,
+        mu_tool: MU_TOOL,
+        ..Materials::default()
+    };
+    let mut s = Scene::new(q, dt, tool(), m)?;
+    if t == Task::Push {
+        s.add_table(PUSH_TABLE)?;
+    }
+    let specs = boxes(t, v, tamper);
+    for b in &specs {
+        s.add_box(*b)?;
+    }
+    settle(&mut s, q, SETTLE_BEFORE);
+    let ends = ends(&s, &specs, None);
+    Ok((s, ends))
+}
+
+/// Each box's start (`starts`, or where it is now) and where it is now.
+fn ends(s: &Scene, specs: &[BoxSpec], starts: Option<&[BoxEnd]>) -> Vec<BoxEnd> {
+    specs
+        .iter()
+        .enumerate()
+        .filter_map(|(i, b)| {
+            let now = s.box_pose(i)?;
+            let start = starts.and_then(|st| st.get(i)).map_or(now, |e| e.start);
+            Some(BoxEnd {
+                size: b.size,
+                start,
+                end: now,
+            })
+        })
+        .collect()
+}
+
+/// Step the world with the arm held at `q` until the boxes rest (at least 20 steps, at most `secs`).
+fn settle(s: &mut Scene, q: [f64; 6], secs: f64) {
+    let dt = s.dt();
+    for i in 0..(secs / dt).ceil() as usize {
+        if i >= 20 && s.boxes_at_rest() {
+            break;
+        }
+        s.step(q);
     }
 }
 
@@ -125,43 +212,37 @@ pub fn scene(t: Task, v: &Variation, tamper: &Tamper) -> World {
 pub struct Run {
     /// The judge's word.
     pub outcome: Outcome,
-    /// The world at the end.
-    pub world: World,
-    /// Flange positions every 10 ms, m.
+    /// The boxes at the start and the end.
+    pub boxes: Vec<BoxEnd>,
+    /// Every pair of parts that touched, in the order first seen.
+    pub touched: Vec<(Part, Part)>,
+    /// Control periods in which the tool or a link touched a box.
+    pub contact_steps: usize,
+    /// Tool point positions every 10 ms, m.
     pub path: Vec<Vector3<f64>>,
 }
 
 impl Run {
     /// The push box's displacement along the push line, m.
     pub fn pushed(&self) -> f64 {
-        self.world.blocks[0].displacement().x
+        self.boxes.first().map_or(0.0, |b| b.displacement().x)
     }
 }
 
-/// Flange position of the drive's axes 1-3 (axis 1 reversed if `flip`).
-fn flange(robot: &RobotModel, q: [f64; 3], flip: bool) -> Vector3<f64> {
-    task::flange(robot, if flip { [-q[0], q[1], q[2]] } else { q })
-}
-
-/// Joint torques that a tool force `f` (N) puts on axes 1-3 at `q`: J^T f (axis 1 reversed if
-/// `flip`: its column of J changes sign).
-fn load(robot: &RobotModel, q: [f64; 3], flip: bool, f: &Vector3<f64>) -> [f64; 3] {
-    let mut j = task::jacobian(robot, if flip { [-q[0], q[1], q[2]] } else { q });
+/// The world's axes for the drive's (axis 1 reversed if `flip`).
+fn in_world(q: [f64; 6], flip: bool) -> [f64; 6] {
     if flip {
-        j.set_column(0, &-j.column(0));
+        [-q[0], q[1], q[2], q[3], q[4], q[5]]
+    } else {
+        q
     }
-    let tau = j.transpose() * f;
-    [tau[0], tau[1], tau[2]]
 }
 
-/// Let the world come to rest with the tool held at `p` (at most 3 s).
-fn settle(w: &mut World, p: Vector3<f64>, dt: f64) {
-    for _ in 0..(3.0 / dt) as usize {
-        if !w.moving() {
-            break;
-        }
-        w.step(p, dt);
-    }
+/// The drive's load: the world's torques on axes 1-3 at the world's axes `qw` (axis 1's back in
+/// the drive's sense if `flip`).
+fn load(s: &Scene, qw: [f64; 6], flip: bool) -> [f64; 6] {
+    let t = s.load_torques(qw);
+    [if flip { -t[0] } else { t[0] }, t[1], t[2], 0.0, 0.0, 0.0]
 }
 
 /// Reproduce `task` with a model: the controller plays it on the drive, the flange moves the tool in
@@ -191,24 +272,25 @@ pub fn reproduce(
     }
     // until 0.8 s after the trajectory's end (its clock may slow where the limits need it)
     let length = host_sim::run::RunLength::of(cfg.period, duration, 0.8);
-    let mut w = scene(t, v, tamper);
     let flip = tamper.flip_axis1;
+    let (mut w, starts) = scene(t, v, tamper, in_world(dcfg.q0, flip), dt)?;
+    let specs = boxes(t, v, tamper);
     let mut path = Vec::new();
-    let mut last = Vector3::zeros();
+    let mut last = in_world(dcfg.q0, flip);
+    let mut contact_steps = 0;
     let on_step = |r: &firmware_core::StepReport, d: &mut Drive| {
-        let q = d.position();
-        let q = [q[0], q[1], q[2]];
-        let p = flange(robot, q, flip);
-        let f = w.step(p, dt);
-        let mut tau = [0.0; 6];
-        if f != Vector3::zeros() {
-            tau[..3].copy_from_slice(&load(robot, q, flip, &f));
+        let qw = in_world(d.position(), flip);
+        w.step(qw);
+        if w.arm_touching() {
+            contact_steps += 1;
+            d.set_load(load(&w, qw, flip));
+        } else {
+            d.set_load([0.0; 6]);
         }
-        d.set_load(tau);
         if r.cycle.is_multiple_of(10) {
-            path.push(p);
+            path.push(task::tool_point_at(robot, &qw));
         }
-        last = p;
+        last = qw;
     };
     let ctl = firmware_core::Controller::<3>::from_model(model, cfg)?;
     let mut session = host_sim::session::Session::from_parts(
@@ -218,26 +300,34 @@ pub fn reproduce(
         host_sim::config::DEFAULT_BITRATE,
     )?;
     let (summary, _) = session.run_in_process(None, on_step)?;
-    settle(&mut w, last, dt);
+    settle(&mut w, last, SETTLE_AFTER);
+    let ends = ends(&w, &specs, Some(&starts));
     let outcome = if summary.phase == Phase::Finished {
-        judge(t, &w)
+        judge(t, &ends)
     } else {
         Outcome::Stopped
     };
     Ok(Run {
         outcome,
-        world: w,
+        boxes: ends,
+        touched: w.touched().to_vec(),
+        contact_steps,
         path,
     })
 }
 
 /// Play a demonstration's own retargeted path through the nominal world (the robot following it
-/// exactly): whether it "led to a correct task".
-pub fn play(robot: &RobotModel, t: Task, j: &JointTrajectory) -> Run {
-    let dt = 1e-3;
-    let mut w = scene(t, &Variation::nominal(), &Tamper::default());
+/// exactly, the wrist held at [`task::HELD_AXES`]): whether it "led to a correct task".
+pub fn play(robot: &RobotModel, t: Task, j: &JointTrajectory) -> Result<Run, ExperimentError> {
+    let dt = DriveConfig::default().period.secs();
+    let full = task::with_wrist;
+    let q0 = full(j.q.first().copied().unwrap_or(REST));
+    let v = Variation::nominal();
+    let (mut w, starts) = scene(t, &v, &Tamper::default(), q0, dt)?;
+    let specs = boxes(t, &v, &Tamper::default());
     let mut path = Vec::new();
-    let mut p = Vector3::zeros();
+    let mut contact_steps = 0;
+    let mut q = q0;
     if let (Some(&t0), Some(&t1)) = (j.t.first(), j.t.last()) {
         let mut i = 0;
         let steps = ((t1 - t0) / dt).ceil() as usize;
@@ -246,23 +336,27 @@ pub fn play(robot: &RobotModel, t: Task, j: &JointTrajectory) -> Run {
             while i + 1 < j.t.len() && j.t[i + 1] < tt {
                 i += 1;
             }
-            let q = if i + 1 < j.t.len() {
+            let qi = if i + 1 < j.t.len() {
                 let a = ((tt - j.t[i]) / (j.t[i + 1] - j.t[i]).max(1e-9)).clamp(0.0, 1.0);
                 core::array::from_fn(|k| j.q[i][k] + a * (j.q[i + 1][k] - j.q[i][k]))
             } else {
                 j.q[i]
             };
-            p = task::flange(robot, q);
-            w.step(p, dt);
+            q = full(qi);
+            w.step(q);
+            contact_steps += usize::from(w.arm_touching());
             if s % 10 == 0 {
-                path.push(p);
+                path.push(task::tool_point_at(robot, &q));
             }
         }
     }
-    settle(&mut w, p, dt);
-    Run {
-        outcome: judge(t, &w),
-        world: w,
+    settle(&mut w, q, SETTLE_AFTER);
+    let ends = ends(&w, &specs, Some(&starts));
+    Ok(Run {
+        outcome: judge(t, &ends),
+        boxes: ends,
+        touched: w.touched().to_vec(),
+        contact_steps,
         path,
-    }
+    })
 }

@@ -3,21 +3,47 @@
 use lfd::retarget::JointTrajectory;
 use lfd::task::Task;
 use lfd::task::{self, ReachTarget, push};
-use nalgebra::{Vector2, Vector3};
-use smart5_experiments::{self as ex, Outcome, Tamper, Variation, block_of, judge, scene};
+use nalgebra::Vector3;
+use smart5_experiments::{self as ex, BoxEnd, Outcome, Tamper, Variation, block_of, judge};
+use smart5_physics::BoxPose;
 use smart5_urdf::RobotModel;
 
-fn nominal(t: Task) -> smart5_experiments::world::World {
-    scene(t, &Variation::nominal(), &Tamper::default())
+/// The task's boxes, none moved.
+fn nominal(t: Task) -> Vec<BoxEnd> {
+    ex::boxes(t, &Variation::nominal(), &Tamper::default())
+        .iter()
+        .map(|b| {
+            let h = b.yaw / 2.0;
+            BoxEnd::still(
+                b.size,
+                BoxPose {
+                    centre: b.centre,
+                    rotation: [0.0, 0.0, h.sin(), h.cos()],
+                },
+            )
+        })
+        .collect()
+}
+
+/// Move a box's end by (dx, dy) and turn it by `turn` rad about the vertical.
+fn shift(b: &mut BoxEnd, dx: f64, dy: f64, turn: f64) {
+    b.end.centre[0] += dx;
+    b.end.centre[1] += dy;
+    let h = (b.end.yaw() + turn) / 2.0;
+    b.end.rotation = [0.0, 0.0, h.sin(), h.cos()];
+}
+
+/// Knock a box over: on its side, its centre where its half-edge puts it.
+fn knock_over(b: &mut BoxEnd) {
+    let h = std::f64::consts::FRAC_PI_4;
+    b.end.rotation = [h.sin(), 0.0, 0.0, h.cos()];
 }
 
 #[test]
 fn the_push_judge_reads_the_box() {
     let at = |dx: f64, dy: f64, turn_deg: f64| {
         let mut w = nominal(Task::Push);
-        let b = &mut w.blocks[0];
-        b.pos += Vector2::new(dx, dy);
-        b.yaw += turn_deg.to_radians();
+        shift(&mut w[0], dx, dy, turn_deg.to_radians());
         judge(Task::Push, &w)
     };
     assert_eq!(at(0.45, 0.0, 0.0), Outcome::Success);
@@ -27,8 +53,14 @@ fn the_push_judge_reads_the_box() {
     assert_eq!(at(0.45, 0.04, 0.0), Outcome::NotProperlyMoved);
     assert_eq!(at(0.45, 0.0, 12.0), Outcome::NotProperlyMoved);
     assert_eq!(at(0.0, 0.0, 0.0), Outcome::NoBox);
+    // off the table: on the floor
     let mut w = nominal(Task::Push);
-    w.blocks[0].fell = true;
+    shift(&mut w[0], 0.70, 0.0, 0.0);
+    w[0].end.centre[2] = 0.10;
+    assert_eq!(judge(Task::Push, &w), Outcome::OffTable);
+    // knocked over where it stood
+    let mut w = nominal(Task::Push);
+    knock_over(&mut w[0]);
     assert_eq!(judge(Task::Push, &w), Outcome::OffTable);
 }
 
@@ -39,19 +71,27 @@ fn the_reach_judge_wants_the_target_moved_and_no_other() {
     let i = block_of(t);
     let mut w = nominal(task);
     assert_eq!(judge(task, &w), Outcome::NoBox);
-    w.blocks[i].pos.x += 0.005;
+    shift(&mut w[i], 0.005, 0.0, 0.0);
     assert_eq!(judge(task, &w), Outcome::NotProperlyMoved);
-    w.blocks[i].pos.x += 0.015;
+    shift(&mut w[i], 0.015, 0.0, 0.0);
     // the box on top of the target rides along: still the target's
-    w.blocks[i + 1].pos.x += 0.02;
+    shift(&mut w[i + 1], 0.02, 0.0, 0.0);
     assert_eq!(judge(task, &w), Outcome::Success);
-    // a box of another stack moved too
-    w.blocks[block_of(ReachTarget::CentreTop)].pos.y -= 0.01;
+    // a box of the neighbouring stack moved too: the target was reached, another disturbed
+    shift(&mut w[block_of(ReachTarget::CentreTop)], 0.0, -0.01, 0.0);
+    assert_eq!(judge(task, &w), Outcome::TouchedWrongBox);
+    // only another box moved: the wrong box
+    let mut w = nominal(task);
+    shift(&mut w[block_of(ReachTarget::CentreTop)], 0.02, 0.0, 0.0);
     assert_eq!(judge(task, &w), Outcome::WrongBox);
     let mut w = nominal(task);
-    w.blocks[i - 1].pos.x += 0.02; // the box under the target
+    shift(&mut w[i - 1], 0.02, 0.0, 0.0); // the box under the target
     assert_eq!(judge(task, &w), Outcome::WrongBox);
-    w.blocks[i + 1].fell = true;
+    knock_over(&mut w[i + 1]);
+    assert_eq!(judge(task, &w), Outcome::OffTable);
+    // a box that dropped from its place (off the box it stood on)
+    let mut w = nominal(task);
+    w[i + 1].end.centre[2] -= 0.15;
     assert_eq!(judge(task, &w), Outcome::OffTable);
 }
 
@@ -94,7 +134,7 @@ fn when_a_path_pushes_the_box_45_cm_it_led_to_a_correct_task_and_35_cm_does_not(
     for (d, expect) in [(0.45, Outcome::Success), (0.35, Outcome::NotProperlyMoved)] {
         // slowly (under 14 cm/s: the box slides on 2 mm when the path stops)
         let b = Vector3::new(front + d, 0.0, push::PUSH_Z);
-        let r = ex::play(&robot, Task::Push, &path_through(&robot, a, b, 4.0));
+        let r = ex::play(&robot, Task::Push, &path_through(&robot, a, b, 4.0)).expect("the world");
         assert_eq!(r.outcome, expect, "pushed {} m", r.pushed());
         assert!(
             (r.pushed() - d).abs() < 0.01,
@@ -113,7 +153,8 @@ fn when_a_path_pushes_the_box_45_cm_it_led_to_a_correct_task_and_35_cm_does_not(
             beside + Vector3::new(0.4, 0.0, 0.0),
             4.0,
         ),
-    );
+    )
+    .expect("the world");
     assert_eq!(r.outcome, Outcome::NoBox);
 }
 
@@ -142,7 +183,7 @@ fn a_small_push_experiment_moves_the_box_about_45_cm_with_a_spread() {
     let (_, sd, min, max) = ex::stats(&d);
     assert!(sd > 1e-4 && max - min > 1e-4, "{d:?}");
     // and the box's load made the drive lag: the world touched it every run
-    assert!(runs.iter().all(|r| r.world.contact_steps > 100));
+    assert!(runs.iter().all(|r| r.contact_steps > 100));
 }
 
 #[test]

@@ -389,15 +389,43 @@ mod tests {
         ] {
             for who in &DEMONSTRATORS {
                 let (d, path) = demonstrate(&robot, task, who, &quiet, 5);
-                let max_err = |j: &crate::retarget::JointTrajectory| {
+                let err = |j: &crate::retarget::JointTrajectory, axes: core::ops::Range<usize>| {
                     j.q.iter()
                         .zip(&path)
-                        .map(|(a, (_, b))| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f64::max))
+                        .map(|(a, (_, b))| {
+                            axes.clone()
+                                .map(|k| (a[k] - b[k]).abs())
+                                .fold(0.0, f64::max)
+                        })
                         .fold(0.0, f64::max)
                 };
-                // Eq. 3-6 invert the synthesis exactly
-                let exact = max_err(&retarget_unfiltered(&d, &SensorToRobot::default(), &robot).0);
+                let max_err = |j: &crate::retarget::JointTrajectory| err(j, 0..3);
+                // Eq. 3-6 invert the synthesis exactly on axes 2 and 3, and on axis 1 wherever
+                // the arm is well conditioned (weight 1). A demonstrator's aim error can put the
+                // right-bottom reach's goal inside the blend below conditioning 0.4 (the hand is
+                // 26 deg off straight down at the nominal goal), where axis 1 is the weight's mix
+                // of Eq. 3 and its held value: off by at most (1 - weight) times axis 1's range
+                let sensor = SensorToRobot::default();
+                let unfiltered = retarget_unfiltered(&d, &sensor, &robot).0;
+                let exact = err(&unfiltered, 1..3);
                 assert!(exact < 1e-9, "{task:?} {who:?}: max error {exact} rad");
+                let q1 = path.iter().map(|(_, q)| q[0]);
+                let range = q1.clone().fold(f64::MIN, f64::max) - q1.fold(f64::MAX, f64::min);
+                for ((f, got), (_, want)) in d.frames.iter().zip(&unfiltered.q).zip(&path) {
+                    let at = |j: usize| sensor.apply(&f.joints[j]);
+                    let c = crate::retarget::conditioning(
+                        &at(joint::NECK),
+                        &at(joint::R_HAND),
+                        &at(joint::R_SHOULDER),
+                    );
+                    let w = crate::retarget::follow_weight(c);
+                    let off = (got[0] - want[0]).abs();
+                    assert!(
+                        off <= (1.0 - w) * range + 1e-9,
+                        "{task:?} {who:?}: axis 1 off by {off} rad at weight {w} (t {})",
+                        f.t
+                    );
+                }
                 // the median filter flattens turning points by at most about a frame's motion
                 let filtered = max_err(&retarget(&d, &SensorToRobot::default(), &robot));
                 assert!(

@@ -222,12 +222,12 @@ fn when_the_hand_jumps_and_stays_expect_a_jump_reason_of_its_own() {
         "{:?}",
         clean.verdict()
     );
-    // from the middle on, the tracker puts the right hand 0.6 m off, towards the sensor and
-    // across (mm): a level change, not a spike the median filter takes out
+    // from the middle on, the tracker puts the right hand 0.6 m off, up and towards the sensor
+    // (mm): a level change, not a spike the median filter takes out
     let mut s = d.clone();
     let half = s.frames.len() / 2;
     for f in &mut s.frames[half..] {
-        f.joints[joint::R_HAND].x -= 420.0;
+        f.joints[joint::R_HAND].y += 420.0;
         f.joints[joint::R_HAND].z -= 420.0;
     }
     let (_, r) = retarget_checked(&s, &sensor, &robot, RetargetOptions::default()).expect("jump");

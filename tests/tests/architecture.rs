@@ -42,6 +42,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "host-sim",
             "lfd",
             "smart5-model",
+            "smart5-physics",
             "smart5-urdf",
         ],
     ),

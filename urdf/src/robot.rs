@@ -200,6 +200,16 @@ impl Chain {
         &self,
         q: &[f64; N],
     ) -> Result<(Vector3<f64>, [Vector3<f64>; N]), UrdfError> {
+        self.point_jacobian(q, &Vector3::zeros())
+    }
+
+    /// [`Chain::position_jacobian`] of a point fixed in the link's frame at `local` (m): a tool's
+    /// point on the flange.
+    pub fn point_jacobian<const N: usize>(
+        &self,
+        q: &[f64; N],
+        local: &Vector3<f64>,
+    ) -> Result<(Vector3<f64>, [Vector3<f64>; N]), UrdfError> {
         self.check(q)?;
         let mut columns = [Vector3::zeros(); N];
         // each actuated joint's origin in the root frame (None for a prismatic one), kept until
@@ -216,7 +226,7 @@ impl Chain {
                 k += 1;
             }
         }
-        let end = t.translation.vector;
+        let end = t.translation.vector + t.rotation * local;
         for (c, at) in columns.iter_mut().zip(&arms) {
             if let Some(o) = at {
                 *c = c.cross(&(end - o));
@@ -349,10 +359,20 @@ impl RobotModel {
     /// Gauss-Newton from `start` (steps of at most 0.2 rad, no joint limits). None when it does not
     /// get within 0.1 mm in 100 steps.
     pub fn flange_ik(&self, target: &Vector3<f64>, start: [f64; 6]) -> Option<[f64; 6]> {
+        self.point_ik(target, &Vector3::zeros(), start)
+    }
+
+    /// [`RobotModel::flange_ik`] for a point fixed in the flange's frame at `local` (m): a tool's.
+    pub fn point_ik(
+        &self,
+        target: &Vector3<f64>,
+        local: &Vector3<f64>,
+        start: [f64; 6],
+    ) -> Option<[f64; 6]> {
         let chain = self.flange.as_ref()?;
         let mut q = start;
         for _ in 0..100 {
-            let (at, c) = chain.position_jacobian::<6>(&q).ok()?;
+            let (at, c) = chain.point_jacobian::<6>(&q, local).ok()?;
             let e = target - at;
             if e.norm() < 1e-8 {
                 break;
@@ -362,7 +382,7 @@ impl RobotModel {
             let step = (jt * j + nalgebra::Matrix3::identity() * 1e-6).try_inverse()? * jt * e;
             (0..3).for_each(|k| q[k] += step[k].clamp(-0.2, 0.2));
         }
-        let (at, _) = chain.position_jacobian::<6>(&q).ok()?;
+        let (at, _) = chain.point_jacobian::<6>(&q, local).ok()?;
         ((target - at).norm() < 1e-4).then_some(q)
     }
 

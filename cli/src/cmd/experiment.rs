@@ -216,6 +216,12 @@ fn run(a: ExperimentArgs) -> Result {
     if !figure_stems.is_empty() {
         figures(&rows, &figure_stems)?;
     }
+    // the results file as it is now: the text around the markers may have been edited while the
+    // experiment ran, and is kept as it is now, not as it was when the run began
+    let earlier = match &a.out {
+        Some(p) if earlier.is_some() => results_kept(p, &begin, &end, a.force.force)?,
+        _ => earlier,
+    };
     if let Some(tmp) = &out_tmp {
         let block = format!("{begin}\n{table}{end}");
         let text = match &earlier {
@@ -373,17 +379,14 @@ fn figure_topdown(rows: &[SubtaskReport], stem: &Path) -> Result {
             "Y, m",
         );
         for run in r.runs.iter().take(1) {
-            for b in &run.world.blocks {
-                let mut start = b.clone();
-                start.pos = b.start.0;
-                start.yaw = b.start.1;
+            for b in &run.boxes {
                 let ring = |c: [nalgebra::Vector2<f64>; 4]| {
                     let mut v: Vec<(f64, f64)> = c.iter().map(|p| (p.x, p.y)).collect();
                     v.push(v[0]);
                     v
                 };
-                p.background.push(ring(start.corners()));
-                p.outlines.push(ring(b.corners()));
+                p.background.push(ring(b.corners(&b.start)));
+                p.outlines.push(ring(b.corners(&b.end)));
             }
         }
         p.background_label = "boxes at the start".into();

@@ -3,10 +3,10 @@
 //! positions (kinematic targets), a flat tool on the flange, and boxes that slide, turn, tip, fall
 //! and push each other, on a table or the floor.
 //!
-//! Place in the data flow: after the drive, where `smart5_experiments::world` is: each period the
+//! Place in the data flow: after the drive, in `smart5_experiments`' runs: each period the
 //! drive's axes pose the arm, the world steps, the forces the boxes put on the arm come back as the
-//! drive's load torques ([`Scene::load_torques`]), and the judges read the boxes' poses. Not yet
-//! built: the experiments running in this world (docs/experiments.md, "The world in a rigid-body
+//! drive's load torques ([`Scene::load_torques`]), and the judges read the boxes' poses.
+//! `smart5_experiments` builds the tasks' scenes in it (docs/experiments.md, "The world in the
 //! engine").
 //!
 //! # The model
@@ -17,9 +17,10 @@
 //!   they hit is pushed as by an arm of infinite mass (the real arm's 4,000 N m-class drives do not
 //!   yield to a 1-2 kg box). Their collision shapes are the URDF's `<collision>` boxes, read by
 //!   `rapier3d-urdf`.
-//! - The boxes are dynamic cuboids with the mass the experiment gives them; friction at every
-//!   contact is the Coulomb friction of the pair (the engine combines the two colliders' by their
-//!   mean unless both say otherwise: each collider here carries the pair's value, [`Materials`]).
+//! - The boxes are dynamic cuboids with the mass the experiment gives them. Friction is set per
+//!   pair of parts ([`Materials`]), not combined from the two colliders' values as the engine does
+//!   by default: a contact hook gives a box on the table, the floor or another box
+//!   `mu_support`, and a box against the tool or a link `mu_tool`.
 //! - Units: metres, kilograms, seconds; Z up, as the URDF. The engine works in `f32`.
 //! - Determinism: rapier's `enhanced-determinism` feature is on and the world is stepped on one
 //!   thread, so one scene run twice on one machine gives the same poses bit for bit (tested).
@@ -33,7 +34,7 @@ use smart5_urdf::RobotModel;
 /// Gravity, m/s^2.
 pub const GRAVITY: f64 = 9.81;
 
-/// Friction and restitution of the world's contacts.
+/// Friction and restitution of the world's contacts, per pair of parts.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Materials {
     /// Coulomb friction between a box and what it stands on (the table, the floor, another box).
@@ -54,23 +55,37 @@ impl Default for Materials {
     }
 }
 
-/// The flat tool on the flange: a plate across the flange's axis, centred on the flange.
+/// The tool on the flange, an L-shaped pusher: a square bar from the flange face down its axis
+/// (the flange frame's Z) to the depth of `point`, a bar from there along the frame's X to
+/// `point`, and a paddle centred on `point`, facing the frame's -X turned by `tilt` about its Y
+/// toward the flange (its face normal (-cos tilt, 0, -sin tilt)).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Tool {
-    /// Plate width and height (m), across the flange's axis.
+    /// The paddle's centre in the flange's frame, m (Y is 0: the tool is in the frame's XZ plane).
+    pub point: [f64; 3],
+    /// The paddle's turn about the flange's Y, rad.
+    pub tilt: f64,
+    /// Paddle width, along the flange frame's Y, m.
     pub width: f64,
-    /// Plate height, m.
+    /// Paddle height, in its plane across the width, m.
     pub height: f64,
-    /// Plate thickness, m.
+    /// Paddle thickness, m.
     pub thickness: f64,
+    /// The bars' square section, m.
+    pub bar: f64,
 }
 
 impl Default for Tool {
+    /// A paddle 10 cm wide, 6 cm tall, 2 cm thick on the flange's axis 12 cm below its face (no
+    /// forward bar), facing the frame's -X.
     fn default() -> Self {
         Self {
+            point: [0.0, 0.0, 0.12],
+            tilt: 0.0,
             width: 0.10,
             height: 0.06,
             thickness: 0.02,
+            bar: 0.03,
         }
     }
 }
@@ -116,6 +131,11 @@ impl BoxPose {
         // z component of the rotated unit Z: 1 - 2 (x^2 + y^2)
         (1.0 - 2.0 * (x * x + y * y)).clamp(-1.0, 1.0).acos()
     }
+    /// The turn about the world's Z of the box's X axis, rad (+-pi): its yaw, for a box standing.
+    pub fn yaw(&self) -> f64 {
+        let [x, y, z, w] = self.rotation;
+        (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+    }
 }
 
 /// Which body of the scene a contact is with.
@@ -140,6 +160,7 @@ pub struct Scene {
     flange: Chain,
     tool: RigidBodyHandle,
     tool_spec: Tool,
+    materials: Materials,
     boxes: Vec<RigidBodyHandle>,
     parts: std::collections::HashMap<ColliderHandle, Part>,
     /// Every pair of parts that has touched, in the order first seen.
@@ -157,6 +178,32 @@ pub enum SceneError {
     /// A box or table that cannot exist.
     #[error("{0}")]
     Spec(String),
+}
+
+/// What a collider is, in its `user_data`: the friction hook reads it.
+const SUPPORT: u128 = 0;
+const BOX: u128 = 1;
+const ARM: u128 = 2;
+
+/// The contact hook that gives each pair of parts its friction ([`Materials`]).
+struct Friction {
+    support: f32,
+    tool: f32,
+}
+
+impl PhysicsHooks for Friction {
+    fn modify_solver_contacts(&self, c: &mut ContactModificationContext<'_>) {
+        let class = |h: ColliderHandle| c.colliders.get(h).map_or(SUPPORT, |c| c.user_data);
+        let (a, b) = (class(c.collider1), class(c.collider2));
+        let mu = if a == ARM || b == ARM {
+            self.tool
+        } else {
+            self.support
+        };
+        if let Some(m) = c.rigid_mut() {
+            *m.friction = mu;
+        }
+    }
 }
 
 fn pose(iso: &::nalgebra::Isometry3<f64>) -> Pose {
@@ -180,7 +227,8 @@ impl Scene {
             make_roots_fixed: true,
             collider_blueprint: ColliderBuilder::default()
                 .friction(m.mu_tool as f32)
-                .restitution(m.restitution as f32),
+                .restitution(m.restitution as f32)
+                .user_data(ARM),
             ..UrdfLoaderOptions::default()
         };
         let (urdf, desc) =
@@ -225,20 +273,43 @@ impl Scene {
                 .pose(pose(&at))
                 .build(),
         );
-        // the plate across the flange's Z, centred on the flange (as the quasi-static world's)
-        let plate = ColliderBuilder::cuboid(
-            (tool.height / 2.0) as f32,
-            (tool.width / 2.0) as f32,
-            (tool.thickness / 2.0) as f32,
-        )
-        .friction(m.mu_tool as f32)
-        .restitution(m.restitution as f32);
-        let tc = world.insert_collider(plate, Some(tool_body));
-        parts.insert(tc, Part::Tool);
+        // the bar down the flange's axis, the bar forward, the paddle
+        let [px, _, pz] = tool.point.map(|v| v as f32);
+        let b = (tool.bar / 2.0) as f32;
+        let pieces = [
+            ColliderBuilder::cuboid(b, b, pz.abs() / 2.0).translation(Vector::new(
+                0.0,
+                0.0,
+                pz / 2.0,
+            )),
+            ColliderBuilder::cuboid(px.abs() / 2.0, b, b).translation(Vector::new(
+                px / 2.0,
+                0.0,
+                pz,
+            )),
+            ColliderBuilder::cuboid(
+                (tool.thickness / 2.0) as f32,
+                (tool.width / 2.0) as f32,
+                (tool.height / 2.0) as f32,
+            )
+            .position(Pose::from_parts(
+                Vector::new(px, 0.0, pz),
+                Rotation::from_rotation_y(-tool.tilt as f32),
+            )),
+        ];
+        for piece in pieces {
+            let c = piece
+                .friction(m.mu_tool as f32)
+                .restitution(m.restitution as f32)
+                .user_data(ARM);
+            let tc = world.insert_collider(c, Some(tool_body));
+            parts.insert(tc, Part::Tool);
+        }
         let floor = ColliderBuilder::cuboid(10.0, 10.0, 0.5)
             .translation(Vector::new(0.0, 0.0, -0.5))
             .friction(m.mu_support as f32)
-            .restitution(m.restitution as f32);
+            .restitution(m.restitution as f32)
+            .user_data(SUPPORT);
         let fc = world.insert_collider(floor, None);
         parts.insert(fc, Part::Support);
         Ok(Self {
@@ -248,6 +319,7 @@ impl Scene {
             flange,
             tool: tool_body,
             tool_spec: tool,
+            materials: m,
             boxes: Vec::new(),
             parts,
             touched: Vec::new(),
@@ -255,8 +327,8 @@ impl Scene {
         })
     }
 
-    /// Add a table (friction `mu` with what stands on it).
-    pub fn add_table(&mut self, t: TableSpec, mu: f64) -> Result<(), SceneError> {
+    /// Add a table.
+    pub fn add_table(&mut self, t: TableSpec) -> Result<(), SceneError> {
         if !(t.z > 0.0 && t.max[0] > t.min[0] && t.max[1] > t.min[1]) {
             return Err(SceneError::Spec(format!(
                 "a table needs a top above the floor and a positive area: {t:?}"
@@ -273,14 +345,16 @@ impl Scene {
                 ((t.min[1] + t.max[1]) / 2.0) as f32,
                 half[2] as f32,
             ))
-            .friction(mu as f32);
+            .friction(self.materials.mu_support as f32)
+            .restitution(self.materials.restitution as f32)
+            .user_data(SUPPORT);
         let h = self.world.insert_collider(c, None);
         self.parts.insert(h, Part::Support);
         Ok(())
     }
 
-    /// Add a box (friction `mu` at its faces); returns its index.
-    pub fn add_box(&mut self, b: BoxSpec, mu: f64) -> Result<usize, SceneError> {
+    /// Add a box; returns its index.
+    pub fn add_box(&mut self, b: BoxSpec) -> Result<usize, SceneError> {
         if !(b.size > 0.0 && b.mass > 0.0) {
             return Err(SceneError::Spec(format!(
                 "a box needs a positive size and mass: {b:?}"
@@ -296,8 +370,10 @@ impl Scene {
         let handle = self.world.insert_body(body);
         let c = ColliderBuilder::cuboid(h as f32, h as f32, h as f32)
             .mass(b.mass as f32)
-            .friction(mu as f32)
-            .restitution(0.0);
+            .friction(self.materials.mu_support as f32)
+            .restitution(self.materials.restitution as f32)
+            .user_data(BOX)
+            .active_hooks(ActiveHooks::MODIFY_SOLVER_CONTACTS);
         let ch = self.world.insert_collider(c, Some(handle));
         let i = self.boxes.len();
         self.parts.insert(ch, Part::Box(i));
@@ -318,7 +394,11 @@ impl Scene {
         if let (Ok(at), Some(b)) = (self.flange.pose(&q), self.world.bodies.get_mut(self.tool)) {
             b.set_next_kinematic_position(pose(&at));
         }
-        self.world.step();
+        let hooks = Friction {
+            support: self.materials.mu_support as f32,
+            tool: self.materials.mu_tool as f32,
+        };
+        self.world.step_with_events(&hooks, &());
         self.steps += 1;
         for pair in self.world.narrow_phase.contact_pairs() {
             if !pair.has_any_active_contact() {
@@ -428,6 +508,40 @@ impl Scene {
                 f64::from(r.w),
             ],
         })
+    }
+
+    /// Whether every box is at rest: asleep, or slower than 1 mm/s and 0.01 rad/s.
+    pub fn boxes_at_rest(&self) -> bool {
+        self.boxes.iter().all(|&h| {
+            self.world.bodies.get(h).is_none_or(|b| {
+                b.is_sleeping() || (b.linvel().length() < 1e-3 && b.angvel().length() < 1e-2)
+            })
+        })
+    }
+
+    /// Whether the tool or a link touched a box in the last step.
+    pub fn arm_touching(&self) -> bool {
+        self.world.narrow_phase.contact_pairs().any(|pair| {
+            pair.has_any_active_contact()
+                && matches!(
+                    (
+                        self.parts.get(&pair.collider1),
+                        self.parts.get(&pair.collider2)
+                    ),
+                    (Some(Part::Link(_) | Part::Tool), Some(Part::Box(_)))
+                        | (Some(Part::Box(_)), Some(Part::Link(_) | Part::Tool))
+                )
+        })
+    }
+
+    /// The step's length, s.
+    pub fn dt(&self) -> f64 {
+        f64::from(self.world.integration_parameters.dt)
+    }
+
+    /// The number of boxes.
+    pub fn box_count(&self) -> usize {
+        self.boxes.len()
     }
 
     /// Every pair of parts that has touched so far, in the order first seen.

@@ -7,25 +7,36 @@ use smart5_urdf::RobotModel;
 
 /// The control period, s.
 const DT: f64 = 0.002;
-/// The tool pointing forward, the wrist behind the flange: axis 5 turned by -90 deg.
-const WRIST_FORWARD: [f64; 3] = [0.0, -std::f64::consts::FRAC_PI_2, 0.0];
+/// The experiments' wrist: axis 5 at +50 deg, the flange pointing down, the tool below and ahead.
+const WRIST: [f64; 3] = [0.0, 5.0 * std::f64::consts::PI / 18.0, 0.0];
+/// The experiments' tool: an L-shaped pusher whose paddle is 12 cm down the flange's axis and 22 cm
+/// forward, its face turned 12 deg toward the flange.
+const TOOL_POINT: Vector3<f64> = Vector3::new(-0.22, 0.0, 0.12);
 
-/// Axes 1-3 that put the flange at `target` with the wrist held at `wrist`.
+fn tool() -> Tool {
+    Tool {
+        point: TOOL_POINT.into(),
+        tilt: 12f64.to_radians(),
+        ..Tool::default()
+    }
+}
+
+/// Axes 1-3 that put the tool point at `target` with the wrist held at `wrist`.
 fn ik(robot: &RobotModel, target: Vector3<f64>, wrist: [f64; 3], start: [f64; 3]) -> [f64; 6] {
     let q = [start[0], start[1], start[2], wrist[0], wrist[1], wrist[2]];
     robot
-        .flange_ik(&target, q)
+        .point_ik(&target, &TOOL_POINT, q)
         .unwrap_or_else(|| panic!("{target:?} out of reach"))
 }
 
-/// Move the flange in a straight line from `a` to `b` at `speed` (m/s), then hold for `settle` s.
+/// Move the tool point in a straight line from `a` to `b` at `speed` (m/s), then hold for `settle` s.
 fn stroke(scene: &mut Scene, a: Vector3<f64>, b: Vector3<f64>, speed: f64, settle: f64) {
     let robot = scene.robot().clone();
     let steps = ((b - a).norm() / speed / DT).ceil() as usize;
-    let mut q = ik(&robot, a, WRIST_FORWARD, [0.0, 0.4, -2.4]);
+    let mut q = ik(&robot, a, WRIST, [0.0, 0.4, -2.4]);
     for i in 1..=steps {
         let p = a + (b - a) * (i as f64 / steps as f64);
-        q = ik(&robot, p, WRIST_FORWARD, [q[0], q[1], q[2]]);
+        q = ik(&robot, p, WRIST, [q[0], q[1], q[2]]);
         scene.step(q);
     }
     for _ in 0..(settle / DT) as usize {
@@ -42,9 +53,13 @@ fn table() -> TableSpec {
 }
 
 fn scene_at(a: Vector3<f64>) -> Scene {
+    scene_with(a, Materials::default())
+}
+
+fn scene_with(a: Vector3<f64>, m: Materials) -> Scene {
     let robot = RobotModel::smart5();
-    let q = ik(&robot, a, WRIST_FORWARD, [0.0, 0.4, -2.4]);
-    Scene::new(q, DT, Tool::default(), Materials::default()).expect("the scene")
+    let q = ik(&robot, a, WRIST, [0.0, 0.4, -2.4]);
+    Scene::new(q, DT, tool(), m).expect("the scene")
 }
 
 fn cube(centre: [f64; 3], mass: f64) -> BoxSpec {
@@ -60,9 +75,9 @@ fn cube(centre: [f64; 3], mass: f64) -> BoxSpec {
 fn when_a_pushed_box_meets_another_expect_the_second_pushed_by_the_first() {
     let (a, b) = (Vector3::new(0.76, 0.0, 0.40), Vector3::new(1.06, 0.0, 0.40));
     let mut s = scene_at(a);
-    s.add_table(table(), 0.4).unwrap();
-    let first = s.add_box(cube([0.90, 0.0, 0.40], 2.0), 0.4).unwrap();
-    let second = s.add_box(cube([1.15, 0.0, 0.40], 1.0), 0.4).unwrap();
+    s.add_table(table()).unwrap();
+    let first = s.add_box(cube([0.90, 0.0, 0.40], 2.0)).unwrap();
+    let second = s.add_box(cube([1.15, 0.0, 0.40], 1.0)).unwrap();
     stroke(&mut s, a, b, 0.15, 0.5);
     let (p1, p2) = (s.box_pose(first).unwrap(), s.box_pose(second).unwrap());
     // the tool pushed the first over the stroke (0.30 m less the 3 cm gap at the start, plus
@@ -92,10 +107,16 @@ fn when_a_pushed_box_meets_another_expect_the_second_pushed_by_the_first() {
 /// bottom first.
 fn pushed_stack(settle: f64) -> (Scene, Vec<usize>) {
     let (a, b) = (Vector3::new(0.86, 0.0, 0.57), Vector3::new(1.16, 0.0, 0.57));
-    let mut s = scene_at(a);
+    let mut s = scene_with(
+        a,
+        Materials {
+            mu_support: 0.6,
+            ..Materials::default()
+        },
+    );
     let boxes: Vec<usize> = (0..3)
         .map(|l| {
-            s.add_box(cube([1.00, 0.0, 0.10 + 0.20 * f64::from(l)], 1.0), 0.6)
+            s.add_box(cube([1.00, 0.0, 0.10 + 0.20 * f64::from(l)], 1.0))
                 .expect("a box")
         })
         .collect();
@@ -124,19 +145,31 @@ fn when_a_box_high_on_a_stack_is_pushed_at_its_top_expect_it_to_tip() {
 
 #[test]
 fn when_the_forearm_sweeps_across_a_box_expect_it_knocked_off_the_table_by_the_link() {
-    // the arm reaching out over the table, the forearm low; axis 1 swings it across a box beside it
+    // the arm reaching out low past the end of a high table, the forearm over it; axis 1 swings
+    // the forearm across a box on the table beside it
     let robot = RobotModel::smart5();
     let reach = Vector3::new(1.30, 0.0, 0.35);
-    let q0 = ik(&robot, reach, WRIST_FORWARD, [0.0, 0.4, -2.4]);
-    let mut s = Scene::new(q0, DT, Tool::default(), Materials::default()).unwrap();
-    s.add_table(table(), 0.4).unwrap();
+    let q0 = ik(&robot, reach, WRIST, [0.0, 0.4, -2.4]);
+    let mut s = Scene::new(q0, DT, tool(), Materials::default()).unwrap();
     let names = s.link_names();
     let forearm = names.iter().position(|&n| n == "link_4").expect("link_4");
-    // where the forearm's middle is, the box beside it at y = +0.25
-    // a box on the table beside the forearm, 15 cm along it from axis 4 (where the forearm passes
-    // at the box's height), 30 cm to the side
-    let mid = robot.link_pose("link_4", &q0[..4]).unwrap() * nalgebra::Point3::new(0.0, 0.0, 0.15);
-    let bx = s.add_box(cube([mid.x, 0.30, 0.40], 1.0), 0.4).unwrap();
+    // where the forearm's axis passes 2 cm under the top of a box on a table 50 cm high (the link
+    // is 12 cm across: it meets the box's upper part); the table ends 10 cm past it, short of
+    // the tool
+    let forearm_frame = robot.link_pose("link_4", &q0[..4]).unwrap();
+    let mid = (0..=100)
+        .map(|i| forearm_frame * nalgebra::Point3::new(0.0, 0.0, 0.34707 * f64::from(i) / 100.0))
+        .min_by(|a, b| (a.z - 0.68).abs().total_cmp(&(b.z - 0.68).abs()))
+        .unwrap();
+    assert!((mid.z - 0.68).abs() < 0.01, "the forearm passes at {mid:?}");
+    s.add_table(TableSpec {
+        z: 0.50,
+        min: [0.40, -0.40],
+        max: [mid.x + 0.10, 0.60],
+    })
+    .unwrap();
+    // 30 cm to the side
+    let bx = s.add_box(cube([mid.x, 0.30, 0.60], 1.0)).unwrap();
     let mut q = q0;
     // axis 1 at 1 rad/s for 1.2 rad, towards +Y (axis 1 turns clockwise seen from above)
     let steps = (1.2 / 1.0 / DT) as usize;
@@ -159,7 +192,7 @@ fn when_the_forearm_sweeps_across_a_box_expect_it_knocked_off_the_table_by_the_l
         s.touched()
     );
     // off the table: fell below its top
-    assert!(p.centre[2] < 0.20, "box {p:?}");
+    assert!(p.centre[2] < 0.40, "box {p:?}");
 }
 
 #[test]
@@ -181,16 +214,16 @@ fn when_the_tool_pushes_a_box_steadily_expect_the_load_to_be_the_friction_it_ove
     let robot = RobotModel::smart5();
     let (a, b) = (Vector3::new(0.76, 0.0, 0.40), Vector3::new(1.06, 0.0, 0.40));
     let mut s = scene_at(a);
-    s.add_table(table(), 0.4).unwrap();
-    let bx = s.add_box(cube([0.90, 0.0, 0.40], 2.0), 0.4).unwrap();
+    s.add_table(table()).unwrap();
+    let bx = s.add_box(cube([0.90, 0.0, 0.40], 2.0)).unwrap();
     let steps = ((b - a).norm() / 0.15 / DT).ceil() as usize;
-    let mut q = ik(&robot, a, WRIST_FORWARD, [0.0, 0.4, -2.4]);
+    let mut q = ik(&robot, a, WRIST, [0.0, 0.4, -2.4]);
     let (mut push, mut tau, mut expected, mut n) = (Vector3::zeros(), [0.0; 3], [0.0; 3], 0.0);
     for i in 1..=steps {
         q = ik(
             &robot,
             a + (b - a) * (i as f64 / steps as f64),
-            WRIST_FORWARD,
+            WRIST,
             [q[0], q[1], q[2]],
         );
         s.step(q);
@@ -242,10 +275,11 @@ fn when_the_tool_pushes_a_box_steadily_expect_the_load_to_be_the_friction_it_ove
             k + 1
         );
     }
+    // the push (at Z = 0.40 m) runs 5 cm under axis 2 and 63 cm under axis 3: the elbow carries it
     assert!(
-        expected[1].abs() / n > 1.0,
-        "the push loads axis 2: {}",
-        expected[1] / n
+        expected[2].abs() / n > 1.0,
+        "the push loads axis 3: {:?}",
+        expected.map(|e| e / n)
     );
     assert!(s.box_pose(bx).is_some());
 }

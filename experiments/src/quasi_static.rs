@@ -1,10 +1,10 @@
-//! The world the robot acts on: boxes on a table or the floor, a flat pusher on the flange, stepped
-//! in lockstep with the drive (every control period).
+//! The quasi-static world the experiments ran in before the rigid-body engine: boxes on a table or
+//! the floor, a flat pusher at the tool point. It is kept as the engine's oracle
+//! (`experiments/tests/oracle.rs`: a straight centred push moves a box alike in both) and as the
+//! peer of the world bench (`cargo bench -p smart5-bench --bench world`); no experiment runs in it.
 //!
-//! Place in the data flow: after the drive. Each period the flange's actual position (forward
-//! kinematics of the drive's axes) moves the tool; the world answers with the contact force, which
-//! [`crate::reproduce`] maps through the arm's Jacobian onto the drive as a load torque. The judges
-//! ([`crate::judge`]) read the boxes' final poses, never the flange.
+//! Place in the data flow: none of the product's; a test's and a bench's. Each step the tool point
+//! moves the pusher; the world answers with the contact force.
 //!
 //! # The model: quasi-static pusher-slider, top-down
 //!
