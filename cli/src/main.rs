@@ -47,6 +47,13 @@ enum Cmd {
     /// Train the GMM (EM, K by BIC) on joint demonstrations and export the controller's model file.
     Train(cmd::train::TrainArgs),
     /// Reproduce the seed paper's experiments in simulation (reach three boxes; push a box 45 cm).
+    ///
+    /// The world is a rigid-body engine (rapier3d) stepped with the drive every control period;
+    /// the judges read its boxes. The learning-curve protocol (random orderings, the success rate
+    /// p(n) over randomised reproductions with Wilson 95 % intervals, the demonstrations needed as
+    /// the smallest n with p(m) >= 0.95 for every m >= n) is smart5's: the paper reports its
+    /// Fig. 8, "11 in the worst case" and that one person needs fewer, not the procedure behind
+    /// them. docs/experiments.md sets the results beside the paper's.
     Experiment(cmd::experiment::ExperimentArgs),
     /// Inspect setpoint traces (candump log format): decode, summary, plot, diff.
     #[command(subcommand)]
