@@ -5,16 +5,17 @@ import glob, json, os, platform, subprocess, sys, time
 root = sys.argv[1] if len(sys.argv) > 1 else "."
 os.chdir(root)
 # `--m4-only`: rewrite only the emulated Cortex-M4's COST/MEM block in BENCHMARKS.md (its instruction
-# counts are deterministic, so a change to the core regenerates them without the 25-minute run)
+# counts are deterministic, so a change to the core regenerates them without the 25-minute run);
+# `--world-only`: rewrite only the world-step section (a change to the engine's scene regenerates it in a minute)
 m4_only = "--m4-only" in sys.argv
+world_only = "--world-only" in sys.argv
 env = dict(os.environ)
 
 def run(cmd, **kw):
     print("+", " ".join(cmd), file=sys.stderr, flush=True)
     return subprocess.run(cmd, check=True, capture_output=True, text=True, **kw).stdout
 
-def criterion():
-    run(["cargo", "bench", "-q", "-p", "smart5-bench", "--bench", "core", "--", "--warm-up-time", "1", "--measurement-time", "2"])
+def estimates():
     res = {}
     for b in glob.glob("target/criterion/**/new/benchmark.json", recursive=True):
         meta = json.load(open(b))
@@ -22,10 +23,55 @@ def criterion():
         res[meta["full_id"]] = est["mean"]["point_estimate"]
     return res
 
+def criterion():
+    run(["cargo", "bench", "-q", "-p", "smart5-bench", "--bench", "core", "--", "--warm-up-time", "1", "--measurement-time", "2"])
+    return estimates()
+
+WORLD = "## One step of the experiments' world (criterion)"
+WORLD_STEPS = 2000  # bench/benches/world.rs's STEPS: each criterion iteration is one push of that many steps
+
+def world_section():
+    run(["cargo", "bench", "-q", "-p", "smart5-bench", "--bench", "world", "--", "--warm-up-time", "1", "--measurement-time", "5"])
+    c = {k: v / WORLD_STEPS for k, v in estimates().items() if k.startswith("world step/")}
+    if len(c) != 3:
+        sys.exit(f"bench/run_all.py: the world bench gave {sorted(c)}, not its three rows")
+    qs = next(v for k, v in c.items() if "quasi-static" in k)
+    lines = [WORLD, "",
+             "`cargo bench -p smart5-bench --bench world` — one 1 ms step of the reach experiment's world as",
+             "`smart5_experiments::scene` builds and settles it (the arm's links from the URDF, the tool, nine boxes in three",
+             "stacks), the tool point pushing 20 cm into the centre stack's top box at 0.1 m/s, the drive's load read when the",
+             "arm touches a box; each criterion iteration is the whole push of 2,000 steps from a fresh world, divided here by",
+             "2,000. The quasi-static pusher-slider (the experiments' world before the engine, now its oracle) steps the same push.",
+             f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}" + (" alone (`python3 bench/run_all.py . --world-only`)." if world_only else " with the rest."), "",
+             "| world | time per step | / quasi-static |", "|---|---|---|"]
+    for k in sorted(c, key=c.get):
+        lines.append(f"| {k.split('/', 1)[1]} | {ns(c[k])} | {c[k] / qs:.1f} |")
+    return lines
+
+def replace_section(title, new, before):
+    """Put `new` (a section starting with its `## ` title) in BENCHMARKS.md in place of the section
+    of that title, or before the section titled `before` when there is none."""
+    lines = open("BENCHMARKS.md").read().rstrip("\n").split("\n")
+    if title in lines:
+        a = lines.index(title)
+        b = next((i for i in range(a + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+        lines[a:b] = new + [""]
+    else:
+        a = lines.index(before)
+        lines[a:a] = new + [""]
+    open("BENCHMARKS.md", "w").write("\n".join(lines) + "\n")
+
 def m4_run(image):
     return subprocess.run(["qemu-system-arm", "-cpu", "cortex-m4", "-machine", "mps2-an386", "-nographic", "-semihosting-config",
                            "enable=on,target=native", "-icount", "shift=0", "-kernel", f"target/thumbv7em-none-eabihf/m4/{image}"],
                           check=True, capture_output=True, text=True, timeout=600).stdout
+
+def ns(v):
+    return f"{v:.0f} ns" if v < 1e4 else (f"{v / 1e3:.1f} us" if v < 1e7 else f"{v / 1e6:.1f} ms")
+
+if world_only:
+    replace_section(WORLD, world_section(), "## The experiments on every core and on one")
+    sys.exit(0)
 
 if m4_only:
     lines = open("BENCHMARKS.md").read().split("\n")
@@ -37,9 +83,6 @@ if m4_only:
     lines[a + 1:b] = new
     open("BENCHMARKS.md", "w").write("\n".join(lines))
     sys.exit(0)
-
-def ns(v):
-    return f"{v:.0f} ns" if v < 1e4 else (f"{v / 1e3:.1f} us" if v < 1e7 else f"{v / 1e6:.1f} ms")
 
 out = ["# Benchmarks", "",
        f"Machine: {platform.machine()}, {os.cpu_count()} cores, {platform.platform()}; generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
@@ -119,6 +162,7 @@ out += ["", "## `smart5 train` end to end", "",
         "1750 points each, K = 1..12; the mean log-likelihood is the chosen K's row, scored on every point)", ""]
 out += run([sys.executable, "bench/train_bench.py", "target/release/smart5", "target/train-bench"]).strip().splitlines()
 
+out += [""] + world_section()
 out += ["", "## The experiments on every core and on one", "",
         "`python3 bench/experiments_bench.py target/release/smart5 target/experiments-bench` (natively; the default",
         "protocol, synthetic people, seed 1; `--threads 1` is the serial run of the same build)", ""]

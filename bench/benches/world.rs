@@ -1,35 +1,34 @@
-//! One step of the experiments' world: the quasi-static pusher-slider (`smart5_experiments::world`,
-//! what the experiments run in today) beside the rigid-body engine (`smart5-physics`: the arm's
-//! seven links, the tool, the boxes), on the reach scene (three stacks of three boxes, nine in all)
-//! with the tool pushing into the centre stack's top.
+//! 1 ms steps of the experiments' world: the rigid-body engine (`smart5-physics`: the arm's
+//! links from the URDF, the tool, nine boxes) as the reach experiment builds and settles it
+//! (`smart5_experiments::scene`), the tool point pushing 20 cm into the centre stack's top box,
+//! beside the quasi-static pusher-slider (`smart5_experiments::quasi_static`, what the experiments
+//! ran in before the engine; now the engine's oracle) stepping the same push. Also the engine with
+//! rapier's default solver settings, the peer of the experiments' (`smart5_physics::Solver`). Each iteration is one
+//! whole push of [`STEPS`] steps from a freshly built world (built outside the timing), so every
+//! step is a step of the push, with the drive's load read when the arm touches a box as the
+//! experiments read it: the time per step is the iteration's over [`STEPS`].
 //!
 //! `cargo bench -p smart5-bench --bench world`
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use lfd::task::{self, BOX, IK_START, ReachTarget, STACK_X, STACK_Y, Task};
 use nalgebra::{Vector2, Vector3};
 use smart5_experiments::quasi_static::{Block, World};
-use smart5_physics::{BoxSpec, Materials, Scene, Tool};
+use smart5_experiments::{Tamper, Variation};
+use smart5_physics::Solver;
 use smart5_urdf::RobotModel;
 use std::hint::black_box;
 
 const DT: f64 = 0.001;
-const BOX: f64 = 0.20;
-const STACK_X: f64 = 1.00;
-const STACK_Y: [f64; 3] = [0.22, 0.0, -0.22];
-/// The tool forward, the wrist behind the flange (docs/experiments.md, the engine's world).
-const WRIST: [f64; 3] = [0.0, -std::f64::consts::FRAC_PI_2, 0.0];
-
-/// Axes for the flange at `target`, the wrist forward.
-fn ik(robot: &RobotModel, target: Vector3<f64>) -> [f64; 6] {
-    robot
-        .flange_ik(&target, [0.0, 0.4, -2.4, WRIST[0], WRIST[1], WRIST[2]])
-        .expect("in reach")
-}
+/// Tool-point positions along the push, one per step (0.1 mm apart: 0.1 m/s).
+const STEPS: usize = 2000;
 
 fn world_step(c: &mut Criterion) {
-    let mut group =
-        c.benchmark_group("world step (reach scene: 9 boxes, the tool pushing the top)");
-    // the quasi-static world: the tool is a point that moves the plate
+    let mut group = c.benchmark_group("world step");
+    // the tool point's path: from 2 cm before the centre-top box's face 20 cm into it
+    let face = ReachTarget::CentreTop.point();
+    let along = |i: usize| face + Vector3::new(-0.02 + 0.2 * i as f64 / STEPS as f64, 0.0, 0.0);
+    // the quasi-static world: the same nine boxes, the tool a point that moves the plate
     let mut blocks = Vec::new();
     for y in STACK_Y {
         for l in 0..3 {
@@ -38,48 +37,59 @@ fn world_step(c: &mut Criterion) {
             blocks.push(Block::new(BOX, 1.0, c, 0.0, BOX * f64::from(l), on));
         }
     }
-    let mut w = World::new(blocks, None, 0.4, 0.5);
-    let mut x = STACK_X - 0.02;
-    group.bench_function("quasi-static pusher-slider", |b| {
-        b.iter(|| {
-            x = if x > STACK_X + 0.2 {
-                STACK_X - 0.02
-            } else {
-                x + 1e-4
-            };
-            black_box(w.step(Vector3::new(x, 0.0, 0.5), DT))
-        })
+    group.sample_size(10);
+    group.bench_function("quasi-static pusher-slider, 9 boxes", |b| {
+        b.iter_batched_ref(
+            || World::new(blocks.clone(), None, 0.4, 0.5),
+            |w| {
+                for i in 0..STEPS {
+                    black_box(w.step(along(i), DT));
+                }
+            },
+            BatchSize::PerIteration,
+        )
     });
-    // the engine: the same boxes, the arm posed at the same flange positions
+    // the engine: the arm posed along the same path by the tasks' inverse kinematics
     let robot = RobotModel::smart5();
-    let poses: Vec<[f64; 6]> = (0..200)
+    let mut q = IK_START;
+    let poses: Vec<[f64; 6]> = (0..STEPS)
         .map(|i| {
-            ik(
-                &robot,
-                Vector3::new(STACK_X - 0.02 + 1e-3 * f64::from(i), 0.0, 0.5),
-            )
+            q = task::inverse_kinematics(&robot, &along(i), q).expect("the path is in reach");
+            task::with_wrist(q)
         })
         .collect();
-    let mut s = Scene::new(poses[0], DT, Tool::default(), Materials::default()).expect("scene");
-    for y in STACK_Y {
-        for l in 0..3 {
-            let centre = [STACK_X + BOX / 2.0, y, BOX / 2.0 + BOX * f64::from(l)];
-            s.add_box(BoxSpec {
-                size: BOX,
-                mass: 1.0,
-                centre,
-                yaw: 0.0,
-            })
-            .expect("box");
-        }
+    let t = Task::Reach(ReachTarget::CentreTop);
+    let v = Variation::nominal();
+    for (name, solver) in [
+        (
+            "rapier3d, arm and tool, 9 boxes (the experiments' solver)",
+            Solver::default(),
+        ),
+        (
+            "rapier3d, arm and tool, 9 boxes (rapier's default solver)",
+            Solver::RAPIER,
+        ),
+    ] {
+        let build = || {
+            smart5_experiments::scene(t, &v, &Tamper::default(), poses[0], DT, solver)
+                .expect("the reach scene")
+                .0
+        };
+        group.bench_function(name, |b| {
+            b.iter_batched_ref(
+                build,
+                |s| {
+                    for q in &poses {
+                        s.step(*q);
+                        if s.arm_touching() {
+                            black_box(s.load_torques(*q));
+                        }
+                    }
+                },
+                BatchSize::PerIteration,
+            )
+        });
     }
-    let mut i = 0;
-    group.bench_function("rapier3d: arm, tool, boxes", |b| {
-        b.iter(|| {
-            i = (i + 1) % poses.len();
-            s.step(poses[i]);
-        })
-    });
     group.finish();
 }
 

@@ -95,7 +95,7 @@ impl Outcome {
             Outcome::TouchedWrongBox => "touched the wrong box",
             Outcome::NoBox => "no box",
             Outcome::NotProperlyMoved => "box not properly moved",
-            Outcome::OffTable => "box off the table",
+            Outcome::OffTable => "box fell",
             Outcome::Stopped => "stopped",
         }
     }

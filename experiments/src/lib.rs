@@ -13,7 +13,7 @@
 //!   line, at most 3 cm sideways and 10 deg turned; a reach when the target box moved at least 1 cm
 //!   and no other box moved 5 mm (a box riding on the target counts with it). Failures are classed:
 //!   wrong box, touched the wrong box (the target moved, and a neighbour too), no box, box not
-//!   properly moved, box off the table (or knocked down).
+//!   properly moved, box fell (off the table, or knocked off its stack).
 //! - **Each reproduction is varied** ([`Variation`]): box start pose (+-1 cm, +-3 deg), support
 //!   friction (mu 0.35-0.45), encoder noise and counts inside the servo loop, start pose (+-5 deg).
 //! - **A demonstration led to a correct task** when its own retargeted path, played through the same

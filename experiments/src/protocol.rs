@@ -90,13 +90,16 @@ pub struct Protocol {
 }
 
 /// p(n) for n = 1..=n_max over the demonstrations taken in `order` (each n learned afresh and
-/// reproduced with random variations). Runs on all cores.
+/// reproduced with random variations). `curve` names the curve (its ordering, and whose
+/// demonstrations): each curve draws its own variations at each n, so the orderings of one
+/// experiment do not all meet the same worlds. Runs on all cores.
 pub fn learning_curve(
     robot: &RobotModel,
     t: Task,
     demos: &[JointTrajectory],
     order: &[usize],
     p: &Protocol,
+    curve: u64,
 ) -> Result<Vec<CurvePoint>, ExperimentError> {
     let n_max = p.n_max.min(order.len());
     (1..=n_max)
@@ -116,7 +119,11 @@ pub fn learning_curve(
                 }
                 Err(e) => return Err(e),
             };
-            let mut rng = StdRng::seed_from_u64(p.seed ^ (n as u64).wrapping_mul(0x9E37_79B9));
+            let mut rng = StdRng::seed_from_u64(
+                p.seed
+                    ^ (n as u64).wrapping_mul(0x9E37_79B9)
+                    ^ curve.wrapping_mul(0xD1B5_4A32_D192_ED03),
+            );
             let mut successes = 0;
             for _ in 0..p.reproductions {
                 let v = Variation::draw(&mut rng);

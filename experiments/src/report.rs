@@ -127,7 +127,14 @@ pub fn run_subtask(
         .iter()
         .enumerate()
     {
-        several.push(learning_curve(&robot, t, &paths, o, &cfg.protocol)?);
+        several.push(learning_curve(
+            &robot,
+            t,
+            &paths,
+            o,
+            &cfg.protocol,
+            i as u64,
+        )?);
         log(&format!(
             "{name}: everyone, ordering {}/{}",
             i + 1,
@@ -145,12 +152,20 @@ pub fn run_subtask(
                 .filter(|(p, _)| *p == w)
                 .map(|(_, j)| j.clone())
                 .collect();
-            for o in orderings(
+            for (i, o) in orderings(
                 mine.len(),
                 cfg.orderings,
                 cfg.protocol.seed ^ (w as u64 + 1),
-            ) {
-                single.push((w, learning_curve(&robot, t, &mine, &o, &cfg.protocol)?));
+            )
+            .iter()
+            .enumerate()
+            {
+                // curves 0.. are everyone's; each person's own from (person + 1) << 32
+                let curve = ((w as u64 + 1) << 32) + i as u64;
+                single.push((
+                    w,
+                    learning_curve(&robot, t, &mine, o, &cfg.protocol, curve)?,
+                ));
             }
             log(&format!("{name}: person {} alone", w + 1));
         }
@@ -216,8 +231,32 @@ pub fn push_distances(r: &SubtaskReport) -> Vec<f64> {
     r.runs.iter().map(Run::pushed).collect()
 }
 
+/// p(n) pooled over the orderings, everyone's and one person's, each with its Wilson 95 %
+/// interval (Markdown): the figures' curves as numbers.
+fn curve_table(rows: &[SubtaskReport]) -> String {
+    let cell = |c: Option<&(usize, usize, usize)>| {
+        c.map_or("-".to_string(), |&(_, k, m)| {
+            let (lo, hi) = wilson(k, m);
+            format!("{k}/{m} ({lo:.2}-{hi:.2})")
+        })
+    };
+    let mut s = String::new();
+    for r in rows {
+        let all = pooled(&r.several.iter().collect::<Vec<_>>());
+        let one = pooled(&r.single.iter().map(|(_, c)| c).collect::<Vec<_>>());
+        s += &format!(
+            "\n{}: p(n), successes / runs pooled over the orderings (Wilson 95 % interval):\n\n| n | everyone | one person |\n|---|---|---|\n",
+            task_name(r.task)
+        );
+        for (i, a) in all.iter().enumerate() {
+            s += &format!("| {} | {} | {} |\n", a.0, cell(Some(a)), cell(one.get(i)));
+        }
+    }
+    s
+}
+
 /// The results in Markdown: per subtask, the demonstrations, the reproductions, the
-/// demonstrations needed; push distances; negative controls.
+/// demonstrations needed; p(n) with its intervals; push distances; negative controls.
 pub fn results_markdown(
     rows: &[SubtaskReport],
     controls: &[Control],
@@ -272,6 +311,7 @@ pub fn results_markdown(
             );
         }
     }
+    s += &curve_table(rows);
     s += "\nWhat the demonstrations' own paths did in the world:\n\n| subtask | outcomes |\n|---|---|\n";
     for r in rows {
         s += &format!(

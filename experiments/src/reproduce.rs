@@ -11,7 +11,7 @@ use lfd::task::Task;
 use lfd::task::{self, BOX, STACK_X, STACK_Y, push};
 use nalgebra::Vector3;
 use rand::{Rng, rngs::StdRng};
-use smart5_physics::{BoxSpec, Materials, Part, Scene, TableSpec, Tool};
+use smart5_physics::{BoxSpec, Materials, Part, Scene, Solver, TableSpec, Tool};
 use smart5_urdf::RobotModel;
 
 /// Box masses, kg: the push box (a 20 cm box with 2 kg in it) and the stacked ones.
@@ -152,14 +152,16 @@ const SETTLE_BEFORE: f64 = 0.5;
 /// How long the world may settle after a run, s.
 const SETTLE_AFTER: f64 = 3.0;
 
-/// A task's world with the arm at `q`, stepped every `dt`, settled: the boxes (from [`boxes`])
-/// resting where they stand, and their poses then.
+/// A task's world with the arm at `q`, stepped every `dt` with the engine's `solver` settings
+/// ([`Solver::default`] in the experiments), settled: the boxes (from [`boxes`]) resting where
+/// they stand, and their poses then.
 pub fn scene(
     t: Task,
     v: &Variation,
     tamper: &Tamper,
     q: [f64; 6],
     dt: f64,
+    solver: Solver,
 ) -> Result<(Scene, Vec<BoxEnd>), ExperimentError> {
     let m = Materials {
         mu_support: v.mu,
@@ -167,6 +169,7 @@ pub fn scene(
         ..Materials::default()
     };
     let mut s = Scene::new(q, dt, tool(), m)?;
+    s.set_solver(solver);
     if t == Task::Push {
         s.add_table(PUSH_TABLE)?;
     }
@@ -174,7 +177,7 @@ pub fn scene(
     for b in &specs {
         s.add_box(*b)?;
     }
-    settle(&mut s, q, SETTLE_BEFORE);
+    settle(&mut s, q, SETTLE_BEFORE, &mut |_, _| {});
     let ends = ends(&s, &specs, None);
     Ok((s, ends))
 }
@@ -196,14 +199,16 @@ fn ends(s: &Scene, specs: &[BoxSpec], starts: Option<&[BoxEnd]>) -> Vec<BoxEnd> 
         .collect()
 }
 
-/// Step the world with the arm held at `q` until the boxes rest (at least 20 steps, at most `secs`).
-fn settle(s: &mut Scene, q: [f64; 6], secs: f64) {
+/// Step the world with the arm held at `q` until the boxes rest (at least 20 steps, at most
+/// `secs`), calling `observe` after each step.
+fn settle(s: &mut Scene, q: [f64; 6], secs: f64, observe: &mut dyn FnMut(&Scene, [f64; 6])) {
     let dt = s.dt();
     for i in 0..(secs / dt).ceil() as usize {
         if i >= 20 && s.boxes_at_rest() {
             break;
         }
         s.step(q);
+        observe(s, q);
     }
 }
 
@@ -254,6 +259,34 @@ pub fn reproduce(
     v: &Variation,
     tamper: &Tamper,
 ) -> Result<Run, ExperimentError> {
+    reproduce_with(robot, model, t, v, tamper, Solver::default())
+}
+
+/// [`reproduce`] with the engine's `solver` settings (the check of the experiments' settings:
+/// `--example solver_check`).
+pub fn reproduce_with(
+    robot: &RobotModel,
+    model: &[u8],
+    t: Task,
+    v: &Variation,
+    tamper: &Tamper,
+    solver: Solver,
+) -> Result<Run, ExperimentError> {
+    reproduce_observed(robot, model, t, v, tamper, solver, &mut |_, _| {})
+}
+
+/// [`reproduce_with`], calling `observe` with the world and the world's axes after every step of
+/// the run and of the settling after it (the world's time is its [`Scene::steps`] times its
+/// [`Scene::dt`], the settling before the run included): what `smart5 world` records.
+pub fn reproduce_observed(
+    robot: &RobotModel,
+    model: &[u8],
+    t: Task,
+    v: &Variation,
+    tamper: &Tamper,
+    solver: Solver,
+    observe: &mut dyn FnMut(&Scene, [f64; 6]),
+) -> Result<Run, ExperimentError> {
     let mut dcfg = DriveConfig {
         feedback_noise: v.noise,
         encoder_quantum: v.quantum,
@@ -273,7 +306,7 @@ pub fn reproduce(
     // until 0.8 s after the trajectory's end (its clock may slow where the limits need it)
     let length = host_sim::run::RunLength::of(cfg.period, duration, 0.8);
     let flip = tamper.flip_axis1;
-    let (mut w, starts) = scene(t, v, tamper, in_world(dcfg.q0, flip), dt)?;
+    let (mut w, starts) = scene(t, v, tamper, in_world(dcfg.q0, flip), dt, solver)?;
     let specs = boxes(t, v, tamper);
     let mut path = Vec::new();
     let mut last = in_world(dcfg.q0, flip);
@@ -281,12 +314,11 @@ pub fn reproduce(
     let on_step = |r: &firmware_core::StepReport, d: &mut Drive| {
         let qw = in_world(d.position(), flip);
         w.step(qw);
-        if w.arm_touching() {
-            contact_steps += 1;
-            d.set_load(load(&w, qw, flip));
-        } else {
-            d.set_load([0.0; 6]);
-        }
+        observe(&w, qw);
+        // every contact's force, predicted ones too (the engine may push through one before the
+        // parts meet); none: no load
+        d.set_load(load(&w, qw, flip));
+        contact_steps += usize::from(w.arm_touching());
         if r.cycle.is_multiple_of(10) {
             path.push(task::tool_point_at(robot, &qw));
         }
@@ -300,7 +332,7 @@ pub fn reproduce(
         host_sim::config::DEFAULT_BITRATE,
     )?;
     let (summary, _) = session.run_in_process(None, on_step)?;
-    settle(&mut w, last, SETTLE_AFTER);
+    settle(&mut w, last, SETTLE_AFTER, observe);
     let ends = ends(&w, &specs, Some(&starts));
     let outcome = if summary.phase == Phase::Finished {
         judge(t, &ends)
@@ -323,7 +355,7 @@ pub fn play(robot: &RobotModel, t: Task, j: &JointTrajectory) -> Result<Run, Exp
     let full = task::with_wrist;
     let q0 = full(j.q.first().copied().unwrap_or(REST));
     let v = Variation::nominal();
-    let (mut w, starts) = scene(t, &v, &Tamper::default(), q0, dt)?;
+    let (mut w, starts) = scene(t, &v, &Tamper::default(), q0, dt, Solver::default())?;
     let specs = boxes(t, &v, &Tamper::default());
     let mut path = Vec::new();
     let mut contact_steps = 0;
@@ -350,7 +382,7 @@ pub fn play(robot: &RobotModel, t: Task, j: &JointTrajectory) -> Result<Run, Exp
             }
         }
     }
-    settle(&mut w, q, SETTLE_AFTER);
+    settle(&mut w, q, SETTLE_AFTER, &mut |_, _| {});
     let ends = ends(&w, &specs, Some(&starts));
     Ok(Run {
         outcome: judge(t, &ends),

@@ -23,7 +23,7 @@ pub mod mass;
 pub mod model;
 mod robot;
 
-pub use robot::{Chain, JointInfo, JointKind, Limits, RobotModel, UrdfError};
+pub use robot::{Chain, Frame, JointInfo, JointKind, Limits, RobotModel, UrdfError};
 
 /// The robot's URDF, as committed in this crate.
 pub const SMART5_URDF: &str = include_str!("../comau_smart5_six.urdf");

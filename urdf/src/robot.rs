@@ -153,6 +153,34 @@ impl Step {
     }
 }
 
+/// One joint of a chain posed at some joint values ([`Chain::frames`]), in the root frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame {
+    /// The joint's frame (its parent link's pose times the joint's origin), before its motion.
+    pub joint: Isometry3<f64>,
+    /// The joint's axis (unit), in the root frame.
+    pub axis: Vector3<f64>,
+    /// The joint's child link's pose (the joint's frame after its motion).
+    pub link: Isometry3<f64>,
+    /// The joint's type.
+    pub kind: JointKind,
+}
+
+impl Frame {
+    /// The velocity of a point at `p` (root frame, m) per unit of this joint's speed: its axis
+    /// crossed with the arm from the joint to `p` for a revolute joint, its axis for a prismatic
+    /// one, nothing for a fixed one.
+    pub fn point_velocity(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        match self.kind {
+            JointKind::Revolute | JointKind::Continuous => {
+                self.axis.cross(&(p - self.joint.translation.vector))
+            }
+            JointKind::Prismatic => self.axis,
+            JointKind::Fixed => Vector3::zeros(),
+        }
+    }
+}
+
 /// The joints from the root to one link with their origins computed once: forward kinematics
 /// that looks nothing up and allocates nothing (the experiments evaluate it every 1 ms cycle).
 #[derive(Clone, Debug, PartialEq)]
@@ -191,6 +219,48 @@ impl Chain {
             };
             t * s.origin * s.motion(v)
         }))
+    }
+
+    /// How many joints (fixed ones too) the chain has from the root to its link.
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// Whether the chain has no joints (its link is the root).
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+
+    /// Whether `other` begins with this chain's joints: this chain's link is on the way to
+    /// `other`'s, and [`Chain::frames`] along `other` give its pose at index `self.len()`.
+    pub fn is_prefix_of(&self, other: &Chain) -> bool {
+        other.steps.starts_with(&self.steps)
+    }
+
+    /// Forward kinematics in one pass with every frame on the way: `out` is cleared and gets one
+    /// [`Frame`] per joint, in root-to-link order. The link of a chain that is a prefix of this one
+    /// ([`Chain::is_prefix_of`]) of `n` joints is at `out[n - 1].link` (at the root for `n` = 0), so
+    /// one pass poses every link of a serial arm.
+    pub fn frames(&self, q: &[f64], out: &mut Vec<Frame>) -> Result<(), UrdfError> {
+        self.check(q)?;
+        out.clear();
+        let mut qi = q.iter();
+        let mut t = Isometry3::identity();
+        for s in &self.steps {
+            let joint = t * s.origin;
+            let v = match s.kind {
+                JointKind::Fixed => 0.0,
+                _ => qi.next().copied().unwrap_or(0.0),
+            };
+            t = joint * s.motion(v);
+            out.push(Frame {
+                axis: joint.rotation * s.axis.into_inner(),
+                joint,
+                link: t,
+                kind: s.kind,
+            });
+        }
+        Ok(())
     }
 
     /// The link's origin and its position Jacobian (one column per actuated joint) in one pass: a

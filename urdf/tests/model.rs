@@ -1,6 +1,6 @@
 //! The Smart5 URDF against Comau's published figures, and the loader against bad files.
 
-use smart5_urdf::{RobotModel, UrdfError, model::generate_urdf};
+use smart5_urdf::{JointKind, RobotModel, UrdfError, model::generate_urdf};
 
 fn deg(q: [f64; 6]) -> [f64; 6] {
     q.map(f64::to_radians)
@@ -288,6 +288,58 @@ fn when_jacobian_is_one_pass_expect_it_to_match_central_differences_of_the_pose(
         Err(UrdfError::JointCount {
             expected: 6,
             got: 5,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn when_frames_pose_the_arm_in_one_pass_expect_each_link_where_its_own_chain_puts_it() {
+    let robot = RobotModel::smart5();
+    let flange = robot.flange_chain().expect("the Smart5 model has a flange");
+    let q = deg([35.0, 20.0, -120.0, 10.0, 60.0, -30.0]);
+    let mut frames = Vec::new();
+    flange.frames(&q, &mut frames).expect("six values");
+    assert_eq!(frames.len(), flange.len());
+    let links = [
+        "base_link",
+        "link_1",
+        "link_2",
+        "link_3",
+        "link_4",
+        "link_5",
+        "link_6",
+        "flange",
+    ];
+    for link in links {
+        let chain = robot.chain(link).expect("a link of the model");
+        assert!(chain.is_prefix_of(flange), "{link}");
+        let own = chain.pose(&q[..chain.actuated()]).expect("fk");
+        let at = frames[chain.len() - 1].link;
+        assert!(
+            (own.translation.vector - at.translation.vector).norm() < 1e-12,
+            "{link}"
+        );
+        assert!(own.rotation.angle_to(&at.rotation) < 1e-12, "{link}");
+    }
+    // the frames' point velocities are the point Jacobian's columns
+    let local = nalgebra::Vector3::new(-0.22, 0.0, 0.12);
+    let (end, cols) = flange.point_jacobian(&q, &local).expect("six values");
+    let actuated: Vec<_> = frames
+        .iter()
+        .filter(|f| f.kind != JointKind::Fixed)
+        .collect();
+    assert_eq!(actuated.len(), 6);
+    for (c, f) in cols.iter().zip(actuated) {
+        assert!((c - f.point_velocity(&end)).norm() < 1e-12, "{c:?}");
+    }
+    // the flange's chain is not on the way to link 3; a short input is refused
+    assert!(!flange.is_prefix_of(&robot.chain("link_3").expect("link")));
+    assert!(matches!(
+        flange.frames(&q[..4], &mut frames),
+        Err(UrdfError::JointCount {
+            expected: 6,
+            got: 4,
             ..
         })
     ));

@@ -367,13 +367,13 @@ fn figure_pn(rows: &[SubtaskReport], stem: &Path) -> Result {
     Ok(())
 }
 
-/// Top-down: boxes at the start (grey) and the end, flange paths of the first reproductions.
+/// Top-down: boxes at the start (grey) and the end, tool-point paths of the first reproductions.
 fn figure_topdown(rows: &[SubtaskReport], stem: &Path) -> Result {
     let mut panels = Vec::new();
     for r in rows {
         let mut p = Panel::new(
             format!(
-                "{}: run 1's boxes at the start (grey) and the end, flange paths of runs 1-6",
+                "{}: run 1's boxes at the start (grey) and the end, tool-point paths of runs 1-6",
                 experiment::task_name(r.task)
             ),
             "Y, m",

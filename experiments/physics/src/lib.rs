@@ -28,11 +28,47 @@
 use rapier3d::math::{Pose, Rotation, Vector};
 use rapier3d::prelude::*;
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfRobot};
-use smart5_urdf::Chain;
-use smart5_urdf::RobotModel;
+use smart5_urdf::{Frame, RobotModel};
 
 /// Gravity, m/s^2.
 pub const GRAVITY: f64 = 9.81;
+
+/// The engine's solver settings that differ from rapier's defaults.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Solver {
+    /// Substeps per step (rapier's `num_solver_iterations`).
+    pub iterations: usize,
+    /// How far apart two parts start to get predicted contacts, m (rapier's
+    /// `normalized_prediction_distance`, the world being in metres).
+    pub prediction: f64,
+}
+
+impl Solver {
+    /// rapier's own defaults (four substeps, 2 cm), set for a 1/60 s step.
+    pub const RAPIER: Solver = Solver {
+        iterations: 4,
+        prediction: 0.02,
+    };
+
+    fn apply(&self, p: &mut IntegrationParameters) {
+        p.num_solver_iterations = self.iterations.max(1);
+        p.normalized_prediction_distance = self.prediction.max(0.0) as f32;
+    }
+}
+
+impl Default for Solver {
+    /// The experiments': two substeps of 0.5 ms at the 1 ms step, and contacts predicted 5 mm ahead
+    /// (the fastest part, a box falling from the top of a stack, moves 3.4 mm in a step). Over 20
+    /// reproductions of each task they give as many correct runs and the same push distance within
+    /// 0.03 cm as rapier's defaults, at 0.62-0.73 of the time (docs/experiments.md,
+    /// `--example solver_check`).
+    fn default() -> Self {
+        Solver {
+            iterations: 2,
+            prediction: 0.005,
+        }
+    }
+}
 
 /// Friction and restitution of the world's contacts, per pair of parts.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -155,9 +191,12 @@ pub enum Part {
 pub struct Scene {
     world: PhysicsWorld,
     robot: RobotModel,
-    /// The arm's links: URDF name, the chain to it, its body.
-    links: Vec<(String, Chain, RigidBodyHandle)>,
-    flange: Chain,
+    /// The arm's links: URDF name, the number of joints from the root to it along the flange's
+    /// chain (every link is on that chain: a serial arm), its body.
+    links: Vec<(String, usize, RigidBodyHandle)>,
+    flange: smart5_urdf::Chain,
+    /// The flange chain's frames at the last posed axes (scratch, kept to not allocate per step).
+    frames: Vec<Frame>,
     tool: RigidBodyHandle,
     tool_spec: Tool,
     materials: Materials,
@@ -206,6 +245,29 @@ impl PhysicsHooks for Friction {
     }
 }
 
+/// Two parts closer than this touch, m. The engine also keeps contacts it predicts up to its
+/// prediction distance ahead ([`Solver::prediction`]; 2 cm by rapier's default, which the reach
+/// stacks' 2 cm gaps lie within); those push nothing until the parts meet, and are not counted as
+/// touching.
+pub const TOUCH: f64 = 5e-4;
+
+/// Whether a contact pair has a point where its parts touch ([`TOUCH`]).
+fn in_touch(pair: &ContactPair) -> bool {
+    pair.manifolds().iter().any(|m| {
+        m.data
+            .solver_contacts
+            .iter()
+            .any(|c| f64::from(c.dist) <= TOUCH)
+    })
+}
+
+/// The pose of the link `n` joints down a chain posed as `frames` (the root for 0).
+fn link_pose(frames: &[Frame], n: usize) -> ::nalgebra::Isometry3<f64> {
+    n.checked_sub(1)
+        .and_then(|i| frames.get(i))
+        .map_or_else(::nalgebra::Isometry3::identity, |f| f.link)
+}
+
 fn pose(iso: &::nalgebra::Isometry3<f64>) -> Pose {
     let t = iso.translation.vector;
     let q = iso.rotation.into_inner();
@@ -237,6 +299,15 @@ impl Scene {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -GRAVITY as f32);
         world.integration_parameters.dt = dt as f32;
+        Solver::default().apply(&mut world.integration_parameters);
+        let flange = robot
+            .flange_chain()
+            .map_err(|e| SceneError::Urdf(e.to_string()))?
+            .clone();
+        let mut frames = Vec::new();
+        flange
+            .frames(&q, &mut frames)
+            .map_err(|e| SceneError::Urdf(e.to_string()))?;
         let mut parts = std::collections::HashMap::new();
         let mut links = Vec::new();
         for link in urdf.links {
@@ -248,26 +319,22 @@ impl Scene {
             let Ok(chain) = robot.chain(&name) else {
                 continue;
             };
+            if !chain.is_prefix_of(&flange) {
+                return Err(SceneError::Urdf(format!(
+                    "link {name} is not on the chain to the flange: the scene poses a serial arm"
+                )));
+            }
             let mut body = link.body;
             body.set_body_type(RigidBodyType::KinematicPositionBased, true);
-            let at = chain
-                .pose(&q[..chain.actuated().min(6)])
-                .map_err(|e| SceneError::Urdf(e.to_string()))?;
-            body.set_position(pose(&at), true);
+            body.set_position(pose(&link_pose(&frames, chain.len())), true);
             let handle = world.insert_body(body);
             for c in link.colliders {
                 let ch = world.insert_collider(c.collider, Some(handle));
                 parts.insert(ch, Part::Link(links.len()));
             }
-            links.push((name, chain, handle));
+            links.push((name, chain.len(), handle));
         }
-        let flange = robot
-            .flange_chain()
-            .map_err(|e| SceneError::Urdf(e.to_string()))?
-            .clone();
-        let at = flange
-            .pose(&q)
-            .map_err(|e| SceneError::Urdf(e.to_string()))?;
+        let at = link_pose(&frames, flange.len());
         let tool_body = world.insert_body(
             RigidBodyBuilder::kinematic_position_based()
                 .pose(pose(&at))
@@ -317,6 +384,7 @@ impl Scene {
             robot,
             links,
             flange,
+            frames,
             tool: tool_body,
             tool_spec: tool,
             materials: m,
@@ -383,16 +451,15 @@ impl Scene {
 
     /// One step with the arm at axes `q` at its end.
     pub fn step(&mut self, q: [f64; 6]) {
-        for (_, chain, h) in &self.links {
-            if let (Ok(at), Some(b)) = (
-                chain.pose(&q[..chain.actuated().min(6)]),
-                self.world.bodies.get_mut(*h),
-            ) {
-                b.set_next_kinematic_position(pose(&at));
+        if self.flange.frames(&q, &mut self.frames).is_ok() {
+            for (_, n, h) in &self.links {
+                if let Some(b) = self.world.bodies.get_mut(*h) {
+                    b.set_next_kinematic_position(pose(&link_pose(&self.frames, *n)));
+                }
             }
-        }
-        if let (Ok(at), Some(b)) = (self.flange.pose(&q), self.world.bodies.get_mut(self.tool)) {
-            b.set_next_kinematic_position(pose(&at));
+            if let Some(b) = self.world.bodies.get_mut(self.tool) {
+                b.set_next_kinematic_position(pose(&link_pose(&self.frames, self.flange.len())));
+            }
         }
         let hooks = Friction {
             support: self.materials.mu_support as f32,
@@ -401,7 +468,7 @@ impl Scene {
         self.world.step_with_events(&hooks, &());
         self.steps += 1;
         for pair in self.world.narrow_phase.contact_pairs() {
-            if !pair.has_any_active_contact() {
+            if !in_touch(pair) {
                 continue;
             }
             let (Some(&a), Some(&b)) = (
@@ -461,34 +528,28 @@ impl Scene {
 
     /// The torques on axes 1-3 that the boxes' forces on the arm ([`Scene::arm_contacts`]) put on
     /// the drive at axes `q`: for each force, the transpose of its point's position Jacobian in
-    /// axes 1-3 (the point fixed to its link; central differences of the forward kinematics)
-    /// times the force. The drive's load torque, as `J^T f` for the tool force is in the
-    /// quasi-static world.
+    /// the axes before its link (each column the joint's axis crossed with its arm to the point,
+    /// from one forward-kinematics pass) times the force. The drive's load torque, as `J^T f` for
+    /// the tool force is in the quasi-static world.
     pub fn load_torques(&self, q: [f64; 6]) -> [f64; 3] {
         let mut tau = [0.0; 3];
+        let mut frames = Vec::new();
+        if self.flange.frames(&q, &mut frames).is_err() {
+            return tau;
+        }
         for (part, f, p) in self.arm_contacts() {
-            let chain = match part {
-                Part::Link(i) => self.links.get(i).map(|(_, c, _)| c),
-                Part::Tool => Some(&self.flange),
-                _ => None,
+            let joints = match part {
+                Part::Link(i) => self.links.get(i).map_or(0, |l| l.1),
+                Part::Tool => self.flange.len(),
+                _ => 0,
             };
-            let Some(chain) = chain else { continue };
-            let n = chain.actuated().min(6);
-            let Ok(at) = chain.pose(&q[..n]) else {
-                continue;
-            };
-            let local = at.inverse_transform_point(&::nalgebra::Point3::from(p));
-            for (k, t) in tau.iter_mut().enumerate().take(n.min(3)) {
-                let h = 1e-6;
-                let point = |d: f64| {
-                    let mut qq = q;
-                    qq[k] += d;
-                    chain.pose(&qq[..n]).map(|t| t * local)
-                };
-                if let (Ok(a), Ok(b)) = (point(h), point(-h)) {
-                    let col = (a - b) / (2.0 * h);
-                    *t += col.x * f[0] + col.y * f[1] + col.z * f[2];
-                }
+            let p = ::nalgebra::Vector3::from(p);
+            let f = ::nalgebra::Vector3::from(f);
+            let actuated = frames[..joints.min(frames.len())]
+                .iter()
+                .filter(|j| j.kind != smart5_urdf::JointKind::Fixed);
+            for (t, j) in tau.iter_mut().zip(actuated) {
+                *t += j.point_velocity(&p).dot(&f);
             }
         }
         tau
@@ -519,10 +580,11 @@ impl Scene {
         })
     }
 
-    /// Whether the tool or a link touched a box in the last step.
+    /// Whether the tool or a link touched a box in the last step (a contact point at most
+    /// [`TOUCH`] apart).
     pub fn arm_touching(&self) -> bool {
         self.world.narrow_phase.contact_pairs().any(|pair| {
-            pair.has_any_active_contact()
+            in_touch(pair)
                 && matches!(
                     (
                         self.parts.get(&pair.collider1),
@@ -539,12 +601,26 @@ impl Scene {
         f64::from(self.world.integration_parameters.dt)
     }
 
+    /// How many boxes are awake (not asleep in the engine: moving, or touched in the last half
+    /// second).
+    pub fn boxes_awake(&self) -> usize {
+        self.boxes
+            .iter()
+            .filter(|&&h| self.world.bodies.get(h).is_some_and(|b| !b.is_sleeping()))
+            .count()
+    }
+
+    /// Set the solver's settings ([`Solver::default`] when the scene is made).
+    pub fn set_solver(&mut self, solver: Solver) {
+        solver.apply(&mut self.world.integration_parameters);
+    }
+
     /// The number of boxes.
     pub fn box_count(&self) -> usize {
         self.boxes.len()
     }
 
-    /// Every pair of parts that has touched so far, in the order first seen.
+    /// Every pair of parts that has touched so far ([`TOUCH`]), in the order first seen.
     pub fn touched(&self) -> &[(Part, Part)] {
         &self.touched
     }
