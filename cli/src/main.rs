@@ -2,7 +2,7 @@
 //!
 //! Place in the data flow: the user's handle on every stage — `synth`, `retarget`, `train` (lfd),
 //! `demo`, `drive`, `control`, `gateway` (host-sim, firmware-core), `record` and `trace` (smart5-trace),
-//! `experiment` (smart5-experiments). It holds only the command line, progress bars and plots; errors
+//! `experiment` and `world` (smart5-experiments). It holds only the command line, progress bars and plots; errors
 //! become strings here, at the edge, and nowhere below.
 
 mod cmd;
@@ -55,6 +55,13 @@ enum Cmd {
     /// Fig. 8, "11 in the worst case" and that one person needs fewer, not the procedure behind
     /// them. docs/experiments.md sets the results beside the paper's.
     Experiment(cmd::experiment::ExperimentArgs),
+    /// Write one reproduction of an experiment's task in the engine so it can be looked at.
+    ///
+    /// The model (yours, or one learned from the synthetic people) plays once in the reach or
+    /// push world: scene.csv holds the axes, the tool point and every box's pose every 10 ms,
+    /// contacts.csv every pair of parts that touched and when first, and the figures show the run
+    /// top-down, from the side and as a sequence of side views.
+    World(cmd::world::WorldArgs),
     /// Inspect setpoint traces (candump log format): decode, summary, plot, diff.
     #[command(subcommand)]
     Trace(cmd::trace::TraceCmd),
@@ -80,6 +87,7 @@ fn main() -> ExitCode {
         Cmd::Check(a) => cmd::learn::check_cmd(a),
         Cmd::Train(a) => cmd::train::train_cmd(a),
         Cmd::Experiment(a) => cmd::experiment::experiment_cmd(a),
+        Cmd::World(a) => cmd::world::world_cmd(a),
         Cmd::Trace(c) => cmd::trace::trace_cmd(c),
         Cmd::Record(a) => cmd::trace::record_cmd(a),
         Cmd::Model(c) => cmd::model::model_cmd(c),

@@ -433,3 +433,64 @@ fn a_suspect_demonstration_carries_its_verdict_and_train_leaves_it_out_by_name()
     assert!(!out.contains("left out"), "{out}");
     assert!(out.contains("3 demonstrations, 600 points"), "{out}");
 }
+
+#[test]
+fn when_world_writes_one_run_expect_its_scene_contacts_figures_and_clear_refusals() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("run");
+    let s = |p: &std::path::Path| p.display().to_string();
+    let (ok, msg) = smart5(&["world", "push", "--out", &s(&out)]);
+    assert!(ok, "{msg}");
+    assert!(msg.contains("push 45 cm: "), "{msg}");
+    // the scene every 10 ms: axes, tool point, touching, the box's pose
+    let scene = std::fs::read_to_string(out.join("scene.csv")).expect("scene.csv");
+    let mut lines = scene.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    assert_eq!(header.len(), 11 + 7, "{header:?}");
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().expect("a number")).collect())
+        .collect();
+    assert!(rows.len() > 100 && rows.iter().all(|r| r.len() == header.len()));
+    assert!(
+        rows.windows(2)
+            .all(|w| (w[1][0] - w[0][0] - 0.01).abs() < 1e-6)
+    );
+    let (x, first, last) = (col("box0_x_m"), &rows[0], &rows[rows.len() - 1]);
+    let pushed = last[x] - first[x];
+    assert!(pushed > 0.3, "the box went {pushed} m");
+    // the arm touched the box in the rows after the tool first met it, not before
+    let contacts = std::fs::read_to_string(out.join("contacts.csv")).expect("contacts.csv");
+    let met: f64 = contacts
+        .lines()
+        .find_map(|l| l.strip_suffix(",tool,push box"))
+        .expect("the tool met the box")
+        .parse()
+        .expect("a time");
+    let touching = col("arm_touching");
+    assert!(
+        rows.iter()
+            .all(|r| r[0] >= met - 1e-9 || r[touching] == 0.0)
+    );
+    assert!(rows.iter().any(|r| r[touching] == 1.0));
+    for f in ["topdown", "side", "frames"] {
+        for ext in ["png", "svg"] {
+            assert!(out.join(format!("{f}.{ext}")).exists(), "{f}.{ext}");
+        }
+    }
+    // again without --force: refused; with it: replaced
+    let (ok, msg) = smart5(&["world", "push", "--out", &s(&out)]);
+    assert!(!ok && msg.contains("--force"), "{msg}");
+    // a folder of the user's is never written into
+    let mine = dir.path().join("mine");
+    std::fs::create_dir_all(&mine).expect("mkdir");
+    std::fs::write(mine.join("notes.txt"), "mine").expect("write");
+    let (ok, msg) = smart5(&["world", "push", "--out", &s(&mine), "--force"]);
+    assert!(!ok, "{msg}");
+    assert_eq!(
+        std::fs::read_to_string(mine.join("notes.txt")).expect("kept"),
+        "mine"
+    );
+    let (ok, msg) = smart5(&["world", "top-left", "--out", &s(&dir.path().join("x"))]);
+    assert!(!ok && msg.contains("not one of"), "{msg}");
+}

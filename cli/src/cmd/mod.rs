@@ -7,6 +7,7 @@ pub mod model;
 pub mod run;
 pub mod trace;
 pub mod train;
+pub mod world;
 
 use host_sim::config::Settings;
 use std::path::PathBuf;
