@@ -14,8 +14,9 @@
 //!   and no other box moved 5 mm (a box riding on the target counts with it). Failures are classed:
 //!   wrong box, touched the wrong box (the target moved, and a neighbour too), no box, box not
 //!   properly moved, box fell (off the table, or knocked off its stack).
-//! - **Each reproduction is varied** ([`Variation`]): box start pose (+-1 cm, +-3 deg), support
-//!   friction (mu 0.35-0.45), encoder noise and counts inside the servo loop, start pose (+-5 deg).
+//! - **Each reproduction is varied** ([`Variation::draw`], normal draws): box start pose (sd 5 mm,
+//!   1.5 deg), support friction (mu 0.4, sd 0.03), encoder noise and counts inside the servo loop,
+//!   start pose (sd 2.5 deg per axis).
 //! - **A demonstration led to a correct task** when its own retargeted path, played through the same
 //!   world at nominal settings, passes the judge.
 //! - **The protocol** ([`learning_curve`]): for random orderings of the demonstrations, learn from

@@ -58,25 +58,57 @@ impl Variation {
             q0: REST,
         }
     }
-    /// A random one: box poses +-1 cm and +-3 deg, mu 0.35-0.45, encoder noise and counts, each axis
-    /// +-5 deg around the rest pose.
+    /// A random one, each source drawn as it varies in a lab (normal, not uniform: nothing caps
+    /// a source but the scene's geometry): where a person sets each box or stack down against
+    /// its marks ([`PLACE_SD`] along X, the push line and the stacks' depth; [`PLACE_SD`] along Y
+    /// and [`PLACE_YAW_SD`] in yaw, redrawn beyond [`PLACE_Y_MAX`] and [`PLACE_YAW_MAX`] so that
+    /// two stacks 2 cm apart never stand in each other); the support friction of the day and the
+    /// spot ([`MU_SD`] around 0.4, redrawn outside [`MU_RANGE`]); the encoder's noise and counts
+    /// inside the servo loop; where the arm was left ([`START_SD`] per axis around the rest pose,
+    /// redrawn beyond twice that).
     pub fn draw(rng: &mut StdRng) -> Self {
         let deg = core::f64::consts::PI / 180.0;
+        // a normal draw, redrawn until within `max` of its mean (`max` infinite: never)
+        let mut normal = |mean: f64, sd: f64, max: f64| loop {
+            let z: f64 = rng.sample(rand_distr::StandardNormal);
+            if (z * sd).abs() <= max {
+                break mean + z * sd;
+            }
+        };
+        let boxes = core::array::from_fn(|_| {
+            (
+                normal(0.0, PLACE_SD, f64::INFINITY),
+                normal(0.0, PLACE_SD, PLACE_Y_MAX),
+                normal(0.0, PLACE_YAW_SD * deg, PLACE_YAW_MAX * deg),
+            )
+        });
+        let mu = normal(0.4, MU_SD, (MU_RANGE.1 - MU_RANGE.0) / 2.0);
+        let q0 = core::array::from_fn(|k| normal(REST[k], START_SD * deg, 2.0 * START_SD * deg));
         Self {
-            boxes: core::array::from_fn(|_| {
-                (
-                    rng.random_range(-0.01..0.01),
-                    rng.random_range(-0.01..0.01),
-                    rng.random_range(-3.0..3.0) * deg,
-                )
-            }),
-            mu: rng.random_range(0.35..0.45),
+            boxes,
+            mu,
             noise: (ENCODER_NOISE, rng.random()),
             quantum: ENCODER_QUANTUM,
-            q0: core::array::from_fn(|k| REST[k] + rng.random_range(-5.0..5.0) * deg),
+            q0,
         }
     }
 }
+
+/// Where a person sets a box or a stack down against its marks: the sd along X and Y, m.
+pub const PLACE_SD: f64 = 0.005;
+/// The sd of a box's or a stack's yaw as set down, deg.
+pub const PLACE_YAW_SD: f64 = 1.5;
+/// The farthest a box or a stack is set off its mark sideways (Y), m: two stacks 2 cm apart set
+/// 1 cm toward each other touch.
+pub const PLACE_Y_MAX: f64 = 0.01;
+/// The farthest a box or a stack is turned as set down, deg.
+pub const PLACE_YAW_MAX: f64 = 3.0;
+/// The sd of the support friction from run to run (the spot on the table, the day).
+pub const MU_SD: f64 = 0.03;
+/// The support friction's bounds (around 0.4: cardboard or wood on wood).
+pub const MU_RANGE: (f64, f64) = (0.3, 0.5);
+/// The sd of each axis' start around the rest pose, deg.
+pub const START_SD: f64 = 2.5;
 
 /// Changes to the world or the robot after training (the negative controls).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

@@ -220,3 +220,37 @@ fn the_negative_controls_fail() {
     let r = ex::reproduce(&robot, &model, t, &Variation::nominal(), &flipped).expect("run");
     assert_ne!(r.outcome, Outcome::Success);
 }
+
+#[test]
+fn when_variations_are_drawn_expect_normal_spreads_cut_only_where_the_scene_needs_it() {
+    use rand::SeedableRng;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+    let deg = std::f64::consts::PI / 180.0;
+    let vs: Vec<Variation> = (0..2000).map(|_| Variation::draw(&mut rng)).collect();
+    let xs: Vec<f64> = vs.iter().flat_map(|v| v.boxes.map(|b| b.0)).collect();
+    let sd = (xs.iter().map(|x| x * x).sum::<f64>() / xs.len() as f64).sqrt();
+    assert!(
+        (sd - ex::PLACE_SD).abs() < 0.1 * ex::PLACE_SD,
+        "placement sd {sd}"
+    );
+    // along the push line nothing caps it: some boxes stand over 2 sd off their mark
+    assert!(xs.iter().filter(|x| x.abs() > 2.0 * ex::PLACE_SD).count() > 100);
+    for v in &vs {
+        for (_, y, yaw) in v.boxes {
+            assert!(y.abs() <= ex::PLACE_Y_MAX && yaw.abs() <= ex::PLACE_YAW_MAX * deg);
+        }
+        assert!(
+            (ex::MU_RANGE.0..=ex::MU_RANGE.1).contains(&v.mu),
+            "{}",
+            v.mu
+        );
+        for (q, r) in v.q0.iter().zip(lfd::synth::REST) {
+            assert!((q - r).abs() <= 2.0 * ex::START_SD * deg);
+        }
+    }
+    let mu_sd = (vs.iter().map(|v| (v.mu - 0.4).powi(2)).sum::<f64>() / vs.len() as f64).sqrt();
+    assert!(
+        (mu_sd - ex::MU_SD).abs() < 0.15 * ex::MU_SD,
+        "friction sd {mu_sd}"
+    );
+}

@@ -59,9 +59,9 @@ impl Solver {
 impl Default for Solver {
     /// The experiments': two substeps of 0.5 ms at the 1 ms step, and contacts predicted 5 mm ahead
     /// (the fastest part, a box falling from the top of a stack, moves 3.4 mm in a step). Over 20
-    /// reproductions of each task they give as many correct runs and the same push distance within
-    /// 0.03 cm as rapier's defaults, at 0.62-0.73 of the time (docs/experiments.md,
-    /// `--example solver_check`).
+    /// reproductions of each task they give the same reaches correct and a push distance 0.05 cm
+    /// from rapier's defaults (2 of the 20 pushes, ending near the judge's 47 cm, cross it), at
+    /// 0.57-0.76 of the time (docs/experiments.md, `--example solver_check`).
     fn default() -> Self {
         Solver {
             iterations: 2,
