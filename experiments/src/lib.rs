@@ -36,6 +36,9 @@ pub use judge::*;
 pub use protocol::*;
 pub use report::*;
 pub use reproduce::*;
+/// The world's types a run hands out (a box's pose, the parts that touch, the scene an observer
+/// sees, the solver's settings), so that a user of the experiments needs no other crate.
+pub use smart5_physics::{BoxPose, Part, Scene, Solver, TOUCH};
 
 /// Why an experiment could not run.
 #[derive(Debug, thiserror::Error)]

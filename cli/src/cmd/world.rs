@@ -8,8 +8,7 @@ use crate::term::{note, say, say_raw};
 use lfd::task::{self, ReachTarget, Task, push};
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::SeedableRng;
-use smart5_experiments::{self as experiment, Tamper, Variation};
-use smart5_physics::{BoxPose, Part, Scene};
+use smart5_experiments::{self as experiment, BoxPose, Part, Scene, Solver, Tamper, Variation};
 use smart5_urdf::RobotModel;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -128,7 +127,7 @@ pub fn world_cmd(a: WorldArgs) -> Result {
         t,
         &v,
         &Tamper::default(),
-        smart5_physics::Solver::default(),
+        Solver::default(),
         &mut |s: &Scene, q| {
             let time = s.steps as f64 * s.dt();
             first_touch.resize(s.touched().len(), time);
