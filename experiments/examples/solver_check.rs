@@ -2,7 +2,8 @@
 //! demonstration of each task (as `smart5 experiment` learns it), 20 varied reproductions with
 //! rapier's defaults (4 substeps per 1 ms step, contacts predicted 2 cm ahead), with fewer
 //! substeps, and with the experiments' `smart5_physics::Solver::default()` (2 substeps, 5 mm)
-//! and one substep less, the same variations each time. Prints the outcomes, the push distance,
+//! and one substep less, and the experiments' with the engine stepped every time (no idle steps),
+//! the same variations each time. Prints the outcomes, the push distance,
 //! the largest difference of any box's end position from the run with rapier's defaults, and the
 //! CPU time.
 //! `cargo run --release -p smart5-experiments --example solver_check [SEED]`.
@@ -21,9 +22,9 @@ fn main() -> Result<(), ex::ExperimentError> {
         .unwrap_or(1);
     let robot = RobotModel::smart5();
     println!(
-        "| task | substeps | prediction, mm | correct | push distance, cm (mean +- sd, range) | largest box end difference from rapier's defaults, cm | time, s |"
+        "| task | substeps | prediction, mm | idle steps | correct | push distance, cm (mean +- sd, range) | largest box end difference from rapier's defaults, cm | time, s |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for t in [
         Task::Reach(ReachTarget::CentreTop),
         Task::Reach(ReachTarget::RightBottom),
@@ -47,12 +48,19 @@ fn main() -> Result<(), ex::ExperimentError> {
                 iterations: 1,
                 ..Solver::default()
             },
+            Solver {
+                idle_steps: false,
+                ..Solver::default()
+            },
         ];
         for solver in settings {
             let started = Instant::now();
             let runs = variations
                 .iter()
-                .map(|v| ex::reproduce_with(&robot, &model, t, v, &Tamper::default(), solver))
+                .map(|v| {
+                    let tamper = Tamper::default();
+                    ex::reproduce_observed(&robot, &model, t, v, &tamper, solver, &mut |_, _| {})
+                })
                 .collect::<Result<Vec<_>, _>>()?;
             let secs = started.elapsed().as_secs_f64();
             let ends: Vec<Vec<[f64; 3]>> = runs
@@ -80,9 +88,10 @@ fn main() -> Result<(), ex::ExperimentError> {
                 "-".to_string()
             };
             println!(
-                "| {t} | {} | {} | {correct}/20 | {distance} | {:.2} | {secs:.2} |",
+                "| {t} | {} | {} | {} | {correct}/20 | {distance} | {:.2} | {secs:.2} |",
                 solver.iterations,
                 solver.prediction * 1000.0,
+                if solver.idle_steps { "yes" } else { "no" },
                 worst * 100.0
             );
         }

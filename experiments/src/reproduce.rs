@@ -181,6 +181,10 @@ pub const PUSH_TABLE: TableSpec = TableSpec {
 
 /// How long the world may settle before a run (the boxes come to rest on what they stand on), s.
 const SETTLE_BEFORE: f64 = 0.5;
+/// How long the controller and the drive run on after the trajectory's end, s: by then the arm
+/// holds its end pose within the encoder noise's jitter (over the 0.6 s after this, the axes stay
+/// within 0.94 mrad of where they end: `--example cost`), and the world settles with it held there.
+const RUN_TAIL: f64 = 0.2;
 /// How long the world may settle after a run, s.
 const SETTLE_AFTER: f64 = 3.0;
 
@@ -210,6 +214,10 @@ pub fn scene(
         s.add_box(*b)?;
     }
     settle(&mut s, q, SETTLE_BEFORE, &mut |_, _| {});
+    if s.boxes_at_rest() {
+        // as the engine would after its sleep time: the run's steps far from them are idle
+        s.sleep_boxes();
+    }
     let ends = ends(&s, &specs, None);
     Ok((s, ends))
 }
@@ -291,25 +299,22 @@ pub fn reproduce(
     v: &Variation,
     tamper: &Tamper,
 ) -> Result<Run, ExperimentError> {
-    reproduce_with(robot, model, t, v, tamper, Solver::default())
+    reproduce_observed(
+        robot,
+        model,
+        t,
+        v,
+        tamper,
+        Solver::default(),
+        &mut |_, _| {},
+    )
 }
 
-/// [`reproduce`] with the engine's `solver` settings (the check of the experiments' settings:
-/// `--example solver_check`).
-pub fn reproduce_with(
-    robot: &RobotModel,
-    model: &[u8],
-    t: Task,
-    v: &Variation,
-    tamper: &Tamper,
-    solver: Solver,
-) -> Result<Run, ExperimentError> {
-    reproduce_observed(robot, model, t, v, tamper, solver, &mut |_, _| {})
-}
-
-/// [`reproduce_with`], calling `observe` with the world and the world's axes after every step of
-/// the run and of the settling after it (the world's time is its [`Scene::steps`] times its
-/// [`Scene::dt`], the settling before the run included): what `smart5 world` records.
+/// [`reproduce`] with the engine's `solver` settings (the experiments use [`Solver::default`];
+/// `--example solver_check` tries others), calling `observe` with the world and the world's axes
+/// after every step of the run and of the settling after it (the world's time is its
+/// [`Scene::steps`] times its [`Scene::dt`], the settling before the run included): what
+/// `smart5 world` records.
 pub fn reproduce_observed(
     robot: &RobotModel,
     model: &[u8],
@@ -335,8 +340,8 @@ pub fn reproduce_observed(
     for (h, v) in cfg.hold[3..].iter_mut().zip(task::HELD_AXES) {
         *h = v as f32;
     }
-    // until 0.8 s after the trajectory's end (its clock may slow where the limits need it)
-    let length = host_sim::run::RunLength::of(cfg.period, duration, 0.8);
+    // until RUN_TAIL after the trajectory's end (its clock may slow where the limits need it)
+    let length = host_sim::run::RunLength::of(cfg.period, duration, RUN_TAIL as f32);
     let flip = tamper.flip_axis1;
     let (mut w, starts) = scene(t, v, tamper, in_world(dcfg.q0, flip), dt, solver)?;
     let specs = boxes(t, v, tamper);

@@ -367,6 +367,20 @@ fn figure_pn(rows: &[SubtaskReport], stem: &Path) -> Result {
     Ok(())
 }
 
+/// A top-down panel's boxes: each box's outline at the start in the background, at the end in
+/// front.
+pub(crate) fn top_down_boxes(p: &mut Panel, boxes: &[experiment::BoxEnd]) {
+    let ring = |c: [nalgebra::Vector2<f64>; 4]| {
+        let mut v: Vec<(f64, f64)> = c.iter().map(|p| (p.x, p.y)).collect();
+        v.push(v[0]);
+        v
+    };
+    for b in boxes {
+        p.background.push(ring(b.corners(&b.start)));
+        p.outlines.push(ring(b.corners(&b.end)));
+    }
+}
+
 /// Top-down: boxes at the start (grey) and the end, tool-point paths of the first reproductions.
 fn figure_topdown(rows: &[SubtaskReport], stem: &Path) -> Result {
     let mut panels = Vec::new();
@@ -378,16 +392,8 @@ fn figure_topdown(rows: &[SubtaskReport], stem: &Path) -> Result {
             ),
             "Y, m",
         );
-        for run in r.runs.iter().take(1) {
-            for b in &run.boxes {
-                let ring = |c: [nalgebra::Vector2<f64>; 4]| {
-                    let mut v: Vec<(f64, f64)> = c.iter().map(|p| (p.x, p.y)).collect();
-                    v.push(v[0]);
-                    v
-                };
-                p.background.push(ring(b.corners(&b.start)));
-                p.outlines.push(ring(b.corners(&b.end)));
-            }
+        if let Some(run) = r.runs.first() {
+            top_down_boxes(&mut p, &run.boxes);
         }
         p.background_label = "boxes at the start".into();
         p.outlines_label = "boxes at the end (run 1)".into();

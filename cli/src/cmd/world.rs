@@ -44,6 +44,8 @@ pub struct WorldArgs {
 struct Snapshot {
     t: f64,
     q: [f64; 6],
+    /// The tool point, m.
+    tool: Vector3<f64>,
     touching: bool,
     boxes: Vec<BoxPose>,
 }
@@ -138,6 +140,7 @@ pub fn world_cmd(a: WorldArgs) -> Result {
                 snaps.push(Snapshot {
                     t: time,
                     q,
+                    tool: task::tool_point_at(s.robot(), &q),
                     touching: s.arm_touching(),
                     boxes: (0..s.box_count()).filter_map(|i| s.box_pose(i)).collect(),
                 });
@@ -155,7 +158,7 @@ pub fn world_cmd(a: WorldArgs) -> Result {
         std::fs::write(dir.join(name), text)
             .map_err(|e| Fail::system(format!("cannot write {}: {e}", dir.join(name).display())))
     };
-    write("scene.csv", scene_csv(&robot, &snaps))?;
+    write("scene.csv", scene_csv(&snaps))?;
     let mut contacts = String::from("first_s,part_a,part_b\n");
     for (&(p, q), s) in run.touched.iter().zip(&first_touch) {
         let (p, q) = (part_name(p, t, &links), part_name(q, t, &links));
@@ -188,7 +191,7 @@ pub fn world_cmd(a: WorldArgs) -> Result {
 
 /// The snapshots as CSV: time, axes, tool point, whether the arm touches a box, each box's centre
 /// and orientation (x, y, z, w).
-fn scene_csv(robot: &RobotModel, snaps: &[Snapshot]) -> String {
+fn scene_csv(snaps: &[Snapshot]) -> String {
     let mut s = String::from(
         "t_s,q1_rad,q2_rad,q3_rad,q4_rad,q5_rad,q6_rad,tool_x_m,tool_y_m,tool_z_m,arm_touching",
     );
@@ -200,9 +203,8 @@ fn scene_csv(robot: &RobotModel, snaps: &[Snapshot]) -> String {
     }
     s.push('\n');
     for f in snaps {
-        let p = task::tool_point_at(robot, &f.q);
         let _ = write!(s, "{:.3}", f.t);
-        for v in f.q.iter().chain(p.iter()) {
+        for v in f.q.iter().chain(f.tool.iter()) {
             let _ = write!(s, ",{v:.6}");
         }
         let _ = write!(s, ",{}", u8::from(f.touching));
@@ -303,10 +305,7 @@ fn figures(
     dir: &std::path::Path,
 ) -> Result {
     let name = experiment::task_name(t);
-    let tool: Vec<Vector3<f64>> = snaps
-        .iter()
-        .map(|f| task::tool_point_at(robot, &f.q))
-        .collect();
+    let tool: Vec<Vector3<f64>> = snaps.iter().map(|f| f.tool).collect();
     let flange: Vec<Vector3<f64>> = snaps
         .iter()
         .filter_map(|f| robot.flange(&f.q).ok().map(|p| p.translation.vector))
@@ -316,15 +315,7 @@ fn figures(
         format!("{name}: {} (boxes at the start grey)", run.outcome.name()),
         "Y, m",
     );
-    for b in &run.boxes {
-        let ring = |c: [nalgebra::Vector2<f64>; 4]| {
-            let mut v: Series = c.iter().map(|p| (p.x, p.y)).collect();
-            v.push(v[0]);
-            v
-        };
-        p.background.push(ring(b.corners(&b.start)));
-        p.outlines.push(ring(b.corners(&b.end)));
-    }
+    super::experiment::top_down_boxes(&mut p, &run.boxes);
     p.background_label = "boxes at the start".into();
     p.outlines_label = "boxes at the end".into();
     p.equal_aspect = true;

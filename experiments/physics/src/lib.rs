@@ -26,6 +26,7 @@
 //!   thread, so one scene run twice on one machine gives the same poses bit for bit (tested).
 
 use rapier3d::math::{Pose, Rotation, Vector};
+use rapier3d::parry::bounding_volume::{Aabb, BoundingVolume};
 use rapier3d::prelude::*;
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfRobot};
 use smart5_urdf::{Frame, RobotModel};
@@ -41,13 +42,17 @@ pub struct Solver {
     /// How far apart two parts start to get predicted contacts, m (rapier's
     /// `normalized_prediction_distance`, the world being in metres).
     pub prediction: f64,
+    /// Whether a step far from boxes that all sleep may leave the engine unstepped ([`Scene::step`]).
+    pub idle_steps: bool,
 }
 
 impl Solver {
-    /// rapier's own defaults (four substeps, 2 cm), set for a 1/60 s step.
+    /// rapier's own defaults (four substeps, 2 cm), set for a 1/60 s step, and the engine
+    /// stepped every time.
     pub const RAPIER: Solver = Solver {
         iterations: 4,
         prediction: 0.02,
+        idle_steps: false,
     };
 
     fn apply(&self, p: &mut IntegrationParameters) {
@@ -57,15 +62,16 @@ impl Solver {
 }
 
 impl Default for Solver {
-    /// The experiments': two substeps of 0.5 ms at the 1 ms step, and contacts predicted 5 mm ahead
-    /// (the fastest part, a box falling from the top of a stack, moves 3.4 mm in a step). Over 20
-    /// reproductions of each task they give the same reaches correct and a push distance 0.05 cm
-    /// from rapier's defaults (2 of the 20 pushes, ending near the judge's 47 cm, cross it), at
-    /// 0.57-0.76 of the time (docs/experiments.md, `--example solver_check`).
+    /// The experiments': two substeps of 0.5 ms at the 1 ms step, contacts predicted 5 mm ahead
+    /// (the fastest part, a box falling from the top of a stack, moves 3.4 mm in a step), and idle
+    /// steps. Over 20 reproductions of each task they give the same reaches and pushes correct as
+    /// rapier's defaults and a push distance 0.035 cm longer, at 0.46-0.58 of the time
+    /// (docs/experiments.md, `--example solver_check`).
     fn default() -> Self {
         Solver {
             iterations: 2,
             prediction: 0.005,
+            idle_steps: true,
         }
     }
 }
@@ -197,6 +203,14 @@ pub struct Scene {
     flange: smart5_urdf::Chain,
     /// The flange chain's frames at the last posed axes (scratch, kept to not allocate per step).
     frames: Vec<Frame>,
+    /// The axes `frames` were computed at.
+    posed: Option<[f64; 6]>,
+    /// Each arm body's (the links', the tool's) pose at the last posed axes (scratch).
+    targets: Vec<(RigidBodyHandle, Pose)>,
+    /// Whether the last step was idle ([`Scene::step`]): the engine was not stepped.
+    idle: bool,
+    /// Whether a step may be idle ([`Solver::idle_steps`]).
+    allow_idle: bool,
     tool: RigidBodyHandle,
     tool_spec: Tool,
     materials: Materials,
@@ -206,6 +220,8 @@ pub struct Scene {
     touched: Vec<(Part, Part)>,
     /// Steps taken.
     pub steps: u64,
+    /// Of those, the idle ones: the arm only moved, far from boxes that all slept ([`Scene::step`]).
+    pub idle_steps: u64,
 }
 
 /// Why a scene cannot be built.
@@ -250,6 +266,12 @@ impl PhysicsHooks for Friction {
 /// stacks' 2 cm gaps lie within); those push nothing until the parts meet, and are not counted as
 /// touching.
 pub const TOUCH: f64 = 5e-4;
+
+/// How near the arm may come to a box, beyond the contact prediction distance
+/// ([`Solver::prediction`]), before a step is no longer idle ([`Scene::step`]), m: well over the
+/// farthest an arm part moves in a step (Table I's speeds move the flange at most about 4 mm in
+/// 1 ms), so that the engine sees every approach before the parts meet.
+pub const IDLE_MARGIN: f64 = 0.015;
 
 /// Whether a contact pair has a point where its parts touch ([`TOUCH`]).
 fn in_touch(pair: &ContactPair) -> bool {
@@ -385,6 +407,10 @@ impl Scene {
             links,
             flange,
             frames,
+            posed: Some(q),
+            targets: Vec::new(),
+            idle: false,
+            allow_idle: true,
             tool: tool_body,
             tool_spec: tool,
             materials: m,
@@ -392,6 +418,7 @@ impl Scene {
             parts,
             touched: Vec::new(),
             steps: 0,
+            idle_steps: 0,
         })
     }
 
@@ -450,15 +477,37 @@ impl Scene {
     }
 
     /// One step with the arm at axes `q` at its end.
+    ///
+    /// An *idle* step, when every box sleeps (the engine put it to sleep at rest, or
+    /// [`Scene::sleep_boxes`]) and no part of the arm at `q` comes within [`IDLE_MARGIN`] of a
+    /// box (beyond the contact prediction distance), moves the arm's bodies to `q` without stepping the engine: a sleeping body is not
+    /// simulated and only a contact wakes it, so the step could change nothing else. The next
+    /// step that is not idle moves the arm from there, with that motion's velocity.
     pub fn step(&mut self, q: [f64; 6]) {
+        self.posed = None;
+        self.targets.clear();
         if self.flange.frames(&q, &mut self.frames).is_ok() {
+            self.posed = Some(q);
             for (_, n, h) in &self.links {
+                self.targets.push((*h, pose(&link_pose(&self.frames, *n))));
+            }
+            self.targets
+                .push((self.tool, pose(&link_pose(&self.frames, self.flange.len()))));
+        }
+        self.steps += 1;
+        self.idle = self.allow_idle && self.boxes_awake() == 0 && !self.arm_near_boxes();
+        if self.idle {
+            self.idle_steps += 1;
+            for (h, p) in &self.targets {
                 if let Some(b) = self.world.bodies.get_mut(*h) {
-                    b.set_next_kinematic_position(pose(&link_pose(&self.frames, *n)));
+                    b.set_position(*p, false);
                 }
             }
-            if let Some(b) = self.world.bodies.get_mut(self.tool) {
-                b.set_next_kinematic_position(pose(&link_pose(&self.frames, self.flange.len())));
+            return;
+        }
+        for (h, p) in &self.targets {
+            if let Some(b) = self.world.bodies.get_mut(*h) {
+                b.set_next_kinematic_position(*p);
             }
         }
         let hooks = Friction {
@@ -466,7 +515,6 @@ impl Scene {
             tool: self.materials.mu_tool as f32,
         };
         self.world.step_with_events(&hooks, &());
-        self.steps += 1;
         for pair in self.world.narrow_phase.contact_pairs() {
             if !in_touch(pair) {
                 continue;
@@ -487,12 +535,58 @@ impl Scene {
         }
     }
 
+    /// Whether a part of the arm posed at [`Scene::step`]'s targets comes within [`IDLE_MARGIN`]
+    /// and the prediction distance of a box (their bounding boxes, one loosened by both, overlap).
+    fn arm_near_boxes(&self) -> bool {
+        let margin = IDLE_MARGIN as f32
+            + self
+                .world
+                .integration_parameters
+                .normalized_prediction_distance;
+        let aabbs = |h: RigidBodyHandle, at: Pose| {
+            self.world.bodies.get(h).into_iter().flat_map(move |b| {
+                b.colliders().iter().filter_map(move |&c| {
+                    let c = self.world.colliders.get(c)?;
+                    let local = c.position_wrt_parent().copied().unwrap_or(Pose::IDENTITY);
+                    Some(c.shape().compute_aabb(&(at * local)))
+                })
+            })
+        };
+        let boxes: Vec<Aabb> = self
+            .boxes
+            .iter()
+            .flat_map(|&h| {
+                let at = self.world.bodies.get(h).map(|b| *b.position());
+                at.into_iter().flat_map(move |at| aabbs(h, at))
+            })
+            .collect();
+        self.targets.iter().any(|&(h, at)| {
+            aabbs(h, at).any(|a| {
+                let a = a.loosened(margin);
+                boxes.iter().any(|b| a.intersects(b))
+            })
+        })
+    }
+
+    /// Put every box to sleep (they must be at rest: [`Scene::boxes_at_rest`]), as the engine
+    /// would once they had rested for its sleep time; a contact wakes them.
+    pub fn sleep_boxes(&mut self) {
+        for &h in &self.boxes {
+            if let Some(b) = self.world.bodies.get_mut(h) {
+                b.sleep();
+            }
+        }
+    }
+
     /// The forces the boxes put on the arm (every link and the tool) in the last step, each with
     /// the part it acts on and its point (world, N and m): the contact impulses the engine solved,
     /// normal and friction, over the step's length.
     pub fn arm_contacts(&self) -> Vec<(Part, [f64; 3], [f64; 3])> {
         let dt = f64::from(self.world.integration_parameters.dt);
         let mut out = Vec::new();
+        if self.idle {
+            return out;
+        }
         for pair in self.world.narrow_phase.contact_pairs() {
             let (Some(&a), Some(&b)) = (
                 self.parts.get(&pair.collider1),
@@ -533,11 +627,20 @@ impl Scene {
     /// the tool force is in the quasi-static world.
     pub fn load_torques(&self, q: [f64; 6]) -> [f64; 3] {
         let mut tau = [0.0; 3];
-        let mut frames = Vec::new();
-        if self.flange.frames(&q, &mut frames).is_err() {
+        let contacts = self.arm_contacts();
+        if contacts.is_empty() {
             return tau;
         }
-        for (part, f, p) in self.arm_contacts() {
+        // the frames the step posed, if it posed these axes
+        let mut own = Vec::new();
+        let frames = if self.posed == Some(q) {
+            &self.frames
+        } else if self.flange.frames(&q, &mut own).is_ok() {
+            &own
+        } else {
+            return tau;
+        };
+        for (part, f, p) in contacts {
             let joints = match part {
                 Part::Link(i) => self.links.get(i).map_or(0, |l| l.1),
                 Part::Tool => self.flange.len(),
@@ -583,17 +686,18 @@ impl Scene {
     /// Whether the tool or a link touched a box in the last step (a contact point at most
     /// [`TOUCH`] apart).
     pub fn arm_touching(&self) -> bool {
-        self.world.narrow_phase.contact_pairs().any(|pair| {
-            in_touch(pair)
-                && matches!(
-                    (
-                        self.parts.get(&pair.collider1),
-                        self.parts.get(&pair.collider2)
-                    ),
-                    (Some(Part::Link(_) | Part::Tool), Some(Part::Box(_)))
-                        | (Some(Part::Box(_)), Some(Part::Link(_) | Part::Tool))
-                )
-        })
+        !self.idle
+            && self.world.narrow_phase.contact_pairs().any(|pair| {
+                in_touch(pair)
+                    && matches!(
+                        (
+                            self.parts.get(&pair.collider1),
+                            self.parts.get(&pair.collider2)
+                        ),
+                        (Some(Part::Link(_) | Part::Tool), Some(Part::Box(_)))
+                            | (Some(Part::Box(_)), Some(Part::Link(_) | Part::Tool))
+                    )
+            })
     }
 
     /// The step's length, s.
@@ -613,6 +717,7 @@ impl Scene {
     /// Set the solver's settings ([`Solver::default`] when the scene is made).
     pub fn set_solver(&mut self, solver: Solver) {
         solver.apply(&mut self.world.integration_parameters);
+        self.allow_idle = solver.idle_steps;
     }
 
     /// The number of boxes.

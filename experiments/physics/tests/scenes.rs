@@ -2,7 +2,7 @@
 //! pushed box pushes another, a box pushed high on a stack tips. Each judged from the engine's poses.
 
 use nalgebra::Vector3;
-use smart5_physics::{BoxSpec, Materials, Part, Scene, TableSpec, Tool};
+use smart5_physics::{BoxSpec, Materials, Part, Scene, Solver, TableSpec, Tool};
 use smart5_urdf::RobotModel;
 
 /// The control period, s.
@@ -282,4 +282,54 @@ fn when_the_tool_pushes_a_box_steadily_expect_the_load_to_be_the_friction_it_ove
         expected.map(|e| e / n)
     );
     assert!(s.box_pose(bx).is_some());
+}
+
+/// A box on the table put to sleep, the tool's face starting 17 cm in front of it and pushing it
+/// 7 cm at 0.3 m/s, stepped with the experiments' solver, with idle steps or without.
+fn approach_and_push(idle_steps: bool) -> Scene {
+    let (a, b) = (Vector3::new(0.62, 0.0, 0.40), Vector3::new(0.86, 0.0, 0.40));
+    let mut s = scene_at(a);
+    s.set_solver(Solver {
+        idle_steps,
+        ..Solver::default()
+    });
+    s.add_table(table()).expect("the table");
+    s.add_box(cube([0.90, 0.0, 0.40], 2.0)).expect("the box");
+    for _ in 0..100 {
+        s.step(s_q(&s, a));
+    }
+    assert!(s.boxes_at_rest());
+    s.sleep_boxes();
+    assert_eq!(s.boxes_awake(), 0);
+    stroke(&mut s, a, b, 0.3, 0.5);
+    s
+}
+
+/// Axes 1-3 that put the tool point of `s`'s robot at `a`.
+fn s_q(s: &Scene, a: Vector3<f64>) -> [f64; 6] {
+    ik(s.robot(), a, WRIST, [0.0, 0.4, -2.4])
+}
+
+#[test]
+fn when_the_arm_moves_far_from_sleeping_boxes_expect_idle_steps_that_change_nothing() {
+    let (idle, stepped) = (approach_and_push(true), approach_and_push(false));
+    // the 17 cm to the box take 0.57 s, 283 steps of 2 ms: those more than the margin and
+    // the prediction distance (2 cm) away are idle; the push is not
+    assert!(
+        (150..283).contains(&idle.idle_steps),
+        "{} of {} steps idle; the box {:?}, without idle steps {:?}",
+        idle.idle_steps,
+        idle.steps,
+        idle.box_pose(0),
+        stepped.box_pose(0)
+    );
+    assert_eq!(stepped.idle_steps, 0);
+    assert_eq!(idle.steps, stepped.steps);
+    // the engine met the box in time: pushed the same, within 1 mm
+    let (p, q) = (idle.box_pose(0).unwrap(), stepped.box_pose(0).unwrap());
+    assert!(p.centre[0] - 0.90 > 0.05, "{p:?}");
+    for k in 0..3 {
+        assert!((p.centre[k] - q.centre[k]).abs() < 1e-3, "{p:?} {q:?}");
+    }
+    assert!(idle.have_touched(Part::Tool, Part::Box(0)));
 }
