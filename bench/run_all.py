@@ -6,9 +6,12 @@ root = sys.argv[1] if len(sys.argv) > 1 else "."
 os.chdir(root)
 # `--m4-only`: rewrite only the emulated Cortex-M4's COST/MEM block in BENCHMARKS.md (its instruction
 # counts are deterministic, so a change to the core regenerates them without the 25-minute run);
-# `--world-only`: rewrite only the world-step section (a change to the engine's scene regenerates it in a minute)
+# `--world-only`: rewrite only the world-step section (a change to the engine's scene regenerates it in a minute);
+# `--experiments-only`: rewrite only the experiments' section (both experiments on every core and on one: about
+# half an hour)
 m4_only = "--m4-only" in sys.argv
 world_only = "--world-only" in sys.argv
+experiments_only = "--experiments-only" in sys.argv
 env = dict(os.environ)
 
 def run(cmd, **kw):
@@ -48,6 +51,17 @@ def world_section():
         lines.append(f"| {k.split('/', 1)[1]} | {ns(c[k])} | {c[k] / qs:.1f} |")
     return lines
 
+EXPERIMENTS = "## The experiments on every core and on one"
+
+def experiments_section():
+    table = run([sys.executable, "bench/experiments_bench.py", "target/release/smart5", "target/experiments-bench"])
+    return [EXPERIMENTS, "",
+            "`python3 bench/experiments_bench.py target/release/smart5 target/experiments-bench` (natively; the default",
+            "protocol, synthetic people, seed 1; `--threads 1` is the serial run of the same build). Generated",
+            time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
+            + (" alone (`scripts/bench --experiments-only`)."
+               if experiments_only else " with the rest."), ""] + table.strip().splitlines()
+
 def replace_section(title, new, before):
     """Put `new` (a section starting with its `## ` title) in BENCHMARKS.md in place of the section
     of that title, or before the section titled `before` when there is none."""
@@ -70,7 +84,11 @@ def ns(v):
     return f"{v:.0f} ns" if v < 1e4 else (f"{v / 1e3:.1f} us" if v < 1e7 else f"{v / 1e6:.1f} ms")
 
 if world_only:
-    replace_section(WORLD, world_section(), "## The experiments on every core and on one")
+    replace_section(WORLD, world_section(), EXPERIMENTS)
+    sys.exit(0)
+
+if experiments_only:
+    replace_section(EXPERIMENTS, experiments_section(), "## EM training against scikit-learn")
     sys.exit(0)
 
 if m4_only:
@@ -163,10 +181,7 @@ out += ["", "## `smart5 train` end to end", "",
 out += run([sys.executable, "bench/train_bench.py", "target/release/smart5", "target/train-bench"]).strip().splitlines()
 
 out += [""] + world_section()
-out += ["", "## The experiments on every core and on one", "",
-        "`python3 bench/experiments_bench.py target/release/smart5 target/experiments-bench` (natively; the default",
-        "protocol, synthetic people, seed 1; `--threads 1` is the serial run of the same build)", ""]
-out += run([sys.executable, "bench/experiments_bench.py", "target/release/smart5", "target/experiments-bench"]).strip().splitlines()
+out += [""] + experiments_section()
 
 out += ["", "## EM training against scikit-learn", "", "`python3 bench/em_compare.py` (45 demonstrations x 1750 points x D = 4; K = 1..10; tol 1e-3, max_iter 100, n_init 1)", ""]
 out += run([sys.executable, "bench/em_compare.py"]).strip().splitlines()
