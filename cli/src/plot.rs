@@ -77,6 +77,8 @@ pub struct Panel {
     pub min_x_span: f64,
     /// The x range holds at least this one (a trace's whole span, frames without rows included).
     pub x_range: Option<(f64, f64)>,
+    /// The y range holds at least this one (panels of one sequence drawn to one scale).
+    pub y_range: Option<(f64, f64)>,
 }
 
 impl Panel {
@@ -100,6 +102,7 @@ impl Panel {
             equal_aspect: false,
             min_x_span: 0.0,
             x_range: None,
+            y_range: None,
         }
     }
 }
@@ -148,7 +151,8 @@ fn bounds(p: &Panel) -> Bounds {
         .chain(p.x_range.iter().flat_map(|(a, b)| [*a, *b]));
     let ys = series()
         .map(|(_, y)| *y)
-        .chain(band().flat_map(|(_, lo, hi)| [*lo, *hi]));
+        .chain(band().flat_map(|(_, lo, hi)| [*lo, *hi]))
+        .chain(p.y_range.iter().flat_map(|(a, b)| [*a, *b]));
     let (x0, mut x1) = finite_range(xs).unwrap_or((0.0, 1.0));
     // no finite value on this panel (an axis the trace never reports): a plain unit range, not
     // (+inf, -inf), which the plotting library loops on

@@ -388,8 +388,8 @@ fn figures(
         )],
         "X, m",
     )?;
-    // the frame sequence
-    let panels: Vec<Panel> = (0..frames)
+    // the frame sequence, every panel to one scale
+    let mut panels: Vec<Panel> = (0..frames)
         .filter_map(|k| {
             let i = k * snaps.len().saturating_sub(1) / (frames - 1).max(1);
             snaps
@@ -397,6 +397,23 @@ fn figures(
                 .map(|s| side_panel(format!("t = {:.2} s", s.t), Some(s), false))
         })
         .collect();
+    let (mut xs, mut zs) = (
+        (f64::INFINITY, f64::NEG_INFINITY),
+        (f64::INFINITY, f64::NEG_INFINITY),
+    );
+    for p in &panels {
+        let series = p.background.iter().chain(&p.outlines);
+        for &(x, z) in series.chain(p.lines.iter().map(|(_, _, l)| l)).flatten() {
+            xs = (xs.0.min(x), xs.1.max(x));
+            zs = (zs.0.min(z), zs.1.max(z));
+        }
+    }
+    if xs.0 <= xs.1 && zs.0 <= zs.1 {
+        for p in &mut panels {
+            p.x_range = Some(xs);
+            p.y_range = Some(zs);
+        }
+    }
     plot::write(
         &dir.join("frames"),
         &format!("{name}: the run from the side"),
