@@ -478,11 +478,12 @@ impl Scene {
 
     /// One step with the arm at axes `q` at its end.
     ///
-    /// An *idle* step, when every box sleeps (the engine put it to sleep at rest, or
-    /// [`Scene::sleep_boxes`]) and no part of the arm at `q` comes within [`IDLE_MARGIN`] of a
-    /// box (beyond the contact prediction distance), moves the arm's bodies to `q` without stepping the engine: a sleeping body is not
-    /// simulated and only a contact wakes it, so the step could change nothing else. The next
-    /// step that is not idle moves the arm from there, with that motion's velocity.
+    /// An *idle* step ([`Solver::idle_steps`], on in the experiments), when every box sleeps (the
+    /// engine put it to sleep at rest, or [`Scene::sleep_boxes`]) and no part of the arm at `q`
+    /// comes within [`IDLE_MARGIN`] of a box beyond the contact prediction distance, moves the
+    /// arm's bodies to `q` without stepping the engine: a sleeping body is not simulated and only
+    /// a contact wakes it, so the step could change nothing else. The next step that is not idle
+    /// moves the arm from there, with that motion's velocity.
     pub fn step(&mut self, q: [f64; 6]) {
         self.posed = None;
         self.targets.clear();
