@@ -42,7 +42,7 @@ def world_section():
     lines = [WORLD, "",
              "`cargo bench -p smart5-bench --bench world` — one 1 ms step of the reach experiment's world as",
              "`smart5_experiments::scene` builds and settles it (the arm's links from the URDF, the tool, nine boxes in three",
-             "stacks), the tool point pushing 20 cm into the centre stack's top box at 0.1 m/s, the drive's load read when the",
+             "stacks, asleep once settled), the tool point pushing 20 cm into the centre stack's top box at 0.1 m/s, the drive's load read when the",
              "arm touches a box; each criterion iteration is the whole push of 2,000 steps from a fresh world, divided here by",
              "2,000. The quasi-static pusher-slider (the experiments' world before the engine, now its oracle) steps the same push.",
              f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}" + (" alone (`python3 bench/run_all.py . --world-only`)." if world_only else " with the rest."), "",
