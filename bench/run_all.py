@@ -8,10 +8,11 @@ os.chdir(root)
 # counts are deterministic, so a change to the core regenerates them without the 25-minute run);
 # `--world-only`: rewrite only the world-step section (a change to the engine's scene regenerates it in a minute);
 # `--experiments-only`: rewrite only the experiments' section (both experiments on every core and on one: about
-# half an hour)
+# half an hour); `--train-only`: rewrite only the `smart5 train` section (a minute)
 m4_only = "--m4-only" in sys.argv
 world_only = "--world-only" in sys.argv
 experiments_only = "--experiments-only" in sys.argv
+train_only = "--train-only" in sys.argv
 env = dict(os.environ)
 
 def run(cmd, **kw):
@@ -62,6 +63,16 @@ def experiments_section():
             + (" alone (`scripts/bench --experiments-only`)."
                if experiments_only else " with the rest."), ""] + table.strip().splitlines()
 
+TRAIN = "## `smart5 train` end to end"
+
+def train_section():
+    table = run([sys.executable, "bench/train_bench.py", "target/release/smart5", "target/train-bench"])
+    return [TRAIN, "",
+            "`python3 bench/train_bench.py target/release/smart5 target/train-bench` (natively; 45 synthetic reach demonstrations,",
+            "1750 points each, K = 1..12; the mean log-likelihood is the chosen K's row, scored on every point)."
+            + (f" Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} alone (`scripts/bench --train-only`)."
+               if train_only else ""), ""] + table.strip().splitlines()
+
 def replace_section(title, new, before):
     """Put `new` (a section starting with its `## ` title) in BENCHMARKS.md in place of the section
     of that title, or before the section titled `before` when there is none."""
@@ -85,6 +96,10 @@ def ns(v):
 
 if world_only:
     replace_section(WORLD, world_section(), EXPERIMENTS)
+    sys.exit(0)
+
+if train_only:
+    replace_section(TRAIN, train_section(), WORLD)
     sys.exit(0)
 
 if experiments_only:
@@ -175,10 +190,7 @@ out += ["", "## The trace tools on an hour of trace", "",
 out += run([sys.executable, "bench/trace_bench.py", "target/release/smart5", "can-protocol/smart5.dbc",
             "target/trace-bench"]).strip().splitlines()
 
-out += ["", "## `smart5 train` end to end", "",
-        "`python3 bench/train_bench.py target/release/smart5 target/train-bench` (natively; 45 synthetic reach demonstrations,",
-        "1750 points each, K = 1..12; the mean log-likelihood is the chosen K's row, scored on every point)", ""]
-out += run([sys.executable, "bench/train_bench.py", "target/release/smart5", "target/train-bench"]).strip().splitlines()
+out += [""] + train_section()
 
 out += [""] + world_section()
 out += [""] + experiments_section()
