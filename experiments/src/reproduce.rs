@@ -182,8 +182,8 @@ pub const PUSH_TABLE: TableSpec = TableSpec {
 /// How long the world may settle before a run (the boxes come to rest on what they stand on), s.
 const SETTLE_BEFORE: f64 = 0.5;
 /// How long the controller and the drive run on after the trajectory's end, s: by then the arm
-/// holds its end pose within the encoder noise's jitter (over the 0.6 s after this, the axes stay
-/// within 0.94 mrad of where they end: `--example cost`), and the world settles with it held there.
+/// holds its end pose within the encoder noise's jitter (over these 0.2 s the axes stay within
+/// 1.2 mrad of where they end: `--example cost`), and the world settles with it held there.
 const RUN_TAIL: f64 = 0.2;
 /// How long the world may settle after a run, s.
 const SETTLE_AFTER: f64 = 3.0;

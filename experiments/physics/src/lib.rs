@@ -207,6 +207,8 @@ pub struct Scene {
     posed: Option<[f64; 6]>,
     /// Each arm body's (the links', the tool's) pose at the last posed axes (scratch).
     targets: Vec<(RigidBodyHandle, Pose)>,
+    /// The boxes' bounding boxes, as the last idle test found them (scratch).
+    box_aabbs: Vec<Aabb>,
     /// Whether the last step was idle ([`Scene::step`]): the engine was not stepped.
     idle: bool,
     /// Whether a step may be idle ([`Solver::idle_steps`]).
@@ -409,6 +411,7 @@ impl Scene {
             frames,
             posed: Some(q),
             targets: Vec::new(),
+            box_aabbs: Vec::new(),
             idle: false,
             allow_idle: true,
             tool: tool_body,
@@ -538,29 +541,29 @@ impl Scene {
 
     /// Whether a part of the arm posed at [`Scene::step`]'s targets comes within [`IDLE_MARGIN`]
     /// and the prediction distance of a box (their bounding boxes, one loosened by both, overlap).
-    fn arm_near_boxes(&self) -> bool {
+    fn arm_near_boxes(&mut self) -> bool {
         let margin = IDLE_MARGIN as f32
             + self
                 .world
                 .integration_parameters
                 .normalized_prediction_distance;
+        let (bodies, colliders) = (&self.world.bodies, &self.world.colliders);
         let aabbs = |h: RigidBodyHandle, at: Pose| {
-            self.world.bodies.get(h).into_iter().flat_map(move |b| {
+            bodies.get(h).into_iter().flat_map(move |b| {
                 b.colliders().iter().filter_map(move |&c| {
-                    let c = self.world.colliders.get(c)?;
+                    let c = colliders.get(c)?;
                     let local = c.position_wrt_parent().copied().unwrap_or(Pose::IDENTITY);
                     Some(c.shape().compute_aabb(&(at * local)))
                 })
             })
         };
-        let boxes: Vec<Aabb> = self
-            .boxes
-            .iter()
-            .flat_map(|&h| {
-                let at = self.world.bodies.get(h).map(|b| *b.position());
-                at.into_iter().flat_map(move |at| aabbs(h, at))
-            })
-            .collect();
+        self.box_aabbs.clear();
+        for &h in &self.boxes {
+            if let Some(at) = bodies.get(h).map(|b| *b.position()) {
+                self.box_aabbs.extend(aabbs(h, at));
+            }
+        }
+        let boxes = &self.box_aabbs;
         self.targets.iter().any(|&(h, at)| {
             aabbs(h, at).any(|a| {
                 let a = a.loosened(margin);
