@@ -102,7 +102,34 @@ pub fn crc8(bytes: &[u8]) -> u8 {
 /// The E2E CRC of a frame: data ID (little-endian) then payload bytes 1.. (byte 0 is the CRC itself).
 pub fn frame_crc(data_id: u16, payload: &[u8]) -> u8 {
     let c = crc8_update(0xFF, &data_id.to_le_bytes());
-    crc8_update(c, payload.get(1..).unwrap_or(&[])) ^ 0xFF
+    let c = match <&[u8; 8]>::try_from(payload) {
+        // a full frame (every cyclic one): seven bytes of known length, a chain the compiler lays
+        // out without a loop
+        Ok(&[_, b1, b2, b3, b4, b5, b6, b7]) => crc8_fixed(c, [b1, b2, b3, b4, b5, b6, b7]),
+        Err(_) => crc8_update(c, payload.get(1..).unwrap_or(&[])),
+    };
+    c ^ 0xFF
+}
+
+/// [`crc8_update`] over a fixed number of bytes (on Arm a byte at a time, unrolled).
+#[inline(always)]
+fn crc8_fixed<const L: usize>(start: u8, bytes: [u8; L]) -> u8 {
+    if cfg!(target_arch = "arm") {
+        crc8_fixed_bytewise(start, bytes)
+    } else {
+        crc8_sliced(start, &bytes)
+    }
+}
+
+/// [`crc8_fixed`] a byte at a time: on a Cortex-M4 three instructions a byte (load, XOR, table
+/// load), where the slice's loop costs about five.
+#[inline(always)]
+fn crc8_fixed_bytewise<const L: usize>(start: u8, bytes: [u8; L]) -> u8 {
+    let t0 = &CRC8_T0;
+    // a u8 index into a 256-entry table: always present
+    bytes.into_iter().fold(start, |c, b| {
+        t0.get(usize::from(c ^ b)).copied().unwrap_or(0)
+    })
 }
 
 /// Write counter and CRC into `payload` (len >= 2). The counter is reduced modulo 15.
@@ -320,6 +347,23 @@ mod tests {
             });
             proptest::prop_assert_eq!(crc8_sliced(start, &bytes), bitwise);
             proptest::prop_assert_eq!(crc8_bytewise(start, &bytes), bitwise);
+        }
+
+        #[test]
+        fn a_full_frames_crc_equals_the_crc_of_its_id_and_bytes(
+            id in 0u16..0x800,
+            payload in proptest::prelude::any::<[u8; 8]>(),
+            start in proptest::prelude::any::<u8>(),
+        ) {
+            let [lo, hi] = id.to_le_bytes();
+            let mut stream = [lo, hi, 0, 0, 0, 0, 0, 0, 0];
+            stream[2..].copy_from_slice(&payload[1..]);
+            proptest::prop_assert_eq!(frame_crc(id, &payload), crc8(&stream));
+            // the Arm build's unrolled chain, checked here too
+            let rest: [u8; 7] = payload[1..].try_into().expect("7 bytes");
+            proptest::prop_assert_eq!(crc8_fixed_bytewise(start, rest), crc8_sliced(start, &rest));
+            // a shorter frame takes the slice's path: the same CRC of its own bytes
+            proptest::prop_assert_eq!(frame_crc(id, &payload[..5]), crc8(&stream[..6]));
         }
     }
 

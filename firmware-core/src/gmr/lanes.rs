@@ -220,6 +220,48 @@ impl<const O: usize> CovSums<O> {
 /// 1e-9 of the result). About 20 instructions on the M4's FPU with one `VDIV`, where libm's `logf`
 /// takes about 70 with its branches; within 2 ulp of it (tested), and the same bits on the host
 /// and the M4 (only adds, multiplies and one divide, each rounded once).
+/// The Jacobian's sums over the components, lane by lane, gathered in the mean's pass:
+/// `sum_k beta_k A_k`, `sum_k m_k beta_k g_k^T` and `sum_k beta_k g_k`.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct JacSums<const I: usize, const O: usize> {
+    pub(super) a: [[Block; I]; O],
+    pub(super) mg: [[Block; I]; O],
+    pub(super) g: [Block; I],
+}
+
+impl<const I: usize, const O: usize> JacSums<I, O> {
+    #[inline(always)]
+    pub(super) fn new() -> Self {
+        Self {
+            a: [[[0.0; W]; I]; O],
+            mg: [[[0.0; W]; I]; O],
+            g: [[0.0; W]; I],
+        }
+    }
+
+    /// Output `o`'s share of block `b`: its regression block `m` and `bg = beta g`.
+    #[inline(always)]
+    pub(super) fn add<const N: usize>(
+        &mut self,
+        a: &[[[f32; N]; I]; O],
+        o: usize,
+        b: usize,
+        beta: Block,
+        m: Block,
+        bg: &[Block; I],
+    ) {
+        let (Some(sa_o), Some(smg_o), Some(a_o)) =
+            (self.a.get_mut(o), self.mg.get_mut(o), a.get(o))
+        else {
+            return;
+        };
+        for (((sa, smg), a_oi), bg_i) in sa_o.iter_mut().zip(smg_o).zip(a_o).zip(bg) {
+            *sa = map3(*sa, beta, load(a_oi, b, 0.0), |s, b, a| s + b * a);
+            *smg = map3(*smg, m, *bg_i, |s, m, g| s + m * g);
+        }
+    }
+}
+
 #[inline(always)]
 pub(super) fn ln(x: f32) -> f32 {
     // the mantissa bits of sqrt(2) (0x3FB504F3)

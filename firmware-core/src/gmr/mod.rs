@@ -24,7 +24,7 @@ mod lanes;
 mod load;
 
 use lanes::{
-    Block, CovSums, Lanes, W, combine, combine4, ln, load, map1, map2, map3, store, weight,
+    Block, CovSums, JacSums, Lanes, W, combine, combine4, ln, load, map1, map2, map3, store, weight,
 };
 use nalgebra::{SMatrix, SVector};
 use wide::{CmpGe, f32x4};
@@ -132,7 +132,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
     /// Evaluate the conditional mean and responsibilities at `x`.
     pub fn eval(&self, x: &SVector<f32, I>) -> Result<GmrOutput<N, O>, GmrError> {
         let mut q = Query::new();
-        let (out, _, _) = self.query::<false>(x, &mut q)?;
+        let (out, _, _) = self.query::<false, false>(x, &mut q, &mut JacSums::new())?;
         Ok(out)
     }
 
@@ -150,54 +150,17 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         x: &SVector<f32, I>,
     ) -> Result<(GmrOutput<N, O>, SMatrix<f32, O, I>), GmrError> {
         let mut q = Query::new();
-        let (out, regressed, _) = self.query::<false>(x, &mut q)?;
+        let mut js = JacSums::new();
+        let (out, regressed, _) = self.query::<false, true>(x, &mut q, &mut js)?;
         let mut jac = SMatrix::<f32, O, I>::zeros();
         if !regressed {
             return Ok((out, jac));
         }
-        let k = self.k;
-        let l = &self.lanes;
-        // beta_k g_k, with g[c] = -sum_{r >= c} l_inv[r][c] z[r]; a dropped lane's g_k may not be
-        // finite, so it is masked rather than multiplied by 0
-        let mut sum_a = [[[0.0f32; W]; I]; O];
-        let mut sum_mg = [[[0.0f32; W]; I]; O];
-        let mut sum_g = [[0.0f32; W]; I];
-        for b in 0..k.div_ceil(W) {
-            let beta = load(&q.beta, b, 0.0);
-            if beta == [0.0; W] {
-                continue; // a block of zero weights adds nothing
-            }
-            // z = L^-1 diff again, as pass 1 computed it (kept in registers, not in the query)
-            let mut z = [[0.0f32; W]; I];
-            for (z_r, row) in z.iter_mut().zip(&l.l_inv) {
-                for (l_rc, d_c) in row.iter().zip(&q.diff) {
-                    *z_r = map3(*z_r, load(l_rc, b, 0.0), load(d_c, b, 0.0), |z, l, d| {
-                        z + l * d
-                    });
-                }
-            }
-            let mut bg = [[0.0f32; W]; I];
-            for (c, bg_c) in bg.iter_mut().enumerate() {
-                let mut g = [0.0f32; W];
-                for (row, z_r) in l.l_inv.iter().zip(&z).skip(c) {
-                    if let Some(l_rc) = row.get(c) {
-                        g = map3(g, load(l_rc, b, 0.0), *z_r, |g, l, z| g - l * z);
-                    }
-                }
-                *bg_c = map2(g, beta, |g, b| if b == 0.0 { 0.0 } else { g * b });
-            }
-            for (s, bg_i) in sum_g.iter_mut().zip(&bg) {
-                *s = map2(*s, *bg_i, |s, v| s + v);
-            }
-            for (o, ((sa_o, smg_o), a_o)) in sum_a.iter_mut().zip(&mut sum_mg).zip(&l.a).enumerate()
-            {
-                let m = self.m_block(&q, b, o, beta);
-                for (((sa, smg), a_oi), bg_i) in sa_o.iter_mut().zip(smg_o).zip(a_o).zip(&bg) {
-                    *sa = map3(*sa, beta, load(a_oi, b, 0.0), |s, b, a| s + b * a);
-                    *smg = map3(*smg, m, *bg_i, |s, m, g| s + m * g);
-                }
-            }
-        }
+        let JacSums {
+            a: sum_a,
+            mg: sum_mg,
+            g: sum_g,
+        } = js;
         let add = |a: f32, b: f32| a + b;
         for (o, ((sa_o, smg_o), mean)) in sum_a.iter().zip(&sum_mg).zip(out.mean.iter()).enumerate()
         {
@@ -228,7 +191,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         x: &SVector<f32, I>,
     ) -> Result<(GmrOutput<N, O>, GmrCovariance<O>), GmrError> {
         let mut q = Query::new();
-        let (out, regressed, sums) = self.query::<true>(x, &mut q)?;
+        let (out, regressed, sums) = self.query::<true, false>(x, &mut q, &mut JacSums::new())?;
         let l = &self.lanes;
         let lanes = |a: &[f32; N], b: usize| f32x4::new(load(a, b, 0.0));
         let blocks = self.k.div_ceil(W);
@@ -330,6 +293,43 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
     /// Block `b` of output `o`'s conditional means `m_k = mu_y,k + A_k diff_k`, a dropped lane's
     /// (`beta` 0) masked to 0, as it may not be finite. Computed where it is used, the same way
     /// each time, rather than kept: the query stays small.
+    /// Block `b`'s `beta_k g_k`, with `g[c] = -sum_{r >= c} l_inv[r][c] z[r]`, and its share of
+    /// `sum_k beta_k g_k` added to `js`. `z = L^-1 diff` again, as pass 1 computed it (kept in
+    /// registers, not in the query). A dropped lane's `g_k` may not be finite, so it is masked
+    /// rather than multiplied by 0.
+    #[inline(always)]
+    fn beta_g(
+        &self,
+        q: &Query<N, I, O>,
+        b: usize,
+        beta: Block,
+        js: &mut JacSums<I, O>,
+    ) -> [Block; I] {
+        let l = &self.lanes;
+        let mut z = [[0.0f32; W]; I];
+        for (z_r, row) in z.iter_mut().zip(&l.l_inv) {
+            for (l_rc, d_c) in row.iter().zip(&q.diff) {
+                *z_r = map3(*z_r, load(l_rc, b, 0.0), load(d_c, b, 0.0), |z, l, d| {
+                    z + l * d
+                });
+            }
+        }
+        let mut bg = [[0.0f32; W]; I];
+        for (c, bg_c) in bg.iter_mut().enumerate() {
+            let mut g = [0.0f32; W];
+            for (row, z_r) in l.l_inv.iter().zip(&z).skip(c) {
+                if let Some(l_rc) = row.get(c) {
+                    g = map3(g, load(l_rc, b, 0.0), *z_r, |g, l, z| g - l * z);
+                }
+            }
+            *bg_c = map2(g, beta, |g, b| if b == 0.0 { 0.0 } else { g * b });
+        }
+        for (s, bg_i) in js.g.iter_mut().zip(&bg) {
+            *s = map2(*s, *bg_i, |s, v| s + v);
+        }
+        bg
+    }
+
     #[inline(always)]
     fn m_block(&self, q: &Query<N, I, O>, b: usize, o: usize, beta: Block) -> Block {
         let l = &self.lanes;
@@ -351,10 +351,11 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
     /// With `COV`, pass 3 also gathers the exact covariance's sums (see [`CovSums`]); without it,
     /// they stay zero and the compiler drops them.
     #[inline(always)]
-    fn query<const COV: bool>(
+    fn query<const COV: bool, const JAC: bool>(
         &self,
         x: &SVector<f32, I>,
         q: &mut Query<N, I, O>,
+        js: &mut JacSums<I, O>,
     ) -> Result<(GmrOutput<N, O>, bool, CovSums<O>), GmrError> {
         // plain arrays: nalgebra's element iterators cost a bounds test an element
         let x: [f32; I] = (*x).into();
@@ -433,6 +434,12 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 // with COV, dm_k = m_k - centre (a dropped lane's -centre, which its beta of 0
                 // takes out)
                 let mut dm = [f32x4::ZERO; O];
+                // with JAC, beta_k g_k (module doc of eval_with_jacobian)
+                let bg = if JAC {
+                    self.beta_g(q, b, beta, js)
+                } else {
+                    [[0.0; W]; I]
+                };
                 for (o, (mean4, (dm, c))) in mean4
                     .iter_mut()
                     .zip(dm.iter_mut().zip(&sums.centre))
@@ -442,6 +449,9 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                     *mean4 = map3(*mean4, beta, m, |s, b, m| s + b * m);
                     if COV {
                         *dm = f32x4::new(m) - f32x4::splat(*c);
+                    }
+                    if JAC {
+                        js.add(&l.a, o, b, beta, m, &bg);
                     }
                 }
                 if COV {
