@@ -32,6 +32,18 @@
 
 pub use smart5_robot::{AxisLimits, TABLE_I};
 
+/// How much farther than the braking distance from `v_max` (`v_max^2 / 2 a_max + v_max dt`) a
+/// bound must be for its braking speed to be left out: far more than `braking_speed`'s rounding,
+/// so the one it would give is above `v_max` for certain.
+const FAR_MARGIN: f32 = 1.01;
+
+/// The distance from a bound beyond which its braking speed is above `v_max` for certain
+/// ([`FAR_MARGIN`] times the braking distance from `v_max`).
+#[inline(always)]
+fn far_from_bounds(l: &AxisLimits, dt: f32) -> f32 {
+    FAR_MARGIN * l.v_max * (l.v_max / (2.0 * l.a_max) + dt)
+}
+
 /// Largest speed toward a bound `dist >= 0` away that still allows stopping there at `l.a_max`.
 fn braking_speed(l: &AxisLimits, dist: f32, dt: f32) -> f32 {
     if dist <= 0.0 {
@@ -166,8 +178,18 @@ impl<const N: usize> Limiter<N> {
             let v_req = dist / dt;
             let v_target = (target - *last_target) / dt;
             *last_target = target;
-            let up_brake = braking_speed(&l, l.upper - q, dt);
-            let down_brake = braking_speed(&l, q - l.lower, dt);
+            // far from both bounds (the usual case) their braking speeds are above v_max, so
+            // v_max bounds the window either way: the two square roots are skipped
+            let (to_upper, to_lower) = (l.upper - q, q - l.lower);
+            let far = far_from_bounds(&l, dt);
+            let (up_brake, down_brake) = if to_upper >= far && to_lower >= far {
+                (f32::INFINITY, f32::INFINITY)
+            } else {
+                (
+                    braking_speed(&l, to_upper, dt),
+                    braking_speed(&l, to_lower, dt),
+                )
+            };
             let (acc_lo, acc_hi) = (v - l.a_max * dt, v + l.a_max * dt);
             let hard_lo = smart5_fpu::max(-l.v_max, -down_brake);
             let hard_hi = smart5_fpu::min(l.v_max, up_brake);
@@ -255,6 +277,27 @@ mod tests {
         v_max: 2.0,
         a_max: 10.0,
     };
+
+    #[test]
+    fn when_a_bound_is_far_expect_its_braking_speed_above_v_max_so_it_may_be_skipped() {
+        // the step leaves out the braking speeds of bounds at least far_from_bounds away: that
+        // is exact only if every such braking speed exceeds v_max (then v_max bounds the window)
+        for l in TABLE_I.iter().chain([&AX]) {
+            for dt in [1e-4f32, 5e-4, 1e-3, 2e-3, 4e-3, 1e-2, 2e-2, 0.1] {
+                let far = far_from_bounds(l, dt);
+                for stretch in [1.0f32, 1.000_001, 1.5, 10.0, 1e3] {
+                    let b = braking_speed(l, far * stretch, dt);
+                    assert!(
+                        b > l.v_max,
+                        "{l:?} dt {dt}: braking {b} at {}",
+                        far * stretch
+                    );
+                }
+                // and the margin is not so wide that the skip would never apply
+                assert!(braking_speed(l, far / FAR_MARGIN * 0.999, dt) < l.v_max);
+            }
+        }
+    }
 
     #[test]
     fn when_target_far_expect_speed_ramps_by_a_dt_then_caps_at_v_max() {
