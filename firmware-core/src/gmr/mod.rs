@@ -161,12 +161,11 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             mg: sum_mg,
             g: sum_g,
         } = js;
-        let add = |a: f32, b: f32| a + b;
         for (o, ((sa_o, smg_o), mean)) in sum_a.iter().zip(&sum_mg).zip(out.mean.iter()).enumerate()
         {
             for (i, ((sa, smg), sg)) in sa_o.iter().zip(smg_o).zip(&sum_g).enumerate() {
                 if let Some(j) = jac.get_mut((o, i)) {
-                    *j = combine(*sa, add) + combine(*smg, add) - mean * combine(*sg, add);
+                    *j = sa + smg - mean * sg;
                 }
             }
         }
@@ -325,7 +324,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             *bg_c = map2(g, beta, |g, b| if b == 0.0 { 0.0 } else { g * b });
         }
         for (s, bg_i) in js.g.iter_mut().zip(&bg) {
-            *s = map2(*s, *bg_i, |s, v| s + v);
+            *s += combine(*bg_i, |a, b| a + b);
         }
         bg
     }
@@ -427,7 +426,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             if COV {
                 sums.centre = self.heaviest_m(q);
             }
-            let mut mean4 = [[0.0f32; W]; O];
+            let mut mean = [0.0f32; O];
             for b in (0..blocks).filter(|&b| live(b)) {
                 let beta = map1(load(&q.beta, b, 0.0), |w| w * inv);
                 store(&mut q.beta, b, beta);
@@ -440,13 +439,13 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 } else {
                     [[0.0; W]; I]
                 };
-                for (o, (mean4, (dm, c))) in mean4
+                for (o, (mean, (dm, c))) in mean
                     .iter_mut()
                     .zip(dm.iter_mut().zip(&sums.centre))
                     .enumerate()
                 {
                     let m = self.m_block(q, b, o, beta);
-                    *mean4 = map3(*mean4, beta, m, |s, b, m| s + b * m);
+                    *mean += combine(map2(beta, m, |b, m| b * m), |a, b| a + b);
                     if COV {
                         *dm = f32x4::new(m) - f32x4::splat(*c);
                     }
@@ -457,10 +456,6 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 if COV {
                     sums.add(&l.s, b, f32x4::new(beta), &dm);
                 }
-            }
-            let mut mean = [0.0f32; O];
-            for (v, m4) in mean.iter_mut().zip(&mean4) {
-                *v = combine(*m4, |a, b| a + b);
             }
             let log_density = max + ln(total);
             if mean.iter().all(|v| v.is_finite()) {
