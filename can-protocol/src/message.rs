@@ -56,19 +56,19 @@ impl Position {
     /// within one unit of [`Position::from_rad`] of the same value, from which it differs only where
     /// the value lies within f32 rounding of a half unit. `None` if not finite or out of range.
     pub fn from_rad_f32(rad: f32) -> Option<Self> {
-        if !rad.is_finite() {
-            return None;
-        }
         let units = rad * 1e5;
         let r = if units >= 0.0 {
             units + 0.5
         } else {
             units - 0.5
         };
-        if r >= Self::MAX_RAW as f32 + 1.0 || r <= Self::MIN_RAW as f32 - 1.0 {
-            return None;
+        // one test each way: a NaN fails both, an infinity (or an overflow to one) one of them
+        if r < Self::MAX_RAW as f32 + 1.0 && r > Self::MIN_RAW as f32 - 1.0 {
+            // truncation toward zero of (MIN_RAW - 1, MAX_RAW + 1) lands in MIN_RAW..=MAX_RAW
+            Some(Self(r as i32))
+        } else {
+            None
         }
-        Self::from_raw(r as i32)
     }
     /// In radians, as f32 (one f32 division). Up to 64 rad (axis 6's 2700 deg is 47.1 rad) f32
     /// resolves a unit, so [`Position::from_rad_f32`] gives the same position back.

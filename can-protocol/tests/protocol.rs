@@ -432,10 +432,41 @@ proptest! {
 fn when_f32_position_is_not_finite_or_off_the_wire_expect_none() {
     assert_eq!(Position::from_rad_f32(f32::NAN), None);
     assert_eq!(Position::from_rad_f32(f32::INFINITY), None);
+    assert_eq!(Position::from_rad_f32(f32::NEG_INFINITY), None);
+    // overflows to infinity on the way to units
+    assert_eq!(Position::from_rad_f32(f32::MAX), None);
     assert_eq!(Position::from_rad_f32(84.0), None);
     assert_eq!(Position::from_rad_f32(-84.0), None);
     assert_eq!(
         Position::from_rad_f32(1.234_56).map(Position::raw),
         Some(123_456)
     );
+    // the wire's ends: every f32 within 10 units either side of them converts into the range or
+    // not at all, and beyond two units (f32 rounding of a half unit aside) as the f64 one does
+    for end in [Position::MAX_RAW, Position::MIN_RAW] {
+        let at = end as f32 * 1e-5;
+        let mut r = at - 1e-4;
+        while r <= at + 1e-4 {
+            let got = Position::from_rad_f32(r);
+            if let Some(p) = got {
+                assert!(
+                    (Position::MIN_RAW..=Position::MAX_RAW).contains(&p.raw()),
+                    "{r}: {p:?}"
+                );
+            }
+            if (f64::from(r) * 1e5 - f64::from(end)).abs() > 2.0 {
+                assert_eq!(
+                    got.is_some(),
+                    Position::from_rad(f64::from(r)).is_some(),
+                    "{r}"
+                );
+            }
+            // the next f32 up
+            r = f32::from_bits(if r > 0.0 {
+                r.to_bits() + 1
+            } else {
+                r.to_bits() - 1
+            });
+        }
+    }
 }
