@@ -4,12 +4,13 @@
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(C, align(4))]
 pub struct RawFrame {
+    /// Payload; bytes past `len` are zero. First, so that it is word-aligned: the codecs move it
+    /// as two words.
+    pub data: [u8; 8],
     /// 11-bit standard identifier.
     pub id: u16,
     /// Data length, 0..=8.
     pub len: u8,
-    /// Payload; bytes past `len` are zero.
-    pub data: [u8; 8],
 }
 
 impl RawFrame {
