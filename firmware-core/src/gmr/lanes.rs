@@ -6,7 +6,7 @@ use super::PRUNE_LOG_WEIGHT;
 use nalgebra::{SMatrix, SVector};
 use wide::f32x4;
 
-/// One component, with everything evaluation needs precomputed (the form [`Gmr::from_bytes`]
+/// One component, with everything evaluation needs precomputed (the form [`super::Gmr::from_bytes`]
 /// builds before it deals the values out into [`Lanes`]).
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Component<const I: usize, const O: usize> {

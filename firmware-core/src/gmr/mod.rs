@@ -347,8 +347,9 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
     /// The output at `x`, with its working values in `q`; `false` where every component
     /// underflowed and the nearest component's output mean was taken.
     ///
-    /// With `COV`, pass 3 also gathers the exact covariance's sums (see [`CovSums`]); without it,
-    /// they stay zero and the compiler drops them.
+    /// With `COV`, pass 3 also gathers the exact covariance's sums (see [`CovSums`]), and with
+    /// `JAC` the Jacobian's into `js` (see [`JacSums`]); without them, they stay zero and the
+    /// compiler drops them.
     #[inline(always)]
     fn query<const COV: bool, const JAC: bool>(
         &self,
@@ -422,7 +423,8 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             let total = combine(sum4, |a, b| a + b);
             let inv = 1.0 / total;
             // pass 3: beta, m_k = mu_y,k + A_k diff_k (a dropped lane's m_k is masked: it may not
-            // be finite), and the mean; with COV, the exact covariance's sums as well
+            // be finite), and the mean, each block's lanes summed as it is done; with COV, the
+            // exact covariance's sums as well, and with JAC the Jacobian's
             if COV {
                 sums.centre = self.heaviest_m(q);
             }
