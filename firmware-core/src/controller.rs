@@ -295,17 +295,41 @@ pub struct Controller<const O: usize, L: Link = OwnLink> {
 /// The 2-bit code a setpoint frame carries for an axis's active limits (braking wins, then the
 /// range, then speed or acceleration).
 pub fn limit_code_of(a: Active) -> u8 {
+    // a lookup of the four flag bits (six a cycle, so the rule's branches are worth a table)
+    LIMIT_CODES
+        .get(usize::from(a.0 & 0x0F))
+        .copied()
+        .unwrap_or(can_protocol::message::limit_code::NONE)
+}
+
+/// [`limit_code_of`]'s rule, for the table.
+const fn limit_code_rule(bits: u8) -> u8 {
     use can_protocol::message::limit_code;
-    if a.0 & Active::BRAKING != 0 {
+    if bits & Active::BRAKING != 0 {
         limit_code::BRAKING
-    } else if a.0 & Active::POSITION != 0 {
+    } else if bits & Active::POSITION != 0 {
         limit_code::RANGE
-    } else if a.0 & (Active::VELOCITY | Active::ACCELERATION) != 0 {
+    } else if bits & (Active::VELOCITY | Active::ACCELERATION) != 0 {
         limit_code::SPEED
     } else {
         limit_code::NONE
     }
 }
+
+/// [`limit_code_rule`] of every combination of the four flags.
+const LIMIT_CODES: [u8; 16] = {
+    let mut t = [0u8; 16];
+    let mut i = 0u8;
+    while i < 16 {
+        // i < 16: in bounds, at compile time
+        #[allow(clippy::indexing_slicing)]
+        {
+            t[i as usize] = limit_code_rule(i);
+        }
+        i += 1;
+    }
+    t
+};
 
 impl<const O: usize> Controller<O> {
     /// A controller for `gmr` with `cfg`, which must pass [`Config::validate`], on smart5's own
@@ -659,4 +683,33 @@ fn path_at<const O: usize>(
         }
     }
     Some((q, slope, out.in_distribution))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn when_any_flags_are_set_expect_the_table_to_give_the_rules_code() {
+        use can_protocol::message::limit_code;
+        for b in 0..=u8::MAX {
+            assert_eq!(
+                limit_code_of(Active(b)),
+                limit_code_rule(b),
+                "flags {b:#010b}"
+            );
+        }
+        // the rule itself, one flag at a time and braking over the rest
+        assert_eq!(limit_code_of(Active(0)), limit_code::NONE);
+        assert_eq!(limit_code_of(Active(Active::VELOCITY)), limit_code::SPEED);
+        assert_eq!(
+            limit_code_of(Active(Active::ACCELERATION)),
+            limit_code::SPEED
+        );
+        assert_eq!(
+            limit_code_of(Active(Active::POSITION | Active::VELOCITY)),
+            limit_code::RANGE
+        );
+        assert_eq!(limit_code_of(Active(0x0F)), limit_code::BRAKING);
+    }
 }
