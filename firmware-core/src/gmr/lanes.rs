@@ -220,24 +220,22 @@ impl<const O: usize> CovSums<O> {
 /// 1e-9 of the result). About 20 instructions on the M4's FPU with one `VDIV`, where libm's `logf`
 /// takes about 70 with its branches; within 2 ulp of it (tested), and the same bits on the host
 /// and the M4 (only adds, multiplies and one divide, each rounded once).
-/// The Jacobian's sums over the components, gathered in the mean's pass: `sum_k beta_k A_k`,
-/// `sum_k m_k beta_k g_k^T` and `sum_k beta_k g_k`. Each block's four lanes are combined as the
-/// block is done (as the mean's are): a handful of running sums, which the Cortex-M4 keeps in
-/// registers, instead of four lanes of each.
+/// The Jacobian's sums over the components, lane by lane, gathered in the mean's pass:
+/// `sum_k beta_k A_k`, `sum_k m_k beta_k g_k^T` and `sum_k beta_k g_k`.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct JacSums<const I: usize, const O: usize> {
-    pub(super) a: [[f32; I]; O],
-    pub(super) mg: [[f32; I]; O],
-    pub(super) g: [f32; I],
+    pub(super) a: [[Block; I]; O],
+    pub(super) mg: [[Block; I]; O],
+    pub(super) g: [Block; I],
 }
 
 impl<const I: usize, const O: usize> JacSums<I, O> {
     #[inline(always)]
     pub(super) fn new() -> Self {
         Self {
-            a: [[0.0; I]; O],
-            mg: [[0.0; I]; O],
-            g: [0.0; I],
+            a: [[[0.0; W]; I]; O],
+            mg: [[[0.0; W]; I]; O],
+            g: [[0.0; W]; I],
         }
     }
 
@@ -257,10 +255,9 @@ impl<const I: usize, const O: usize> JacSums<I, O> {
         else {
             return;
         };
-        let add = |x: f32, y: f32| x + y;
         for (((sa, smg), a_oi), bg_i) in sa_o.iter_mut().zip(smg_o).zip(a_o).zip(bg) {
-            *sa += combine(map2(beta, load(a_oi, b, 0.0), |b, a| b * a), add);
-            *smg += combine(map2(m, *bg_i, |m, g| m * g), add);
+            *sa = map3(*sa, beta, load(a_oi, b, 0.0), |s, b, a| s + b * a);
+            *smg = map3(*smg, m, *bg_i, |s, m, g| s + m * g);
         }
     }
 }

@@ -161,11 +161,12 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             mg: sum_mg,
             g: sum_g,
         } = js;
+        let add = |a: f32, b: f32| a + b;
         for (o, ((sa_o, smg_o), mean)) in sum_a.iter().zip(&sum_mg).zip(out.mean.iter()).enumerate()
         {
             for (i, ((sa, smg), sg)) in sa_o.iter().zip(smg_o).zip(&sum_g).enumerate() {
                 if let Some(j) = jac.get_mut((o, i)) {
-                    *j = sa + smg - mean * sg;
+                    *j = combine(*sa, add) + combine(*smg, add) - mean * combine(*sg, add);
                 }
             }
         }
@@ -324,7 +325,7 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             *bg_c = map2(g, beta, |g, b| if b == 0.0 { 0.0 } else { g * b });
         }
         for (s, bg_i) in js.g.iter_mut().zip(&bg) {
-            *s += combine(*bg_i, |a, b| a + b);
+            *s = map2(*s, *bg_i, |s, v| s + v);
         }
         bg
     }
@@ -423,12 +424,12 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
             let total = combine(sum4, |a, b| a + b);
             let inv = 1.0 / total;
             // pass 3: beta, m_k = mu_y,k + A_k diff_k (a dropped lane's m_k is masked: it may not
-            // be finite), and the mean, each block's lanes summed as it is done; with COV, the
-            // exact covariance's sums as well, and with JAC the Jacobian's
+            // be finite), and the mean; with COV, the exact covariance's sums as well, and with
+            // JAC the Jacobian's
             if COV {
                 sums.centre = self.heaviest_m(q);
             }
-            let mut mean = [0.0f32; O];
+            let mut mean4 = [[0.0f32; W]; O];
             for b in (0..blocks).filter(|&b| live(b)) {
                 let beta = map1(load(&q.beta, b, 0.0), |w| w * inv);
                 store(&mut q.beta, b, beta);
@@ -441,13 +442,13 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 } else {
                     [[0.0; W]; I]
                 };
-                for (o, (mean, (dm, c))) in mean
+                for (o, (mean4, (dm, c))) in mean4
                     .iter_mut()
                     .zip(dm.iter_mut().zip(&sums.centre))
                     .enumerate()
                 {
                     let m = self.m_block(q, b, o, beta);
-                    *mean += combine(map2(beta, m, |b, m| b * m), |a, b| a + b);
+                    *mean4 = map3(*mean4, beta, m, |s, b, m| s + b * m);
                     if COV {
                         *dm = f32x4::new(m) - f32x4::splat(*c);
                     }
@@ -458,6 +459,10 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
                 if COV {
                     sums.add(&l.s, b, f32x4::new(beta), &dm);
                 }
+            }
+            let mut mean = [0.0f32; O];
+            for (v, m4) in mean.iter_mut().zip(&mean4) {
+                *v = combine(*m4, |a, b| a + b);
             }
             let log_density = max + ln(total);
             if mean.iter().all(|v| v.is_finite()) {
