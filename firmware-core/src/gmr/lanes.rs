@@ -213,13 +213,6 @@ impl<const O: usize> CovSums<O> {
     }
 }
 
-/// The natural log of a positive normal `x` (the weights' sum, 1 to K) without a branch or a
-/// call: `x = 2^e m` with `m` in [sqrt(1/2), sqrt(2)) (the exponent taken one up where the
-/// mantissa is past sqrt(2)'s, by a compare, not a jump), `ln m = 2 atanh(s)` with
-/// `s = (m - 1) / (m + 1)`, `|s| <= 0.172`, by its odd series to `s^9` (the next term is below
-/// 1e-9 of the result). About 20 instructions on the M4's FPU with one `VDIV`, where libm's `logf`
-/// takes about 70 with its branches; within 2 ulp of it (tested), and the same bits on the host
-/// and the M4 (only adds, multiplies and one divide, each rounded once).
 /// The Jacobian's sums over the components, lane by lane, gathered in the mean's pass:
 /// `sum_k beta_k A_k`, `sum_k m_k beta_k g_k^T` and `sum_k beta_k g_k`.
 #[derive(Clone, Copy, Debug)]
@@ -262,6 +255,13 @@ impl<const I: usize, const O: usize> JacSums<I, O> {
     }
 }
 
+/// The natural log of a positive normal `x` (the weights' sum, 1 to K) without a branch or a
+/// call: `x = 2^e m` with `m` in [sqrt(1/2), sqrt(2)) (the exponent taken one up where the
+/// mantissa is past sqrt(2)'s, by a compare, not a jump), `ln m = 2 atanh(s)` with
+/// `s = (m - 1) / (m + 1)`, `|s| <= 0.172`, by its odd series to `s^9` (the next term is below
+/// 1e-9 of the result). About 20 instructions on the M4's FPU with one `VDIV`, where libm's `logf`
+/// takes about 70 with its branches; within 2 ulp of it (tested), and the same bits on the host
+/// and the M4 (only adds, multiplies and one divide, each rounded once).
 #[inline(always)]
 pub(super) fn ln(x: f32) -> f32 {
     // the mantissa bits of sqrt(2) (0x3FB504F3)

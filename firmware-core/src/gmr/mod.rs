@@ -290,9 +290,6 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         out
     }
 
-    /// Block `b` of output `o`'s conditional means `m_k = mu_y,k + A_k diff_k`, a dropped lane's
-    /// (`beta` 0) masked to 0, as it may not be finite. Computed where it is used, the same way
-    /// each time, rather than kept: the query stays small.
     /// Block `b`'s `beta_k g_k`, with `g[c] = -sum_{r >= c} l_inv[r][c] z[r]`, and its share of
     /// `sum_k beta_k g_k` added to `js`. `z = L^-1 diff` again, as pass 1 computed it (kept in
     /// registers, not in the query). A dropped lane's `g_k` may not be finite, so it is masked
@@ -330,6 +327,9 @@ impl<const N: usize, const I: usize, const O: usize> Gmr<N, I, O> {
         bg
     }
 
+    /// Block `b` of output `o`'s conditional means `m_k = mu_y,k + A_k diff_k`, a dropped lane's
+    /// (`beta` 0) masked to 0, as it may not be finite. Computed where it is used, the same way
+    /// each time, rather than kept: the query stays small.
     #[inline(always)]
     fn m_block(&self, q: &Query<N, I, O>, b: usize, o: usize, beta: Block) -> Block {
         let l = &self.lanes;
