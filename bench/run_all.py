@@ -19,24 +19,30 @@ def run(cmd, **kw):
     print("+", " ".join(cmd), file=sys.stderr, flush=True)
     return subprocess.run(cmd, check=True, capture_output=True, text=True, **kw).stdout
 
-def estimates():
+def estimates(since):
+    """criterion's mean estimates of the benchmarks it wrote at or after `since` (a time.time()): target/criterion
+    also keeps every benchmark an earlier run measured, under names since renamed or in other benches."""
     res = {}
     for b in glob.glob("target/criterion/**/new/benchmark.json", recursive=True):
+        if os.path.getmtime(b) < since:
+            continue
         meta = json.load(open(b))
         est = json.load(open(os.path.join(os.path.dirname(b), "estimates.json")))
         res[meta["full_id"]] = est["mean"]["point_estimate"]
     return res
 
 def criterion():
+    since = time.time()
     run(["cargo", "bench", "-q", "-p", "smart5-bench", "--bench", "core", "--", "--warm-up-time", "1", "--measurement-time", "2"])
-    return estimates()
+    return estimates(since)
 
 WORLD = "## One step of the experiments' world (criterion)"
 WORLD_STEPS = 2000  # bench/benches/world.rs's STEPS: each criterion iteration is one push of that many steps
 
 def world_section():
+    since = time.time()
     run(["cargo", "bench", "-q", "-p", "smart5-bench", "--bench", "world", "--", "--warm-up-time", "1", "--measurement-time", "5"])
-    c = {k: v / WORLD_STEPS for k, v in estimates().items() if k.startswith("world step/")}
+    c = {k: v / WORLD_STEPS for k, v in estimates(since).items() if k.startswith("world step/")}
     if len(c) != 3:
         sys.exit(f"bench/run_all.py: the world bench gave {sorted(c)}, not its three rows")
     qs = next(v for k, v in c.items() if "quasi-static" in k)
@@ -163,7 +169,10 @@ out += [l for l in m4.splitlines() if l.startswith(("COST", "MEM"))] + ["```", "
         "(3ab0b48: 72,104 bytes of flash for the one image that held the probes too), 6945 on the trajectory (5808 without",
         "the loopback drive) at 1844c1c, before min/max were inline compares and the GMR ran in blocks of lanes; 4144",
         "without the loopback drive and 34,120 bytes of controller image at 5689d9a, before the image's lines were",
-        "formatted without core::fmt and the CRC's slicing tables moved out of what the M4 links.", "",
+        "formatted without core::fmt and the CRC's slicing tables moved out of what the M4 links; 4069 without the",
+        "loopback drive (5169 with it, its share 1099) and 31,584 bytes of controller image at dbe3626, before a full frame's",
+        "CRC was an unrolled chain of lookups, the GMR's Jacobian was gathered in the mean's pass, the limiter left out the",
+        "braking speeds of bounds far away and the wire conversion's range test also caught NaN.", "",
         "Where a cycle's instructions go, function by function (inlined ones too): `scripts/m4-profile` (QEMU's block log of",
         "the controller image, symbolised with llvm-symbolizer)."]
 
