@@ -74,6 +74,7 @@ pub fn crc8_update(start: u8, bytes: &[u8]) -> u8 {
 }
 
 /// [`crc8_update`] a byte at a time.
+#[inline(always)]
 fn crc8_bytewise(start: u8, bytes: &[u8]) -> u8 {
     let t0 = &CRC8_T0;
     // a u8 index into a 256-entry table: always present
@@ -115,21 +116,11 @@ pub fn frame_crc(data_id: u16, payload: &[u8]) -> u8 {
 #[inline(always)]
 fn crc8_fixed<const L: usize>(start: u8, bytes: [u8; L]) -> u8 {
     if cfg!(target_arch = "arm") {
-        crc8_fixed_bytewise(start, bytes)
+        // inlined with a known length, the byte loop is laid out as a chain of lookups
+        crc8_bytewise(start, &bytes)
     } else {
         crc8_sliced(start, &bytes)
     }
-}
-
-/// [`crc8_fixed`] a byte at a time: on a Cortex-M4 three instructions a byte (load, XOR, table
-/// load), where the slice's loop costs about five.
-#[inline(always)]
-fn crc8_fixed_bytewise<const L: usize>(start: u8, bytes: [u8; L]) -> u8 {
-    let t0 = &CRC8_T0;
-    // a u8 index into a 256-entry table: always present
-    bytes.into_iter().fold(start, |c, b| {
-        t0.get(usize::from(c ^ b)).copied().unwrap_or(0)
-    })
 }
 
 /// Write counter and CRC into `payload` (len >= 2). The counter is reduced modulo 15.
@@ -359,9 +350,8 @@ mod tests {
             let mut stream = [lo, hi, 0, 0, 0, 0, 0, 0, 0];
             stream[2..].copy_from_slice(&payload[1..]);
             proptest::prop_assert_eq!(frame_crc(id, &payload), crc8(&stream));
-            // the Arm build's unrolled chain, checked here too
-            let rest: [u8; 7] = payload[1..].try_into().expect("7 bytes");
-            proptest::prop_assert_eq!(crc8_fixed_bytewise(start, rest), crc8_sliced(start, &rest));
+            // the Arm build's chain (the byte loop over a fixed length), checked here too
+            proptest::prop_assert_eq!(crc8_bytewise(start, &payload[1..]), crc8_sliced(start, &payload[1..]));
             // a shorter frame takes the slice's path: the same CRC of its own bytes
             proptest::prop_assert_eq!(frame_crc(id, &payload[..5]), crc8(&stream[..6]));
         }
