@@ -202,19 +202,19 @@ pub fn run_in_process<const O: usize, L: Link, D: SimDrive>(
 }
 
 /// The controller on a SocketCAN interface, lockstep or real time ([`SocketPort`]; in lockstep a
-/// cycle ends with the drive's frame `last_answer`: the own protocol's feedback C, CiA 402's last
-/// node's TPDO1); the trace is flushed every cycle. Returns what the run did and its timing.
+/// cycle that sent a frame the drive advances on ends with the drive's answer, as `answer` says);
+/// the trace is flushed every cycle. Returns what the run did and its timing.
 #[allow(clippy::too_many_arguments)]
 pub fn run_socketcan<const O: usize, L: Link, P: embedded_hal::digital::InputPin>(
     ctl: &mut Controller<O, L>,
     iface: &str,
     length: RunLength,
     lockstep: bool,
-    last_answer: u16,
+    answer: crate::bus::socketcan::LockstepAnswer,
     estop: &mut P,
     trace: Option<&mut dyn Recorder>,
 ) -> Result<(RunSummary, Timing), RunError> {
-    let mut port = SocketPort::open(iface, lockstep, ctl.config().period, last_answer)?;
+    let mut port = SocketPort::open(iface, lockstep, ctl.config().period, answer)?;
     let summary = run(ctl, &mut port, estop, length, trace, |_, _| {})?;
     Ok((summary, port.timing))
 }

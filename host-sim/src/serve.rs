@@ -2,12 +2,15 @@
 //! a silence or a stop request ([`crate::idle::Until`]).
 
 use crate::RunError;
-use crate::bus::socketcan::{from_socketcan, open_iface, write_with_retry};
+use crate::bus::socketcan::{from_socketcan, open_iface, wait_readable, write_with_retry};
 use crate::drive::Drive;
 use can_protocol::RawFrame;
 use smart5_trace::candump::TraceWriter;
 use socketcan::Socket;
 use std::time::{Duration, Instant};
+
+/// How long a serving loop waits for a frame before it looks at its clocks and stop conditions.
+const LOOK: Duration = Duration::from_millis(5);
 
 /// How a drive run on SocketCAN ended.
 #[derive(Clone, Copy, Debug)]
@@ -23,7 +26,10 @@ pub struct DriveRun {
 /// Serve `drive` on a SocketCAN interface until `until` says (a silence, a stop request); never
 /// while the drive is braking.
 /// Lockstep: one period per complete setpoint set or command. Real time: one period per control period of the
-/// drive's configuration, on absolute deadlines (the watchdog then sees missing setpoints).
+/// drive's configuration, on absolute deadlines (the watchdog then sees missing setpoints). A
+/// braking drive (quick stop, fault reaction) follows no setpoints, so in lockstep too it brakes on
+/// its own period: it does not wait for frames that would not move it (a controller that has
+/// stopped sends none, and each period would cost the lockstep timeout).
 ///
 /// `lockstep_timeout`: in lockstep, advance anyway when no complete setpoint set came for this long
 /// (wall clock), so missing setpoints still cost periods and the watchdog sees them. Pick it well
@@ -70,12 +76,20 @@ pub fn serve_drive(
     };
     let first = drive.advance();
     send(first, &mut trace, &mut run)?;
-    // the loop looks every 200 µs at most when it runs (crate::idle)
-    let mut silence = crate::idle::IdleClock::new(Duration::from_millis(10));
+    // the loop looks every LOOK at most when it runs (crate::idle)
+    let mut silence = crate::idle::IdleClock::new(2 * LOOK);
     let mut last_advance = Instant::now();
     let period = Duration::from_micros(u64::from(drive.config().period.us()));
     let mut next = Instant::now() + period;
+    let mut was_free = !lockstep;
     loop {
+        // free-running: real time, or braking in lockstep (from its first period on, not a burst
+        // to catch up the deadlines the lockstep run passed)
+        let free = !lockstep || drive.braking();
+        if free && !was_free {
+            next = Instant::now() + period;
+        }
+        was_free = free;
         let mut advance = false;
         loop {
             match sock.read_frame() {
@@ -91,7 +105,7 @@ pub fn serve_drive(
                     }
                     if drive.on_frame(&r) || r.id == command {
                         advance = true;
-                        if lockstep {
+                        if !free {
                             break;
                         }
                     }
@@ -100,20 +114,25 @@ pub fn serve_drive(
                 Err(e) => return Err(sock_err(e)),
             }
         }
-        if lockstep {
+        if !free {
             if advance || lockstep_timeout.is_some_and(|t| last_advance.elapsed() > t) {
                 let out = drive.advance();
                 run.periods += 1;
                 last_advance = Instant::now();
                 send(out, &mut trace, &mut run)?;
             } else {
-                std::thread::sleep(Duration::from_micros(20));
+                // until a frame comes, the lockstep timeout is due, or it is time to look at the
+                // stop conditions (half the idle clock's step)
+                let due =
+                    lockstep_timeout.map_or(LOOK, |t| t.saturating_sub(last_advance.elapsed()));
+                wait_readable([&sock], due.min(LOOK)).map_err(sock_err)?;
             }
         } else {
             let now = Instant::now();
             if now >= next {
                 let out = drive.advance();
                 run.periods += 1;
+                last_advance = now;
                 send(out, &mut trace, &mut run)?;
                 next += period;
             } else {
@@ -188,7 +207,8 @@ pub fn serve_cia402(
             return Ok(run);
         }
         if !heard {
-            std::thread::sleep(Duration::from_micros(100));
+            // a braking node without SYNC steps on its own period in `poll`: look every 1 ms
+            wait_readable([&sock], Duration::from_millis(1)).map_err(sock_err)?;
         }
     }
 }

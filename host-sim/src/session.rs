@@ -94,17 +94,13 @@ impl Session {
         estop: &mut P,
         trace: Option<&mut dyn Recorder>,
     ) -> Result<(RunSummary, Timing), RunError> {
-        let feedback_c = self
-            .controller
-            .config()
-            .ids
-            .id(can_protocol::Function::FeedbackC, false);
+        let answer = crate::bus::socketcan::LockstepAnswer::own(self.controller.config().ids);
         crate::run::run_socketcan(
             &mut self.controller,
             iface,
             self.length,
             lockstep,
-            feedback_c,
+            answer,
             estop,
             trace,
         )
@@ -185,13 +181,17 @@ impl Session<Cia402Link> {
         estop: &mut P,
         trace: Option<&mut dyn Recorder>,
     ) -> Result<(RunSummary, Timing), RunError> {
-        let last = can_protocol::cia402::Cob(self.controller.link().first() + 5).tpdo(1);
+        let sync = can_protocol::cia402::SYNC_ID;
+        let answer = crate::bus::socketcan::LockstepAnswer {
+            advance_on: [sync, sync],
+            last: can_protocol::cia402::Cob(self.controller.link().first() + 5).tpdo(1),
+        };
         crate::run::run_socketcan(
             &mut self.controller,
             iface,
             self.length,
             lockstep,
-            last,
+            answer,
             estop,
             trace,
         )

@@ -171,16 +171,13 @@ fn main() {
         let mut pin = firmware_core::loopback::Released;
         let t = Instant::now();
         let cycles = 3000;
-        let feedback_c = ctl
-            .config()
-            .ids
-            .id(can_protocol::Function::FeedbackC, false);
+        let answer = host_sim::bus::socketcan::LockstepAnswer::own(ctl.config().ids);
         let (s, _) = runner::run_socketcan(
             &mut ctl,
             "vcan0",
             RunLength::fixed(cycles),
             true,
-            feedback_c,
+            answer,
             &mut pin,
             None,
         )

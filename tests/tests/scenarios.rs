@@ -3,8 +3,10 @@
 //! gateway's log of what it injected) are the only evidence the verdicts use.
 //!
 //! Lockstep with a drive-side timeout: the drive advances one period per complete setpoint set, or
-//! after 60 ms of wall time without one, so lost setpoints cost periods and the watchdog (2 periods
-//! here) sees them, deterministically in control time whatever the emulation's speed.
+//! after [`LOCKSTEP_TIMEOUT_MS`] of wall time without one, so lost setpoints cost periods and the
+//! watchdog (2 periods here) sees them, deterministically in control time whatever the emulation's
+//! speed. A braking drive follows no setpoints and brakes on its own period (`smart5 drive`'s
+//! lockstep), so a stop after a fault costs its braking time, not a timeout per period.
 
 use smart5_tests::can::open_or_skip;
 use smart5_tests::smart5::{

@@ -31,6 +31,109 @@ fn vcan0_frames_sent_on_one_socket_arrive_on_another() {
     println!("vcan0: {n} frames sent and received through socketcan");
 }
 
+#[test]
+#[cfg_attr(
+    not(feature = "vcan"),
+    ignore = "needs a real SocketCAN stack: --features vcan through tests/vm/can-run (scripts/test does)"
+)]
+fn lockstep_drive_brakes_to_rest_on_its_own_after_a_quick_stop() {
+    use can_protocol::{Command, DriveState, Function, Message, NodeIds, Position};
+    let Some(s) = open_or_skip("vcan0") else {
+        return;
+    };
+    s.set_read_timeout(Duration::from_millis(100))
+        .expect("set timeout");
+    // the drive in lockstep with no timeout: only a command or a setpoint set advances it, unless
+    // it brakes
+    let drive = std::thread::spawn(|| {
+        let mut d = host_sim::drive::Drive::new(host_sim::drive::DriveConfig::default());
+        host_sim::serve::serve_drive(
+            &mut d,
+            "vcan0",
+            true,
+            None,
+            host_sim::idle::Until {
+                idle: Some(Duration::from_secs(2)),
+                stop: None,
+            },
+            None,
+        )
+        .map(|r| (r, d.position()))
+    });
+    let ids = NodeIds::default();
+    let send = |m: Message, c: u8| {
+        let f = host_sim::bus::socketcan::to_socketcan(&m.encode(&ids, c)).expect("frame");
+        s.write_frame(&f).expect("write");
+    };
+    // each frame the drive sent, decoded, until `done` says or 30 s pass (a liveness bound for a
+    // slow emulated machine, not a measure of speed)
+    let read_until = |done: &mut dyn FnMut(&Message) -> bool| -> usize {
+        let t0 = std::time::Instant::now();
+        let mut n = 0;
+        while t0.elapsed() < Duration::from_secs(30) {
+            let Ok(f) = s.read_frame() else { continue };
+            let Some(raw) = host_sim::bus::socketcan::from_socketcan(&f) else {
+                continue;
+            };
+            if let Ok((m, _)) = Message::decode(&ids, &raw) {
+                n += 1;
+                if done(&m) {
+                    return n;
+                }
+            }
+        }
+        panic!("the drive's frame never came ({n} frames read)");
+    };
+    let feedback_c = |m: &Message| m.function() == Function::FeedbackC;
+    // the drive's first period (it reports at once), then enable it
+    read_until(&mut |m| feedback_c(m));
+    for (i, c) in [
+        Command::Shutdown,
+        Command::SwitchOn,
+        Command::EnableOperation,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        send(Message::Command(c), i as u8);
+        read_until(&mut |m| feedback_c(m));
+    }
+    // move axis 1 at 0.3 rad/s for 300 periods, one setpoint set per answer
+    let dt = host_sim::drive::DriveConfig::default().period.secs();
+    for i in 0..300u32 {
+        let mut q = [
+            0.0,
+            0.0,
+            -std::f64::consts::FRAC_PI_2,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+        ];
+        q[0] = 0.3 * dt * f64::from(i + 1);
+        let q = q.map(|v| Position::from_rad(v).expect("position"));
+        for m in Message::setpoints(&q, &[0; 6]) {
+            send(m, (i % 15) as u8);
+        }
+        read_until(&mut |m| feedback_c(m));
+    }
+    // the quick stop, and then nothing: the drive brakes to rest and leaves quick stop on its own
+    send(Message::Command(Command::QuickStop), 3);
+    let mut periods = 0;
+    read_until(&mut |m| {
+        periods += usize::from(feedback_c(m));
+        matches!(m, Message::Status(st) if st.state == DriveState::SwitchOnDisabled)
+    });
+    let (run, q) = drive.join().expect("drive thread").expect("drive run");
+    println!(
+        "quick stop at 0.3 rad/s: at rest after {periods} periods that no frame paced, axis 1 at {:.4} rad; {} periods in all",
+        q[0], run.periods
+    );
+    assert!(
+        periods > 1,
+        "braking from 0.3 rad/s took {periods} period(s): the drive did not move when the quick stop came"
+    );
+}
+
 fn parse_rad(out: &str, label: &str) -> Vec<f64> {
     let line = out
         .lines()

@@ -60,7 +60,8 @@ pub struct BusArgs {
     /// SocketCAN interface (vcan0, can0, ...) [config bus.iface; default vcan0].
     #[arg(long)]
     pub iface: Option<String>,
-    /// Lockstep: one period per complete setpoint set, deterministic [config bus.lockstep].
+    /// Lockstep: one period per complete setpoint set or command, deterministic (braking, the drive
+    /// runs on its own period) [config bus.lockstep].
     #[arg(long, conflicts_with = "realtime")]
     pub lockstep: bool,
     /// Real time on the wall clock (the default unless the configuration says lockstep).

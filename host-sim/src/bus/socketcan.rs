@@ -32,6 +32,31 @@ pub fn open_iface(iface: &str) -> Result<CanSocket, RunError> {
     Ok(s)
 }
 
+/// Wait until one of `socks` has a frame to read, or `timeout` has passed (in whole milliseconds,
+/// rounded up; at least one). The loops that serve a bus wait here rather than sleep and look
+/// again: an idle process then costs nothing, which on an emulated machine's two vCPUs, shared by a
+/// controller, a gateway, a drive and two recorders, is most of a lockstep cycle's time. A signal
+/// (Ctrl-C) ends the wait early, as a timeout does.
+pub fn wait_readable<const N: usize>(
+    socks: [&CanSocket; N],
+    timeout: Duration,
+) -> std::io::Result<()> {
+    use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+    use std::os::fd::AsFd;
+    let mut fds = socks.map(|s| PollFd::new(s.as_fd(), PollFlags::POLLIN));
+    let ms = timeout
+        .as_micros()
+        .div_ceil(1000)
+        .clamp(1, i32::MAX as u128) as i32;
+    match poll(
+        &mut fds,
+        PollTimeout::try_from(ms).unwrap_or(PollTimeout::MAX),
+    ) {
+        Ok(_) | Err(nix::errno::Errno::EINTR) => Ok(()),
+        Err(e) => Err(e.into()),
+    }
+}
+
 /// Convert a SocketCAN frame into ours (`None` for extended, remote, error frames).
 pub fn from_socketcan(f: &CanFrame) -> Option<RawFrame> {
     if f.is_extended() || f.is_remote_frame() || matches!(f, CanFrame::Error(_)) {
@@ -87,9 +112,37 @@ impl Timing {
     }
 }
 
+/// What a lockstep drive advances on, and the frame that ends its answer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LockstepAnswer {
+    /// Identifiers the drive advances a period on (the own protocol: a command and setpoint C, the
+    /// last frame of a setpoint set; CiA 402: the SYNC, given twice).
+    pub advance_on: [u16; 2],
+    /// The last frame of the drive's answer (the own protocol's feedback C, CiA 402's last node's
+    /// TPDO1).
+    pub last: u16,
+}
+
+impl LockstepAnswer {
+    /// The own protocol's: the drive advances on a command or setpoint C and answers up to
+    /// feedback C.
+    pub fn own(ids: can_protocol::NodeIds) -> Self {
+        use can_protocol::Function;
+        Self {
+            advance_on: [
+                ids.id(Function::Command, false),
+                ids.id(Function::SetpointC, false),
+            ],
+            last: ids.id(Function::FeedbackC, false),
+        }
+    }
+}
+
 /// The controller's side of a SocketCAN bus: frames it sends and receives are logged with their
-/// time. Lockstep: after each cycle in which it sent frames it waits (up to 200 ms) for the drive's
-/// feedback set. Real time: cycles on absolute deadlines `start + n period`, not `sleep(period)`; a
+/// time. Lockstep: after each cycle in which it sent a frame the drive advances on
+/// ([`LockstepAnswer::advance_on`]) it waits (up to 200 ms) for the drive's answer; a cycle that
+/// sent only other frames (a heartbeat, a progress report, nothing) waits for nothing, since no
+/// answer comes. Real time: cycles on absolute deadlines `start + n period`, not `sleep(period)`; a
 /// deadline missed by a whole period is skipped (and counted in [`Timing::overruns`]) instead of
 /// being made up by a burst of cycles.
 pub struct SocketPort {
@@ -98,10 +151,11 @@ pub struct SocketPort {
     start: Instant,
     backlog: VecDeque<RawFrame>,
     log: Vec<(u64, RawFrame)>,
-    sent: usize,
     lockstep: bool,
     period: Duration,
-    feedback_c: u16,
+    answer: LockstepAnswer,
+    /// A frame the drive advances on was sent and its answer has not been read yet.
+    awaiting: bool,
     next_deadline: u32,
     prev_cycle_start: Option<Instant>,
     /// The cycles' measured periods and skipped deadlines.
@@ -109,13 +163,12 @@ pub struct SocketPort {
 }
 
 impl SocketPort {
-    /// Open `iface` for a controller with `period` whose drive's last feedback frame is
-    /// `feedback_c`.
+    /// Open `iface` for a controller with `period` whose drive answers as `answer` says.
     pub fn open(
         iface: &str,
         lockstep: bool,
         period: firmware_core::Period,
-        feedback_c: u16,
+        answer: LockstepAnswer,
     ) -> Result<Self, RunError> {
         Ok(Self {
             sock: open_iface(iface)?,
@@ -123,10 +176,10 @@ impl SocketPort {
             start: Instant::now(),
             backlog: VecDeque::new(),
             log: Vec::new(),
-            sent: 0,
             lockstep,
             period: Duration::from_micros(u64::from(period.us())),
-            feedback_c,
+            answer,
+            awaiting: false,
             next_deadline: 0,
             prev_cycle_start: None,
             timing: Timing::default(),
@@ -144,23 +197,27 @@ impl SocketPort {
             if let Some(r) = from_socketcan(&f) {
                 let t = self.now_us();
                 self.log.push((t, r));
+                if r.id == self.answer.last {
+                    self.awaiting = false;
+                }
                 return Ok(r);
             }
         }
     }
 
-    /// Lockstep: wait for the drive's answer (its last feedback frame); the next step reads it all.
+    /// Lockstep: wait for the drive's answer (up to its last frame); the next step reads it all.
     fn await_feedback(&mut self) -> Result<(), RunError> {
         let t0 = Instant::now();
-        while t0.elapsed() < Duration::from_millis(200) {
+        while self.awaiting && t0.elapsed() < Duration::from_millis(200) {
             match self.poll_socket() {
-                Ok(f) => {
-                    self.backlog.push_back(f);
-                    if f.id == self.feedback_c {
-                        break;
-                    }
+                Ok(f) => self.backlog.push_back(f),
+                Err(nb::Error::WouldBlock) => {
+                    let left = Duration::from_millis(200).saturating_sub(t0.elapsed());
+                    wait_readable([&self.sock], left).map_err(|source| RunError::Socket {
+                        iface: self.iface.clone(),
+                        source,
+                    })?;
                 }
-                Err(nb::Error::WouldBlock) => std::thread::sleep(Duration::from_micros(10)),
                 Err(nb::Error::Other(e)) => {
                     return Err(RunError::Socket {
                         iface: self.iface.clone(),
@@ -169,6 +226,8 @@ impl SocketPort {
                 }
             }
         }
+        // a lost answer costs this one wait, not every cycle after it
+        self.awaiting = false;
         Ok(())
     }
 }
@@ -183,7 +242,7 @@ impl embedded_can::nb::Can for SocketPort {
         embedded_can::nb::Can::transmit(&mut self.sock, &cf)?;
         let t = self.now_us();
         self.log.push((t, *f));
-        self.sent += 1;
+        self.awaiting |= self.answer.advance_on.contains(&f.id);
         Ok(None)
     }
     fn receive(&mut self) -> nb::Result<RawFrame, Self::Error> {
@@ -219,13 +278,12 @@ impl Transport for SocketPort {
     }
 
     fn after_step(&mut self, _cycle: u32, log: &mut CycleLog) -> Result<(), RunError> {
-        if self.lockstep && self.sent > 0 {
+        if self.lockstep && self.awaiting {
             self.await_feedback()?;
         }
         for (t, f) in self.log.drain(..) {
             log.push(t, f);
         }
-        self.sent = 0;
         Ok(())
     }
 }
