@@ -10,7 +10,7 @@
 //! ([`smart5_trace::faultlog`]), the ground truth a scenario's verdict is checked against.
 
 use crate::RunError;
-use crate::bus::socketcan::{from_socketcan, open_iface, wait_readable, write_with_retry};
+use crate::bus::socketcan::{from_socketcan, open_iface, write_with_retry};
 use can_protocol::{Function, NodeIds, RawFrame};
 use rand::{Rng, SeedableRng, rngs::StdRng};
 pub use smart5_trace::faultlog::{FaultKind, Injected, UnknownFaultKind};
@@ -295,7 +295,7 @@ pub fn run(
     let mut policy = FaultPolicy::for_frames(*plan, frames);
     let mut delayed: VecDeque<(Instant, usize, RawFrame)> = VecDeque::new();
     let mut injected = 0u64;
-    // the loop looks every 5 ms at most when it runs (crate::idle)
+    // the loop looks every 20 µs when it runs (crate::idle)
     let mut silence = crate::idle::IdleClock::new(Duration::from_millis(10));
     let socks: [&CanSocket; 2] = [&a, &b];
     let err = |iface: &str, source: std::io::Error| RunError::Socket {
@@ -350,13 +350,7 @@ pub fn run(
             if until.due(silence.idle()) && delayed.is_empty() {
                 return Ok(injected);
             }
-            // until a frame comes on either side, the next delayed frame is due, or it is time to
-            // look at the stop conditions (half the idle clock's step)
-            let look = Duration::from_millis(5);
-            let due = delayed.front().map_or(look, |(t, _, _)| {
-                t.saturating_duration_since(Instant::now())
-            });
-            wait_readable([&a, &b], due.min(look)).map_err(|e| err(controller_iface, e))?;
+            std::thread::sleep(Duration::from_micros(20));
         }
     }
 }

@@ -2,15 +2,12 @@
 //! a silence or a stop request ([`crate::idle::Until`]).
 
 use crate::RunError;
-use crate::bus::socketcan::{from_socketcan, open_iface, wait_readable, write_with_retry};
+use crate::bus::socketcan::{from_socketcan, open_iface, write_with_retry};
 use crate::drive::Drive;
 use can_protocol::RawFrame;
 use smart5_trace::candump::TraceWriter;
 use socketcan::Socket;
 use std::time::{Duration, Instant};
-
-/// How long a serving loop waits for a frame before it looks at its clocks and stop conditions.
-const LOOK: Duration = Duration::from_millis(5);
 
 /// How a drive run on SocketCAN ended.
 #[derive(Clone, Copy, Debug)]
@@ -76,8 +73,8 @@ pub fn serve_drive(
     };
     let first = drive.advance();
     send(first, &mut trace, &mut run)?;
-    // the loop looks every LOOK at most when it runs (crate::idle)
-    let mut silence = crate::idle::IdleClock::new(2 * LOOK);
+    // the loop looks every 200 µs at most when it runs (crate::idle)
+    let mut silence = crate::idle::IdleClock::new(Duration::from_millis(10));
     let mut last_advance = Instant::now();
     let period = Duration::from_micros(u64::from(drive.config().period.us()));
     let mut next = Instant::now() + period;
@@ -121,11 +118,7 @@ pub fn serve_drive(
                 last_advance = Instant::now();
                 send(out, &mut trace, &mut run)?;
             } else {
-                // until a frame comes, the lockstep timeout is due, or it is time to look at the
-                // stop conditions (half the idle clock's step)
-                let due =
-                    lockstep_timeout.map_or(LOOK, |t| t.saturating_sub(last_advance.elapsed()));
-                wait_readable([&sock], due.min(LOOK)).map_err(sock_err)?;
+                std::thread::sleep(Duration::from_micros(20));
             }
         } else {
             let now = Instant::now();
@@ -207,8 +200,7 @@ pub fn serve_cia402(
             return Ok(run);
         }
         if !heard {
-            // a braking node without SYNC steps on its own period in `poll`: look every 1 ms
-            wait_readable([&sock], Duration::from_millis(1)).map_err(sock_err)?;
+            std::thread::sleep(Duration::from_micros(100));
         }
     }
 }

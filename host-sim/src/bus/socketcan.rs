@@ -32,31 +32,6 @@ pub fn open_iface(iface: &str) -> Result<CanSocket, RunError> {
     Ok(s)
 }
 
-/// Wait until one of `socks` has a frame to read, or `timeout` has passed (in whole milliseconds,
-/// rounded up; at least one). The loops that serve a bus wait here rather than sleep and look
-/// again: an idle process then costs nothing, which on an emulated machine's two vCPUs, shared by a
-/// controller, a gateway, a drive and two recorders, is most of a lockstep cycle's time. A signal
-/// (Ctrl-C) ends the wait early, as a timeout does.
-pub fn wait_readable<const N: usize>(
-    socks: [&CanSocket; N],
-    timeout: Duration,
-) -> std::io::Result<()> {
-    use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
-    use std::os::fd::AsFd;
-    let mut fds = socks.map(|s| PollFd::new(s.as_fd(), PollFlags::POLLIN));
-    let ms = timeout
-        .as_micros()
-        .div_ceil(1000)
-        .clamp(1, i32::MAX as u128) as i32;
-    match poll(
-        &mut fds,
-        PollTimeout::try_from(ms).unwrap_or(PollTimeout::MAX),
-    ) {
-        Ok(_) | Err(nix::errno::Errno::EINTR) => Ok(()),
-        Err(e) => Err(e.into()),
-    }
-}
-
 /// Convert a SocketCAN frame into ours (`None` for extended, remote, error frames).
 pub fn from_socketcan(f: &CanFrame) -> Option<RawFrame> {
     if f.is_extended() || f.is_remote_frame() || matches!(f, CanFrame::Error(_)) {
@@ -211,13 +186,7 @@ impl SocketPort {
         while self.awaiting && t0.elapsed() < Duration::from_millis(200) {
             match self.poll_socket() {
                 Ok(f) => self.backlog.push_back(f),
-                Err(nb::Error::WouldBlock) => {
-                    let left = Duration::from_millis(200).saturating_sub(t0.elapsed());
-                    wait_readable([&self.sock], left).map_err(|source| RunError::Socket {
-                        iface: self.iface.clone(),
-                        source,
-                    })?;
-                }
+                Err(nb::Error::WouldBlock) => std::thread::sleep(Duration::from_micros(10)),
                 Err(nb::Error::Other(e)) => {
                     return Err(RunError::Socket {
                         iface: self.iface.clone(),
