@@ -15,7 +15,7 @@ What it does and checks, in order (any failure exits non-zero with what and wher
  5. SYNC every 1 ms (python-can's cyclic sender, the kernel's broadcast manager; the rate the
     drive took is measured from its trace and printed), NMT start, the CiA 402 state machine walked
     to Operation enabled by python-canopen's BaseNode402 through RPDO1's controlword;
- 6. a CSP trajectory for --seconds: 0.3 rad out and back, the target updated as fast as Python
+ 6. a CSP trajectory for --seconds: 0.1 rad out and back, the target updated as fast as Python
     runs while RPDO1 repeats every 1 ms; the positions in TPDO1 must stay on the commanded path
     (within 1 mrad, in order, whatever the lag), reach its far end, and end on it (within 2 µrad);
  7. a following error provoked (window 500 µrad, a 2 mrad step): EMCY 0x8611 and the Fault state;
@@ -295,7 +295,12 @@ def run(a, network, drive):
         check(node.state == state, f"state machine: {state} (statusword 0x{node.statusword:04X})")
 
     # 6. the CSP trajectory
-    amp, T = 300_000, a.seconds         # µrad, s
+    # µrad, s. The drive takes the target at each SYNC and faults on a step beyond v_max over the
+    # 1 ms cycle (axis 1: 2.44 mrad). Python's updates and the kernel's SYNC come from two clocks of
+    # an emulated machine: where one stalls, the step the drive sees is the path's motion over the
+    # stall. At 0.3 rad a 26 ms stall at the peak speed (94 mrad/s) was that step, and it came (EMCY
+    # 0x8400 mid-path in 2 of 3 runs on one idle day); at 0.1 rad (peak 31 mrad/s) it takes 78 ms.
+    amp, T = 100_000, a.seconds
     rpdo1["Controlword"].raw = 0x0F
     rpdo1.start(0.001)
     commanded = []          # (time, target)
@@ -317,6 +322,10 @@ def run(a, network, drive):
     rpdo1.update()
     commanded.append((time.time(), q0))
     time.sleep(1.0)
+    # a fault on the way (a step the drive refused): say so now, not after matching a path the
+    # drive stopped following (that match is slow when nothing fits)
+    faults = [e for e in node.emcy.log if e.code != 0]
+    check(not faults, f"no EMCY during the trajectory: {faults}")
     end = node.sdo[0x6064].raw
     n = len(samples)
     rate = n / (samples[-1][0] - samples[0][0]) if n > 1 else 0.0
