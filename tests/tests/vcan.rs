@@ -98,18 +98,13 @@ fn lockstep_drive_brakes_to_rest_on_its_own_after_a_quick_stop() {
         send(Message::Command(c), i as u8);
         read_until(&mut |m| feedback_c(m));
     }
-    // move axis 1 at 0.3 rad/s for 300 periods, one setpoint set per answer
-    let dt = host_sim::drive::DriveConfig::default().period.secs();
+    // move axis 1 at 0.3 rad/s from the drive's start pose for 300 periods, one setpoint set per
+    // answer
+    let cfg = host_sim::drive::DriveConfig::default();
+    let dt = cfg.period.secs();
     for i in 0..300u32 {
-        let mut q = [
-            0.0,
-            0.0,
-            -std::f64::consts::FRAC_PI_2,
-            0.0,
-            std::f64::consts::FRAC_PI_2,
-            0.0,
-        ];
-        q[0] = 0.3 * dt * f64::from(i + 1);
+        let mut q = cfg.q0;
+        q[0] += 0.3 * dt * f64::from(i + 1);
         let q = q.map(|v| Position::from_rad(v).expect("position"));
         for m in Message::setpoints(&q, &[0; 6]) {
             send(m, (i % 15) as u8);
