@@ -3,7 +3,9 @@
 //! (all of them, those with a box awake, with the arm touching a box, and the idle ones, in which
 //! the engine was not stepped), the wall time per step with a box awake and with every box asleep,
 //! the time to learn the model, and how far the axes move in the run's last 0.2 s (its tail, after
-//! the trajectory's end: `RUN_TAIL`).
+//! the trajectory's end: `RUN_TAIL`); then how far below exactly touching a reach's stacked boxes
+//! are set down ([`smart5_experiments::stack_sink`]) and how many steps the settling before a run
+//! then takes.
 //! `cargo run --release -p smart5-experiments --example cost [SEED]`.
 
 use lfd::task::{ReachTarget, Task, push};
@@ -90,5 +92,23 @@ fn main() -> Result<(), ex::ExperimentError> {
             tail * 1e3
         );
     }
+    // the settling before a run: a reach's stacks are set down where the contacts hold them
+    let sink = ex::stack_sink(1e-3, Solver::default())?;
+    let q = lfd::task::with_wrist(lfd::synth::REST);
+    let mut rng = StdRng::seed_from_u64(seed ^ 0x5eed);
+    let mut settling = Vec::new();
+    for t in [Task::Reach(ReachTarget::CentreTop), Task::Push] {
+        let v = Variation::draw(&mut rng);
+        let (s, _) = ex::scene(t, &v, &Tamper::default(), q, 1e-3, Solver::default())?;
+        settling.push(format!("{t} {}", s.steps));
+    }
+    println!(
+        "\nA stack's boxes (bottom first) set down {:.2}, {:.2} and {:.2} mm below exactly touching; \
+         steps of the settling before a run: {}.",
+        sink[0] * 1e3,
+        sink[1] * 1e3,
+        sink[2] * 1e3,
+        settling.join(", ")
+    );
     Ok(())
 }

@@ -183,7 +183,7 @@ pub const PUSH_TABLE: TableSpec = TableSpec {
 const SETTLE_BEFORE: f64 = 0.5;
 /// How long the controller and the drive run on after the trajectory's end, s: by then the arm
 /// holds its end pose within the encoder noise's jitter (over these 0.2 s the axes stay within
-/// 1.2 mrad of where they end: `--example cost`), and the world settles with it held there.
+/// 0.95 mrad of where they end: `--example cost`), and the world settles with it held there.
 const RUN_TAIL: f64 = 0.2;
 /// How long the world may settle after a run, s.
 const SETTLE_AFTER: f64 = 3.0;
@@ -209,7 +209,14 @@ pub fn scene(
     if t == Task::Push {
         s.add_table(PUSH_TABLE)?;
     }
-    let specs = boxes(t, v, tamper);
+    let mut specs = boxes(t, v, tamper);
+    if let Task::Reach(_) = t {
+        // each stack set down as the engine's contacts hold it at rest (see `stack_sink`)
+        let sink = stack_sink(dt, solver)?;
+        for (b, dz) in specs.iter_mut().zip(sink.iter().cycle()) {
+            b.centre[2] -= dz;
+        }
+    }
     for b in &specs {
         s.add_box(*b)?;
     }
@@ -220,6 +227,56 @@ pub fn scene(
     }
     let ends = ends(&s, &specs, None);
     Ok((s, ends))
+}
+
+/// How far each box of a stack (bottom first) stands below where it would touch the one under it
+/// exactly, m, once the engine's contacts, stepped every `dt` with `solver`, carry the stack's
+/// weight: those contacts are soft and hold a box a little inside what it stands on (0.20, 1.12
+/// and 1.62 mm at the experiments' settings: `--example cost`). A stack set down exactly touching
+/// creeps into them, from about 6 mm/s at once to the settling's 1 mm/s in about 410 steps, with
+/// all nine boxes awake: a reach's reproduction took 41.6 ms with that settling, 33.6 ms without.
+/// Set down here, a stack rests after the settling's first 20 steps, within 0.3 mm of where one
+/// set down exactly touching comes to rest (a test). Measured on one stack of the reach on its
+/// own, stepped 2 s (the engine puts it to sleep on the way), once per `dt` and `solver` in a
+/// process.
+pub fn stack_sink(dt: f64, solver: Solver) -> Result<[f64; 3], ExperimentError> {
+    static KNOWN: std::sync::Mutex<Vec<(f64, Solver, [f64; 3])>> =
+        std::sync::Mutex::new(Vec::new());
+    let known = |k: &[(f64, Solver, [f64; 3])]| {
+        k.iter()
+            .find(|(d, s, _)| *d == dt && *s == solver)
+            .map(|(_, _, sink)| *sink)
+    };
+    // a poisoned lock only means another thread panicked while measuring: measure again
+    if let Some(sink) = known(&KNOWN.lock().unwrap_or_else(|e| e.into_inner())) {
+        return Ok(sink);
+    }
+    let q = task::with_wrist(REST);
+    let mut s = Scene::new(q, dt, tool(), Materials::default())?;
+    s.set_solver(solver);
+    let stack: Vec<BoxSpec> = boxes(
+        Task::Reach(task::ReachTarget::CentreTop),
+        &Variation::nominal(),
+        &Tamper::default(),
+    )
+    .into_iter()
+    .take(3)
+    .collect();
+    for b in &stack {
+        s.add_box(*b)?;
+    }
+    for _ in 0..(2.0 / dt).ceil() as usize {
+        s.step(q);
+    }
+    let mut sink = [0.0; 3];
+    for (i, (dz, b)) in sink.iter_mut().zip(&stack).enumerate() {
+        *dz = s.box_pose(i).map_or(0.0, |p| b.centre[2] - p.centre[2]);
+    }
+    KNOWN
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push((dt, solver, sink));
+    Ok(sink)
 }
 
 /// Each box's start (`starts`, or where it is now) and where it is now.

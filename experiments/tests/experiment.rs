@@ -254,3 +254,54 @@ fn when_variations_are_drawn_expect_normal_spreads_cut_only_where_the_scene_need
         "friction sd {mu_sd}"
     );
 }
+
+#[test]
+fn stacks_set_down_where_the_contacts_hold_them_rest_at_once_where_a_long_settling_puts_them() {
+    use rand::{SeedableRng, rngs::StdRng};
+    use smart5_experiments::{Scene, Solver};
+    let dt = 1e-3;
+    let sink = ex::stack_sink(dt, Solver::default()).expect("the reference stack");
+    // each box rests lower than the one under it by its own contact's give: a fraction of a mm
+    assert!(
+        sink[0] > 0.0 && sink[0] < sink[1] && sink[1] < sink[2] && sink[2] < 3e-3,
+        "{sink:?}"
+    );
+    let t = Task::Reach(ReachTarget::CentreTop);
+    let q = task::with_wrist(lfd::synth::REST);
+    let mut rng = StdRng::seed_from_u64(3);
+    for _ in 0..3 {
+        let v = Variation::draw(&mut rng);
+        let (s, ends) =
+            ex::scene(t, &v, &Tamper::default(), q, dt, Solver::default()).expect("the world");
+        // set down exactly touching, the stacks creep for about 410 steps
+        assert!(s.steps <= 40, "{} steps to settle", s.steps);
+        let m = smart5_physics::Materials {
+            mu_support: v.mu,
+            mu_tool: ex::MU_TOOL,
+            ..Default::default()
+        };
+        let mut long = Scene::new(q, dt, ex::tool(), m).expect("the world");
+        long.set_solver(Solver::default());
+        for b in ex::boxes(t, &v, &Tamper::default()) {
+            long.add_box(b).expect("a box");
+        }
+        for _ in 0..2000 {
+            long.step(q);
+        }
+        assert_eq!(
+            long.boxes_awake(),
+            0,
+            "at rest: the engine put them to sleep"
+        );
+        for (i, e) in ends.iter().enumerate() {
+            let p = long.box_pose(i).expect("a box");
+            let d = (0..3)
+                .map(|k| (e.start.centre[k] - p.centre[k]).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                d < 3e-4,
+                "box {i}: {d} m from where the stacks come to rest"
+            );
+        }
+    }
+}

@@ -285,6 +285,32 @@ fn in_touch(pair: &ContactPair) -> bool {
     })
 }
 
+/// The committed Smart5 URDF's links as rapier3d-urdf builds them (kinematic bodies, colliders
+/// from the `<collision>` shapes, friction and restitution still to set), with the URDF's link
+/// names: read once in a process (a reach's world is built some 18,000 times in an experiment).
+fn arm_links() -> Result<&'static (UrdfRobot, Vec<String>), SceneError> {
+    static ARM_LINKS: std::sync::OnceLock<Result<(UrdfRobot, Vec<String>), String>> =
+        std::sync::OnceLock::new();
+    ARM_LINKS
+        .get_or_init(|| {
+            let options = UrdfLoaderOptions {
+                create_colliders_from_collision_shapes: true,
+                create_colliders_from_visual_shapes: false,
+                apply_imported_mass_props: true,
+                make_roots_fixed: true,
+                collider_blueprint: ColliderBuilder::default(),
+                ..UrdfLoaderOptions::default()
+            };
+            let (urdf, desc) =
+                UrdfRobot::from_str(smart5_urdf::SMART5_URDF, options, std::path::Path::new("."))
+                    .map_err(|e| e.to_string())?;
+            let names = desc.links.iter().map(|l| l.name.clone()).collect();
+            Ok((urdf, names))
+        })
+        .as_ref()
+        .map_err(|e| SceneError::Urdf(e.clone()))
+}
+
 /// The pose of the link `n` joints down a chain posed as `frames` (the root for 0).
 fn link_pose(frames: &[Frame], n: usize) -> ::nalgebra::Isometry3<f64> {
     n.checked_sub(1)
@@ -306,20 +332,7 @@ impl Scene {
     /// stepped every `dt` seconds.
     pub fn new(q: [f64; 6], dt: f64, tool: Tool, m: Materials) -> Result<Self, SceneError> {
         let robot = RobotModel::smart5();
-        let options = UrdfLoaderOptions {
-            create_colliders_from_collision_shapes: true,
-            create_colliders_from_visual_shapes: false,
-            apply_imported_mass_props: true,
-            make_roots_fixed: true,
-            collider_blueprint: ColliderBuilder::default()
-                .friction(m.mu_tool as f32)
-                .restitution(m.restitution as f32)
-                .user_data(ARM),
-            ..UrdfLoaderOptions::default()
-        };
-        let (urdf, desc) =
-            UrdfRobot::from_str(smart5_urdf::SMART5_URDF, options, std::path::Path::new("."))
-                .map_err(|e| SceneError::Urdf(e.to_string()))?;
+        let (urdf, names) = arm_links()?;
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -GRAVITY as f32);
         world.integration_parameters.dt = dt as f32;
@@ -334,12 +347,8 @@ impl Scene {
             .map_err(|e| SceneError::Urdf(e.to_string()))?;
         let mut parts = std::collections::HashMap::new();
         let mut links = Vec::new();
-        for link in urdf.links {
-            let name = desc
-                .links
-                .get(link.urdf_link_index)
-                .map(|l| l.name.clone())
-                .unwrap_or_default();
+        for link in urdf.links.iter().cloned() {
+            let name = names.get(link.urdf_link_index).cloned().unwrap_or_default();
             let Ok(chain) = robot.chain(&name) else {
                 continue;
             };
@@ -353,7 +362,12 @@ impl Scene {
             body.set_position(pose(&link_pose(&frames, chain.len())), true);
             let handle = world.insert_body(body);
             for c in link.colliders {
-                let ch = world.insert_collider(c.collider, Some(handle));
+                // what the loader's blueprint would have given them, read once for every scene
+                let mut c = c.collider;
+                c.set_friction(m.mu_tool as f32);
+                c.set_restitution(m.restitution as f32);
+                c.user_data = ARM;
+                let ch = world.insert_collider(c, Some(handle));
                 parts.insert(ch, Part::Link(links.len()));
             }
             links.push((name, chain.len(), handle));
@@ -586,10 +600,16 @@ impl Scene {
     /// the part it acts on and its point (world, N and m): the contact impulses the engine solved,
     /// normal and friction, over the step's length.
     pub fn arm_contacts(&self) -> Vec<(Part, [f64; 3], [f64; 3])> {
-        let dt = f64::from(self.world.integration_parameters.dt);
         let mut out = Vec::new();
+        self.each_arm_contact(|part, force, point| out.push((part, force, point)));
+        out
+    }
+
+    /// [`Scene::arm_contacts`], one at a time (the load reads them every step: no list).
+    fn each_arm_contact(&self, mut f: impl FnMut(Part, [f64; 3], [f64; 3])) {
+        let dt = f64::from(self.world.integration_parameters.dt);
         if self.idle {
-            return out;
+            return;
         }
         for pair in self.world.narrow_phase.contact_pairs() {
             let (Some(&a), Some(&b)) = (
@@ -614,14 +634,16 @@ impl Scene {
                     // it) and the friction, solved in world space
                     let on_first =
                         -m.data.normal * pt.data.impulse + pt.data.warmstart_tangent_world;
-                    let f = if first { on_first } else { -on_first };
+                    let force = if first { on_first } else { -on_first };
                     let p = c1.position() * pt.local_p1;
-                    let force = [f.x, f.y, f.z].map(|v| f64::from(v) / dt);
-                    out.push((part, force, [p.x, p.y, p.z].map(f64::from)));
+                    f(
+                        part,
+                        [force.x, force.y, force.z].map(|v| f64::from(v) / dt),
+                        [p.x, p.y, p.z].map(f64::from),
+                    );
                 }
             }
         }
-        out
     }
 
     /// The torques on axes 1-3 that the boxes' forces on the arm ([`Scene::arm_contacts`]) put on
@@ -631,20 +653,19 @@ impl Scene {
     /// the tool force is in the quasi-static world.
     pub fn load_torques(&self, q: [f64; 6]) -> [f64; 3] {
         let mut tau = [0.0; 3];
-        let contacts = self.arm_contacts();
-        if contacts.is_empty() {
-            return tau;
-        }
-        // the frames the step posed, if it posed these axes
+        // the frames the step posed, if it posed these axes (else posed here, if anything touches)
         let mut own = Vec::new();
-        let frames = if self.posed == Some(q) {
+        let frames: &[Frame] = if self.posed == Some(q) {
             &self.frames
-        } else if self.flange.frames(&q, &mut own).is_ok() {
-            &own
         } else {
-            return tau;
+            let mut any = false;
+            self.each_arm_contact(|_, _, _| any = true);
+            if !any || self.flange.frames(&q, &mut own).is_err() {
+                return tau;
+            }
+            &own
         };
-        for (part, f, p) in contacts {
+        self.each_arm_contact(|part, f, p| {
             let joints = match part {
                 Part::Link(i) => self.links.get(i).map_or(0, |l| l.1),
                 Part::Tool => self.flange.len(),
@@ -658,7 +679,7 @@ impl Scene {
             for (t, j) in tau.iter_mut().zip(actuated) {
                 *t += j.point_velocity(&p).dot(&f);
             }
-        }
+        });
         tau
     }
 
