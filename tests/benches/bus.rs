@@ -30,21 +30,8 @@ fn controller() -> Controller<3> {
 }
 
 /// The simulated drive serving vcan0 in lockstep on its own thread, until 500 ms without a frame.
-fn drive_thread() -> std::thread::JoinHandle<()> {
-    let h = std::thread::spawn(|| {
-        let mut d = Drive::new(DriveConfig::default());
-        let _ = host_sim::serve::serve_drive(
-            &mut d,
-            "vcan0",
-            true,
-            None,
-            host_sim::idle::Until {
-                idle: Some(Duration::from_millis(500)),
-                stop: None,
-            },
-            None,
-        );
-    });
+fn drive_thread() -> smart5_tests::can::DriveThread {
+    let h = smart5_tests::can::lockstep_drive("vcan0", Duration::from_millis(500));
     std::thread::sleep(Duration::from_millis(100));
     h
 }

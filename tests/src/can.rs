@@ -30,3 +30,22 @@ pub fn open_or_skip(iface: &str) -> Option<CanSocket> {
         }
     }
 }
+
+/// What [`lockstep_drive`]'s thread gives back: the drive's run over the bus and its axes at the
+/// end, or why it could not serve.
+pub type DriveThread =
+    std::thread::JoinHandle<Result<(host_sim::serve::DriveRun, [f64; 6]), host_sim::RunError>>;
+
+/// A drive at its defaults serving `iface` in lockstep on a thread of its own, until `idle` passes
+/// with no frame for it.
+pub fn lockstep_drive(iface: &'static str, idle: std::time::Duration) -> DriveThread {
+    std::thread::spawn(move || {
+        let mut d = host_sim::drive::Drive::new(host_sim::drive::DriveConfig::default());
+        let until = host_sim::idle::Until {
+            idle: Some(idle),
+            stop: None,
+        };
+        host_sim::serve::serve_drive(&mut d, iface, true, None, until, None)
+            .map(|r| (r, d.position()))
+    })
+}

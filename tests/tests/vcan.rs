@@ -45,21 +45,7 @@ fn lockstep_drive_brakes_to_rest_on_its_own_after_a_quick_stop() {
         .expect("set timeout");
     // the drive in lockstep with no timeout: only a command or a setpoint set advances it, unless
     // it brakes
-    let drive = std::thread::spawn(|| {
-        let mut d = host_sim::drive::Drive::new(host_sim::drive::DriveConfig::default());
-        host_sim::serve::serve_drive(
-            &mut d,
-            "vcan0",
-            true,
-            None,
-            host_sim::idle::Until {
-                idle: Some(Duration::from_secs(2)),
-                stop: None,
-            },
-            None,
-        )
-        .map(|r| (r, d.position()))
-    });
+    let drive = smart5_tests::can::lockstep_drive("vcan0", Duration::from_secs(2));
     let ids = NodeIds::default();
     let send = |m: Message, c: u8| {
         let f = host_sim::bus::socketcan::to_socketcan(&m.encode(&ids, c)).expect("frame");
