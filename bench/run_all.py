@@ -48,8 +48,9 @@ def world_section():
     qs = next(v for k, v in c.items() if "quasi-static" in k)
     lines = [WORLD, "",
              "`cargo bench -p smart5-bench --bench world` — one 1 ms step of the reach experiment's world as",
-             "`smart5_experiments::scene` builds and settles it (the arm's links from the URDF, the tool, nine boxes in three",
-             "stacks, asleep once settled), the tool point pushing 20 cm into the centre stack's top box at 0.1 m/s, the drive's load read when the",
+             "`smart5_experiments::scene` builds and settles it with the arm at rest (the arm's links from the URDF, the tool, nine",
+             "boxes in three stacks, asleep once settled), then the tool point pushing 20 cm into the centre stack's top box at 0.1 m/s (the bench",
+             "checks once that it pushes the box 10 cm or more and no box sinks), the drive's load read when the",
              "arm touches a box; each criterion iteration is the whole push of 2,000 steps from a fresh world, divided here by",
              "2,000. The quasi-static pusher-slider (the experiments' world before the engine, now its oracle) steps the same push.",
              f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}" + (" alone (`python3 bench/run_all.py . --world-only`)." if world_only else " with the rest."), "",

@@ -1,6 +1,7 @@
 //! 1 ms steps of the experiments' world: the rigid-body engine (`smart5-physics`: the arm's
 //! links from the URDF, the tool, nine boxes) as the reach experiment builds and settles it
-//! (`smart5_experiments::scene`), the tool point pushing 20 cm into the centre stack's top box,
+//! (`smart5_experiments::scene`, the arm at rest), the tool point then pushing 20 cm into the
+//! centre stack's top box,
 //! beside the quasi-static pusher-slider (`smart5_experiments::quasi_static`, what the experiments
 //! ran in before the engine; now the engine's oracle) stepping the same push. Also the engine with
 //! rapier's default solver settings, the peer of the experiments' (`smart5_physics::Solver`). Each iteration is one
@@ -70,11 +71,31 @@ fn world_step(c: &mut Criterion) {
             Solver::RAPIER,
         ),
     ] {
+        // built and settled with the arm at rest, far from the boxes, as a reproduction starts
+        // (settled with the tool beside the stack, the boxes were put to sleep in an island the
+        // arm kept awake, and the stack fell through the floor: until 2026-12-25 these rows timed
+        // that), then the arm moved to the push's start
         let build = || {
-            smart5_experiments::scene(t, &v, &Tamper::default(), poses[0], DT, solver)
+            let rest = task::with_wrist(lfd::synth::REST);
+            let mut s = smart5_experiments::scene(t, &v, &Tamper::default(), rest, DT, solver)
                 .expect("the reach scene")
-                .0
+                .0;
+            s.step(poses[0]);
+            s
         };
+        // the push the rows time, once untimed: it must push the top box and keep the rest up
+        let mut s = build();
+        let top = |s: &smart5_physics::Scene| s.box_pose(5).expect("the centre stack's top box");
+        let x0 = top(&s).centre[0];
+        for q in &poses {
+            s.step(*q);
+        }
+        let pushed = top(&s).centre[0] - x0;
+        assert!(pushed > 0.1, "{name}: the top box moved {pushed} m");
+        for i in 0..s.box_count() {
+            let z = s.box_pose(i).expect("a box").centre[2];
+            assert!(z > 0.09, "{name}: box {i} sank to z = {z} m");
+        }
         group.bench_function(name, |b| {
             b.iter_batched_ref(
                 build,

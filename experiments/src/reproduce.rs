@@ -183,7 +183,7 @@ pub const PUSH_TABLE: TableSpec = TableSpec {
 const SETTLE_BEFORE: f64 = 0.5;
 /// How long the controller and the drive run on after the trajectory's end, s: by then the arm
 /// holds its end pose within the encoder noise's jitter (over these 0.2 s the axes stay within
-/// 0.95 mrad of where they end: `--example cost`), and the world settles with it held there.
+/// 1.6 mrad of where they end: `--example cost`), and the world settles with it held there.
 const RUN_TAIL: f64 = 0.2;
 /// How long the world may settle after a run, s.
 const SETTLE_AFTER: f64 = 3.0;
@@ -222,7 +222,8 @@ pub fn scene(
     }
     settle(&mut s, q, SETTLE_BEFORE, &mut |_, _| {});
     if s.boxes_at_rest() {
-        // as the engine would after its sleep time: the run's steps far from them are idle
+        // as the engine would after its sleep time: the run's steps far from them are idle (not
+        // with the arm beside a box: the engine puts those to sleep itself)
         s.sleep_boxes();
     }
     let ends = ends(&s, &specs, None);
@@ -234,7 +235,8 @@ pub fn scene(
 /// weight: those contacts are soft and hold a box a little inside what it stands on (0.20, 1.12
 /// and 1.62 mm at the experiments' settings: `--example cost`). A stack set down exactly touching
 /// creeps into them, from about 6 mm/s at once to the settling's 1 mm/s in about 410 steps, with
-/// all nine boxes awake: a reach's reproduction took 41.6 ms with that settling, 33.6 ms without.
+/// all nine boxes awake: a reach's reproduction took about 42 ms with that settling, 33 ms without
+/// (`--example cost`).
 /// Set down here, a stack rests after the settling's first 20 steps, within 0.3 mm of where one
 /// set down exactly touching comes to rest (a test). Measured on one stack of the reach on its
 /// own, stepped 2 s (the engine puts it to sleep on the way), once per `dt` and `solver` in a

@@ -305,3 +305,33 @@ fn stacks_set_down_where_the_contacts_hold_them_rest_at_once_where_a_long_settli
         }
     }
 }
+
+#[test]
+fn a_world_settled_with_the_arm_beside_a_stack_keeps_its_boxes_on_the_floor() {
+    use smart5_experiments::Solver;
+    // the tool 2 cm before the centre-top box's face, where the world bench starts its push
+    let robot = RobotModel::smart5();
+    let at = ReachTarget::CentreTop.point() + Vector3::new(-0.02, 0.0, 0.0);
+    let q =
+        task::with_wrist(task::inverse_kinematics(&robot, &at, task::IK_START).expect("in reach"));
+    let t = Task::Reach(ReachTarget::CentreTop);
+    let (mut s, _) = ex::scene(
+        t,
+        &Variation::nominal(),
+        &Tamper::default(),
+        q,
+        1e-3,
+        Solver::default(),
+    )
+    .expect("the world");
+    for _ in 0..300 {
+        s.step(q);
+    }
+    for i in 0..s.box_count() {
+        let z = s.box_pose(i).expect("a box").centre[2];
+        assert!(
+            z > 0.09,
+            "box {i}'s centre at z = {z} m: below where it stood"
+        );
+    }
+}

@@ -65,7 +65,7 @@ impl Default for Solver {
     /// The experiments': two substeps of 0.5 ms at the 1 ms step, contacts predicted 5 mm ahead
     /// (the fastest part, a box falling from the top of a stack, moves 3.4 mm in a step), and idle
     /// steps. Over 20 reproductions of each task they give the same reaches and pushes correct as
-    /// rapier's defaults and a push distance 0.035 cm longer, at 0.46-0.58 of the time
+    /// rapier's defaults and a push distance 0.043 cm longer, at 0.42-0.59 of the time
     /// (docs/experiments.md, `--example solver_check`).
     fn default() -> Self {
         Solver {
@@ -347,6 +347,8 @@ impl Scene {
             .map_err(|e| SceneError::Urdf(e.to_string()))?;
         let mut parts = std::collections::HashMap::new();
         let mut links = Vec::new();
+        // each arm body's pose at `q`, as a step leaves them
+        let mut targets = Vec::new();
         for link in urdf.links.iter().cloned() {
             let name = names.get(link.urdf_link_index).cloned().unwrap_or_default();
             let Ok(chain) = robot.chain(&name) else {
@@ -359,8 +361,10 @@ impl Scene {
             }
             let mut body = link.body;
             body.set_body_type(RigidBodyType::KinematicPositionBased, true);
-            body.set_position(pose(&link_pose(&frames, chain.len())), true);
+            let at = pose(&link_pose(&frames, chain.len()));
+            body.set_position(at, true);
             let handle = world.insert_body(body);
+            targets.push((handle, at));
             for c in link.colliders {
                 // what the loader's blueprint would have given them, read once for every scene
                 let mut c = c.collider;
@@ -378,6 +382,7 @@ impl Scene {
                 .pose(pose(&at))
                 .build(),
         );
+        targets.push((tool_body, pose(&at)));
         // the bar down the flange's axis, the bar forward, the paddle
         let [px, _, pz] = tool.point.map(|v| v as f32);
         let b = (tool.bar / 2.0) as f32;
@@ -424,7 +429,7 @@ impl Scene {
             flange,
             frames,
             posed: Some(q),
-            targets: Vec::new(),
+            targets,
             box_aabbs: Vec::new(),
             idle: false,
             allow_idle: true,
@@ -587,13 +592,23 @@ impl Scene {
     }
 
     /// Put every box to sleep (they must be at rest: [`Scene::boxes_at_rest`]), as the engine
-    /// would once they had rested for its sleep time; a contact wakes them.
-    pub fn sleep_boxes(&mut self) {
+    /// would once they had rested for its sleep time; a contact wakes them. Not while a part of
+    /// the arm is near a box (within [`IDLE_MARGIN`] and the prediction distance, as posed by the
+    /// last step): returns whether they were put to sleep. rapier 0.36 flags a body asleep
+    /// without taking it out of its island, and where the arm keeps that island awake the
+    /// engine then moves the box under gravity without its contacts: a stack settled beside the
+    /// tool and put to sleep fell through the floor (a test). The engine puts such boxes to sleep
+    /// itself once they rest.
+    pub fn sleep_boxes(&mut self) -> bool {
+        if self.arm_near_boxes() {
+            return false;
+        }
         for &h in &self.boxes {
             if let Some(b) = self.world.bodies.get_mut(h) {
                 b.sleep();
             }
         }
+        true
     }
 
     /// The forces the boxes put on the arm (every link and the tool) in the last step, each with

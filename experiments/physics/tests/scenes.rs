@@ -299,7 +299,7 @@ fn approach_and_push(idle_steps: bool) -> Scene {
         s.step(s_q(&s, a));
     }
     assert!(s.boxes_at_rest());
-    s.sleep_boxes();
+    assert!(s.sleep_boxes(), "the arm is far from the box");
     assert_eq!(s.boxes_awake(), 0);
     stroke(&mut s, a, b, 0.3, 0.5);
     s
