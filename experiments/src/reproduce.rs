@@ -249,6 +249,12 @@ pub fn stack_sink(dt: f64, solver: Solver) -> Result<[f64; 3], ExperimentError> 
             .find(|(d, s, _)| *d == dt && *s == solver)
             .map(|(_, _, sink)| *sink)
     };
+    if !(dt > 0.0 && dt.is_finite()) {
+        return Err(smart5_physics::SceneError::Spec(format!(
+            "a world steps every dt > 0 s, not {dt}"
+        ))
+        .into());
+    }
     // a poisoned lock only means another thread panicked while measuring: measure again
     if let Some(sink) = known(&KNOWN.lock().unwrap_or_else(|e| e.into_inner())) {
         return Ok(sink);

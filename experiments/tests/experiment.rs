@@ -261,6 +261,10 @@ fn stacks_set_down_where_the_contacts_hold_them_rest_at_once_where_a_long_settli
     use smart5_experiments::{Scene, Solver};
     let dt = 1e-3;
     let sink = ex::stack_sink(dt, Solver::default()).expect("the reference stack");
+    // a world that never steps forward has no rest to measure
+    for bad in [0.0, -1e-3, f64::NAN, f64::INFINITY] {
+        assert!(ex::stack_sink(bad, Solver::default()).is_err(), "dt {bad}");
+    }
     // each box rests lower than the one under it by its own contact's give: a fraction of a mm
     assert!(
         sink[0] > 0.0 && sink[0] < sink[1] && sink[1] < sink[2] && sink[2] < 3e-3,
